@@ -1,0 +1,12 @@
+//! # sinew-core
+//!
+//! The abstractions every other sinew crate builds on. This crate knows nothing
+//! of concrete robot models, QP solvers or IO:
+//!
+//! - [`model`]: the [`KinematicModel`](model::KinematicModel) trait (tip pose,
+//!   Jacobian, backbone, curvature, limits).
+#![warn(missing_docs)]
+
+pub mod model;
+
+pub use model::{CurvatureStructure, Jacobian6, KinematicModel, ModelError, Pose};

@@ -1,0 +1,231 @@
+//! Kinematics of one piecewise-constant-curvature (PCC) segment in the
+//! singularity-free bending-vector parametrization.
+//!
+//! Configuration of a segment: the bending vector `θ = (θx, θy) = L·(κx, κy)`
+//! [rad]. Bending angle `φ = |θ| = κL`, bending-plane angle `β = atan2(θy, θx)`.
+//!
+//! Torsion-free transform (default), `T = Rz(β)·[Ry(φ), p]·Rz(−β)`: the rotation
+//! is the rotation vector `ω = (−θy, θx, 0)` and
+//! `p = L·(θx·b(φ²), θy·b(φ²), a(φ²))` with `a = sin φ/φ`, `b = (1 − cos φ)/φ²`.
+//! Both are entire functions of `s = φ²`, evaluated by series for small `s`, so
+//! values and derivatives are smooth through the straight pose.
+//!
+//! Paper convention (Eq. 10 literally): `T = Rz(β)·[Ry(φ), p]`, i.e. the
+//! torsion-free rotation followed by `Rz(β)`. Its orientation is not continuous
+//! at the straight pose (β is undefined there; sinew takes β = 0).
+
+use nalgebra::{Matrix3, Vector3};
+
+/// Kinematic convention of a segment transform.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Convention {
+    /// `T = Rz(β)·[Ry(κL), p]·Rz(−β)`: spacer disks do not twist (default).
+    #[default]
+    TorsionFree,
+    /// The paper's Eq. 10 literally: `T = Rz(β)·[Ry(κL), p]` (the frame twists
+    /// by β at each segment; orientation discontinuous at the straight pose).
+    PaperEq10,
+}
+
+/// Below this value of `s = φ²` the series are used (they converge fast there).
+const SERIES_LIMIT: f64 = 1.0;
+/// Terms kept in each series: the first dropped term is below 1e-20 for s < 1.
+const SERIES_TERMS: usize = 12;
+
+/// Evaluate `Σ_k (−s)^k / (2k + m)!` for k = 0.. (m = 1: a, m = 2: b, m = 3: c).
+fn series(s: f64, m: u32) -> f64 {
+    // Horner from the last term: coefficient ratio between consecutive terms.
+    let mut acc = 0.0;
+    let m = f64::from(m);
+    for k in (0..SERIES_TERMS).rev() {
+        // term_{k+1} / term_k = −s / ((2k+m+1)(2k+m+2))
+        let k = k as f64;
+        acc = 1.0 - s * acc / ((2.0 * k + m + 1.0) * (2.0 * k + m + 2.0));
+    }
+    // acc now equals Σ_k (−s)^k · m!/(2k+m)!; divide by m!.
+    acc / factorial(m as u32)
+}
+
+/// Derivative with respect to `s` of [`series`]: `Σ_{k≥1} k (−1)^k s^{k−1}/(2k+m)!`.
+fn series_ds(s: f64, m: u32) -> f64 {
+    let mut sum = 0.0;
+    let mut pow = 1.0; // s^{k-1}
+    let mut fact = factorial(m); // (2k+m)! built incrementally
+    let mut sign = -1.0;
+    for k in 1..=SERIES_TERMS {
+        let kk = (2 * k) as f64 + m as f64;
+        fact *= kk * (kk - 1.0);
+        sum += sign * k as f64 * pow / fact;
+        pow *= s;
+        sign = -sign;
+    }
+    sum
+}
+
+fn factorial(m: u32) -> f64 {
+    (1..=m).map(f64::from).product::<f64>().max(1.0)
+}
+
+/// The scalar functions of `s = φ²` that PCC kinematics needs, with their
+/// derivatives with respect to `s`.
+#[derive(Debug, Clone, Copy)]
+pub struct ArcFunctions {
+    /// `a = sin φ / φ`.
+    pub a: f64,
+    /// `b = (1 − cos φ) / φ²`.
+    pub b: f64,
+    /// `c = (φ − sin φ) / φ³`.
+    pub c: f64,
+    /// `da/ds`.
+    pub da: f64,
+    /// `db/ds`.
+    pub db: f64,
+}
+
+impl ArcFunctions {
+    /// Evaluate at `s = φ² ≥ 0`.
+    pub fn new(s: f64) -> Self {
+        if s < SERIES_LIMIT {
+            ArcFunctions {
+                a: series(s, 1),
+                b: series(s, 2),
+                c: series(s, 3),
+                da: series_ds(s, 1),
+                db: series_ds(s, 2),
+            }
+        } else {
+            let phi = s.sqrt();
+            let (sin, cos) = phi.sin_cos();
+            let a = sin / phi;
+            let half = (0.5 * phi).sin();
+            let b = 2.0 * half * half / s;
+            ArcFunctions {
+                a,
+                b,
+                c: (1.0 - a) / s,
+                da: (cos - a) / (2.0 * s),
+                db: (0.5 * a - b) / s,
+            }
+        }
+    }
+}
+
+/// Skew-symmetric matrix `[v]×`.
+pub fn skew(v: &Vector3<f64>) -> Matrix3<f64> {
+    Matrix3::new(0.0, -v.z, v.y, v.z, 0.0, -v.x, -v.y, v.x, 0.0)
+}
+
+/// Pose of a segment's tip relative to its base, with first derivatives.
+#[derive(Debug, Clone, Copy)]
+pub struct SegmentJet {
+    /// Rotation base ← tip.
+    pub rotation: Matrix3<f64>,
+    /// Tip position in the base frame [m].
+    pub position: Vector3<f64>,
+    /// `∂p/∂θx`, `∂p/∂θy` [m/rad], in the segment's base frame.
+    pub dposition: [Vector3<f64>; 2],
+    /// Angular velocities `ω_k` with `∂R/∂θ_k = [ω_k]× R` [rad/rad], in the
+    /// segment's base frame.
+    pub domega: [Vector3<f64>; 2],
+}
+
+/// Transform of one segment (no derivatives): `(R, p)` base ← tip.
+pub fn segment_transform(
+    theta: [f64; 2],
+    length: f64,
+    convention: Convention,
+) -> (Matrix3<f64>, Vector3<f64>) {
+    let [tx, ty] = theta;
+    let s = tx * tx + ty * ty;
+    let f = ArcFunctions::new(s);
+    let w = skew(&Vector3::new(-ty, tx, 0.0));
+    let mut r = Matrix3::identity() + w * f.a + w * w * f.b;
+    if convention == Convention::PaperEq10 {
+        r *= twist(tx, ty);
+    }
+    let p = Vector3::new(tx * f.b, ty * f.b, f.a) * length;
+    (r, p)
+}
+
+/// `Rz(β)` for β = atan2(θy, θx), identity at the straight pose.
+fn twist(tx: f64, ty: f64) -> Matrix3<f64> {
+    let phi = tx.hypot(ty);
+    if phi == 0.0 {
+        return Matrix3::identity();
+    }
+    let (cb, sb) = (tx / phi, ty / phi);
+    Matrix3::new(cb, -sb, 0.0, sb, cb, 0.0, 0.0, 0.0, 1.0)
+}
+
+/// Transform of one segment and its derivatives with respect to `θ`.
+pub fn segment_jet(theta: [f64; 2], length: f64, convention: Convention) -> SegmentJet {
+    let [tx, ty] = theta;
+    let s = tx * tx + ty * ty;
+    let f = ArcFunctions::new(s);
+    let w = skew(&Vector3::new(-ty, tx, 0.0));
+    let w2 = w * w;
+    let mut rotation = Matrix3::identity() + w * f.a + w2 * f.b;
+    // Left Jacobian of SO(3) at ω: J_l = I + b[ω]× + c[ω]×².
+    let jl = Matrix3::identity() + w * f.b + w2 * f.c;
+    // ∂ω/∂θx = e_y, ∂ω/∂θy = −e_x.
+    let mut domega = [jl.column(1).into_owned(), -jl.column(0).into_owned()];
+    let dposition = [
+        Vector3::new(f.b + 2.0 * tx * tx * f.db, 2.0 * tx * ty * f.db, 2.0 * tx * f.da) * length,
+        Vector3::new(2.0 * tx * ty * f.db, f.b + 2.0 * ty * ty * f.db, 2.0 * ty * f.da) * length,
+    ];
+    if convention == Convention::PaperEq10 && s > 0.0 {
+        // R = R_tf·Rz(β): ∂R R^T gains (R_tf e_z)·∂β, ∂β/∂θ = (−θy, θx)/φ².
+        let axis = rotation.column(2).into_owned();
+        domega[0] += axis * (-ty / s);
+        domega[1] += axis * (tx / s);
+        rotation *= twist(tx, ty);
+    }
+    SegmentJet {
+        rotation,
+        position: Vector3::new(tx * f.b, ty * f.b, f.a) * length,
+        dposition,
+        domega,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn series_match_closed_forms_at_the_switch() {
+        for &s in &[0.5, 0.999_999, 1.0, 1.000_001, 2.0] {
+            let phi: f64 = f64::sqrt(s);
+            let a = phi.sin() / phi;
+            let b = (1.0 - phi.cos()) / s;
+            let c = (phi - phi.sin()) / (s * phi);
+            let da = (phi.cos() - a) / (2.0 * s);
+            let db = (0.5 * a - b) / s;
+            let f = ArcFunctions::new(s);
+            assert!((f.a - a).abs() < 1e-15, "a at {s}");
+            assert!((f.b - b).abs() < 1e-15, "b at {s}");
+            assert!((f.c - c).abs() < 1e-14, "c at {s}");
+            assert!((f.da - da).abs() < 1e-14, "da at {s}");
+            assert!((f.db - db).abs() < 1e-14, "db at {s}");
+        }
+    }
+
+    #[test]
+    fn series_limits_at_zero() {
+        let f = ArcFunctions::new(0.0);
+        assert_eq!(f.a, 1.0);
+        assert_eq!(f.b, 0.5);
+        assert!((f.c - 1.0 / 6.0).abs() < 1e-16);
+        assert!((f.da + 1.0 / 6.0).abs() < 1e-16);
+        assert!((f.db + 1.0 / 24.0).abs() < 1e-16);
+    }
+
+    #[test]
+    fn rotation_is_orthonormal() {
+        for conv in [Convention::TorsionFree, Convention::PaperEq10] {
+            let (r, _) = segment_transform([0.7, -1.9], 0.2, conv);
+            assert!((r.transpose() * r - Matrix3::identity()).norm() < 1e-14);
+            assert!((r.determinant() - 1.0).abs() < 1e-14);
+        }
+    }
+}
