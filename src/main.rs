@@ -1,1 +1,174 @@
-fn main() {}
+//! The `sinew` command-line tool.
+
+use clap::{Parser, Subcommand};
+use serde_json::json;
+use sinew::core::KinematicModel;
+use sinew::io::Config;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+#[derive(Parser)]
+#[command(name = "sinew", version, about = "Real-time trajectory optimization for tendon-driven continuum robots")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Validate a configuration file and print a short summary.
+    Check {
+        /// Configuration file (TOML).
+        config: PathBuf,
+    },
+    /// Forward kinematics: tip pose, curvatures and tendon lengths for a configuration.
+    Fk {
+        /// Configuration file (TOML).
+        config: PathBuf,
+        /// Configuration q = θx1,θy1,θx2,θy2,… [rad], comma separated.
+        #[arg(long, allow_hyphen_values = true)]
+        q: String,
+        /// Print one JSON object instead of a table.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Sample the reachable workspace: CSV of tip positions and an SVG picture.
+    Workspace {
+        /// Configuration file (TOML).
+        config: PathBuf,
+        /// Number of sampled configurations.
+        #[arg(long, default_value_t = 5000)]
+        samples: usize,
+        /// Random seed (the sampling is reproducible).
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Output directory (created if missing).
+        #[arg(long)]
+        out: PathBuf,
+    },
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Check { config } => check(&config),
+        Command::Fk { config, q, json } => fk(&config, &q, json),
+        Command::Workspace { config, samples, seed, out } => workspace(&config, samples, seed, &out),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(message) => {
+            eprintln!("error: {message}");
+            ExitCode::from(2)
+        }
+    }
+}
+
+type CliResult = Result<(), String>;
+
+fn load(path: &Path) -> Result<Config, String> {
+    Config::load(path).map_err(|e| e.to_string())
+}
+
+fn check(path: &Path) -> CliResult {
+    let cfg = load(path)?;
+    let r = &cfg.robot;
+    println!("{}: valid", path.display());
+    println!(
+        "robot {:?}: {} segments, {} configuration coordinates, backbone {:.4} m, convention {:?}",
+        cfg.robot_name,
+        r.segment_count(),
+        r.dof(),
+        r.backbone_length(),
+        r.convention()
+    );
+    for (i, s) in r.segment_specs().enumerate() {
+        println!(
+            "  segment {i}: L = {:.4} m, {} tendons, κmax = {:.3} 1/m (bend ≤ {:.1}°), travel ±{:.4} m, rate ≤ {:.3} rad/s",
+            s.length,
+            s.tendons.len(),
+            s.kappa_max,
+            (s.kappa_max * s.length).to_degrees(),
+            s.tendon_travel,
+            s.max_bending_rate
+        );
+    }
+    match &cfg.camera {
+        Some(c) => println!(
+            "camera: {:?} mount, {}×{} px, fx = {:.1} px",
+            c.mount, c.intrinsics.width, c.intrinsics.height, c.intrinsics.fx
+        ),
+        None => println!("camera: none"),
+    }
+    Ok(())
+}
+
+fn parse_q(text: &str, n: usize) -> Result<Vec<f64>, String> {
+    let q: Vec<f64> = text
+        .split(',')
+        .map(|s| {
+            let s = s.trim();
+            match s.parse::<f64>() {
+                Ok(v) if v.is_finite() => Ok(v),
+                _ => Err(format!("--q: {s:?} is not a finite number")),
+            }
+        })
+        .collect::<Result<_, _>>()?;
+    if q.len() != n {
+        return Err(format!("--q: the robot has {n} configuration coordinates (θx, θy per segment), got {}", q.len()));
+    }
+    Ok(q)
+}
+
+fn fk(path: &Path, q: &str, as_json: bool) -> CliResult {
+    let cfg = load(path)?;
+    let r = &cfg.robot;
+    let q = parse_q(q, r.dof())?;
+    let err = |e: sinew::core::ModelError| e.to_string();
+    let t = r.tip_pose(&q).map_err(err)?.to_homogeneous();
+    let planes = r.curvature_and_plane(&q).map_err(err)?;
+    let lengths = r.tendon_lengths(&q).map_err(err)?;
+    let rows: Vec<[f64; 4]> = (0..4).map(|i| [t[(i, 0)], t[(i, 1)], t[(i, 2)], t[(i, 3)]]).collect();
+    if as_json {
+        let out = json!({
+            "q": q,
+            "tip_pose": rows,
+            "tip_position": [t[(0, 3)], t[(1, 3)], t[(2, 3)]],
+            "segments": planes.iter().map(|(k, b)| json!({"curvature": k, "bending_plane": b})).collect::<Vec<_>>(),
+            "tendon_lengths": lengths,
+        });
+        println!("{}", serde_json::to_string_pretty(&out).map_err(|e| e.to_string())?);
+    } else {
+        println!("tip position [m]: ({:.6}, {:.6}, {:.6})", t[(0, 3)], t[(1, 3)], t[(2, 3)]);
+        println!("tip pose (world ← tip):");
+        for row in &rows {
+            println!("  {:>10.6} {:>10.6} {:>10.6} {:>10.6}", row[0], row[1], row[2], row[3]);
+        }
+        println!("{:>8} {:>14} {:>16}  tendon lengths [m]", "segment", "κ [1/m]", "β [rad]");
+        for (i, ((k, b), l)) in planes.iter().zip(&lengths).enumerate() {
+            let l: Vec<String> = l.iter().map(|v| format!("{v:.6}")).collect();
+            println!("{i:>8} {k:>14.6} {b:>16.6}  {}", l.join(" "));
+        }
+    }
+    Ok(())
+}
+
+fn workspace(path: &Path, samples: usize, seed: u64, out: &Path) -> CliResult {
+    if samples == 0 {
+        return Err("--samples must be at least 1".into());
+    }
+    let cfg = load(path)?;
+    let points = sinew::models::sample_workspace(&cfg.robot, samples, seed);
+    std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
+    let csv = out.join("workspace.csv");
+    let mut text = String::from("x,y,z\n");
+    for p in &points {
+        text.push_str(&format!("{},{},{}\n", p.x, p.y, p.z));
+    }
+    std::fs::write(&csv, text).map_err(|e| format!("{}: {e}", csv.display()))?;
+    let svg = out.join("workspace.svg");
+    sinew::io::plot::workspace_svg(&points, &format!("Reachable workspace of {} ({} samples)", cfg.robot_name, points.len()), &svg)
+        .map_err(|e| e.to_string())?;
+    println!("wrote {} and {}", csv.display(), svg.display());
+    Ok(())
+}

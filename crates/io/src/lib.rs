@@ -1,1 +1,11 @@
-//! placeholder
+//! # sinew-io
+//!
+//! Everything that touches the outside world: the TOML configuration
+//! ([`config`]), and (in later issues) camera input, hardware output, logs and
+//! plots ([`plot`]).
+#![warn(missing_docs)]
+
+pub mod config;
+pub mod plot;
+
+pub use config::{CameraConfig, CameraMount, Config, ConfigError, Intrinsics};

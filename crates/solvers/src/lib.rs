@@ -1,1 +1,1 @@
-//! placeholder
+//! QP backends (issue 3).

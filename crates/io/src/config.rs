@@ -1,0 +1,379 @@
+//! The sinew configuration file (TOML): robot, camera, and later planner,
+//! estimator and scenario sections.
+//!
+//! Every value is checked; the first invalid one is reported as a
+//! [`ConfigError`] naming the file, line, column, key and reason. Unknown keys
+//! are errors. Nothing here panics on user input.
+
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use serde::Deserialize;
+use sinew_models::{evenly_spaced, Convention, RobotSpec, SegmentSpec, SpecError, Tendon, TendonPccRobot};
+use std::ops::Range;
+use std::path::{Path, PathBuf};
+use thiserror::Error;
+use toml::Spanned;
+
+/// A configuration that could not be read or is invalid.
+#[derive(Debug, Error)]
+pub enum ConfigError {
+    /// The file could not be read.
+    #[error("{file}: cannot read: {source}")]
+    Io {
+        /// The file.
+        file: PathBuf,
+        /// The OS error.
+        source: std::io::Error,
+    },
+    /// The file is not valid TOML, has an unknown key, a missing key or a
+    /// value of the wrong type.
+    #[error("{file}:{line}:{column}: {reason}")]
+    Syntax {
+        /// The file.
+        file: PathBuf,
+        /// 1-based line.
+        line: usize,
+        /// 1-based column.
+        column: usize,
+        /// What the parser said.
+        reason: String,
+    },
+    /// A value parses but is not acceptable.
+    #[error("{file}:{line}:{column}: `{key}`: {reason}")]
+    Invalid {
+        /// The file.
+        file: PathBuf,
+        /// 1-based line.
+        line: usize,
+        /// 1-based column.
+        column: usize,
+        /// Dotted key path, e.g. `robot.segments[1].length`.
+        key: String,
+        /// Why it is rejected.
+        reason: String,
+    },
+}
+
+/// Where a camera is mounted.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CameraMount {
+    /// Eye-in-hand: fixed to the robot tip, moving with it; `pose` is tip ← camera.
+    Tip,
+    /// Fixed in the world; `pose` is world ← camera.
+    World,
+}
+
+/// Pinhole intrinsics with optional radial-tangential (OpenCV "plumb bob")
+/// distortion. Camera frame: z along the optical axis, x right, y down.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Intrinsics {
+    /// Image width [px].
+    pub width: u32,
+    /// Image height [px].
+    pub height: u32,
+    /// Focal lengths [px].
+    pub fx: f64,
+    /// Focal length along y [px].
+    pub fy: f64,
+    /// Principal point [px].
+    pub cx: f64,
+    /// Principal point y [px].
+    pub cy: f64,
+    /// `[k1, k2, p1, p2, k3]` (zeros when absent).
+    pub distortion: [f64; 5],
+}
+
+/// A camera and where it sits.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CameraConfig {
+    /// Mount kind.
+    pub mount: CameraMount,
+    /// tip ← camera (tip mount) or world ← camera (world mount).
+    pub pose: Isometry3<f64>,
+    /// Intrinsics.
+    pub intrinsics: Intrinsics,
+}
+
+/// A validated configuration.
+#[derive(Debug, Clone)]
+pub struct Config {
+    /// Name of the robot (free text).
+    pub robot_name: String,
+    /// The robot model.
+    pub robot: TendonPccRobot,
+    /// The camera, when configured.
+    pub camera: Option<CameraConfig>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawFile {
+    robot: RawRobot,
+    camera: Option<RawCamera>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawRobot {
+    name: Option<String>,
+    convention: Option<Spanned<String>>,
+    base_position: Option<Spanned<Vec<f64>>>,
+    base_rpy: Option<Spanned<Vec<f64>>>,
+    segments: Spanned<Vec<RawSegment>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawSegment {
+    length: Spanned<f64>,
+    kappa_max: Spanned<f64>,
+    tendon_travel: Spanned<f64>,
+    max_bending_rate: Spanned<f64>,
+    tendon_radius: Option<Spanned<f64>>,
+    tendon_count: Option<Spanned<i64>>,
+    tendon_angle_offset: Option<Spanned<f64>>,
+    tendons: Option<Spanned<Vec<RawTendon>>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawTendon {
+    angle: f64,
+    radius: f64,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawCamera {
+    mount: Spanned<String>,
+    position: Option<Spanned<Vec<f64>>>,
+    rpy: Option<Spanned<Vec<f64>>>,
+    width: Spanned<i64>,
+    height: Spanned<i64>,
+    fx: Spanned<f64>,
+    fy: Spanned<f64>,
+    cx: Spanned<f64>,
+    cy: Spanned<f64>,
+    distortion: Option<Spanned<Vec<f64>>>,
+}
+
+/// Turns byte spans into `file:line:column` errors.
+pub struct Locator<'a> {
+    file: &'a Path,
+    text: &'a str,
+}
+
+impl<'a> Locator<'a> {
+    /// A locator for `text` read from `file`.
+    pub fn new(file: &'a Path, text: &'a str) -> Self {
+        Locator { file, text }
+    }
+
+    /// 1-based (line, column) of a byte offset.
+    pub fn line_column(&self, offset: usize) -> (usize, usize) {
+        let offset = offset.min(self.text.len());
+        let before = &self.text.as_bytes()[..offset];
+        let line = before.iter().filter(|&&b| b == b'\n').count() + 1;
+        let start = before.iter().rposition(|&b| b == b'\n').map_or(0, |p| p + 1);
+        let column = self.text[start..offset].chars().count() + 1;
+        (line, column)
+    }
+
+    /// An [`ConfigError::Invalid`] at `span`.
+    pub fn invalid(&self, span: Range<usize>, key: impl Into<String>, reason: impl Into<String>) -> ConfigError {
+        let (line, column) = self.line_column(span.start);
+        ConfigError::Invalid { file: self.file.to_path_buf(), line, column, key: key.into(), reason: reason.into() }
+    }
+
+    /// A [`ConfigError::Syntax`] from a TOML error.
+    pub fn syntax(&self, e: &toml::de::Error) -> ConfigError {
+        let (line, column) = self.line_column(e.span().map_or(0, |s| s.start));
+        ConfigError::Syntax { file: self.file.to_path_buf(), line, column, reason: e.message().trim().to_string() }
+    }
+
+    /// Parse `text` as TOML into `T`.
+    pub fn parse<T: serde::de::DeserializeOwned>(&self) -> Result<T, ConfigError> {
+        toml::from_str(self.text).map_err(|e| self.syntax(&e))
+    }
+}
+
+fn vec3(loc: &Locator, v: &Option<Spanned<Vec<f64>>>, key: &str) -> Result<Vector3<f64>, ConfigError> {
+    match v {
+        None => Ok(Vector3::zeros()),
+        Some(s) => {
+            let x = s.get_ref();
+            if x.len() != 3 {
+                return Err(loc.invalid(s.span(), key, format!("needs 3 numbers, got {}", x.len())));
+            }
+            if x.iter().any(|v| !v.is_finite()) {
+                return Err(loc.invalid(s.span(), key, "must be finite"));
+            }
+            Ok(Vector3::new(x[0], x[1], x[2]))
+        }
+    }
+}
+
+/// Pose from a position [m] and roll-pitch-yaw [rad], `R = Rz(yaw)·Ry(pitch)·Rx(roll)`.
+fn pose(
+    loc: &Locator,
+    position: &Option<Spanned<Vec<f64>>>,
+    rpy: &Option<Spanned<Vec<f64>>>,
+    keys: [&str; 2],
+) -> Result<Isometry3<f64>, ConfigError> {
+    let p = vec3(loc, position, keys[0])?;
+    let r = vec3(loc, rpy, keys[1])?;
+    Ok(Isometry3::from_parts(Translation3::from(p), UnitQuaternion::from_euler_angles(r.x, r.y, r.z)))
+}
+
+fn segment_spec(loc: &Locator, i: usize, s: &RawSegment) -> Result<SegmentSpec, ConfigError> {
+    let key = |f: &str| format!("robot.segments[{i}].{f}");
+    let tendons: Vec<Tendon> = match (&s.tendons, &s.tendon_radius) {
+        (Some(t), None) => {
+            for k in ["tendon_count", "tendon_angle_offset"] {
+                let span = if k == "tendon_count" { s.tendon_count.as_ref().map(|v| v.span()) } else { s.tendon_angle_offset.as_ref().map(|v| v.span()) };
+                if let Some(span) = span {
+                    return Err(loc.invalid(span, key(k), "not allowed together with `tendons`"));
+                }
+            }
+            t.get_ref().iter().map(|t| Tendon { angle: t.angle, radius: t.radius }).collect()
+        }
+        (None, Some(r)) => {
+            let count = match &s.tendon_count {
+                None => 4,
+                Some(c) => match usize::try_from(*c.get_ref()) {
+                    Ok(n) if n <= 64 => n,
+                    _ => return Err(loc.invalid(c.span(), key("tendon_count"), format!("must be between 3 and 64, got {}", c.get_ref()))),
+                },
+            };
+            let offset = match &s.tendon_angle_offset {
+                None => std::f64::consts::FRAC_PI_4,
+                Some(o) if o.get_ref().is_finite() => *o.get_ref(),
+                Some(o) => return Err(loc.invalid(o.span(), key("tendon_angle_offset"), "must be finite")),
+            };
+            evenly_spaced(count, *r.get_ref(), offset)
+        }
+        (Some(t), Some(_)) => {
+            return Err(loc.invalid(t.span(), key("tendons"), "give either `tendons` or `tendon_radius` (with `tendon_count`), not both"))
+        }
+        (None, None) => {
+            return Err(loc.invalid(s.length.span(), format!("robot.segments[{i}]"), "needs `tendons` or `tendon_radius`"))
+        }
+    };
+    Ok(SegmentSpec {
+        length: *s.length.get_ref(),
+        tendons,
+        kappa_max: *s.kappa_max.get_ref(),
+        tendon_travel: *s.tendon_travel.get_ref(),
+        max_bending_rate: *s.max_bending_rate.get_ref(),
+    })
+}
+
+/// The span of a segment field named by a [`SpecError`].
+fn segment_field_span(s: &RawSegment, field: &str) -> (Range<usize>, &'static str) {
+    match field {
+        "length" => (s.length.span(), "length"),
+        "kappa_max" => (s.kappa_max.span(), "kappa_max"),
+        "tendon_travel" => (s.tendon_travel.span(), "tendon_travel"),
+        "max_bending_rate" => (s.max_bending_rate.span(), "max_bending_rate"),
+        _ => match (&s.tendons, &s.tendon_radius, &s.tendon_count) {
+            (Some(t), _, _) => (t.span(), "tendons"),
+            (None, _, Some(c)) if field == "count" => (c.span(), "tendon_count"),
+            (None, Some(r), _) => (r.span(), "tendon_radius"),
+            _ => (s.length.span(), "tendons"),
+        },
+    }
+}
+
+fn robot(loc: &Locator, raw: &RawRobot) -> Result<TendonPccRobot, ConfigError> {
+    let convention = match &raw.convention {
+        None => Convention::TorsionFree,
+        Some(c) => match c.get_ref().as_str() {
+            "torsion-free" => Convention::TorsionFree,
+            "paper-eq10" => Convention::PaperEq10,
+            other => {
+                return Err(loc.invalid(c.span(), "robot.convention", format!("unknown convention {other:?}; use \"torsion-free\" or \"paper-eq10\"")))
+            }
+        },
+    };
+    let base = pose(loc, &raw.base_position, &raw.base_rpy, ["robot.base_position", "robot.base_rpy"])?;
+    let segs = raw.segments.get_ref();
+    if segs.is_empty() {
+        return Err(loc.invalid(raw.segments.span(), "robot.segments", "a robot needs at least one segment"));
+    }
+    let segments = segs.iter().enumerate().map(|(i, s)| segment_spec(loc, i, s)).collect::<Result<Vec<_>, _>>()?;
+    TendonPccRobot::new(RobotSpec { segments, base, convention }).map_err(|e| match e {
+        SpecError::Segment { segment, field, reason } => {
+            // A too-small tendon count written as shorthand points at `tendon_count`.
+            let field = if reason.starts_with("needs at least 3") { "count" } else { field };
+            let (span, name) = segment_field_span(&segs[segment], field);
+            loc.invalid(span, format!("robot.segments[{segment}].{name}"), reason)
+        }
+        SpecError::NoSegments => loc.invalid(raw.segments.span(), "robot.segments", e.to_string()),
+        SpecError::Base => loc.invalid(raw.segments.span(), "robot.base_position", e.to_string()),
+    })
+}
+
+fn camera(loc: &Locator, c: &RawCamera) -> Result<CameraConfig, ConfigError> {
+    let mount = match c.mount.get_ref().as_str() {
+        "tip" => CameraMount::Tip,
+        "world" => CameraMount::World,
+        other => return Err(loc.invalid(c.mount.span(), "camera.mount", format!("unknown mount {other:?}; use \"tip\" or \"world\""))),
+    };
+    let pose = pose(loc, &c.position, &c.rpy, ["camera.position", "camera.rpy"])?;
+    let px = |v: &Spanned<i64>, key: &str| -> Result<u32, ConfigError> {
+        match u32::try_from(*v.get_ref()) {
+            Ok(n) if n > 0 => Ok(n),
+            _ => Err(loc.invalid(v.span(), key, format!("must be a positive pixel count, got {}", v.get_ref()))),
+        }
+    };
+    let focal = |v: &Spanned<f64>, key: &str| -> Result<f64, ConfigError> {
+        let x = *v.get_ref();
+        if x.is_finite() && x > 0.0 { Ok(x) } else { Err(loc.invalid(v.span(), key, format!("must be a finite number > 0 [px], got {x}"))) }
+    };
+    let finite = |v: &Spanned<f64>, key: &str| -> Result<f64, ConfigError> {
+        let x = *v.get_ref();
+        if x.is_finite() { Ok(x) } else { Err(loc.invalid(v.span(), key, format!("must be finite, got {x}"))) }
+    };
+    let mut distortion = [0.0; 5];
+    if let Some(d) = &c.distortion {
+        let v = d.get_ref();
+        if !(v.len() == 4 || v.len() == 5) {
+            return Err(loc.invalid(d.span(), "camera.distortion", format!("needs [k1, k2, p1, p2] or [k1, k2, p1, p2, k3], got {} numbers", v.len())));
+        }
+        if v.iter().any(|x| !x.is_finite()) {
+            return Err(loc.invalid(d.span(), "camera.distortion", "must be finite"));
+        }
+        distortion[..v.len()].copy_from_slice(v);
+    }
+    Ok(CameraConfig {
+        mount,
+        pose,
+        intrinsics: Intrinsics {
+            width: px(&c.width, "camera.width")?,
+            height: px(&c.height, "camera.height")?,
+            fx: focal(&c.fx, "camera.fx")?,
+            fy: focal(&c.fy, "camera.fy")?,
+            cx: finite(&c.cx, "camera.cx")?,
+            cy: finite(&c.cy, "camera.cy")?,
+            distortion,
+        },
+    })
+}
+
+impl Config {
+    /// Parse and validate configuration text; `file` is used in messages.
+    pub fn from_str(text: &str, file: &Path) -> Result<Config, ConfigError> {
+        let loc = Locator::new(file, text);
+        let raw: RawFile = loc.parse()?;
+        Ok(Config {
+            robot_name: raw.robot.name.clone().unwrap_or_else(|| "robot".into()),
+            robot: robot(&loc, &raw.robot)?,
+            camera: raw.camera.as_ref().map(|c| camera(&loc, c)).transpose()?,
+        })
+    }
+
+    /// Read, parse and validate a configuration file.
+    pub fn load(path: &Path) -> Result<Config, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io { file: path.to_path_buf(), source })?;
+        Config::from_str(&text, path)
+    }
+}

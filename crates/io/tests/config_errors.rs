@@ -1,0 +1,100 @@
+//! A table of bad configuration files, each with the message it must produce.
+
+use sinew_io::{Config, ConfigError};
+use std::path::Path;
+
+const SEGMENT: &str = "length = 0.2\nkappa_max = 7.5\ntendon_travel = 0.04\nmax_bending_rate = 1.5\ntendon_radius = 0.012\n";
+
+fn file(segment: &str) -> String {
+    format!("[robot]\nname = \"t\"\n\n[[robot.segments]]\n{segment}")
+}
+
+fn replace(key: &str, value: &str) -> String {
+    let seg: String = SEGMENT
+        .lines()
+        .map(|l| if l.starts_with(&format!("{key} =")) { format!("{key} = {value}\n") } else { format!("{l}\n") })
+        .collect();
+    file(&seg)
+}
+
+#[test]
+fn valid_file_parses() {
+    let c = Config::from_str(&file(SEGMENT), Path::new("ok.toml")).unwrap();
+    assert_eq!(c.robot_name, "t");
+    assert!(c.camera.is_none());
+}
+
+#[test]
+fn bad_files_are_rejected_with_location_key_and_reason() {
+    let camera = "\n[camera]\nmount = \"tip\"\nwidth = 640\nheight = 480\nfx = 500.0\nfy = 500.0\ncx = 320.0\ncy = 240.0\n";
+    // (file text, expected line, fragments that must appear in the message)
+    let cases: Vec<(String, usize, Vec<&str>)> = vec![
+        (replace("length", "0.0"), 5, vec!["robot.segments[0].length", "> 0", "got 0"]),
+        (replace("length", "-0.2"), 5, vec!["robot.segments[0].length", "> 0"]),
+        (replace("length", "nan"), 5, vec!["robot.segments[0].length", "finite"]),
+        (replace("kappa_max", "-1.0"), 6, vec!["kappa_max", "> 0"]),
+        (replace("kappa_max", "inf"), 6, vec!["kappa_max", "finite"]),
+        (replace("tendon_travel", "-0.01"), 7, vec!["tendon_travel", "> 0"]),
+        (replace("max_bending_rate", "0.0"), 8, vec!["max_bending_rate"]),
+        (replace("tendon_radius", "-0.01"), 9, vec!["tendon_radius", "radius must be"]),
+        (file(&format!("{SEGMENT}tendon_count = 2\n")), 10, vec!["tendon_count", "at least 3 tendons"]),
+        (file(&format!("{SEGMENT}tendon_count = -4\n")), 10, vec!["tendon_count", "between 3 and 64"]),
+        (
+            file("length = 0.2\nkappa_max = 7.5\ntendon_travel = 0.04\nmax_bending_rate = 1.5\ntendons = [{ angle = 0.0, radius = 0.01 }, { angle = 6.283185307179586, radius = 0.01 }, { angle = 2.0, radius = 0.01 }]\n"),
+            9,
+            vec!["tendons", "same angle"],
+        ),
+        (
+            file("length = 0.2\nkappa_max = 7.5\ntendon_travel = 0.04\nmax_bending_rate = 1.5\ntendons = [{ angle = 0.0, radius = 0.01 }, { angle = 1.0, radius = 0.01 }]\n"),
+            9,
+            vec!["tendons", "at least 3"],
+        ),
+        (
+            file("length = 0.2\nkappa_max = 7.5\ntendon_travel = 0.04\nmax_bending_rate = 1.5\ntendons = [{ angle = 0.0, radius = 0.01 }, { angle = 1.0, radius = 0.01 }, { angle = nan, radius = 0.01 }]\n"),
+            9,
+            vec!["tendons", "angle must be finite"],
+        ),
+        (file(&format!("{SEGMENT}tendons = [{{ angle = 0.0, radius = 0.01 }}]\n")), 10, vec!["not both"]),
+        (file("length = 0.2\nkappa_max = 7.5\ntendon_travel = 0.04\nmax_bending_rate = 1.5\n"), 5, vec!["needs `tendons` or `tendon_radius`"]),
+        (file(&format!("{SEGMENT}colour = \"red\"\n")), 10, vec!["unknown field", "colour"]),
+        (file(&SEGMENT.replace("length = 0.2\n", "")), 4, vec!["missing field", "length"]),
+        (file(&SEGMENT.replace("0.2", "\"long\"")), 5, vec!["invalid type"]),
+        ("[robot]\nsegments = []\n".into(), 2, vec!["robot.segments", "at least one segment"]),
+        ("[robot]\nconvention = \"twisty\"\nsegments = []\n".into(), 2, vec!["robot.convention", "unknown convention"]),
+        (format!("[robot]\nbase_position = [0.0, 1.0]\n\n[[robot.segments]]\n{SEGMENT}"), 2, vec!["robot.base_position", "3 numbers"]),
+        (format!("[robot]\nbase_rpy = [0.0, nan, 0.0]\n\n[[robot.segments]]\n{SEGMENT}"), 2, vec!["robot.base_rpy", "finite"]),
+        ("[robot\n".into(), 1, vec!["unclosed table"]),
+        (format!("{}{}", file(SEGMENT), camera.replace("fx = 500.0", "fx = 0.0")), 15, vec!["camera.fx", "> 0"]),
+        (format!("{}{}", file(SEGMENT), camera.replace("width = 640", "width = -640")), 13, vec!["camera.width", "positive pixel count"]),
+        (format!("{}{}", file(SEGMENT), camera.replace("\"tip\"", "\"shoulder\"")), 12, vec!["camera.mount", "unknown mount"]),
+        (format!("{}{}distortion = [0.1]\n", file(SEGMENT), camera), 19, vec!["camera.distortion", "k1, k2, p1, p2"]),
+        ("[planner]\nx = 1\n".into(), 1, vec!["unknown field", "planner"]),
+    ];
+    for (i, (text, line, fragments)) in cases.iter().enumerate() {
+        let err = Config::from_str(text, Path::new("bad.toml")).expect_err(&format!("case {i} should fail:\n{text}"));
+        let msg = err.to_string();
+        let got_line = match &err {
+            ConfigError::Syntax { line, .. } | ConfigError::Invalid { line, .. } => *line,
+            ConfigError::Io { .. } => 0,
+        };
+        assert!(msg.starts_with("bad.toml:"), "case {i}: {msg}");
+        assert_eq!(got_line, *line, "case {i}: wrong line in {msg}\n{text}");
+        for f in fragments {
+            assert!(msg.contains(f), "case {i}: {msg:?} lacks {f:?}");
+        }
+    }
+}
+
+#[test]
+fn missing_file_is_an_io_error() {
+    let err = Config::load(Path::new("/nonexistent/robot.toml")).unwrap_err();
+    assert!(matches!(err, ConfigError::Io { .. }));
+    assert!(err.to_string().contains("/nonexistent/robot.toml"));
+}
+
+#[test]
+fn the_paper_example_is_valid() {
+    let c = Config::load(Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../../examples/paper.toml"))).unwrap();
+    assert!(c.camera.is_some());
+    assert_eq!(sinew_core::KinematicModel::dof(&c.robot), 6);
+}
