@@ -10,3 +10,7 @@
 pub mod model;
 
 pub use model::{CurvatureStructure, Jacobian6, KinematicModel, ModelError, Pose};
+pub mod planner;
+pub mod qp;
+pub mod terms;
+pub mod window;

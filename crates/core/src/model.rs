@@ -140,6 +140,12 @@ pub trait KinematicModel {
         Ok(())
     }
 
+    /// Whether the actuator displacements are linear in `q` (constant
+    /// Jacobian). Planners use it to drop duplicate limit rows.
+    fn actuators_linear(&self) -> bool {
+        false
+    }
+
     /// Travel limits `(min, max)` of each actuator displacement [m].
     fn actuator_limits(&self, out: &mut [(f64, f64)]) {
         out.fill((f64::NEG_INFINITY, f64::INFINITY));

@@ -391,6 +391,10 @@ impl KinematicModel for TendonPccRobot {
         Ok(())
     }
 
+    fn actuators_linear(&self) -> bool {
+        true
+    }
+
     fn actuator_limits(&self, out: &mut [(f64, f64)]) {
         for (o, &(s, _)) in out.iter_mut().zip(&self.actuators) {
             let t = self.segments[s].spec.tendon_travel;

@@ -1,1 +1,37 @@
-//! QP backends (issue 3).
+//! # sinew-solvers
+//!
+//! QP backends for the sinew planner, each behind
+//! [`sinew_core::qp::QpSolver`]:
+//!
+//! | backend | cones | warm start | notes |
+//! | --- | --- | --- | --- |
+//! | [`ClarabelQp`] (default) | zero, nonnegative, second-order (exact curvature) | no | pure Rust interior point |
+//! | `OsqpQp` (feature `osqp`) | zero, nonnegative | yes | ADMM (C library), polished |
+#![warn(missing_docs)]
+
+pub mod clarabel;
+#[cfg(feature = "osqp")]
+pub mod osqp;
+
+pub use crate::clarabel::ClarabelQp;
+#[cfg(feature = "osqp")]
+pub use crate::osqp::OsqpQp;
+
+/// The backends compiled into this build, by name.
+pub fn available() -> &'static [&'static str] {
+    if cfg!(feature = "osqp") {
+        &["clarabel", "osqp"]
+    } else {
+        &["clarabel"]
+    }
+}
+
+/// A backend by name (`clarabel`, `osqp`), boxed.
+pub fn by_name(name: &str) -> Option<Box<dyn sinew_core::qp::QpSolver>> {
+    match name {
+        "clarabel" => Some(Box::new(ClarabelQp::new())),
+        #[cfg(feature = "osqp")]
+        "osqp" => Some(Box::new(OsqpQp::new())),
+        _ => None,
+    }
+}

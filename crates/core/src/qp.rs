@@ -1,0 +1,331 @@
+//! Quadratic (and second-order-cone) programs with a fixed sparsity pattern,
+//! and the [`QpSolver`] trait that QP backends implement.
+//!
+//! Problem form (the conic standard form of Clarabel):
+//!
+//! ```text
+//! minimize    ½ xᵀ P x + qᵀ x
+//! subject to  A x + s = b,   s ∈ K = K₁ × K₂ × …
+//! ```
+//!
+//! with `P` symmetric positive semidefinite, stored as its **upper triangle**,
+//! and each `Kᵢ` a [`Cone`]. Multipliers `z ∈ K*` satisfy the stationarity
+//! condition `P x + q + Aᵀ z = 0`; a backend whose native convention differs
+//! converts to this one.
+
+use std::time::Duration;
+use thiserror::Error;
+
+/// A sparse matrix in compressed-sparse-column form. The pattern (`colptr`,
+/// `rowval`) is fixed at setup; only `nzval` changes afterwards.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CscMatrix {
+    /// Number of rows.
+    pub nrows: usize,
+    /// Number of columns.
+    pub ncols: usize,
+    /// Column pointers, length `ncols + 1`.
+    pub colptr: Vec<usize>,
+    /// Row index of each stored entry, sorted within each column.
+    pub rowval: Vec<usize>,
+    /// Value of each stored entry.
+    pub nzval: Vec<f64>,
+}
+
+/// A pattern built from `(row, col)` entries pushed in any order, possibly
+/// repeated: each pushed entry is a *slot*, mapped to its position in
+/// [`CscMatrix::nzval`], so values can be accumulated slot by slot.
+#[derive(Debug, Clone)]
+pub struct Pattern {
+    /// The matrix (values zero after [`Pattern::build`]).
+    pub matrix: CscMatrix,
+    /// For each slot, its index into `matrix.nzval`.
+    pub slot: Vec<usize>,
+}
+
+impl Pattern {
+    /// Build from slots `(row, col)`; repeated positions share one entry.
+    pub fn build(nrows: usize, ncols: usize, entries: &[(usize, usize)]) -> Pattern {
+        let mut order: Vec<usize> = (0..entries.len()).collect();
+        order.sort_unstable_by_key(|&k| (entries[k].1, entries[k].0));
+        let mut colptr = vec![0; ncols + 1];
+        let mut rowval = Vec::with_capacity(entries.len());
+        let mut slot = vec![0; entries.len()];
+        let mut last: Option<(usize, usize)> = None;
+        for &k in &order {
+            let (r, c) = entries[k];
+            assert!(r < nrows && c < ncols, "pattern entry ({r}, {c}) outside {nrows}×{ncols}");
+            if last != Some((r, c)) {
+                rowval.push(r);
+                colptr[c + 1] += 1;
+                last = Some((r, c));
+            }
+            slot[k] = rowval.len() - 1;
+        }
+        for c in 0..ncols {
+            colptr[c + 1] += colptr[c];
+        }
+        let nnz = rowval.len();
+        Pattern { matrix: CscMatrix { nrows, ncols, colptr, rowval, nzval: vec![0.0; nnz] }, slot }
+    }
+
+    /// Zero all values.
+    pub fn clear(&mut self) {
+        self.matrix.nzval.fill(0.0);
+    }
+
+    /// Add `v` to the entry of slot `k`.
+    #[inline]
+    pub fn add(&mut self, k: usize, v: f64) {
+        self.matrix.nzval[self.slot[k]] += v;
+    }
+}
+
+impl CscMatrix {
+    /// `y += self · x`.
+    pub fn mul_add(&self, x: &[f64], y: &mut [f64]) {
+        for c in 0..self.ncols {
+            for k in self.colptr[c]..self.colptr[c + 1] {
+                y[self.rowval[k]] += self.nzval[k] * x[c];
+            }
+        }
+    }
+
+    /// `y += selfᵀ · x`.
+    pub fn mul_transpose_add(&self, x: &[f64], y: &mut [f64]) {
+        for (c, yc) in y.iter_mut().enumerate().take(self.ncols) {
+            for k in self.colptr[c]..self.colptr[c + 1] {
+                *yc += self.nzval[k] * x[self.rowval[k]];
+            }
+        }
+    }
+
+    /// `y += S · x` where `self` stores the upper triangle of symmetric `S`.
+    pub fn sym_upper_mul_add(&self, x: &[f64], y: &mut [f64]) {
+        for c in 0..self.ncols {
+            for k in self.colptr[c]..self.colptr[c + 1] {
+                let r = self.rowval[k];
+                y[r] += self.nzval[k] * x[c];
+                if r != c {
+                    y[c] += self.nzval[k] * x[r];
+                }
+            }
+        }
+    }
+}
+
+/// One cone of the constraint product `K`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Cone {
+    /// `s = 0` (equalities), dimension given.
+    Zero(usize),
+    /// `s ≥ 0` componentwise, dimension given.
+    Nonnegative(usize),
+    /// `s = (t, u)` with `‖u‖₂ ≤ t`, dimension `1 + dim u` given.
+    SecondOrder(usize),
+}
+
+impl Cone {
+    /// Number of rows of the cone.
+    pub fn dim(&self) -> usize {
+        match *self {
+            Cone::Zero(d) | Cone::Nonnegative(d) | Cone::SecondOrder(d) => d,
+        }
+    }
+
+    /// Distance-like violation of `s ∉ K` (0 when `s ∈ K`).
+    pub fn violation(&self, s: &[f64]) -> f64 {
+        match self {
+            Cone::Zero(_) => s.iter().fold(0.0, |m, v| m.max(v.abs())),
+            Cone::Nonnegative(_) => s.iter().fold(0.0, |m, v| m.max(-v)),
+            Cone::SecondOrder(_) => {
+                let u = s[1..].iter().map(|v| v * v).sum::<f64>().sqrt();
+                (u - s[0]).max(0.0)
+            }
+        }
+    }
+}
+
+/// A QP (or SOCP) in the standard form above. Dimensions and patterns are
+/// fixed at setup; values change in place between solves.
+#[derive(Debug, Clone)]
+pub struct QpProblem {
+    /// Upper triangle of the quadratic cost, `n × n`.
+    pub p: CscMatrix,
+    /// Linear cost, length `n`.
+    pub q: Vec<f64>,
+    /// Constraint matrix, `m × n`.
+    pub a: CscMatrix,
+    /// Constraint right-hand side, length `m`.
+    pub b: Vec<f64>,
+    /// Cones, in row order; their dimensions add up to `m`.
+    pub cones: Vec<Cone>,
+}
+
+impl QpProblem {
+    /// Number of variables.
+    pub fn n(&self) -> usize {
+        self.q.len()
+    }
+
+    /// Number of constraint rows.
+    pub fn m(&self) -> usize {
+        self.b.len()
+    }
+}
+
+/// What a backend can do; the SQP driver adapts the QP it builds to it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct QpCapabilities {
+    /// Second-order cones are handled exactly (otherwise the driver only
+    /// sends `Zero` and `Nonnegative` cones, linearizing norms).
+    pub second_order_cones: bool,
+    /// Solves can start from a given primal-dual point.
+    pub warm_start: bool,
+}
+
+/// Outcome of one QP solve.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum QpStatus {
+    /// Solved to the backend's tolerances.
+    Solved,
+    /// Solved to reduced tolerances.
+    AlmostSolved,
+    /// The iteration cap was hit.
+    MaxIterations,
+    /// The time limit was hit.
+    TimeLimit,
+    /// The constraints are infeasible.
+    PrimalInfeasible,
+    /// The problem is unbounded.
+    DualInfeasible,
+    /// The backend failed numerically.
+    NumericalError,
+}
+
+impl QpStatus {
+    /// Whether `x` and `z` may be used as an (inexact) step: solved, or
+    /// stopped by the iteration cap with an iterate (first-order backends
+    /// such as ADMM stop there routinely; the SQP's step acceptance and KKT
+    /// test guard the outer iteration).
+    pub fn is_usable(&self) -> bool {
+        matches!(self, QpStatus::Solved | QpStatus::AlmostSolved | QpStatus::MaxIterations)
+    }
+}
+
+/// Result of one QP solve: status and iteration count; the solution itself is
+/// written into caller-owned buffers.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct QpInfo {
+    /// Outcome.
+    pub status: QpStatus,
+    /// Backend iterations.
+    pub iterations: u32,
+}
+
+/// Misuse or a setup failure of a QP backend.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum QpError {
+    /// The problem uses a cone the backend does not support.
+    #[error("cone {0:?} is not supported by this backend")]
+    UnsupportedCone(Cone),
+    /// The backend rejected the problem data at setup.
+    #[error("QP setup failed: {0}")]
+    Setup(String),
+    /// `solve` was called before `setup`, or with other dimensions.
+    #[error("QP backend not set up for this problem")]
+    NotSetUp,
+}
+
+/// Settings every backend understands.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct QpSettings {
+    /// Iteration cap of the backend (`None`: the backend's own default).
+    pub max_iter: Option<u32>,
+    /// Wall-clock limit of one solve (`None`: none).
+    pub time_limit: Option<Duration>,
+    /// Absolute and relative tolerance on primal/dual residuals (`None`: the
+    /// backend's own default).
+    pub tolerance: Option<f64>,
+}
+
+impl Default for QpSettings {
+    fn default() -> Self {
+        QpSettings { max_iter: None, time_limit: None, tolerance: None }
+    }
+}
+
+/// A QP backend.
+///
+/// Usage: [`setup`](QpSolver::setup) once with a problem whose pattern stays
+/// fixed, then any number of [`solve`](QpSolver::solve) calls with new values
+/// in the same pattern. A backend may allocate in `setup`; it should not in
+/// `solve` (each backend documents what it does).
+pub trait QpSolver {
+    /// What this backend can do.
+    fn capabilities(&self) -> QpCapabilities;
+
+    /// A short name ("clarabel", "osqp", …).
+    fn name(&self) -> &'static str;
+
+    /// Prepare for problems with the pattern and dimensions of `problem`.
+    fn setup(&mut self, problem: &QpProblem, settings: &QpSettings) -> Result<(), QpError>;
+
+    /// Solve `problem` (same pattern as at setup, new values). `warm` is a
+    /// primal-dual starting point `(x, z)` for backends that can use one.
+    /// The solution is written into `x` (length n) and `z` (length m).
+    fn solve(
+        &mut self,
+        problem: &QpProblem,
+        warm: Option<(&[f64], &[f64])>,
+        x: &mut [f64],
+        z: &mut [f64],
+    ) -> Result<QpInfo, QpError>;
+}
+
+impl<S: QpSolver + ?Sized> QpSolver for Box<S> {
+    fn capabilities(&self) -> QpCapabilities {
+        (**self).capabilities()
+    }
+    fn name(&self) -> &'static str {
+        (**self).name()
+    }
+    fn setup(&mut self, problem: &QpProblem, settings: &QpSettings) -> Result<(), QpError> {
+        (**self).setup(problem, settings)
+    }
+    fn solve(
+        &mut self,
+        problem: &QpProblem,
+        warm: Option<(&[f64], &[f64])>,
+        x: &mut [f64],
+        z: &mut [f64],
+    ) -> Result<QpInfo, QpError> {
+        (**self).solve(problem, warm, x, z)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn pattern_merges_repeated_slots() {
+        let mut p = Pattern::build(3, 3, &[(0, 0), (1, 2), (0, 0), (2, 2), (0, 2)]);
+        assert_eq!(p.matrix.colptr, vec![0, 1, 1, 4]);
+        assert_eq!(p.matrix.rowval, vec![0, 0, 1, 2]);
+        p.add(0, 1.0);
+        p.add(2, 2.0);
+        p.add(1, 5.0);
+        assert_eq!(p.matrix.nzval, vec![3.0, 0.0, 5.0, 0.0]);
+        let mut y = vec![0.0; 3];
+        p.matrix.sym_upper_mul_add(&[1.0, 1.0, 1.0], &mut y);
+        assert_eq!(y, vec![3.0, 5.0, 5.0]);
+    }
+
+    #[test]
+    fn cone_violation() {
+        assert_eq!(Cone::Nonnegative(2).violation(&[1.0, -0.5]), 0.5);
+        assert_eq!(Cone::SecondOrder(3).violation(&[5.0, 3.0, 4.0]), 0.0);
+        assert!((Cone::SecondOrder(3).violation(&[4.0, 3.0, 4.0]) - 1.0).abs() < 1e-15);
+    }
+}

@@ -1,0 +1,185 @@
+//! The data of one planning step (one sliding window) and the layout of the
+//! decision variables.
+//!
+//! Node indices are relative to the present step `k`: node `−1` is the
+//! previous configuration `q_{k−1}`, node `0` the present one `q_k` (both
+//! fixed), nodes `1 … T` (T = T_w, the horizon) are free. Targets are given
+//! for nodes `0 … T` at times `t_k + i·dt`.
+
+use crate::model::KinematicModel;
+use crate::Jacobian6;
+use nalgebra::Vector3;
+use thiserror::Error;
+
+/// Cost weights of Eq. 16. Diagonal weight matrices are stored as vectors.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Weights {
+    /// `W_a` diagonal, one entry per configuration coordinate [1/(rad/s²)²].
+    pub accel: Vec<f64>,
+    /// `W_p` diagonal, per world axis [1/m²].
+    pub align: [f64; 3],
+    /// `W_v` diagonal, per configuration coordinate [1/rad²].
+    pub vel: Vec<f64>,
+    /// `λ1`, weight of the alignment term.
+    pub lambda_align: f64,
+    /// `λ2`, weight of the continuity term.
+    pub lambda_vel: f64,
+}
+
+/// One planning window.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Window {
+    /// Time between nodes [s], > 0.
+    pub dt: f64,
+    /// Previous configuration `q_{k−1}` [rad].
+    pub q_prev: Vec<f64>,
+    /// Present configuration `q_k` [rad].
+    pub q_current: Vec<f64>,
+    /// Targets `p(t_k) … p(t_{k+T})` in the world frame [m]; `T + 1` points.
+    pub targets: Vec<Vector3<f64>>,
+    /// Cost weights.
+    pub weights: Weights,
+    /// `ε_terminal` [m], ≥ 0.
+    pub terminal_tolerance: f64,
+}
+
+/// Why a window is unusable; `field` names the offending field.
+#[derive(Debug, Clone, PartialEq, Error)]
+#[error("`{field}`: {reason}")]
+pub struct WindowError {
+    /// Field name as in WINDOW.json (`dt`, `targets[3]`, `weights.accel`, …).
+    pub field: String,
+    /// Why.
+    pub reason: String,
+}
+
+fn bad(field: impl Into<String>, reason: impl Into<String>) -> WindowError {
+    WindowError { field: field.into(), reason: reason.into() }
+}
+
+fn finite(field: &str, v: &[f64]) -> Result<(), WindowError> {
+    match v.iter().position(|x| !x.is_finite()) {
+        Some(i) => Err(bad(format!("{field}[{i}]"), format!("must be finite, got {}", v[i]))),
+        None => Ok(()),
+    }
+}
+
+fn nonneg(field: &str, v: &[f64]) -> Result<(), WindowError> {
+    finite(field, v)?;
+    match v.iter().position(|x| *x < 0.0) {
+        Some(i) => Err(bad(format!("{field}[{i}]"), format!("must be ≥ 0, got {}", v[i]))),
+        None => Ok(()),
+    }
+}
+
+impl Window {
+    /// The horizon `T = targets.len() − 1`.
+    pub fn horizon(&self) -> usize {
+        self.targets.len().saturating_sub(1)
+    }
+
+    /// Check every field for a model with `dof` coordinates.
+    pub fn validate(&self, dof: usize) -> Result<(), WindowError> {
+        if !(self.dt.is_finite() && self.dt > 0.0) {
+            return Err(bad("dt", format!("must be a finite number > 0 [s], got {}", self.dt)));
+        }
+        for (name, q) in [("q_prev", &self.q_prev), ("q_current", &self.q_current)] {
+            if q.len() != dof {
+                return Err(bad(name, format!("needs {dof} values (the robot's configuration), got {}", q.len())));
+            }
+            finite(name, q)?;
+        }
+        if self.targets.len() < 2 {
+            return Err(bad("targets", format!("needs T_w + 1 ≥ 2 points (T_w ≥ 1), got {}", self.targets.len())));
+        }
+        for (i, p) in self.targets.iter().enumerate() {
+            finite(&format!("targets[{i}]"), p.as_slice())?;
+        }
+        let w = &self.weights;
+        for (name, v) in [("weights.accel", &w.accel), ("weights.vel", &w.vel)] {
+            if v.len() != dof {
+                return Err(bad(name, format!("needs {dof} values, got {}", v.len())));
+            }
+            nonneg(name, v)?;
+        }
+        nonneg("weights.align", &w.align)?;
+        nonneg("weights.lambda_align", &[w.lambda_align])?;
+        nonneg("weights.lambda_vel", &[w.lambda_vel])?;
+        if !(self.terminal_tolerance.is_finite() && self.terminal_tolerance >= 0.0) {
+            return Err(bad("terminal_tolerance", format!("must be a finite number ≥ 0 [m], got {}", self.terminal_tolerance)));
+        }
+        Ok(())
+    }
+}
+
+/// Layout of the QP variables: `δq` of free nodes `1 … T` (n each, node
+/// major), then the terminal slack.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Layout {
+    /// Configuration coordinates per node.
+    pub n: usize,
+    /// Horizon T (number of free nodes).
+    pub horizon: usize,
+}
+
+impl Layout {
+    /// Number of QP variables.
+    pub fn nvar(&self) -> usize {
+        self.horizon * self.n + 1
+    }
+
+    /// Index of the terminal slack.
+    pub fn slack(&self) -> usize {
+        self.horizon * self.n
+    }
+
+    /// Variable of coordinate `c` of node `i`, or `None` for fixed nodes (i ≤ 0).
+    #[inline]
+    pub fn var(&self, node: isize, c: usize) -> Option<usize> {
+        (node >= 1).then(|| (node as usize - 1) * self.n + c)
+    }
+
+    /// Offset of node `i` (−1 … T) in a trajectory buffer.
+    #[inline]
+    pub fn store(&self, node: isize) -> usize {
+        (node + 1) as usize * self.n
+    }
+
+    /// Length of a trajectory buffer (nodes −1 … T).
+    pub fn traj_len(&self) -> usize {
+        (self.horizon + 2) * self.n
+    }
+}
+
+/// Everything a cost or constraint term sees when it is evaluated.
+pub struct Eval<'a, M: ?Sized> {
+    /// The robot model.
+    pub model: &'a M,
+    /// Variable layout.
+    pub layout: Layout,
+    /// The window.
+    pub window: &'a Window,
+    /// Nodes −1 … T, `n` values each.
+    pub traj: &'a [f64],
+    /// Terminal slack [m].
+    pub slack: f64,
+    /// Tip positions of nodes 0 … T [m, world].
+    pub tips: &'a [Vector3<f64>],
+    /// Tip Jacobians of nodes 0 … T (valid when linearizing).
+    pub jacs: &'a [Jacobian6],
+}
+
+impl<M: KinematicModel + ?Sized> Eval<'_, M> {
+    /// Configuration of node `i` (−1 … T).
+    #[inline]
+    pub fn node(&self, i: isize) -> &[f64] {
+        let s = self.layout.store(i);
+        &self.traj[s..s + self.layout.n]
+    }
+
+    /// Tip error `f_FK(q_i) − p(t_i)` of node `i` (0 … T) [m].
+    #[inline]
+    pub fn tip_error(&self, i: usize) -> Vector3<f64> {
+        self.tips[i] - self.window.targets[i]
+    }
+}

@@ -1,0 +1,47 @@
+//! Shared fixtures for the planner tests: the paper's robot and windows.
+#![allow(dead_code)]
+
+use nalgebra::{Isometry3, Vector3};
+use sinew_core::window::{Weights, Window};
+use sinew_core::KinematicModel;
+use sinew_models::{evenly_spaced, Convention, RobotSpec, SegmentSpec, TendonPccRobot};
+
+pub fn paper_robot() -> TendonPccRobot {
+    let seg = SegmentSpec {
+        length: 0.2,
+        tendons: evenly_spaced(4, 0.012, std::f64::consts::FRAC_PI_4),
+        kappa_max: 7.5,
+        tendon_travel: 0.04,
+        max_bending_rate: 1.5,
+    };
+    TendonPccRobot::new(RobotSpec { segments: vec![seg.clone(), seg.clone(), seg], base: Isometry3::identity(), convention: Convention::TorsionFree }).unwrap()
+}
+
+pub fn weights(n: usize) -> Weights {
+    Weights { accel: vec![1e-3; n], align: [1.0; 3], vel: vec![1.0; n], lambda_align: 1e3, lambda_vel: 1e-1 }
+}
+
+/// A window whose targets move from the tip at `q0` along `velocity` [m/s].
+pub fn moving_window(robot: &TendonPccRobot, q0: &[f64], horizon: usize, dt: f64, velocity: Vector3<f64>) -> Window {
+    let p0 = robot.tip_pose(q0).unwrap().translation.vector;
+    Window {
+        dt,
+        q_prev: q0.to_vec(),
+        q_current: q0.to_vec(),
+        targets: (0..=horizon).map(|i| p0 + velocity * (i as f64 * dt)).collect(),
+        weights: weights(q0.len()),
+        terminal_tolerance: 0.005,
+    }
+}
+
+/// A window whose every target is `p`.
+pub fn fixed_target_window(q0: &[f64], horizon: usize, dt: f64, p: Vector3<f64>) -> Window {
+    Window {
+        dt,
+        q_prev: q0.to_vec(),
+        q_current: q0.to_vec(),
+        targets: vec![p; horizon + 1],
+        weights: weights(q0.len()),
+        terminal_tolerance: 0.005,
+    }
+}
