@@ -17,7 +17,7 @@
 
 use crate::model::KinematicModel;
 use crate::qp::{Cone, Pattern, QpError, QpProblem, QpSettings, QpSolver};
-use crate::terms::{Alignment, ConstraintKind, ConstraintTerm, CostTerm, CurvatureLimit, RateLimit, Stencil, Terminal, TravelLimit};
+use crate::terms::{Alignment, ConstraintKind, ConstraintTerm, CostTerm, CurvatureLimit, RateLimit, Stencil, Terminal, TravelLimit, Violation};
 use crate::window::{Eval, Layout, Window, WindowError};
 use crate::Jacobian6;
 use nalgebra::Vector3;
@@ -598,7 +598,17 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
         let traj = if use_trial { &self.trial } else { &self.traj };
         let e = Eval { model: &self.model, layout: self.layout, window: &self.window, traj, slack, tips: &self.tips, jacs: &self.jacs };
         let j: f64 = self.costs.iter_mut().map(|c| c.value(&e)).sum();
-        let v: f64 = self.constraints.iter_mut().zip(&self.nu).map(|(c, nu)| nu * c.violation(&e).sum).sum();
+        let tol = self.settings.tol_feasibility;
+        let v: f64 = self
+            .constraints
+            .iter_mut()
+            .zip(&self.nu)
+            .map(|(c, nu)| {
+                let mut v = Violation::with_dead_zone(tol);
+                c.violation(&e, &mut v);
+                nu * v.sum
+            })
+            .sum();
         (j, v)
     }
 
@@ -752,8 +762,8 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
             let accept = if self.settings.globalization {
                 let (j1, v1) = if ok { self.objective_and_violation(true, slack) } else { (f64::INFINITY, 0.0) };
                 let actual = phi0 - (j1 + rho * slack + v1);
-                // Below rounding noise of φ the ratio means nothing: accept a
-                // step that does not increase φ beyond that noise.
+                // Below the rounding noise of φ the ratio means nothing:
+                // accept a step that does not increase φ beyond it.
                 let noise = 1e-10 * (1.0 + phi0.abs());
                 let ratio = if predicted > noise {
                     actual / predicted
@@ -799,7 +809,11 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
         kinematics(&self.model, self.layout, &self.traj, &mut self.tips, &mut self.jacs, false);
         let e = Eval { model: &self.model, layout: self.layout, window: &self.window, traj: &self.traj, slack: self.slack, tips: &self.tips, jacs: &self.jacs };
         let tol = self.settings.tol_feasibility;
-        self.constraints.iter_mut().all(|c| c.kind() == ConstraintKind::Terminal || c.violation(&e).max <= tol)
+        self.constraints.iter_mut().all(|c| {
+            let mut v = Violation::default();
+            c.violation(&e, &mut v);
+            c.kind() == ConstraintKind::Terminal || v.max <= tol
+        })
     }
 
     /// Whether the linearized rows (except the terminal's) hold at δ = 0.
@@ -920,7 +934,9 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
         }
         let mut mv = MaxViolation::default();
         for c in self.constraints.iter_mut() {
-            let v = c.violation(&e).max;
+            let mut v = Violation::default();
+            c.violation(&e, &mut v);
+            let v = v.max;
             match c.kind() {
                 ConstraintKind::Curvature => mv.curvature = mv.curvature.max(v),
                 ConstraintKind::Travel => mv.travel = mv.travel.max(v),

@@ -41,20 +41,30 @@ pub enum ConstraintKind {
     Other,
 }
 
-/// Violation of an exact constraint: the largest and the sum.
+/// Violation of an exact constraint: the largest, and the sum of the parts
+/// beyond a dead zone (for the exact-penalty merit function, so that rows met
+/// only to the QP's tolerance add no noise to it).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Violation {
     /// Largest violation, in the constraint's units.
     pub max: f64,
-    /// Sum of violations (for the exact-penalty merit function).
+    /// Sum of `max(0, v − dead_zone)` over rows.
     pub sum: f64,
+    /// Violations up to this size are left out of `sum`.
+    pub dead_zone: f64,
 }
 
 impl Violation {
-    fn add(&mut self, v: f64) {
+    /// An empty accumulator with the given dead zone.
+    pub fn with_dead_zone(dead_zone: f64) -> Self {
+        Violation { max: 0.0, sum: 0.0, dead_zone }
+    }
+
+    /// Record the violation `v` of one row (`v ≤ 0`: satisfied).
+    pub fn add(&mut self, v: f64) {
         let v = v.max(0.0);
         self.max = self.max.max(v);
-        self.sum += v;
+        self.sum += (v - self.dead_zone).max(0.0);
     }
 }
 
@@ -72,8 +82,8 @@ pub trait ConstraintTerm<M: KinematicModel + ?Sized> {
     fn jacobian_pattern(&self, layout: &Layout, conic: bool, out: &mut Vec<(usize, usize)>);
     /// Write the linearization at `e`: `a` (pattern order) and `b` (rows).
     fn linearize(&mut self, e: &Eval<M>, conic: bool, a: &mut [f64], b: &mut [f64]);
-    /// Violation of the exact constraint at `e`.
-    fn violation(&mut self, e: &Eval<M>) -> Violation;
+    /// Record the violation of the exact constraint at `e` in `out`.
+    fn violation(&mut self, e: &Eval<M>, out: &mut Violation);
     /// Entries `(row, col)`, `row ≤ col`, of this term's contribution to the
     /// Hessian of the Lagrangian (its curvature weighted by its multipliers),
     /// in the order [`add_hessian`](Self::add_hessian) writes them. Default:
@@ -299,14 +309,12 @@ impl<M: KinematicModel + ?Sized> ConstraintTerm<M> for RateLimit {
             }
         }
     }
-    fn violation(&mut self, e: &Eval<M>) -> Violation {
-        let mut v = Violation::default();
+    fn violation(&mut self, e: &Eval<M>, v: &mut Violation) {
         for i in 0..e.layout.horizon as isize {
             for &(c, rate) in &self.limits {
                 v.add((e.node(i + 1)[c] - e.node(i)[c]).abs() / e.window.dt - rate);
             }
         }
-        v
     }
 }
 
@@ -398,8 +406,7 @@ impl<M: KinematicModel + ?Sized> ConstraintTerm<M> for TravelLimit {
             }
         }
     }
-    fn violation(&mut self, e: &Eval<M>) -> Violation {
-        let mut v = Violation::default();
+    fn violation(&mut self, e: &Eval<M>, v: &mut Violation) {
         for j in 1..=e.layout.horizon as isize {
             if e.model.actuator_displacements(e.node(j), &mut self.disp).is_err() {
                 v.add(f64::INFINITY);
@@ -410,7 +417,6 @@ impl<M: KinematicModel + ?Sized> ConstraintTerm<M> for TravelLimit {
                 v.add(lo - self.disp[i]);
             }
         }
-        v
     }
 }
 
@@ -597,14 +603,12 @@ impl<M: KinematicModel + ?Sized> ConstraintTerm<M> for CurvatureLimit {
             }
         }
     }
-    fn violation(&mut self, e: &Eval<M>) -> Violation {
-        let mut v = Violation::default();
+    fn violation(&mut self, e: &Eval<M>, v: &mut Violation) {
         for j in 1..=e.layout.horizon as isize {
             for (seg, &(_, kmax)) in self.segments.iter().enumerate() {
                 v.add(e.model.curvature(e.node(j), seg).unwrap_or(f64::INFINITY) - kmax);
             }
         }
-        v
     }
 }
 
@@ -685,10 +689,8 @@ impl<M: KinematicModel + ?Sized> ConstraintTerm<M> for Terminal {
             }
         }
     }
-    fn violation(&mut self, e: &Eval<M>) -> Violation {
-        let mut v = Violation::default();
+    fn violation(&mut self, e: &Eval<M>, v: &mut Violation) {
         v.add(e.tip_error(e.layout.horizon).norm() - e.window.terminal_tolerance - e.slack);
-        v
     }
     fn hessian_pattern(&self, l: &Layout, _: bool, out: &mut Vec<(usize, usize)>) {
         node_block(l, l.horizon as isize, out);
