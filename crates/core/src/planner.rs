@@ -724,9 +724,6 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
             };
             iterations += 1;
             qp_iterations += info.iterations;
-            if std::env::var_os("SINEW_TRACE").is_some() {
-                eprintln!("qp {info:?} mu {:.2e}", self.mu);
-            }
             if !info.status.is_usable() || self.x.iter().any(|v| !v.is_finite()) {
                 status = PlanStatus::QpFailure;
                 break;
@@ -772,9 +769,6 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
                 } else {
                     -1.0
                 };
-                if std::env::var_os("SINEW_TRACE").is_some() {
-                    eprintln!("it {iterations} ratio {ratio:.3} mu {:.1e} dx {:.3e} phi0 {phi0:.6e} pred {predicted:.3e} act {actual:.3e} slack {:.3e} kkt {:.2e} {:.2e} {:.2e}", self.mu, self.x.iter().fold(0.0_f64, |m, v| m.max(v.abs())), self.slack, kkt.stationarity, kkt.feasibility, kkt.complementarity);
-                }
                 if ratio >= 0.1 {
                     if ratio > 0.75 {
                         self.mu = (self.mu / 3.0).max(self.settings.regularization);

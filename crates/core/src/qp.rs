@@ -304,6 +304,27 @@ impl<S: QpSolver + ?Sized> QpSolver for Box<S> {
     }
 }
 
+impl<S: QpSolver + ?Sized> QpSolver for &mut S {
+    fn capabilities(&self) -> QpCapabilities {
+        (**self).capabilities()
+    }
+    fn name(&self) -> &'static str {
+        (**self).name()
+    }
+    fn setup(&mut self, problem: &QpProblem, settings: &QpSettings) -> Result<(), QpError> {
+        (**self).setup(problem, settings)
+    }
+    fn solve(
+        &mut self,
+        problem: &QpProblem,
+        warm: Option<(&[f64], &[f64])>,
+        x: &mut [f64],
+        z: &mut [f64],
+    ) -> Result<QpInfo, QpError> {
+        (**self).solve(problem, warm, x, z)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

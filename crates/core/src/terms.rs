@@ -356,13 +356,32 @@ impl TravelLimit {
                 && rows.iter().any(|&(k, lk, hk)| {
                     (same(row(i), row(k), 1.0) && lo == lk && hi == hk) || (same(row(i), row(k), -1.0) && lo == -hk && hi == -lk)
                 });
-            if !duplicate {
+            // With a linear map, a row the curvature limits already imply is
+            // dropped: |a_i(q)| ≤ Σ_s ‖G_i,s‖·κmax_s/scale_s over the cone
+            // blocks (when every coordinate it touches lies in one).
+            let implied = linear && implied_by_curvature(model, row(i)).is_some_and(|bound| bound <= hi.min(-lo));
+            if !duplicate && !implied {
                 rows.push((i, lo, hi));
             }
         }
         let cols = rows.iter().map(|&(i, _, _)| (0..n).filter(|&c| jac[i * n + c] != 0.0).collect()).collect();
         TravelLimit { rows, cols, disp: vec![0.0; m], jac }
     }
+}
+
+/// Largest `|g·q|` over the curvature-feasible set, when `g` only touches
+/// coordinates inside norm-structured curvature blocks.
+fn implied_by_curvature<M: KinematicModel + ?Sized>(model: &M, g: &[f64]) -> Option<f64> {
+    let mut covered = vec![false; g.len()];
+    let mut bound = 0.0;
+    for s in 0..model.segment_count() {
+        if let CurvatureStructure::ScaledNorm { offset, len, scale } = model.curvature_structure(s) {
+            let norm = g[offset..offset + len].iter().map(|v| v * v).sum::<f64>().sqrt();
+            bound += norm * model.curvature_limit(s) / scale;
+            covered[offset..offset + len].iter_mut().for_each(|c| *c = true);
+        }
+    }
+    g.iter().zip(&covered).all(|(v, c)| *v == 0.0 || *c).then_some(bound)
 }
 
 impl<M: KinematicModel + ?Sized> ConstraintTerm<M> for TravelLimit {

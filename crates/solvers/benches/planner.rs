@@ -1,0 +1,99 @@
+//! Planning-step benchmarks on the paper's robot (3 segments, 6 coordinates).
+//!
+//! - `warm/<backend>/T`: one receding-horizon step with the previous plan
+//!   shifted as warm start, the target moving on a 0.05 m circle at 0.05 m/s (centre (0.25, 0, 0.40) m),
+//!   SQP run to convergence (default settings);
+//! - `rti/<backend>/T`: the same with one SQP iteration per step
+//!   (real-time iteration);
+//! - `cold/<backend>/20`: a step from scratch (every node at q_current).
+
+use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
+use nalgebra::{Isometry3, Vector3};
+use sinew_core::planner::{Planner, PlannerSettings, WarmStart};
+use sinew_core::qp::QpSolver;
+use sinew_core::window::{Weights, Window};
+use sinew_core::KinematicModel;
+use sinew_models::{evenly_spaced, Convention, RobotSpec, SegmentSpec, TendonPccRobot};
+use std::hint::black_box;
+
+fn robot() -> TendonPccRobot {
+    let seg = SegmentSpec { length: 0.2, tendons: evenly_spaced(4, 0.012, std::f64::consts::FRAC_PI_4), kappa_max: 7.5, tendon_travel: 0.04, max_bending_rate: 1.5 };
+    TendonPccRobot::new(RobotSpec { segments: vec![seg.clone(), seg.clone(), seg], base: Isometry3::identity(), convention: Convention::TorsionFree }).unwrap()
+}
+
+const Q0: [f64; 6] = [0.6, 0.2, 0.5, -0.3, 0.4, 0.5];
+const DT: f64 = 0.05;
+
+struct Loop<S: QpSolver> {
+    planner: Planner<TendonPccRobot, S>,
+    window: Window,
+    centre: Vector3<f64>,
+    t: f64,
+}
+
+impl<S: QpSolver> Loop<S> {
+    fn new(solver: S, horizon: usize, settings: PlannerSettings) -> Self {
+        let r = robot();
+        let centre = Vector3::new(0.25, 0.0, 0.40);
+        let window = Window {
+            dt: DT,
+            q_prev: Q0.to_vec(),
+            q_current: Q0.to_vec(),
+            targets: vec![Vector3::zeros(); horizon + 1],
+            weights: Weights { accel: vec![1e-3; 6], align: [1.0; 3], vel: vec![1.0; 6], lambda_align: 1e3, lambda_vel: 1e-1 },
+            terminal_tolerance: 0.005,
+        };
+        let mut l = Loop { planner: Planner::new(r, solver, horizon, settings).unwrap(), window, centre, t: 0.0 };
+        l.targets();
+        l
+    }
+
+    fn targets(&mut self) {
+        let w = 1.0; // rad/s: 0.05 m/s on a 0.05 m circle
+        for (i, p) in self.window.targets.iter_mut().enumerate() {
+            let a = w * (self.t + i as f64 * DT);
+            *p = self.centre + Vector3::new(0.0, 0.08 * a.cos(), 0.08 * a.sin());
+        }
+    }
+
+    /// Plan, then move the robot to the plan's first node.
+    fn step(&mut self) {
+        let status = self.planner.plan(&self.window).map(|r| r.status);
+        black_box(status.ok());
+        let n = 6;
+        let (prev, cur) = (&mut self.window.q_prev, &mut self.window.q_current);
+        prev.copy_from_slice(cur);
+        cur.copy_from_slice(&self.planner.trajectory()[n..2 * n]);
+        self.t += DT;
+        self.targets();
+    }
+}
+
+fn backends() -> Vec<(&'static str, fn() -> Box<dyn QpSolver>)> {
+    let mut v: Vec<(&'static str, fn() -> Box<dyn QpSolver>)> = vec![("clarabel", || Box::new(sinew_solvers::ClarabelQp::new()))];
+    #[cfg(feature = "osqp")]
+    v.push(("osqp", || Box::new(sinew_solvers::OsqpQp::new())));
+    v
+}
+
+fn bench(c: &mut Criterion) {
+    let mut g = c.benchmark_group("planning_step");
+    g.sample_size(30);
+    for (name, make) in backends() {
+        for &t in &[10usize, 20, 40] {
+            for (mode, settings) in [("warm", PlannerSettings::default()), ("rti", PlannerSettings::default().with_rti(1))] {
+                let mut l = Loop::new(make(), t, settings);
+                for _ in 0..20 {
+                    l.step();
+                }
+                g.bench_with_input(BenchmarkId::new(format!("{mode}/{name}"), t), &t, |b, _| b.iter(|| l.step()));
+            }
+        }
+        let mut l = Loop::new(make(), 20, PlannerSettings::default().with_warm_start(WarmStart::Cold));
+        g.bench_with_input(BenchmarkId::new(format!("cold/{name}"), 20), &20, |b, _| b.iter(|| l.step()));
+    }
+    g.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);
