@@ -7,8 +7,9 @@
 //! Mehrotra predictor-corrector on
 //! `min ½xᵀPx + qᵀx  s.t.  Ax + s = b, s ≥ 0`, eliminating `s` and `z` into
 //! the normal equations `(P + AᵀZS⁻¹A) dx = r`, factored by a banded
-//! Cholesky in `O(N·bw²)`. Every buffer is allocated in `setup`; `solve`
-//! allocates nothing.
+//! Cholesky in `O(N·bw²)`. Warm start: the previous multipliers (and the
+//! slacks at the start point), floored away from the boundary. Every buffer
+//! is allocated in `setup`; `solve` allocates nothing.
 
 use sinew_core::qp::{Cone, QpCapabilities, QpError, QpInfo, QpProblem, QpSettings, QpSolver, QpStatus};
 use std::time::Instant;
@@ -214,7 +215,7 @@ fn max_step(v: &[f64], dv: &[f64]) -> f64 {
 
 impl QpSolver for BandedIpm {
     fn capabilities(&self) -> QpCapabilities {
-        QpCapabilities { second_order_cones: false, warm_start: false }
+        QpCapabilities { second_order_cones: false, warm_start: true }
     }
 
     fn name(&self) -> &'static str {
@@ -304,13 +305,10 @@ impl QpSolver for BandedIpm {
             time_limit: s.time_limit,
             ready: true,
         };
-        if std::env::var_os("BANDED_INFO").is_some() {
-            eprintln!("banded: n {n} m {m} bw {bw} nnzA {nnz} pairs {}", self.pairs.len());
-        }
         Ok(())
     }
 
-    fn solve(&mut self, p: &QpProblem, _warm: Option<(&[f64], &[f64])>, x: &mut [f64], z: &mut [f64]) -> Result<QpInfo, QpError> {
+    fn solve(&mut self, p: &QpProblem, warm: Option<(&[f64], &[f64])>, x: &mut [f64], z: &mut [f64]) -> Result<QpInfo, QpError> {
         if !self.ready || p.n() != self.n || p.m() != self.m || x.len() != self.n || z.len() != self.m || p.a.nzval.len() != self.rval.len() {
             return Err(QpError::NotSetUp);
         }
@@ -354,10 +352,24 @@ impl QpSolver for BandedIpm {
         let shift_s = if smin < 0.0 { 1.0 - smin } else if smin < 1e-8 { 1.0 } else { 0.0 };
         let shift_z = if smax > 0.0 { 1.0 + smax } else { 1.0 };
         let zscale = (1.0 + qnorm) / (1.0 + bnorm);
-        for r in 0..m {
-            let sh = self.s[r];
-            self.s[r] = sh + shift_s;
-            self.z[r] = (zscale * (-sh + shift_z)).max(1e-8);
+        match warm.filter(|(wx, wz)| wx.len() == n && wz.len() == m) {
+            Some((_, wz)) => {
+                // Warm start: the previous multipliers and slacks, pushed into
+                // the interior so the path can re-centre.
+                let floor_s = 1e-2 * (1.0 + bnorm);
+                let floor_z = 1e-2 * (1.0 + qnorm) / (1.0 + bnorm);
+                for r in 0..m {
+                    self.s[r] = self.s[r].max(floor_s);
+                    self.z[r] = wz[r].max(floor_z);
+                }
+            }
+            None => {
+                for r in 0..m {
+                    let sh = self.s[r];
+                    self.s[r] = sh + shift_s;
+                    self.z[r] = (zscale * (-sh + shift_z)).max(1e-8);
+                }
+            }
         }
         let mut status = QpStatus::MaxIterations;
         let mut it = 0;

@@ -204,19 +204,39 @@ fn invalid_windows_are_errors_not_panics() {
     assert_eq!(p.plan(&good).unwrap().status, PlanStatus::Converged);
 }
 
-#[cfg(feature = "osqp")]
-#[test]
-fn clarabel_and_osqp_agree_on_the_objective() {
-    use sinew_solvers::OsqpQp;
+fn agree_with_clarabel<S: QpSolver>(make: impl Fn() -> S) {
     for (name, w) in windows() {
         let mut a = planner(ClarabelQp::new(), 20, settings().with_max_iter(300));
-        let mut b = planner(OsqpQp::new(), 20, settings().with_max_iter(300));
+        let mut b = planner(make(), 20, settings().with_max_iter(300));
         let ra = a.plan(&w).unwrap().clone();
         let rb = b.plan(&w).unwrap().clone();
         let rel = (ra.objective - rb.objective).abs() / ra.objective.abs().max(1e-12);
-        eprintln!("{name}: clarabel {:.9e} ({:?}, {} it), osqp {:.9e} ({:?}, {} it), rel {rel:.2e}", ra.objective, ra.status, ra.iterations, rb.objective, rb.status, rb.iterations);
+        eprintln!("{name}: clarabel {:.9e} ({:?}, {} it), {} {:.9e} ({:?}, {} it), rel {rel:.2e}", ra.objective, ra.status, ra.iterations, b.solver_name(), rb.objective, rb.status, rb.iterations);
         assert!(rel <= 1e-4, "{name}: objectives differ by {rel:e}");
         assert!(rb.max_violation.curvature <= 1e-6 && rb.max_violation.rate <= 1e-6 && rb.max_violation.travel <= 1e-6, "{name}: {:?}", rb.max_violation);
         assert!((ra.terminal_slack - rb.terminal_slack).abs() <= 1e-4, "{name}: slack");
+    }
+}
+
+#[cfg(feature = "osqp")]
+#[test]
+fn clarabel_and_osqp_agree_on_the_objective() {
+    agree_with_clarabel(sinew_solvers::OsqpQp::new);
+}
+
+#[test]
+fn clarabel_and_banded_agree_on_the_objective() {
+    agree_with_clarabel(sinew_solvers::BandedIpm::new);
+}
+
+#[test]
+fn banded_plans_satisfy_kkt_and_limits() {
+    for (name, w) in windows() {
+        let mut p = planner(sinew_solvers::BandedIpm::new(), 20, settings());
+        let rep = p.plan(&w).unwrap().clone();
+        assert!(matches!(rep.status, PlanStatus::Converged | PlanStatus::TerminalRelaxed), "{name}: {:?}", rep.status);
+        assert!(rep.kkt.stationarity <= p.settings().tol_stationarity * rep.kkt.scale, "{name}: {:?}", rep.kkt);
+        // Rows are met to 1e-7 rad; in curvature units (÷ L = 0.2 m) that is 5e-7 1/m.
+        assert!(rep.max_violation.curvature <= 5e-7 && rep.max_violation.rate <= 1e-6 && rep.max_violation.travel <= 1e-9, "{name}: {:?}", rep.max_violation);
     }
 }
