@@ -8,7 +8,11 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 #[derive(Parser)]
-#[command(name = "sinew", version, about = "Real-time trajectory optimization for tendon-driven continuum robots")]
+#[command(
+    name = "sinew",
+    version,
+    about = "Real-time trajectory optimization for tendon-driven continuum robots"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -29,6 +33,19 @@ enum Command {
         #[arg(long, allow_hyphen_values = true)]
         q: String,
         /// Print one JSON object instead of a table.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Plan one sliding window (WINDOW.json) with the SQP planner.
+    Plan {
+        /// Configuration file (TOML).
+        config: PathBuf,
+        /// Window file (JSON; schema in the README).
+        window: PathBuf,
+        /// QP backend (overrides the window file's `solver.backend`).
+        #[arg(long)]
+        solver: Option<String>,
+        /// Print one JSON object instead of a summary.
         #[arg(long)]
         json: bool,
     },
@@ -53,7 +70,18 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Check { config } => check(&config),
         Command::Fk { config, q, json } => fk(&config, &q, json),
-        Command::Workspace { config, samples, seed, out } => workspace(&config, samples, seed, &out),
+        Command::Workspace {
+            config,
+            samples,
+            seed,
+            out,
+        } => workspace(&config, samples, seed, &out),
+        Command::Plan {
+            config,
+            window,
+            solver,
+            json,
+        } => plan(&config, &window, solver.as_deref(), json),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -115,7 +143,10 @@ fn parse_q(text: &str, n: usize) -> Result<Vec<f64>, String> {
         })
         .collect::<Result<_, _>>()?;
     if q.len() != n {
-        return Err(format!("--q: the robot has {n} configuration coordinates (θx, θy per segment), got {}", q.len()));
+        return Err(format!(
+            "--q: the robot has {n} configuration coordinates (θx, θy per segment), got {}",
+            q.len()
+        ));
     }
     Ok(q)
 }
@@ -128,7 +159,9 @@ fn fk(path: &Path, q: &str, as_json: bool) -> CliResult {
     let t = r.tip_pose(&q).map_err(err)?.to_homogeneous();
     let planes = r.curvature_and_plane(&q).map_err(err)?;
     let lengths = r.tendon_lengths(&q).map_err(err)?;
-    let rows: Vec<[f64; 4]> = (0..4).map(|i| [t[(i, 0)], t[(i, 1)], t[(i, 2)], t[(i, 3)]]).collect();
+    let rows: Vec<[f64; 4]> = (0..4)
+        .map(|i| [t[(i, 0)], t[(i, 1)], t[(i, 2)], t[(i, 3)]])
+        .collect();
     if as_json {
         let out = json!({
             "q": q,
@@ -137,14 +170,28 @@ fn fk(path: &Path, q: &str, as_json: bool) -> CliResult {
             "segments": planes.iter().map(|(k, b)| json!({"curvature": k, "bending_plane": b})).collect::<Vec<_>>(),
             "tendon_lengths": lengths,
         });
-        println!("{}", serde_json::to_string_pretty(&out).map_err(|e| e.to_string())?);
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&out).map_err(|e| e.to_string())?
+        );
     } else {
-        println!("tip position [m]: ({:.6}, {:.6}, {:.6})", t[(0, 3)], t[(1, 3)], t[(2, 3)]);
+        println!(
+            "tip position [m]: ({:.6}, {:.6}, {:.6})",
+            t[(0, 3)],
+            t[(1, 3)],
+            t[(2, 3)]
+        );
         println!("tip pose (world ← tip):");
         for row in &rows {
-            println!("  {:>10.6} {:>10.6} {:>10.6} {:>10.6}", row[0], row[1], row[2], row[3]);
+            println!(
+                "  {:>10.6} {:>10.6} {:>10.6} {:>10.6}",
+                row[0], row[1], row[2], row[3]
+            );
         }
-        println!("{:>8} {:>14} {:>16}  tendon lengths [m]", "segment", "κ [1/m]", "β [rad]");
+        println!(
+            "{:>8} {:>14} {:>16}  tendon lengths [m]",
+            "segment", "κ [1/m]", "β [rad]"
+        );
         for (i, ((k, b), l)) in planes.iter().zip(&lengths).enumerate() {
             let l: Vec<String> = l.iter().map(|v| format!("{v:.6}")).collect();
             println!("{i:>8} {k:>14.6} {b:>16.6}  {}", l.join(" "));
@@ -167,8 +214,98 @@ fn workspace(path: &Path, samples: usize, seed: u64, out: &Path) -> CliResult {
     }
     std::fs::write(&csv, text).map_err(|e| format!("{}: {e}", csv.display()))?;
     let svg = out.join("workspace.svg");
-    sinew::io::plot::workspace_svg(&points, &format!("Reachable workspace of {} ({} samples)", cfg.robot_name, points.len()), &svg)
-        .map_err(|e| e.to_string())?;
+    sinew::io::plot::workspace_svg(
+        &points,
+        &format!(
+            "Reachable workspace of {} ({} samples)",
+            cfg.robot_name,
+            points.len()
+        ),
+        &svg,
+    )
+    .map_err(|e| e.to_string())?;
     println!("wrote {} and {}", csv.display(), svg.display());
+    Ok(())
+}
+
+fn plan(config: &Path, window: &Path, solver: Option<&str>, as_json: bool) -> CliResult {
+    use sinew::core::planner::Planner;
+    let cfg = load(config)?;
+    let robot = cfg.robot;
+    let n = robot.dof();
+    let file = sinew::io::WindowFile::load(window, n).map_err(|e| e.to_string())?;
+    let name = solver
+        .or(file.solver.backend.as_deref())
+        .unwrap_or("clarabel");
+    let backend = sinew::solvers::by_name(name).ok_or_else(|| {
+        format!(
+            "unknown solver {name:?}; this build has {:?}",
+            sinew::solvers::available()
+        )
+    })?;
+    let settings = file
+        .solver
+        .settings()
+        .map_err(|(f, r)| format!("{}: `{f}`: {r}", window.display()))?;
+    let horizon = file.window.horizon();
+    let mut planner = Planner::new(robot, backend, horizon, settings).map_err(|e| e.to_string())?;
+    let report = planner
+        .plan(&file.window)
+        .map_err(|e| format!("{}: {e}", window.display()))?
+        .clone();
+    let nodes: Vec<Vec<f64>> = (0..=horizon).map(|i| planner.node(i).to_vec()).collect();
+    let term = |k: &str| report.term(k).unwrap_or(0.0);
+    if as_json {
+        let out = json!({
+            "q": nodes,
+            "objective": report.objective,
+            "objective_terms": {"smooth": term("smooth"), "align": term("align"), "cont": term("cont")},
+            "max_violation": {
+                "curvature": report.max_violation.curvature,
+                "travel": report.max_violation.travel,
+                "rate": report.max_violation.rate,
+            },
+            "terminal_error": report.terminal_error,
+            "terminal_slack": report.terminal_slack,
+            "iterations": report.iterations,
+            "status": report.status.as_str(),
+            "solve_time_us": report.solve_time.as_secs_f64() * 1e6,
+            "solver": planner.solver_name(),
+            "kkt": {"stationarity": report.kkt.stationarity, "feasibility": report.kkt.feasibility, "complementarity": report.kkt.complementarity},
+        });
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&out).map_err(|e| e.to_string())?
+        );
+    } else {
+        println!(
+            "{}: {} after {} SQP iterations in {:.0} µs ({} backend)",
+            window.display(),
+            report.status.as_str(),
+            report.iterations,
+            report.solve_time.as_secs_f64() * 1e6,
+            planner.solver_name()
+        );
+        println!(
+            "objective {:.6e} = smooth {:.6e} + align {:.6e} + cont {:.6e}",
+            report.objective,
+            term("smooth"),
+            term("align"),
+            term("cont")
+        );
+        println!(
+            "terminal error {:.4} m, slack {:.4} m",
+            report.terminal_error, report.terminal_slack
+        );
+        let v = report.max_violation;
+        println!(
+            "max violation: curvature {:.1e} 1/m, travel {:.1e} m, rate {:.1e} rad/s",
+            v.curvature, v.travel, v.rate
+        );
+        for (i, q) in nodes.iter().enumerate() {
+            let q: Vec<String> = q.iter().map(|v| format!("{v:>9.5}")).collect();
+            println!("  node {i:>3}: {}", q.join(" "));
+        }
+    }
     Ok(())
 }

@@ -36,7 +36,10 @@ fn check_rejects_a_bad_file_with_its_location() {
     let o = sinew(&["check", f.to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(2));
     let err = String::from_utf8_lossy(&o.stderr);
-    assert!(err.contains("bad.toml:3:10") && err.contains("robot.segments[0].length"), "{err}");
+    assert!(
+        err.contains("bad.toml:3:10") && err.contains("robot.segments[0].length"),
+        "{err}"
+    );
 }
 
 fn fk_json(q: &str) -> serde_json::Value {
@@ -48,8 +51,16 @@ fn fk_json(q: &str) -> serde_json::Value {
 #[test]
 fn fk_straight_is_0_0_06() {
     let v = fk_json("0,0,0,0,0,0");
-    let p: Vec<f64> = v["tip_position"].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
-    assert!((p[0]).abs() < 1e-15 && p[1].abs() < 1e-15 && (p[2] - 0.6).abs() < 1e-12, "{p:?}");
+    let p: Vec<f64> = v["tip_position"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect();
+    assert!(
+        (p[0]).abs() < 1e-15 && p[1].abs() < 1e-15 && (p[2] - 0.6).abs() < 1e-12,
+        "{p:?}"
+    );
     assert_eq!(v["tip_pose"].as_array().unwrap().len(), 4);
     assert_eq!(v["tendon_lengths"][2].as_array().unwrap().len(), 4);
 }
@@ -94,13 +105,265 @@ fn fk_table_is_readable() {
 #[test]
 fn workspace_writes_csv_and_svg() {
     let dir = tmp("ws");
-    let o = sinew(&["workspace", "examples/paper.toml", "--samples", "300", "--out", dir.to_str().unwrap()]);
+    let o = sinew(&[
+        "workspace",
+        "examples/paper.toml",
+        "--samples",
+        "300",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
     assert!(o.status.success(), "{o:?}");
     let csv = std::fs::read_to_string(dir.join("workspace.csv")).unwrap();
-    let rows: Vec<Vec<f64>> = csv.lines().skip(1).map(|l| l.split(',').map(|x| x.parse().unwrap()).collect()).collect();
+    let rows: Vec<Vec<f64>> = csv
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').map(|x| x.parse().unwrap()).collect())
+        .collect();
     assert_eq!(rows.len(), 300);
     // Every tip lies within the backbone length of the base.
-    assert!(rows.iter().all(|r| (r[0] * r[0] + r[1] * r[1] + r[2] * r[2]).sqrt() <= 0.6 + 1e-12));
+    assert!(rows
+        .iter()
+        .all(|r| (r[0] * r[0] + r[1] * r[1] + r[2] * r[2]).sqrt() <= 0.6 + 1e-12));
     let svg = std::fs::read_to_string(dir.join("workspace.svg")).unwrap();
     assert!(svg.starts_with("<svg") && svg.matches("<circle").count() >= 4 * 300);
+}
+
+fn plan_json(args: &[&str]) -> serde_json::Value {
+    let mut all = vec![
+        "plan",
+        "examples/paper.toml",
+        "examples/window.json",
+        "--json",
+    ];
+    all.extend_from_slice(args);
+    let o = sinew(&all);
+    assert!(o.status.success(), "{o:?}");
+    serde_json::from_str(&stdout(&o)).unwrap()
+}
+
+#[test]
+fn plan_example_window_converges_with_each_backend() {
+    let mut objectives = Vec::new();
+    for solver in ["clarabel", "banded"] {
+        let v = plan_json(&["--solver", solver]);
+        assert_eq!(v["status"], "converged", "{solver}: {v}");
+        assert_eq!(v["q"].as_array().unwrap().len(), 21);
+        assert_eq!(v["q"][0].as_array().unwrap().len(), 6);
+        let terms = &v["objective_terms"];
+        let sum = terms["smooth"].as_f64().unwrap()
+            + terms["align"].as_f64().unwrap()
+            + terms["cont"].as_f64().unwrap();
+        let obj = v["objective"].as_f64().unwrap();
+        assert!((sum - obj).abs() <= 1e-12 * obj.abs().max(1.0));
+        assert!(v["terminal_error"].as_f64().unwrap() <= 0.005 + 1e-9);
+        for k in ["curvature", "travel", "rate"] {
+            assert!(
+                v["max_violation"][k].as_f64().unwrap() <= 1e-6,
+                "{solver}: {k}"
+            );
+        }
+        assert!(v["solve_time_us"].as_f64().unwrap() > 0.0);
+        objectives.push(obj);
+    }
+    assert!((objectives[0] - objectives[1]).abs() <= 1e-6 * objectives[0]);
+}
+
+#[test]
+fn plan_objective_is_reproducible_from_the_readme_definition() {
+    // Recompute J from the returned nodes with the README's formula and an
+    // independent forward kinematics (the README's closed form).
+    let v = plan_json(&[]);
+    let w: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/examples/window.json"))
+            .unwrap(),
+    )
+    .unwrap();
+    let q: Vec<Vec<f64>> = v["q"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|n| {
+            n.as_array()
+                .unwrap()
+                .iter()
+                .map(|x| x.as_f64().unwrap())
+                .collect()
+        })
+        .collect();
+    let f = |a: &serde_json::Value| a.as_f64().unwrap();
+    let dt = f(&w["dt"]);
+    let qprev: Vec<f64> = w["q_prev"].as_array().unwrap().iter().map(f).collect();
+    let (wa, wp, wv, l1, l2) = (
+        f(&w["weights"]["accel"]),
+        f(&w["weights"]["align"]),
+        f(&w["weights"]["vel"]),
+        f(&w["weights"]["lambda_align"]),
+        f(&w["weights"]["lambda_vel"]),
+    );
+    let tip = |q: &[f64]| -> [f64; 3] {
+        // T = Rz(β)·[Ry(φ), p]·Rz(−β) per segment, composed from the base.
+        let mut r = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
+        let mut p = [0.0; 3];
+        for s in 0..3 {
+            let (tx, ty, l) = (q[2 * s], q[2 * s + 1], 0.2_f64);
+            let phi = tx.hypot(ty);
+            let (rs, ps) = if phi == 0.0 {
+                (
+                    [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
+                    [0.0, 0.0, l],
+                )
+            } else {
+                let (cb, sb, cp, sp) = (tx / phi, ty / phi, phi.cos(), phi.sin());
+                (
+                    [
+                        [cb * cb * cp + sb * sb, cb * sb * (cp - 1.0), cb * sp],
+                        [cb * sb * (cp - 1.0), sb * sb * cp + cb * cb, sb * sp],
+                        [-cb * sp, -sb * sp, cp],
+                    ],
+                    [
+                        l * cb * (1.0 - cp) / phi,
+                        l * sb * (1.0 - cp) / phi,
+                        l * sp / phi,
+                    ],
+                )
+            };
+            for i in 0..3 {
+                p[i] += (0..3).map(|k| r[i][k] * ps[k]).sum::<f64>();
+            }
+            let mut nr = [[0.0; 3]; 3];
+            for i in 0..3 {
+                for j in 0..3 {
+                    nr[i][j] = (0..3).map(|k| r[i][k] * rs[k][j]).sum();
+                }
+            }
+            r = nr;
+        }
+        p
+    };
+    let t = q.len() - 1;
+    let node = |i: isize| {
+        if i < 0 {
+            qprev.clone()
+        } else {
+            q[i as usize].clone()
+        }
+    };
+    let (mut smooth, mut align, mut cont) = (0.0, 0.0, 0.0);
+    for i in 0..t as isize {
+        for c in 0..6 {
+            let acc = (node(i + 1)[c] - 2.0 * node(i)[c] + node(i - 1)[c]) / (dt * dt);
+            smooth += wa * acc * acc;
+            let d = node(i + 1)[c] - node(i)[c];
+            cont += l2 * wv * d * d;
+        }
+    }
+    for i in 0..=t {
+        let p = tip(&q[i]);
+        for d in 0..3 {
+            let e = p[d] - f(&w["targets"][i][d]);
+            align += l1 * wp * e * e;
+        }
+    }
+    let j = smooth + align + cont;
+    let reported = v["objective"].as_f64().unwrap();
+    assert!(
+        (j - reported).abs() <= 1e-9 * reported.abs().max(1e-12),
+        "independent {j} vs reported {reported}"
+    );
+}
+
+#[test]
+fn plan_rejects_bad_window_files_naming_the_field() {
+    let dir = tmp("windows");
+    let good: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/examples/window.json"))
+            .unwrap(),
+    )
+    .unwrap();
+    let edit = |f: &dyn Fn(&mut serde_json::Value)| {
+        let mut v = good.clone();
+        f(&mut v);
+        v.to_string()
+    };
+    let cases: Vec<(&str, String, &str)> = vec![
+        (
+            "short_q",
+            edit(&|v| v["q_current"] = serde_json::json!([0.1, 0.2])),
+            "`q_current`: needs 6 values",
+        ),
+        (
+            "dt_zero",
+            edit(&|v| v["dt"] = serde_json::json!(0.0)),
+            "`dt`: must be a finite number > 0",
+        ),
+        (
+            "dt_negative",
+            edit(&|v| v["dt"] = serde_json::json!(-0.05)),
+            "`dt`",
+        ),
+        (
+            "horizon_zero",
+            edit(&|v| v["targets"] = serde_json::json!([[0.3, 0.0, 0.4]])),
+            "`targets`: needs T_w + 1 ≥ 2 points",
+        ),
+        (
+            "accel_len",
+            edit(&|v| v["weights"]["accel"] = serde_json::json!([1.0, 2.0])),
+            "`weights.accel`: needs 6 values",
+        ),
+        (
+            "neg_weight",
+            edit(&|v| v["weights"]["lambda_vel"] = serde_json::json!(-1.0)),
+            "`weights.lambda_vel[0]`: must be ≥ 0",
+        ),
+        (
+            "eps_neg",
+            edit(&|v| v["terminal_tolerance"] = serde_json::json!(-0.1)),
+            "`terminal_tolerance`",
+        ),
+        (
+            "nan_null",
+            edit(&|v| v["q_prev"][3] = serde_json::Value::Null),
+            "invalid type: null",
+        ),
+        (
+            "unknown",
+            edit(&|v| v["colour"] = serde_json::json!("red")),
+            "unknown field `colour`",
+        ),
+        (
+            "bad_backend_opt",
+            edit(&|v| v["solver"]["max_iter"] = serde_json::json!(0)),
+            "`solver.max_iter`: must be ≥ 1",
+        ),
+        (
+            "target_len",
+            edit(&|v| v["targets"][2] = serde_json::json!([0.1, 0.2])),
+            "invalid length 2",
+        ),
+        ("not_json", "{\"dt\": 0.05,\n  nope".into(), ":2:3:"),
+        ("nan_token", "{\"dt\": NaN}".into(), ":1:8:"),
+    ];
+    for (name, text, fragment) in cases {
+        let f = dir.join(format!("{name}.json"));
+        std::fs::write(&f, text).unwrap();
+        let o = sinew(&["plan", "examples/paper.toml", f.to_str().unwrap()]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{name}: {err}");
+        assert!(
+            err.contains(fragment) && err.contains(&format!("{name}.json")),
+            "{name}: {err:?} lacks {fragment:?}"
+        );
+        assert!(!err.contains("panicked"), "{name}");
+    }
+    let o = sinew(&[
+        "plan",
+        "examples/paper.toml",
+        "examples/window.json",
+        "--solver",
+        "simplex",
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("unknown solver"));
 }

@@ -17,7 +17,10 @@
 
 use crate::model::KinematicModel;
 use crate::qp::{Cone, Pattern, QpError, QpProblem, QpSettings, QpSolver};
-use crate::terms::{Alignment, ConstraintKind, ConstraintTerm, CostTerm, CurvatureLimit, RateLimit, Stencil, Terminal, TravelLimit, Violation};
+use crate::terms::{
+    Alignment, ConstraintKind, ConstraintTerm, CostTerm, CurvatureLimit, RateLimit, Stencil,
+    Terminal, TravelLimit, Violation,
+};
 use crate::window::{Eval, Layout, Window, WindowError};
 use crate::Jacobian6;
 use nalgebra::Vector3;
@@ -121,7 +124,12 @@ impl PlannerSettings {
         self
     }
     /// Set the KKT tolerances (stationarity, feasibility, complementarity).
-    pub fn with_tolerances(mut self, stationarity: f64, feasibility: f64, complementarity: f64) -> Self {
+    pub fn with_tolerances(
+        mut self,
+        stationarity: f64,
+        feasibility: f64,
+        complementarity: f64,
+    ) -> Self {
         self.tol_stationarity = stationarity;
         self.tol_feasibility = feasibility;
         self.tol_complementarity = complementarity;
@@ -145,7 +153,12 @@ impl PlannerSettings {
 
     /// Check every field.
     pub fn validate(&self) -> Result<(), PlannerError> {
-        let bad = |field, reason: &str| Err(PlannerError::Settings { field, reason: reason.into() });
+        let bad = |field, reason: &str| {
+            Err(PlannerError::Settings {
+                field,
+                reason: reason.into(),
+            })
+        };
         if self.max_iter == 0 {
             return bad("max_iter", "must be ≥ 1");
         }
@@ -266,7 +279,10 @@ pub struct PlanReport {
 impl PlanReport {
     /// Value of the cost term `name`, if present.
     pub fn term(&self, name: &str) -> Option<f64> {
-        self.objective_terms.iter().find(|(n, _)| *n == name).map(|(_, v)| *v)
+        self.objective_terms
+            .iter()
+            .find(|(n, _)| *n == name)
+            .map(|(_, v)| *v)
     }
 }
 
@@ -334,7 +350,11 @@ fn kinematics<M: KinematicModel>(
     for i in 0..=l.horizon {
         let s = l.store(i as isize);
         let q = &traj[s..s + l.n];
-        let pose = if with_jac { model.tip_pose_jacobian(q, &mut jacs[i]) } else { model.tip_pose(q) };
+        let pose = if with_jac {
+            model.tip_pose_jacobian(q, &mut jacs[i])
+        } else {
+            model.tip_pose(q)
+        };
         match pose {
             Ok(p) => tips[i] = p.translation.vector,
             Err(_) => return false,
@@ -369,8 +389,17 @@ impl<M: KinematicModel + 'static, S: QpSolver> Planner<M, S> {
     /// A planner with the paper's terms: smoothness, alignment and continuity
     /// costs; curvature, terminal (slack-relaxed), tendon-travel and rate
     /// constraints.
-    pub fn new(model: M, solver: S, horizon: usize, settings: PlannerSettings) -> Result<Self, PlannerError> {
-        let costs: Vec<Box<dyn CostTerm<M>>> = vec![Box::new(Stencil::Smooth), Box::new(Alignment), Box::new(Stencil::Continuity)];
+    pub fn new(
+        model: M,
+        solver: S,
+        horizon: usize,
+        settings: PlannerSettings,
+    ) -> Result<Self, PlannerError> {
+        let costs: Vec<Box<dyn CostTerm<M>>> = vec![
+            Box::new(Stencil::Smooth),
+            Box::new(Alignment),
+            Box::new(Stencil::Continuity),
+        ];
         let constraints: Vec<Box<dyn ConstraintTerm<M>>> = vec![
             Box::new(CurvatureLimit::new(&model)),
             Box::new(Terminal),
@@ -447,7 +476,13 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
             q_prev: vec![0.0; n],
             q_current: vec![0.0; n],
             targets: vec![Vector3::zeros(); horizon + 1],
-            weights: crate::window::Weights { accel: vec![0.0; n], align: [0.0; 3], vel: vec![0.0; n], lambda_align: 0.0, lambda_vel: 0.0 },
+            weights: crate::window::Weights {
+                accel: vec![0.0; n],
+                align: [0.0; 3],
+                vel: vec![0.0; n],
+                lambda_align: 0.0,
+                lambda_vel: 0.0,
+            },
             terminal_tolerance: 0.0,
         };
         let ncost = costs.len();
@@ -473,7 +508,13 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
             hscale: 1.0,
             hd: vec![0.0; nvar],
             kinds,
-            qp: QpProblem { p: p.matrix, q: vec![0.0; nvar], a: a.matrix, b: vec![0.0; rows], cones },
+            qp: QpProblem {
+                p: p.matrix,
+                q: vec![0.0; nvar],
+                a: a.matrix,
+                b: vec![0.0; rows],
+                cones,
+            },
             set_up: false,
             window,
             traj: vec![0.0; traj_len],
@@ -560,16 +601,39 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
     /// Evaluate the objective terms of Eq. 16 for a given trajectory of nodes
     /// `0 … T` (`n` values each) and window, without optimizing. Writes
     /// `(name, value)` pairs into `out` and returns the total.
-    pub fn evaluate_objective(&mut self, window: &Window, nodes: &[f64], out: &mut Vec<(&'static str, f64)>) -> Result<f64, WindowError> {
+    pub fn evaluate_objective(
+        &mut self,
+        window: &Window,
+        nodes: &[f64],
+        out: &mut Vec<(&'static str, f64)>,
+    ) -> Result<f64, WindowError> {
         self.load_window(window)?;
         let n = self.layout.n;
         if nodes.len() != (self.layout.horizon + 1) * n {
-            return Err(WindowError { field: "nodes".into(), reason: format!("needs {} values", (self.layout.horizon + 1) * n) });
+            return Err(WindowError {
+                field: "nodes".into(),
+                reason: format!("needs {} values", (self.layout.horizon + 1) * n),
+            });
         }
         self.trial[n..].copy_from_slice(nodes);
         self.trial[..n].copy_from_slice(&self.window.q_prev);
-        kinematics(&self.model, self.layout, &self.trial, &mut self.tips, &mut self.jacs, false);
-        let e = Eval { model: &self.model, layout: self.layout, window: &self.window, traj: &self.trial, slack: 0.0, tips: &self.tips, jacs: &self.jacs };
+        kinematics(
+            &self.model,
+            self.layout,
+            &self.trial,
+            &mut self.tips,
+            &mut self.jacs,
+            false,
+        );
+        let e = Eval {
+            model: &self.model,
+            layout: self.layout,
+            window: &self.window,
+            traj: &self.trial,
+            slack: 0.0,
+            tips: &self.tips,
+            jacs: &self.jacs,
+        };
         out.clear();
         let mut total = 0.0;
         for c in self.costs.iter_mut() {
@@ -585,7 +649,12 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
         if window.horizon() != self.layout.horizon {
             return Err(WindowError {
                 field: "targets".into(),
-                reason: format!("the planner was built for T_w = {} ({} targets), got {}", self.layout.horizon, self.layout.horizon + 1, window.targets.len()),
+                reason: format!(
+                    "the planner was built for T_w = {} ({} targets), got {}",
+                    self.layout.horizon,
+                    self.layout.horizon + 1,
+                    window.targets.len()
+                ),
             });
         }
         copy_window(&mut self.window, window);
@@ -596,7 +665,15 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
     /// `traj`/`slack`; tips must be evaluated.
     fn objective_and_violation(&mut self, use_trial: bool, slack: f64) -> (f64, f64) {
         let traj = if use_trial { &self.trial } else { &self.traj };
-        let e = Eval { model: &self.model, layout: self.layout, window: &self.window, traj, slack, tips: &self.tips, jacs: &self.jacs };
+        let e = Eval {
+            model: &self.model,
+            layout: self.layout,
+            window: &self.window,
+            traj,
+            slack,
+            tips: &self.tips,
+            jacs: &self.jacs,
+        };
         let j: f64 = self.costs.iter_mut().map(|c| c.value(&e)).sum();
         let tol = self.settings.tol_feasibility;
         let v: f64 = self
@@ -637,7 +714,8 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
         if self.settings.warm_start == WarmStart::Shift && self.has_prev {
             let t = l.horizon;
             // new node j ← previous node j + 1 (j = 1 … T−1); node T ← previous node T.
-            self.traj[l.store(1)..l.store(t as isize)].copy_from_slice(&self.prev[l.store(2)..l.store(t as isize + 1)]);
+            self.traj[l.store(1)..l.store(t as isize)]
+                .copy_from_slice(&self.prev[l.store(2)..l.store(t as isize + 1)]);
             let last = l.store(t as isize);
             self.traj[last..last + n].copy_from_slice(&self.prev[last..last + n]);
         } else {
@@ -651,7 +729,10 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
         self.best.copy_from_slice(&self.traj);
         let mut best_slack = 0.0;
         let mut best_feasible = false;
-        let max_iter = self.settings.rti_iterations.unwrap_or(self.settings.max_iter);
+        let max_iter = self
+            .settings
+            .rti_iterations
+            .unwrap_or(self.settings.max_iter);
         let rho = self.settings.terminal_penalty;
         self.nu.fill(0.0);
         self.mu = self.settings.regularization;
@@ -662,7 +743,14 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
         let mut kkt = Kkt::default();
         loop {
             // 1. Linearize at the present iterate.
-            if !kinematics(&self.model, l, &self.traj, &mut self.tips, &mut self.jacs, true) {
+            if !kinematics(
+                &self.model,
+                l,
+                &self.traj,
+                &mut self.tips,
+                &mut self.jacs,
+                true,
+            ) {
                 status = PlanStatus::QpFailure;
                 break;
             }
@@ -684,7 +772,11 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
                     && kkt.feasibility <= s.tol_feasibility
                     && kkt.complementarity <= s.tol_complementarity * kkt.scale
                 {
-                    status = if self.slack > s.tol_feasibility { PlanStatus::TerminalRelaxed } else { PlanStatus::Converged };
+                    status = if self.slack > s.tol_feasibility {
+                        PlanStatus::TerminalRelaxed
+                    } else {
+                        PlanStatus::Converged
+                    };
                     break;
                 }
             }
@@ -743,7 +835,8 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
             self.hd.fill(0.0);
             self.qp.p.sym_upper_mul_add(&self.x, &mut self.hd);
             let dd: f64 = self.x.iter().map(|v| v * v).sum();
-            let dhd: f64 = self.x.iter().zip(&self.hd).map(|(a, b)| a * b).sum::<f64>() - self.mu * dd;
+            let dhd: f64 =
+                self.x.iter().zip(&self.hd).map(|(a, b)| a * b).sum::<f64>() - self.mu * dd;
             let gd: f64 = self.grad.iter().zip(&self.x).map(|(g, d)| g * d).sum();
             let predicted = -(gd + 0.5 * dhd) + v0;
             for j in 1..=l.horizon as isize {
@@ -754,10 +847,25 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
                 }
             }
             self.trial[..2 * n].copy_from_slice(&self.traj[..2 * n]);
-            let ok = kinematics(&self.model, l, &self.trial, &mut self.tips, &mut self.jacs, false);
-            let slack = if ok { self.elastic_slack() } else { (self.slack + dslack).max(0.0) };
+            let ok = kinematics(
+                &self.model,
+                l,
+                &self.trial,
+                &mut self.tips,
+                &mut self.jacs,
+                false,
+            );
+            let slack = if ok {
+                self.elastic_slack()
+            } else {
+                (self.slack + dslack).max(0.0)
+            };
             let accept = if self.settings.globalization {
-                let (j1, v1) = if ok { self.objective_and_violation(true, slack) } else { (f64::INFINITY, 0.0) };
+                let (j1, v1) = if ok {
+                    self.objective_and_violation(true, slack)
+                } else {
+                    (f64::INFINITY, 0.0)
+                };
                 let actual = phi0 - (j1 + rho * slack + v1);
                 // Below the rounding noise of φ the ratio means nothing:
                 // accept a step that does not increase φ beyond it.
@@ -777,7 +885,9 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
                     }
                     true
                 } else {
-                    self.mu = (self.mu * 10.0).max(1e-4 * self.hscale).min(1e12 * self.hscale);
+                    self.mu = (self.mu * 10.0)
+                        .max(1e-4 * self.hscale)
+                        .min(1e12 * self.hscale);
                     false
                 }
             } else {
@@ -789,7 +899,10 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
             }
         }
         let mut kept_previous = false;
-        if matches!(status, PlanStatus::QpFailure | PlanStatus::TimeLimit) && !self.feasible_now() && best_feasible {
+        if matches!(status, PlanStatus::QpFailure | PlanStatus::TimeLimit)
+            && !self.feasible_now()
+            && best_feasible
+        {
             self.traj.copy_from_slice(&self.best);
             self.slack = best_slack;
             kept_previous = true;
@@ -800,8 +913,23 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
 
     /// Exact feasibility of the present iterate (curvature, travel, rate).
     fn feasible_now(&mut self) -> bool {
-        kinematics(&self.model, self.layout, &self.traj, &mut self.tips, &mut self.jacs, false);
-        let e = Eval { model: &self.model, layout: self.layout, window: &self.window, traj: &self.traj, slack: self.slack, tips: &self.tips, jacs: &self.jacs };
+        kinematics(
+            &self.model,
+            self.layout,
+            &self.traj,
+            &mut self.tips,
+            &mut self.jacs,
+            false,
+        );
+        let e = Eval {
+            model: &self.model,
+            layout: self.layout,
+            window: &self.window,
+            traj: &self.traj,
+            slack: self.slack,
+            tips: &self.tips,
+            jacs: &self.jacs,
+        };
         let tol = self.settings.tol_feasibility;
         self.constraints.iter_mut().all(|c| {
             let mut v = Violation::default();
@@ -823,7 +951,9 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
                 break;
             }
             let d = cone.dim();
-            if self.kinds[term] != ConstraintKind::Terminal && cone.violation(&self.qp.b[row..row + d]) > tol {
+            if self.kinds[term] != ConstraintKind::Terminal
+                && cone.violation(&self.qp.b[row..row + d]) > tol
+            {
                 return false;
             }
             row += d;
@@ -833,17 +963,40 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
 
     /// Linearize every term at `traj`; write q (= gradient), A and b.
     fn linearize(&mut self, rho: f64, with_curvature: bool) {
-        let e = Eval { model: &self.model, layout: self.layout, window: &self.window, traj: &self.traj, slack: self.slack, tips: &self.tips, jacs: &self.jacs };
+        let e = Eval {
+            model: &self.model,
+            layout: self.layout,
+            window: &self.window,
+            traj: &self.traj,
+            slack: self.slack,
+            tips: &self.tips,
+            jacs: &self.jacs,
+        };
         self.grad.fill(0.0);
         for (c, &(s, t)) in self.costs.iter_mut().zip(&self.hess_range) {
             c.linearize(&e, &mut self.grad, &mut self.hess[s..t]);
         }
         self.grad[self.layout.slack()] += rho;
-        for ((c, &(s, t)), &(r0, r1)) in self.constraints.iter_mut().zip(&self.a_range).zip(&self.row_range) {
-            c.linearize(&e, self.conic, &mut self.a_vals[s..t], &mut self.qp.b[r0..r1]);
+        for ((c, &(s, t)), &(r0, r1)) in self
+            .constraints
+            .iter_mut()
+            .zip(&self.a_range)
+            .zip(&self.row_range)
+        {
+            c.linearize(
+                &e,
+                self.conic,
+                &mut self.a_vals[s..t],
+                &mut self.qp.b[r0..r1],
+            );
         }
         // Constraint curvature of the Lagrangian with the last multipliers.
-        for ((c, &(s, t)), &(r0, r1)) in self.constraints.iter_mut().zip(&self.con_hess_range).zip(&self.row_range) {
+        for ((c, &(s, t)), &(r0, r1)) in self
+            .constraints
+            .iter_mut()
+            .zip(&self.con_hess_range)
+            .zip(&self.row_range)
+        {
             if with_curvature {
                 c.add_hessian(&e, self.conic, &self.z[r0..r1], &mut self.hess[s..t]);
             } else {
@@ -911,13 +1064,41 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
         }
         self.x.fill(0.0);
         let scale = self.grad.iter().fold(1.0_f64, |m, v| m.max(v.abs()));
-        Kkt { stationarity, feasibility, complementarity, scale }
+        Kkt {
+            stationarity,
+            feasibility,
+            complementarity,
+            scale,
+        }
     }
 
-    fn finish(&mut self, status: PlanStatus, iterations: usize, qp_iterations: u32, kkt: Kkt, kept_previous: bool, start: Instant) {
+    fn finish(
+        &mut self,
+        status: PlanStatus,
+        iterations: usize,
+        qp_iterations: u32,
+        kkt: Kkt,
+        kept_previous: bool,
+        start: Instant,
+    ) {
         let l = self.layout;
-        kinematics(&self.model, l, &self.traj, &mut self.tips, &mut self.jacs, false);
-        let e = Eval { model: &self.model, layout: l, window: &self.window, traj: &self.traj, slack: self.slack, tips: &self.tips, jacs: &self.jacs };
+        kinematics(
+            &self.model,
+            l,
+            &self.traj,
+            &mut self.tips,
+            &mut self.jacs,
+            false,
+        );
+        let e = Eval {
+            model: &self.model,
+            layout: l,
+            window: &self.window,
+            traj: &self.traj,
+            slack: self.slack,
+            tips: &self.tips,
+            jacs: &self.jacs,
+        };
         let r = &mut self.report;
         r.objective_terms.clear();
         r.objective = 0.0;
@@ -967,14 +1148,23 @@ mod tests {
     /// Tip of a spatial 2-joint arm (yaw, pitch) with link length 0.5 m.
     struct Arm;
     impl KinematicModel for Arm {
-        fn dof(&self) -> usize { 2 }
-        fn segment_count(&self) -> usize { 1 }
-        fn backbone_length(&self) -> f64 { 0.5 }
+        fn dof(&self) -> usize {
+            2
+        }
+        fn segment_count(&self) -> usize {
+            1
+        }
+        fn backbone_length(&self) -> f64 {
+            0.5
+        }
         fn tip_pose(&self, q: &[f64]) -> Result<Pose, ModelError> {
             check_len(2, q.len())?;
             let (a, b) = (q[0], q[1]);
             let p = Vector3::new(a.cos() * b.sin(), a.sin() * b.sin(), b.cos()) * 0.5;
-            Ok(Isometry3::from_parts(Translation3::from(p), UnitQuaternion::identity()))
+            Ok(Isometry3::from_parts(
+                Translation3::from(p),
+                UnitQuaternion::identity(),
+            ))
         }
         fn tip_pose_jacobian(&self, q: &[f64], jac: &mut Jacobian6) -> Result<Pose, ModelError> {
             let (a, b) = (q[0], q[1]);
@@ -986,27 +1176,51 @@ mod tests {
             jac[(2, 1)] = -b.sin() * 0.5;
             self.tip_pose(q)
         }
-        fn backbone_poses(&self, q: &[f64], _: usize, out: &mut Vec<Pose>) -> Result<(), ModelError> {
+        fn backbone_poses(
+            &self,
+            q: &[f64],
+            _: usize,
+            out: &mut Vec<Pose>,
+        ) -> Result<(), ModelError> {
             out.clear();
             out.push(self.tip_pose(q)?);
             Ok(())
         }
-        fn curvature(&self, q: &[f64], _: usize) -> Result<f64, ModelError> { Ok(q[1].abs()) }
+        fn curvature(&self, q: &[f64], _: usize) -> Result<f64, ModelError> {
+            Ok(q[1].abs())
+        }
         fn curvature_gradient(&self, q: &[f64], _: usize, g: &mut [f64]) -> Result<(), ModelError> {
             g[0] = 0.0;
             g[1] = q[1].signum();
             Ok(())
         }
-        fn curvature_limit(&self, _: usize) -> f64 { 1.2 }
+        fn curvature_limit(&self, _: usize) -> f64 {
+            1.2
+        }
     }
 
     /// A backend that is never called.
     struct Never;
     impl QpSolver for Never {
-        fn capabilities(&self) -> QpCapabilities { QpCapabilities { second_order_cones: true, warm_start: false } }
-        fn name(&self) -> &'static str { "never" }
-        fn setup(&mut self, _: &QpProblem, _: &QpSettings) -> Result<(), QpError> { Ok(()) }
-        fn solve(&mut self, _: &QpProblem, _: Option<(&[f64], &[f64])>, _: &mut [f64], _: &mut [f64]) -> Result<QpInfo, QpError> {
+        fn capabilities(&self) -> QpCapabilities {
+            QpCapabilities {
+                second_order_cones: true,
+                warm_start: false,
+            }
+        }
+        fn name(&self) -> &'static str {
+            "never"
+        }
+        fn setup(&mut self, _: &QpProblem, _: &QpSettings) -> Result<(), QpError> {
+            Ok(())
+        }
+        fn solve(
+            &mut self,
+            _: &QpProblem,
+            _: Option<(&[f64], &[f64])>,
+            _: &mut [f64],
+            _: &mut [f64],
+        ) -> Result<QpInfo, QpError> {
             Err(QpError::NotSetUp)
         }
     }
@@ -1016,8 +1230,16 @@ mod tests {
             dt: 0.1,
             q_prev: vec![0.2, 0.7],
             q_current: vec![0.25, 0.75],
-            targets: (0..=t).map(|i| Vector3::new(0.1 + 0.01 * i as f64, 0.3, 0.2)).collect(),
-            weights: Weights { accel: vec![0.01, 0.02], align: [1.0, 2.0, 3.0], vel: vec![0.5, 0.7], lambda_align: 10.0, lambda_vel: 0.3 },
+            targets: (0..=t)
+                .map(|i| Vector3::new(0.1 + 0.01 * i as f64, 0.3, 0.2))
+                .collect(),
+            weights: Weights {
+                accel: vec![0.01, 0.02],
+                align: [1.0, 2.0, 3.0],
+                vel: vec![0.5, 0.7],
+                lambda_align: 10.0,
+                lambda_vel: 0.3,
+            },
             terminal_tolerance: 0.01,
         }
     }
@@ -1059,7 +1281,11 @@ mod tests {
                 xp[s] += h;
                 xm[s] -= h;
                 let fd = (objective(&mut p, &xp) - objective(&mut p, &xm)) / (2.0 * h);
-                assert!((fd - grad[v]).abs() < 1e-6 * (1.0 + fd.abs()), "grad[{v}] {} vs fd {fd}", grad[v]);
+                assert!(
+                    (fd - grad[v]).abs() < 1e-6 * (1.0 + fd.abs()),
+                    "grad[{v}] {} vs fd {fd}",
+                    grad[v]
+                );
                 // Constraint rows: b(x) − b(x + h e_v) ≈ A e_v h (s = b − Aδ).
                 p.traj.copy_from_slice(&xp);
                 kinematics(&p.model, p.layout, &p.traj, &mut p.tips, &mut p.jacs, true);
@@ -1077,7 +1303,12 @@ mod tests {
                 // linearized-norm rows are nonsmooth by construction.
                 for r in 0..a.nrows {
                     let fd = -(bp[r] - bm[r]) / (2.0 * h);
-                    assert!((fd - col[r]).abs() < 1e-6, "A[{r},{v}] {} vs fd {fd} (b0 {})", col[r], b0[r]);
+                    assert!(
+                        (fd - col[r]).abs() < 1e-6,
+                        "A[{r},{v}] {} vs fd {fd} (b0 {})",
+                        col[r],
+                        b0[r]
+                    );
                 }
             }
         }
@@ -1085,7 +1316,9 @@ mod tests {
         // smooth and continuity terms the Hessian is exact; check symmetry
         // and positivity on random directions.
         let mut y = vec![0.0; hess.ncols];
-        let d: Vec<f64> = (0..hess.ncols).map(|i| ((i * 7919) % 13) as f64 - 6.0).collect();
+        let d: Vec<f64> = (0..hess.ncols)
+            .map(|i| ((i * 7919) % 13) as f64 - 6.0)
+            .collect();
         hess.sym_upper_mul_add(&d, &mut y);
         let quad: f64 = d.iter().zip(&y).map(|(a, b)| a * b).sum();
         assert!(quad > 0.0);

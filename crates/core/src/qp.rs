@@ -54,7 +54,10 @@ impl Pattern {
         let mut last: Option<(usize, usize)> = None;
         for &k in &order {
             let (r, c) = entries[k];
-            assert!(r < nrows && c < ncols, "pattern entry ({r}, {c}) outside {nrows}×{ncols}");
+            assert!(
+                r < nrows && c < ncols,
+                "pattern entry ({r}, {c}) outside {nrows}×{ncols}"
+            );
             if last != Some((r, c)) {
                 rowval.push(r);
                 colptr[c + 1] += 1;
@@ -66,7 +69,16 @@ impl Pattern {
             colptr[c + 1] += colptr[c];
         }
         let nnz = rowval.len();
-        Pattern { matrix: CscMatrix { nrows, ncols, colptr, rowval, nzval: vec![0.0; nnz] }, slot }
+        Pattern {
+            matrix: CscMatrix {
+                nrows,
+                ncols,
+                colptr,
+                rowval,
+                nzval: vec![0.0; nnz],
+            },
+            slot,
+        }
     }
 
     /// Zero all values.
@@ -209,7 +221,10 @@ impl QpStatus {
     /// such as ADMM stop there routinely; the SQP's step acceptance and KKT
     /// test guard the outer iteration).
     pub fn is_usable(&self) -> bool {
-        matches!(self, QpStatus::Solved | QpStatus::AlmostSolved | QpStatus::MaxIterations)
+        matches!(
+            self,
+            QpStatus::Solved | QpStatus::AlmostSolved | QpStatus::MaxIterations
+        )
     }
 }
 
@@ -251,7 +266,11 @@ pub struct QpSettings {
 
 impl Default for QpSettings {
     fn default() -> Self {
-        QpSettings { max_iter: None, time_limit: None, tolerance: None }
+        QpSettings {
+            max_iter: None,
+            time_limit: None,
+            tolerance: None,
+        }
     }
 }
 

@@ -57,7 +57,11 @@ pub struct Violation {
 impl Violation {
     /// An empty accumulator with the given dead zone.
     pub fn with_dead_zone(dead_zone: f64) -> Self {
-        Violation { max: 0.0, sum: 0.0, dead_zone }
+        Violation {
+            max: 0.0,
+            sum: 0.0,
+            dead_zone,
+        }
     }
 
     /// Record the violation `v` of one row (`v ≤ 0`: satisfied).
@@ -154,7 +158,10 @@ impl<M: KinematicModel + ?Sized> CostTerm<M> for Stencil {
             for c in 0..l.n {
                 for a in 0..coefs.len() {
                     for b in a..coefs.len() {
-                        if let (Some(va), Some(vb)) = (l.var(i + first + a as isize, c), l.var(i + first + b as isize, c)) {
+                        if let (Some(va), Some(vb)) = (
+                            l.var(i + first + a as isize, c),
+                            l.var(i + first + b as isize, c),
+                        ) {
                             out.push((va.min(vb), va.max(vb)));
                         }
                     }
@@ -169,7 +176,12 @@ impl<M: KinematicModel + ?Sized> CostTerm<M> for Stencil {
         for i in 0..e.layout.horizon as isize {
             for c in 0..e.layout.n {
                 let (scale, w) = self.scale_weight(e, c);
-                let r: f64 = coefs.iter().enumerate().map(|(k, a)| a * e.node(i + first + k as isize)[c]).sum::<f64>() * scale;
+                let r: f64 = coefs
+                    .iter()
+                    .enumerate()
+                    .map(|(k, a)| a * e.node(i + first + k as isize)[c])
+                    .sum::<f64>()
+                    * scale;
                 sum += w * r * r;
             }
         }
@@ -183,7 +195,12 @@ impl<M: KinematicModel + ?Sized> CostTerm<M> for Stencil {
         for i in 0..l.horizon as isize {
             for c in 0..l.n {
                 let (scale, w) = self.scale_weight(e, c);
-                let r: f64 = coefs.iter().enumerate().map(|(j, a)| a * e.node(i + first + j as isize)[c]).sum::<f64>() * scale;
+                let r: f64 = coefs
+                    .iter()
+                    .enumerate()
+                    .map(|(j, a)| a * e.node(i + first + j as isize)[c])
+                    .sum::<f64>()
+                    * scale;
                 for a in 0..coefs.len() {
                     let na = i + first + a as isize;
                     if let Some(va) = l.var(na, c) {
@@ -221,7 +238,8 @@ impl<M: KinematicModel + ?Sized> CostTerm<M> for Alignment {
         (0..=e.layout.horizon)
             .map(|i| {
                 let d = e.tip_error(i);
-                w.lambda_align * (w.align[0] * d.x * d.x + w.align[1] * d.y * d.y + w.align[2] * d.z * d.z)
+                w.lambda_align
+                    * (w.align[0] * d.x * d.x + w.align[1] * d.y * d.y + w.align[2] * d.z * d.z)
             })
             .sum()
     }
@@ -229,17 +247,26 @@ impl<M: KinematicModel + ?Sized> CostTerm<M> for Alignment {
     fn linearize(&mut self, e: &Eval<M>, grad: &mut [f64], hess: &mut [f64]) {
         let l = e.layout;
         let w = &e.window.weights;
-        let wd = [w.lambda_align * w.align[0], w.lambda_align * w.align[1], w.lambda_align * w.align[2]];
+        let wd = [
+            w.lambda_align * w.align[0],
+            w.lambda_align * w.align[1],
+            w.lambda_align * w.align[2],
+        ];
         let mut k = 0;
         for j in 1..=l.horizon {
             let d = e.tip_error(j);
             let jac = &e.jacs[j];
             for b in 0..l.n {
                 let vb = l.var(j as isize, b).unwrap();
-                grad[vb] += 2.0 * (wd[0] * d.x * jac[(0, b)] + wd[1] * d.y * jac[(1, b)] + wd[2] * d.z * jac[(2, b)]);
+                grad[vb] += 2.0
+                    * (wd[0] * d.x * jac[(0, b)]
+                        + wd[1] * d.y * jac[(1, b)]
+                        + wd[2] * d.z * jac[(2, b)]);
                 for a in 0..=b {
                     hess[k] = 2.0
-                        * (wd[0] * jac[(0, a)] * jac[(0, b)] + wd[1] * jac[(1, a)] * jac[(1, b)] + wd[2] * jac[(2, a)] * jac[(2, b)]);
+                        * (wd[0] * jac[(0, a)] * jac[(0, b)]
+                            + wd[1] * jac[(1, a)] * jac[(1, b)]
+                            + wd[2] * jac[(2, a)] * jac[(2, b)]);
                     k += 1;
                 }
             }
@@ -261,7 +288,13 @@ impl RateLimit {
     pub fn new<M: KinematicModel + ?Sized>(model: &M) -> Self {
         let mut r = vec![0.0; model.dof()];
         model.rate_limits(&mut r);
-        RateLimit { limits: r.into_iter().enumerate().filter(|(_, v)| v.is_finite()).collect() }
+        RateLimit {
+            limits: r
+                .into_iter()
+                .enumerate()
+                .filter(|(_, v)| v.is_finite())
+                .collect(),
+        }
     }
 }
 
@@ -343,7 +376,11 @@ impl TravelLimit {
         let _ = model.actuator_jacobian(&q, &mut jac);
         let linear = model.actuators_linear();
         let row = |i: usize| &jac[i * n..(i + 1) * n];
-        let same = |a: &[f64], b: &[f64], sign: f64| a.iter().zip(b).all(|(x, y)| (x - sign * y).abs() <= 1e-12 * (1.0 + x.abs()));
+        let same = |a: &[f64], b: &[f64], sign: f64| {
+            a.iter()
+                .zip(b)
+                .all(|(x, y)| (x - sign * y).abs() <= 1e-12 * (1.0 + x.abs()))
+        };
         let mut rows: Vec<(usize, f64, f64)> = Vec::new();
         for (i, &(lo, hi)) in lim.iter().enumerate() {
             if !(lo.is_finite() || hi.is_finite()) {
@@ -354,18 +391,28 @@ impl TravelLimit {
             // backends see no duplicate rows.
             let duplicate = linear
                 && rows.iter().any(|&(k, lk, hk)| {
-                    (same(row(i), row(k), 1.0) && lo == lk && hi == hk) || (same(row(i), row(k), -1.0) && lo == -hk && hi == -lk)
+                    (same(row(i), row(k), 1.0) && lo == lk && hi == hk)
+                        || (same(row(i), row(k), -1.0) && lo == -hk && hi == -lk)
                 });
             // With a linear map, a row the curvature limits already imply is
             // dropped: |a_i(q)| ≤ Σ_s ‖G_i,s‖·κmax_s/scale_s over the cone
             // blocks (when every coordinate it touches lies in one).
-            let implied = linear && implied_by_curvature(model, row(i)).is_some_and(|bound| bound <= hi.min(-lo));
+            let implied = linear
+                && implied_by_curvature(model, row(i)).is_some_and(|bound| bound <= hi.min(-lo));
             if !duplicate && !implied {
                 rows.push((i, lo, hi));
             }
         }
-        let cols = rows.iter().map(|&(i, _, _)| (0..n).filter(|&c| jac[i * n + c] != 0.0).collect()).collect();
-        TravelLimit { rows, cols, disp: vec![0.0; m], jac }
+        let cols = rows
+            .iter()
+            .map(|&(i, _, _)| (0..n).filter(|&c| jac[i * n + c] != 0.0).collect())
+            .collect();
+        TravelLimit {
+            rows,
+            cols,
+            disp: vec![0.0; m],
+            jac,
+        }
     }
 }
 
@@ -375,13 +422,23 @@ fn implied_by_curvature<M: KinematicModel + ?Sized>(model: &M, g: &[f64]) -> Opt
     let mut covered = vec![false; g.len()];
     let mut bound = 0.0;
     for s in 0..model.segment_count() {
-        if let CurvatureStructure::ScaledNorm { offset, len, scale } = model.curvature_structure(s) {
-            let norm = g[offset..offset + len].iter().map(|v| v * v).sum::<f64>().sqrt();
+        if let CurvatureStructure::ScaledNorm { offset, len, scale } = model.curvature_structure(s)
+        {
+            let norm = g[offset..offset + len]
+                .iter()
+                .map(|v| v * v)
+                .sum::<f64>()
+                .sqrt();
             bound += norm * model.curvature_limit(s) / scale;
-            covered[offset..offset + len].iter_mut().for_each(|c| *c = true);
+            covered[offset..offset + len]
+                .iter_mut()
+                .for_each(|c| *c = true);
         }
     }
-    g.iter().zip(&covered).all(|(v, c)| *v == 0.0 || *c).then_some(bound)
+    g.iter()
+        .zip(&covered)
+        .all(|(v, c)| *v == 0.0 || *c)
+        .then_some(bound)
 }
 
 impl<M: KinematicModel + ?Sized> ConstraintTerm<M> for TravelLimit {
@@ -410,7 +467,8 @@ impl<M: KinematicModel + ?Sized> ConstraintTerm<M> for TravelLimit {
         let (mut k, mut row) = (0, 0);
         for j in 1..=e.layout.horizon as isize {
             let q = e.node(j);
-            let ok = e.model.actuator_displacements(q, &mut self.disp).is_ok() && e.model.actuator_jacobian(q, &mut self.jac).is_ok();
+            let ok = e.model.actuator_displacements(q, &mut self.disp).is_ok()
+                && e.model.actuator_jacobian(q, &mut self.jac).is_ok();
             for (r, &(i, lo, hi)) in self.rows.iter().enumerate() {
                 let d = if ok { self.disp[i] } else { f64::NAN };
                 for (sign, bound) in [(1.0, hi), (-1.0, -lo)] {
@@ -419,7 +477,11 @@ impl<M: KinematicModel + ?Sized> ConstraintTerm<M> for TravelLimit {
                         a[k] = sign * self.jac[i * n + c];
                         k += 1;
                     }
-                    b[row] = if bound.is_finite() { bound - sign * d } else { 1e20 };
+                    b[row] = if bound.is_finite() {
+                        bound - sign * d
+                    } else {
+                        1e20
+                    };
                     row += 1;
                 }
             }
@@ -427,7 +489,10 @@ impl<M: KinematicModel + ?Sized> ConstraintTerm<M> for TravelLimit {
     }
     fn violation(&mut self, e: &Eval<M>, v: &mut Violation) {
         for j in 1..=e.layout.horizon as isize {
-            if e.model.actuator_displacements(e.node(j), &mut self.disp).is_err() {
+            if e.model
+                .actuator_displacements(e.node(j), &mut self.disp)
+                .is_err()
+            {
                 v.add(f64::INFINITY);
                 continue;
             }
@@ -459,7 +524,9 @@ impl CurvatureLimit {
     /// From the model's segments.
     pub fn new<M: KinematicModel + ?Sized>(model: &M) -> Self {
         CurvatureLimit {
-            segments: (0..model.segment_count()).map(|s| (model.curvature_structure(s), model.curvature_limit(s))).collect(),
+            segments: (0..model.segment_count())
+                .map(|s| (model.curvature_structure(s), model.curvature_limit(s)))
+                .collect(),
             grad: vec![0.0; model.dof()],
         }
     }
@@ -506,7 +573,9 @@ impl<M: KinematicModel + ?Sized> ConstraintTerm<M> for CurvatureLimit {
                             out.extend((0..len).map(|k| (row + r, l.var(j, offset + k).unwrap())));
                         }
                     }
-                    CurvatureStructure::General => out.extend((0..l.n).map(|c| (row, l.var(j, c).unwrap()))),
+                    CurvatureStructure::General => {
+                        out.extend((0..l.n).map(|c| (row, l.var(j, c).unwrap())))
+                    }
                 }
                 row += Self::rows(s, conic);
             }
@@ -542,7 +611,9 @@ impl<M: KinematicModel + ?Sized> ConstraintTerm<M> for CurvatureLimit {
                             let mut r = row + 1;
                             if len == 2 {
                                 for p in 0..POLYGON {
-                                    let (sn, cs) = (std::f64::consts::TAU * p as f64 / POLYGON as f64).sin_cos();
+                                    let (sn, cs) = (std::f64::consts::TAU * p as f64
+                                        / POLYGON as f64)
+                                        .sin_cos();
                                     a[k] = cs;
                                     a[k + 1] = sn;
                                     k += 2;
@@ -588,7 +659,10 @@ impl<M: KinematicModel + ?Sized> ConstraintTerm<M> for CurvatureLimit {
                 if let CurvatureStructure::ScaledNorm { offset, len, .. } = *s {
                     for b in 0..len {
                         for a in 0..=b {
-                            out.push((l.var(j, offset + a).unwrap(), l.var(j, offset + b).unwrap()));
+                            out.push((
+                                l.var(j, offset + a).unwrap(),
+                                l.var(j, offset + b).unwrap(),
+                            ));
                         }
                     }
                 }
@@ -609,11 +683,19 @@ impl<M: KinematicModel + ?Sized> ConstraintTerm<M> for CurvatureLimit {
                 if let CurvatureStructure::ScaledNorm { offset, len, .. } = *s {
                     let blk = &q[offset..offset + len];
                     let norm = blk.iter().map(|t| t * t).sum::<f64>().sqrt();
-                    let w = if norm > 1e-9 { z[row].max(0.0) / norm } else { 0.0 };
+                    let w = if norm > 1e-9 {
+                        z[row].max(0.0) / norm
+                    } else {
+                        0.0
+                    };
                     for b in 0..len {
                         for a in 0..=b {
                             let delta = if a == b { 1.0 } else { 0.0 };
-                            hess[k] = if norm > 1e-9 { w * (delta - blk[a] * blk[b] / (norm * norm)) } else { 0.0 };
+                            hess[k] = if norm > 1e-9 {
+                                w * (delta - blk[a] * blk[b] / (norm * norm))
+                            } else {
+                                0.0
+                            };
                             k += 1;
                         }
                     }
@@ -656,7 +738,11 @@ impl<M: KinematicModel + ?Sized> ConstraintTerm<M> for Terminal {
         ConstraintKind::Terminal
     }
     fn cones(&self, _: &Layout, conic: bool, out: &mut Vec<Cone>) {
-        out.push(if conic { Cone::SecondOrder(4) } else { Cone::Nonnegative(Self::rows(false)) });
+        out.push(if conic {
+            Cone::SecondOrder(4)
+        } else {
+            Cone::Nonnegative(Self::rows(false))
+        });
     }
     fn jacobian_pattern(&self, l: &Layout, conic: bool, out: &mut Vec<(usize, usize)>) {
         let t = l.horizon as isize;
@@ -695,8 +781,20 @@ impl<M: KinematicModel + ?Sized> ConstraintTerm<M> for Terminal {
         } else {
             // Rows uᵀ(e + J δ) ≤ ε + σ + δσ for u = ê (tangent) and ±axes (box).
             let norm = err.norm();
-            let hat = if norm > 0.0 { err / norm } else { Vector3::zeros() };
-            let dirs = [hat, Vector3::x(), -Vector3::x(), Vector3::y(), -Vector3::y(), Vector3::z(), -Vector3::z()];
+            let hat = if norm > 0.0 {
+                err / norm
+            } else {
+                Vector3::zeros()
+            };
+            let dirs = [
+                hat,
+                Vector3::x(),
+                -Vector3::x(),
+                Vector3::y(),
+                -Vector3::y(),
+                Vector3::z(),
+                -Vector3::z(),
+            ];
             for (r, u) in dirs.iter().enumerate() {
                 for c in 0..l.n {
                     a[k] = u.x * jac[(0, c)] + u.y * jac[(1, c)] + u.z * jac[(2, c)];

@@ -54,12 +54,18 @@ pub struct WindowError {
 }
 
 fn bad(field: impl Into<String>, reason: impl Into<String>) -> WindowError {
-    WindowError { field: field.into(), reason: reason.into() }
+    WindowError {
+        field: field.into(),
+        reason: reason.into(),
+    }
 }
 
 fn finite(field: &str, v: &[f64]) -> Result<(), WindowError> {
     match v.iter().position(|x| !x.is_finite()) {
-        Some(i) => Err(bad(format!("{field}[{i}]"), format!("must be finite, got {}", v[i]))),
+        Some(i) => Err(bad(
+            format!("{field}[{i}]"),
+            format!("must be finite, got {}", v[i]),
+        )),
         None => Ok(()),
     }
 }
@@ -67,7 +73,10 @@ fn finite(field: &str, v: &[f64]) -> Result<(), WindowError> {
 fn nonneg(field: &str, v: &[f64]) -> Result<(), WindowError> {
     finite(field, v)?;
     match v.iter().position(|x| *x < 0.0) {
-        Some(i) => Err(bad(format!("{field}[{i}]"), format!("must be ≥ 0, got {}", v[i]))),
+        Some(i) => Err(bad(
+            format!("{field}[{i}]"),
+            format!("must be ≥ 0, got {}", v[i]),
+        )),
         None => Ok(()),
     }
 }
@@ -81,19 +90,39 @@ impl Window {
     /// Check every field for a model with `dof` coordinates.
     pub fn validate(&self, dof: usize) -> Result<(), WindowError> {
         if !(self.dt.is_finite() && self.dt > 0.0) {
-            return Err(bad("dt", format!("must be a finite number > 0 [s], got {}", self.dt)));
+            return Err(bad(
+                "dt",
+                format!("must be a finite number > 0 [s], got {}", self.dt),
+            ));
         }
         for (name, q) in [("q_prev", &self.q_prev), ("q_current", &self.q_current)] {
             if q.len() != dof {
-                return Err(bad(name, format!("needs {dof} values (the robot's configuration), got {}", q.len())));
+                return Err(bad(
+                    name,
+                    format!(
+                        "needs {dof} values (the robot's configuration), got {}",
+                        q.len()
+                    ),
+                ));
             }
             finite(name, q)?;
         }
         if self.targets.len() < 2 {
-            return Err(bad("targets", format!("needs T_w + 1 ≥ 2 points (T_w ≥ 1), got {}", self.targets.len())));
+            return Err(bad(
+                "targets",
+                format!(
+                    "needs T_w + 1 ≥ 2 points (T_w ≥ 1), got {}",
+                    self.targets.len()
+                ),
+            ));
         }
-        for (i, p) in self.targets.iter().enumerate() {
-            finite(&format!("targets[{i}]"), p.as_slice())?;
+        // (No formatting unless there is an error: validation runs every step.)
+        if let Some(i) = self
+            .targets
+            .iter()
+            .position(|p| p.iter().any(|v| !v.is_finite()))
+        {
+            finite(&format!("targets[{i}]"), self.targets[i].as_slice())?;
         }
         let w = &self.weights;
         for (name, v) in [("weights.accel", &w.accel), ("weights.vel", &w.vel)] {
@@ -106,7 +135,13 @@ impl Window {
         nonneg("weights.lambda_align", &[w.lambda_align])?;
         nonneg("weights.lambda_vel", &[w.lambda_vel])?;
         if !(self.terminal_tolerance.is_finite() && self.terminal_tolerance >= 0.0) {
-            return Err(bad("terminal_tolerance", format!("must be a finite number ≥ 0 [m], got {}", self.terminal_tolerance)));
+            return Err(bad(
+                "terminal_tolerance",
+                format!(
+                    "must be a finite number ≥ 0 [m], got {}",
+                    self.terminal_tolerance
+                ),
+            ));
         }
         Ok(())
     }

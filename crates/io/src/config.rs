@@ -7,7 +7,9 @@
 
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use serde::Deserialize;
-use sinew_models::{evenly_spaced, Convention, RobotSpec, SegmentSpec, SpecError, Tendon, TendonPccRobot};
+use sinew_models::{
+    evenly_spaced, Convention, RobotSpec, SegmentSpec, SpecError, Tendon, TendonPccRobot,
+};
 use std::ops::Range;
 use std::path::{Path, PathBuf};
 use thiserror::Error;
@@ -173,21 +175,40 @@ impl<'a> Locator<'a> {
         let offset = offset.min(self.text.len());
         let before = &self.text.as_bytes()[..offset];
         let line = before.iter().filter(|&&b| b == b'\n').count() + 1;
-        let start = before.iter().rposition(|&b| b == b'\n').map_or(0, |p| p + 1);
+        let start = before
+            .iter()
+            .rposition(|&b| b == b'\n')
+            .map_or(0, |p| p + 1);
         let column = self.text[start..offset].chars().count() + 1;
         (line, column)
     }
 
     /// An [`ConfigError::Invalid`] at `span`.
-    pub fn invalid(&self, span: Range<usize>, key: impl Into<String>, reason: impl Into<String>) -> ConfigError {
+    pub fn invalid(
+        &self,
+        span: Range<usize>,
+        key: impl Into<String>,
+        reason: impl Into<String>,
+    ) -> ConfigError {
         let (line, column) = self.line_column(span.start);
-        ConfigError::Invalid { file: self.file.to_path_buf(), line, column, key: key.into(), reason: reason.into() }
+        ConfigError::Invalid {
+            file: self.file.to_path_buf(),
+            line,
+            column,
+            key: key.into(),
+            reason: reason.into(),
+        }
     }
 
     /// A [`ConfigError::Syntax`] from a TOML error.
     pub fn syntax(&self, e: &toml::de::Error) -> ConfigError {
         let (line, column) = self.line_column(e.span().map_or(0, |s| s.start));
-        ConfigError::Syntax { file: self.file.to_path_buf(), line, column, reason: e.message().trim().to_string() }
+        ConfigError::Syntax {
+            file: self.file.to_path_buf(),
+            line,
+            column,
+            reason: e.message().trim().to_string(),
+        }
     }
 
     /// Parse `text` as TOML into `T`.
@@ -196,13 +217,21 @@ impl<'a> Locator<'a> {
     }
 }
 
-fn vec3(loc: &Locator, v: &Option<Spanned<Vec<f64>>>, key: &str) -> Result<Vector3<f64>, ConfigError> {
+fn vec3(
+    loc: &Locator,
+    v: &Option<Spanned<Vec<f64>>>,
+    key: &str,
+) -> Result<Vector3<f64>, ConfigError> {
     match v {
         None => Ok(Vector3::zeros()),
         Some(s) => {
             let x = s.get_ref();
             if x.len() != 3 {
-                return Err(loc.invalid(s.span(), key, format!("needs 3 numbers, got {}", x.len())));
+                return Err(loc.invalid(
+                    s.span(),
+                    key,
+                    format!("needs 3 numbers, got {}", x.len()),
+                ));
             }
             if x.iter().any(|v| !v.is_finite()) {
                 return Err(loc.invalid(s.span(), key, "must be finite"));
@@ -221,7 +250,10 @@ fn pose(
 ) -> Result<Isometry3<f64>, ConfigError> {
     let p = vec3(loc, position, keys[0])?;
     let r = vec3(loc, rpy, keys[1])?;
-    Ok(Isometry3::from_parts(Translation3::from(p), UnitQuaternion::from_euler_angles(r.x, r.y, r.z)))
+    Ok(Isometry3::from_parts(
+        Translation3::from(p),
+        UnitQuaternion::from_euler_angles(r.x, r.y, r.z),
+    ))
 }
 
 fn segment_spec(loc: &Locator, i: usize, s: &RawSegment) -> Result<SegmentSpec, ConfigError> {
@@ -229,33 +261,59 @@ fn segment_spec(loc: &Locator, i: usize, s: &RawSegment) -> Result<SegmentSpec, 
     let tendons: Vec<Tendon> = match (&s.tendons, &s.tendon_radius) {
         (Some(t), None) => {
             for k in ["tendon_count", "tendon_angle_offset"] {
-                let span = if k == "tendon_count" { s.tendon_count.as_ref().map(|v| v.span()) } else { s.tendon_angle_offset.as_ref().map(|v| v.span()) };
+                let span = if k == "tendon_count" {
+                    s.tendon_count.as_ref().map(|v| v.span())
+                } else {
+                    s.tendon_angle_offset.as_ref().map(|v| v.span())
+                };
                 if let Some(span) = span {
                     return Err(loc.invalid(span, key(k), "not allowed together with `tendons`"));
                 }
             }
-            t.get_ref().iter().map(|t| Tendon { angle: t.angle, radius: t.radius }).collect()
+            t.get_ref()
+                .iter()
+                .map(|t| Tendon {
+                    angle: t.angle,
+                    radius: t.radius,
+                })
+                .collect()
         }
         (None, Some(r)) => {
             let count = match &s.tendon_count {
                 None => 4,
                 Some(c) => match usize::try_from(*c.get_ref()) {
                     Ok(n) if n <= 64 => n,
-                    _ => return Err(loc.invalid(c.span(), key("tendon_count"), format!("must be between 3 and 64, got {}", c.get_ref()))),
+                    _ => {
+                        return Err(loc.invalid(
+                            c.span(),
+                            key("tendon_count"),
+                            format!("must be between 3 and 64, got {}", c.get_ref()),
+                        ))
+                    }
                 },
             };
             let offset = match &s.tendon_angle_offset {
                 None => std::f64::consts::FRAC_PI_4,
                 Some(o) if o.get_ref().is_finite() => *o.get_ref(),
-                Some(o) => return Err(loc.invalid(o.span(), key("tendon_angle_offset"), "must be finite")),
+                Some(o) => {
+                    return Err(loc.invalid(o.span(), key("tendon_angle_offset"), "must be finite"))
+                }
             };
             evenly_spaced(count, *r.get_ref(), offset)
         }
         (Some(t), Some(_)) => {
-            return Err(loc.invalid(t.span(), key("tendons"), "give either `tendons` or `tendon_radius` (with `tendon_count`), not both"))
+            return Err(loc.invalid(
+                t.span(),
+                key("tendons"),
+                "give either `tendons` or `tendon_radius` (with `tendon_count`), not both",
+            ))
         }
         (None, None) => {
-            return Err(loc.invalid(s.length.span(), format!("robot.segments[{i}]"), "needs `tendons` or `tendon_radius`"))
+            return Err(loc.invalid(
+                s.length.span(),
+                format!("robot.segments[{i}]"),
+                "needs `tendons` or `tendon_radius`",
+            ))
         }
     };
     Ok(SegmentSpec {
@@ -290,20 +348,50 @@ fn robot(loc: &Locator, raw: &RawRobot) -> Result<TendonPccRobot, ConfigError> {
             "torsion-free" => Convention::TorsionFree,
             "paper-eq10" => Convention::PaperEq10,
             other => {
-                return Err(loc.invalid(c.span(), "robot.convention", format!("unknown convention {other:?}; use \"torsion-free\" or \"paper-eq10\"")))
+                return Err(loc.invalid(
+                    c.span(),
+                    "robot.convention",
+                    format!("unknown convention {other:?}; use \"torsion-free\" or \"paper-eq10\""),
+                ))
             }
         },
     };
-    let base = pose(loc, &raw.base_position, &raw.base_rpy, ["robot.base_position", "robot.base_rpy"])?;
+    let base = pose(
+        loc,
+        &raw.base_position,
+        &raw.base_rpy,
+        ["robot.base_position", "robot.base_rpy"],
+    )?;
     let segs = raw.segments.get_ref();
     if segs.is_empty() {
-        return Err(loc.invalid(raw.segments.span(), "robot.segments", "a robot needs at least one segment"));
+        return Err(loc.invalid(
+            raw.segments.span(),
+            "robot.segments",
+            "a robot needs at least one segment",
+        ));
     }
-    let segments = segs.iter().enumerate().map(|(i, s)| segment_spec(loc, i, s)).collect::<Result<Vec<_>, _>>()?;
-    TendonPccRobot::new(RobotSpec { segments, base, convention }).map_err(|e| match e {
-        SpecError::Segment { segment, field, reason } => {
+    let segments = segs
+        .iter()
+        .enumerate()
+        .map(|(i, s)| segment_spec(loc, i, s))
+        .collect::<Result<Vec<_>, _>>()?;
+    TendonPccRobot::new(RobotSpec {
+        segments,
+        base,
+        convention,
+    })
+    .map_err(|e| match e {
+        SpecError::Segment {
+            segment,
+            field,
+            reason,
+        } => {
             // A too-small tendon count written as shorthand points at `tendon_count`.
-            let field = if reason.starts_with("needs at least 3") { "count" } else { field };
+            let field = if reason.starts_with("needs at least 3") {
+                "count"
+            } else {
+                field
+            };
             let (span, name) = segment_field_span(&segs[segment], field);
             loc.invalid(span, format!("robot.segments[{segment}].{name}"), reason)
         }
@@ -316,28 +404,57 @@ fn camera(loc: &Locator, c: &RawCamera) -> Result<CameraConfig, ConfigError> {
     let mount = match c.mount.get_ref().as_str() {
         "tip" => CameraMount::Tip,
         "world" => CameraMount::World,
-        other => return Err(loc.invalid(c.mount.span(), "camera.mount", format!("unknown mount {other:?}; use \"tip\" or \"world\""))),
+        other => {
+            return Err(loc.invalid(
+                c.mount.span(),
+                "camera.mount",
+                format!("unknown mount {other:?}; use \"tip\" or \"world\""),
+            ))
+        }
     };
     let pose = pose(loc, &c.position, &c.rpy, ["camera.position", "camera.rpy"])?;
     let px = |v: &Spanned<i64>, key: &str| -> Result<u32, ConfigError> {
         match u32::try_from(*v.get_ref()) {
             Ok(n) if n > 0 => Ok(n),
-            _ => Err(loc.invalid(v.span(), key, format!("must be a positive pixel count, got {}", v.get_ref()))),
+            _ => Err(loc.invalid(
+                v.span(),
+                key,
+                format!("must be a positive pixel count, got {}", v.get_ref()),
+            )),
         }
     };
     let focal = |v: &Spanned<f64>, key: &str| -> Result<f64, ConfigError> {
         let x = *v.get_ref();
-        if x.is_finite() && x > 0.0 { Ok(x) } else { Err(loc.invalid(v.span(), key, format!("must be a finite number > 0 [px], got {x}"))) }
+        if x.is_finite() && x > 0.0 {
+            Ok(x)
+        } else {
+            Err(loc.invalid(
+                v.span(),
+                key,
+                format!("must be a finite number > 0 [px], got {x}"),
+            ))
+        }
     };
     let finite = |v: &Spanned<f64>, key: &str| -> Result<f64, ConfigError> {
         let x = *v.get_ref();
-        if x.is_finite() { Ok(x) } else { Err(loc.invalid(v.span(), key, format!("must be finite, got {x}"))) }
+        if x.is_finite() {
+            Ok(x)
+        } else {
+            Err(loc.invalid(v.span(), key, format!("must be finite, got {x}")))
+        }
     };
     let mut distortion = [0.0; 5];
     if let Some(d) = &c.distortion {
         let v = d.get_ref();
         if !(v.len() == 4 || v.len() == 5) {
-            return Err(loc.invalid(d.span(), "camera.distortion", format!("needs [k1, k2, p1, p2] or [k1, k2, p1, p2, k3], got {} numbers", v.len())));
+            return Err(loc.invalid(
+                d.span(),
+                "camera.distortion",
+                format!(
+                    "needs [k1, k2, p1, p2] or [k1, k2, p1, p2, k3], got {} numbers",
+                    v.len()
+                ),
+            ));
         }
         if v.iter().any(|x| !x.is_finite()) {
             return Err(loc.invalid(d.span(), "camera.distortion", "must be finite"));
@@ -373,7 +490,10 @@ impl Config {
 
     /// Read, parse and validate a configuration file.
     pub fn load(path: &Path) -> Result<Config, ConfigError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io { file: path.to_path_buf(), source })?;
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io {
+            file: path.to_path_buf(),
+            source,
+        })?;
         Config::from_str(&text, path)
     }
 }

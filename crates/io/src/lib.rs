@@ -1,11 +1,13 @@
 //! # sinew-io
 //!
 //! Everything that touches the outside world: the TOML configuration
-//! ([`config`]), and (in later issues) camera input, hardware output, logs and
+//! ([`config`]), planning windows ([`window`]), and (in later issues) camera input, hardware output, logs and
 //! plots ([`plot`]).
 #![warn(missing_docs)]
 
 pub mod config;
 pub mod plot;
+pub mod window;
 
 pub use config::{CameraConfig, CameraMount, Config, ConfigError, Intrinsics};
+pub use window::{SolverOptions, WindowFile, WindowFileError};

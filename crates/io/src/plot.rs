@@ -16,11 +16,16 @@ pub struct PlotError {
 }
 
 fn err<E: std::fmt::Display>(path: &Path) -> impl Fn(E) -> PlotError + '_ {
-    move |e| PlotError { file: path.display().to_string(), reason: e.to_string() }
+    move |e| PlotError {
+        file: path.display().to_string(),
+        reason: e.to_string(),
+    }
 }
 
 fn range(values: impl Iterator<Item = f64>) -> std::ops::Range<f64> {
-    let (lo, hi) = values.fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), v| (l.min(v), h.max(v)));
+    let (lo, hi) = values.fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), v| {
+        (l.min(v), h.max(v))
+    });
     if !lo.is_finite() || !hi.is_finite() {
         return -1.0..1.0;
     }
@@ -50,7 +55,11 @@ pub fn workspace_svg(points: &[Vector3<f64>], title: &str, path: &Path) -> Resul
             .map_err(&e)?;
         chart.configure_axes().draw().map_err(&e)?;
         chart
-            .draw_series(points.iter().map(|p| Circle::new((p.x, p.z, p.y), 1, color.filled())))
+            .draw_series(
+                points
+                    .iter()
+                    .map(|p| Circle::new((p.x, p.z, p.y), 1, color.filled())),
+            )
             .map_err(&e)?;
     }
     let views: [(&str, &str, fn(&Vector3<f64>) -> (f64, f64), _, _); 3] = [
@@ -60,14 +69,24 @@ pub fn workspace_svg(points: &[Vector3<f64>], title: &str, path: &Path) -> Resul
     ];
     for (panel, (xl, yl, f, a, b)) in panels[1..].iter().zip(views) {
         let mut chart = ChartBuilder::on(panel)
-            .caption(format!("{} – {} projection", &xl[..1], &yl[..1]), ("sans-serif", 18))
+            .caption(
+                format!("{} – {} projection", &xl[..1], &yl[..1]),
+                ("sans-serif", 18),
+            )
             .margin(10)
             .x_label_area_size(40)
             .y_label_area_size(55)
             .build_cartesian_2d(a, b)
             .map_err(&e)?;
-        chart.configure_mesh().x_desc(xl).y_desc(yl).draw().map_err(&e)?;
-        chart.draw_series(points.iter().map(|p| Circle::new(f(p), 1, color.filled()))).map_err(&e)?;
+        chart
+            .configure_mesh()
+            .x_desc(xl)
+            .y_desc(yl)
+            .draw()
+            .map_err(&e)?;
+        chart
+            .draw_series(points.iter().map(|p| Circle::new(f(p), 1, color.filled())))
+            .map_err(&e)?;
     }
     root.present().map_err(&e)?;
     Ok(())

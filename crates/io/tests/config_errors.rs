@@ -12,7 +12,13 @@ fn file(segment: &str) -> String {
 fn replace(key: &str, value: &str) -> String {
     let seg: String = SEGMENT
         .lines()
-        .map(|l| if l.starts_with(&format!("{key} =")) { format!("{key} = {value}\n") } else { format!("{l}\n") })
+        .map(|l| {
+            if l.starts_with(&format!("{key} =")) {
+                format!("{key} = {value}\n")
+            } else {
+                format!("{l}\n")
+            }
+        })
         .collect();
     file(&seg)
 }
@@ -71,7 +77,8 @@ fn bad_files_are_rejected_with_location_key_and_reason() {
         ("[planner]\nx = 1\n".into(), 1, vec!["unknown field", "planner"]),
     ];
     for (i, (text, line, fragments)) in cases.iter().enumerate() {
-        let err = Config::from_str(text, Path::new("bad.toml")).expect_err(&format!("case {i} should fail:\n{text}"));
+        let err = Config::from_str(text, Path::new("bad.toml"))
+            .expect_err(&format!("case {i} should fail:\n{text}"));
         let msg = err.to_string();
         let got_line = match &err {
             ConfigError::Syntax { line, .. } | ConfigError::Invalid { line, .. } => *line,
@@ -94,7 +101,11 @@ fn missing_file_is_an_io_error() {
 
 #[test]
 fn the_paper_example_is_valid() {
-    let c = Config::load(Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../../examples/paper.toml"))).unwrap();
+    let c = Config::load(Path::new(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../examples/paper.toml"
+    )))
+    .unwrap();
     assert!(c.camera.is_some());
     assert_eq!(sinew_core::KinematicModel::dof(&c.robot), 6);
 }

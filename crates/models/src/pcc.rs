@@ -170,8 +170,16 @@ pub fn segment_jet(theta: [f64; 2], length: f64, convention: Convention) -> Segm
     // ∂ω/∂θx = e_y, ∂ω/∂θy = −e_x.
     let mut domega = [jl.column(1).into_owned(), -jl.column(0).into_owned()];
     let dposition = [
-        Vector3::new(f.b + 2.0 * tx * tx * f.db, 2.0 * tx * ty * f.db, 2.0 * tx * f.da) * length,
-        Vector3::new(2.0 * tx * ty * f.db, f.b + 2.0 * ty * ty * f.db, 2.0 * ty * f.da) * length,
+        Vector3::new(
+            f.b + 2.0 * tx * tx * f.db,
+            2.0 * tx * ty * f.db,
+            2.0 * tx * f.da,
+        ) * length,
+        Vector3::new(
+            2.0 * tx * ty * f.db,
+            f.b + 2.0 * ty * ty * f.db,
+            2.0 * ty * f.da,
+        ) * length,
     ];
     if convention == Convention::PaperEq10 && s > 0.0 {
         // R = R_tf·Rz(β): ∂R R^T gains (R_tf e_z)·∂β, ∂β/∂θ = (−θy, θx)/φ².

@@ -3,7 +3,9 @@
 use crate::pcc::{segment_jet, segment_transform, Convention};
 use crate::tendon::{length_change, LayoutDefect, LengthInverse, Tendon};
 use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3};
-use sinew_core::model::{check_len, CurvatureStructure, Jacobian6, KinematicModel, ModelError, Pose};
+use sinew_core::model::{
+    check_len, CurvatureStructure, Jacobian6, KinematicModel, ModelError, Pose,
+};
 use thiserror::Error;
 
 /// Description of one segment, as a user writes it (SI units).
@@ -60,7 +62,11 @@ fn positive(segment: usize, field: &'static str, v: f64) -> Result<(), SpecError
     if v.is_finite() && v > 0.0 {
         Ok(())
     } else {
-        Err(SpecError::Segment { segment, field, reason: format!("must be a finite number > 0, got {v}") })
+        Err(SpecError::Segment {
+            segment,
+            field,
+            reason: format!("must be a finite number > 0, got {v}"),
+        })
     }
 }
 
@@ -116,7 +122,10 @@ impl TendonPccRobot {
                     return Err(SpecError::Segment {
                         segment: i,
                         field: "tendons",
-                        reason: format!("tendon {j}: radius must be a finite number > 0, got {}", t.radius),
+                        reason: format!(
+                            "tendon {j}: radius must be a finite number > 0, got {}",
+                            t.radius
+                        ),
                     });
                 }
             }
@@ -136,7 +145,12 @@ impl TendonPccRobot {
             actuators.extend((0..s.tendons.len()).map(|j| (i, j)));
             segments.push(Segment { spec: s, inverse });
         }
-        Ok(TendonPccRobot { segments, base: spec.base, convention: spec.convention, actuators })
+        Ok(TendonPccRobot {
+            segments,
+            base: spec.base,
+            convention: spec.convention,
+            actuators,
+        })
     }
 
     /// Segment specifications, proximal first.
@@ -168,7 +182,14 @@ impl TendonPccRobot {
             .enumerate()
             .map(|(s, seg)| {
                 let [tx, ty] = Self::theta(q, s);
-                (tx.hypot(ty) / seg.spec.length, if tx == 0.0 && ty == 0.0 { 0.0 } else { ty.atan2(tx) })
+                (
+                    tx.hypot(ty) / seg.spec.length,
+                    if tx == 0.0 && ty == 0.0 {
+                        0.0
+                    } else {
+                        ty.atan2(tx)
+                    },
+                )
             })
             .collect())
     }
@@ -185,7 +206,11 @@ impl TendonPccRobot {
     pub fn tendon_displacements(&self, q: &[f64]) -> Result<Vec<Vec<f64>>, ModelError> {
         check_len(self.dof(), q.len())?;
         Ok((0..self.segments.len())
-            .map(|s| (0..self.segments[s].spec.tendons.len()).map(|j| self.displacement(q, s, j)).collect())
+            .map(|s| {
+                (0..self.segments[s].spec.tendons.len())
+                    .map(|j| self.displacement(q, s, j))
+                    .collect()
+            })
             .collect())
     }
 
@@ -204,7 +229,10 @@ impl TendonPccRobot {
     /// Configuration from absolute tendon lengths [m] (per segment, per tendon):
     /// segment by segment from the base, the proximal segments' share of each
     /// route is removed, then the least-squares inverse is applied.
-    pub fn configuration_from_tendon_lengths(&self, lengths: &[Vec<f64>]) -> Result<Vec<f64>, ModelError> {
+    pub fn configuration_from_tendon_lengths(
+        &self,
+        lengths: &[Vec<f64>],
+    ) -> Result<Vec<f64>, ModelError> {
         check_len(self.segments.len(), lengths.len())?;
         let mut q = vec![0.0; self.dof()];
         let mut route = 0.0;
@@ -230,7 +258,11 @@ impl TendonPccRobot {
 
     /// Per-segment transforms (R, p) base ← tip.
     fn segment(&self, q: &[f64], s: usize) -> (Matrix3<f64>, Vector3<f64>) {
-        segment_transform(Self::theta(q, s), self.segments[s].spec.length, self.convention)
+        segment_transform(
+            Self::theta(q, s),
+            self.segments[s].spec.length,
+            self.convention,
+        )
     }
 }
 
@@ -274,7 +306,11 @@ impl KinematicModel for TendonPccRobot {
         let mut r = self.base.rotation.to_rotation_matrix().into_inner();
         let mut p = self.base.translation.vector;
         for s in 0..self.segments.len() {
-            let jet = segment_jet(Self::theta(q, s), self.segments[s].spec.length, self.convention);
+            let jet = segment_jet(
+                Self::theta(q, s),
+                self.segments[s].spec.length,
+                self.convention,
+            );
             let next = p + r * jet.position;
             for k in 0..2 {
                 let w = r * jet.domega[k];
@@ -298,7 +334,12 @@ impl KinematicModel for TendonPccRobot {
         Ok(pose(&r, &p))
     }
 
-    fn backbone_poses(&self, q: &[f64], samples_per_segment: usize, out: &mut Vec<Pose>) -> Result<(), ModelError> {
+    fn backbone_poses(
+        &self,
+        q: &[f64],
+        samples_per_segment: usize,
+        out: &mut Vec<Pose>,
+    ) -> Result<(), ModelError> {
         check_len(self.dof(), q.len())?;
         let n = samples_per_segment.max(1);
         out.clear();
@@ -322,15 +363,26 @@ impl KinematicModel for TendonPccRobot {
 
     fn curvature(&self, q: &[f64], segment: usize) -> Result<f64, ModelError> {
         check_len(self.dof(), q.len())?;
-        let seg = self.segments.get(segment).ok_or(ModelError::Segment { index: segment, count: self.segments.len() })?;
+        let seg = self.segments.get(segment).ok_or(ModelError::Segment {
+            index: segment,
+            count: self.segments.len(),
+        })?;
         let [tx, ty] = Self::theta(q, segment);
         Ok(tx.hypot(ty) / seg.spec.length)
     }
 
-    fn curvature_gradient(&self, q: &[f64], segment: usize, grad: &mut [f64]) -> Result<(), ModelError> {
+    fn curvature_gradient(
+        &self,
+        q: &[f64],
+        segment: usize,
+        grad: &mut [f64],
+    ) -> Result<(), ModelError> {
         check_len(self.dof(), q.len())?;
         check_len(self.dof(), grad.len())?;
-        let seg = self.segments.get(segment).ok_or(ModelError::Segment { index: segment, count: self.segments.len() })?;
+        let seg = self.segments.get(segment).ok_or(ModelError::Segment {
+            index: segment,
+            count: self.segments.len(),
+        })?;
         grad.fill(0.0);
         let [tx, ty] = Self::theta(q, segment);
         let norm = tx.hypot(ty);
@@ -342,12 +394,18 @@ impl KinematicModel for TendonPccRobot {
     }
 
     fn curvature_limit(&self, segment: usize) -> f64 {
-        self.segments.get(segment).map_or(f64::INFINITY, |s| s.spec.kappa_max)
+        self.segments
+            .get(segment)
+            .map_or(f64::INFINITY, |s| s.spec.kappa_max)
     }
 
     fn curvature_structure(&self, segment: usize) -> CurvatureStructure {
         match self.segments.get(segment) {
-            Some(s) => CurvatureStructure::ScaledNorm { offset: 2 * segment, len: 2, scale: 1.0 / s.spec.length },
+            Some(s) => CurvatureStructure::ScaledNorm {
+                offset: 2 * segment,
+                len: 2,
+                scale: 1.0 / s.spec.length,
+            },
             None => CurvatureStructure::General,
         }
     }

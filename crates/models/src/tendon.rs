@@ -86,12 +86,17 @@ impl LengthInverse {
         let (lo, hi) = eig
             .eigenvalues
             .iter()
-            .fold((f64::INFINITY, 0.0_f64), |(lo, hi), &v| (lo.min(v), hi.max(v)));
+            .fold((f64::INFINITY, 0.0_f64), |(lo, hi), &v| {
+                (lo.min(v), hi.max(v))
+            });
         if !(lo > 1e-9 * hi) {
             return Err(LayoutDefect::Degenerate);
         }
         let inv = mtm.try_inverse().ok_or(LayoutDefect::Degenerate)?;
-        let mut rows = [Vec::with_capacity(tendons.len()), Vec::with_capacity(tendons.len())];
+        let mut rows = [
+            Vec::with_capacity(tendons.len()),
+            Vec::with_capacity(tendons.len()),
+        ];
         for t in tendons {
             let w = inv * column(t, scale);
             rows[0].push(w[1] / scale);
@@ -142,13 +147,28 @@ mod tests {
         );
         let mut t = evenly_spaced(4, 0.01, 0.0);
         t[2].angle = t[0].angle + 2.0 * PI;
-        assert_eq!(LengthInverse::new(&t).unwrap_err(), LayoutDefect::Coincident(0, 2));
+        assert_eq!(
+            LengthInverse::new(&t).unwrap_err(),
+            LayoutDefect::Coincident(0, 2)
+        );
         // Three tendons on the line x = 1 cm.
         let line = [
-            Tendon { angle: FRAC_PI_4, radius: 0.01 * 2f64.sqrt() },
-            Tendon { angle: 0.0, radius: 0.01 },
-            Tendon { angle: -FRAC_PI_4, radius: 0.01 * 2f64.sqrt() },
+            Tendon {
+                angle: FRAC_PI_4,
+                radius: 0.01 * 2f64.sqrt(),
+            },
+            Tendon {
+                angle: 0.0,
+                radius: 0.01,
+            },
+            Tendon {
+                angle: -FRAC_PI_4,
+                radius: 0.01 * 2f64.sqrt(),
+            },
         ];
-        assert_eq!(LengthInverse::new(&line).unwrap_err(), LayoutDefect::Degenerate);
+        assert_eq!(
+            LengthInverse::new(&line).unwrap_err(),
+            LayoutDefect::Degenerate
+        );
     }
 }

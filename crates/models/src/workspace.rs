@@ -12,7 +12,10 @@ use sinew_core::KinematicModel;
 pub fn sample_workspace(robot: &TendonPccRobot, samples: usize, seed: u64) -> Vec<Vector3<f64>> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut q = vec![0.0; robot.dof()];
-    let radii: Vec<f64> = robot.segment_specs().map(|s| s.kappa_max * s.length).collect();
+    let radii: Vec<f64> = robot
+        .segment_specs()
+        .map(|s| s.kappa_max * s.length)
+        .collect();
     (0..samples)
         .filter_map(|_| {
             for (s, rmax) in radii.iter().enumerate() {

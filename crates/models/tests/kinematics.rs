@@ -8,12 +8,21 @@ use sinew_models::{evenly_spaced, Convention, RobotSpec, SegmentSpec, Tendon, Te
 use std::f64::consts::{FRAC_PI_2, FRAC_PI_4, PI};
 
 fn segment(length: f64, tendons: Vec<Tendon>) -> SegmentSpec {
-    SegmentSpec { length, tendons, kappa_max: 50.0, tendon_travel: 0.05, max_bending_rate: 2.0 }
+    SegmentSpec {
+        length,
+        tendons,
+        kappa_max: 50.0,
+        tendon_travel: 0.05,
+        max_bending_rate: 2.0,
+    }
 }
 
 fn robot(lengths: &[f64], convention: Convention) -> TendonPccRobot {
     TendonPccRobot::new(RobotSpec {
-        segments: lengths.iter().map(|&l| segment(l, evenly_spaced(4, 0.01, FRAC_PI_4))).collect(),
+        segments: lengths
+            .iter()
+            .map(|&l| segment(l, evenly_spaced(4, 0.01, FRAC_PI_4)))
+            .collect(),
         base: nalgebra::Isometry3::identity(),
         convention,
     })
@@ -38,8 +47,11 @@ struct FixSeg {
 
 #[test]
 fn matches_crvistoolkit_fixture() {
-    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../../tests/data/pcc_crvistoolkit_2seg.json"))
-        .expect("fixture");
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../tests/data/pcc_crvistoolkit_2seg.json"
+    ))
+    .expect("fixture");
     let fixture: Fixture = serde_json::from_str(&text).unwrap();
     assert_eq!(fixture.cases.len(), 19);
     let mut worst = 0.0_f64;
@@ -50,7 +62,12 @@ fn matches_crvistoolkit_fixture() {
         let q: Vec<f64> = case
             .segments
             .iter()
-            .flat_map(|s| [s.kappa * s.length * s.phi.cos(), s.kappa * s.length * s.phi.sin()])
+            .flat_map(|s| {
+                [
+                    s.kappa * s.length * s.phi.cos(),
+                    s.kappa * s.length * s.phi.sin(),
+                ]
+            })
             .collect();
         let t = r.tip_pose(&q).unwrap().to_homogeneous();
         let expected = Matrix4::from_fn(|a, b| case.tip_pose[a][b]);
@@ -75,10 +92,19 @@ fn quarter_circle_bend() {
     let phi = FRAC_PI_2;
     for beta in [0.0, 0.3, -2.0] {
         let r = robot(&[l], Convention::TorsionFree);
-        let t = r.tip_pose(&[phi * f64::cos(beta), phi * f64::sin(beta)]).unwrap();
+        let t = r
+            .tip_pose(&[phi * f64::cos(beta), phi * f64::sin(beta)])
+            .unwrap();
         let planar = Vector3::new(l * (1.0 - phi.cos()) / phi, 0.0, l * phi.sin() / phi);
-        let expected = Vector3::new(planar.x * f64::cos(beta), planar.x * f64::sin(beta), planar.z);
-        assert!((t.translation.vector - expected).norm() < 1e-15, "beta {beta}");
+        let expected = Vector3::new(
+            planar.x * f64::cos(beta),
+            planar.x * f64::sin(beta),
+            planar.z,
+        );
+        assert!(
+            (t.translation.vector - expected).norm() < 1e-15,
+            "beta {beta}"
+        );
         // The tip tangent (z axis) is horizontal after a 90° bend.
         let tangent = t.rotation * Vector3::z();
         assert!(tangent.z.abs() < 1e-15);
@@ -90,7 +116,10 @@ fn paper_convention_matches_eq10_literally() {
     let (l, kappa, beta) = (0.2_f64, 4.0_f64, 0.7_f64);
     let phi = kappa * l;
     let r = robot(&[l], Convention::PaperEq10);
-    let t = r.tip_pose(&[phi * beta.cos(), phi * beta.sin()]).unwrap().to_homogeneous();
+    let t = r
+        .tip_pose(&[phi * beta.cos(), phi * beta.sin()])
+        .unwrap()
+        .to_homogeneous();
     let (cb, sb, cp, sp) = (beta.cos(), beta.sin(), phi.cos(), phi.sin());
     #[rustfmt::skip]
     let eq10 = Matrix4::new(
@@ -116,9 +145,13 @@ fn base_pose_is_applied() {
 
 fn layout(count: usize, seed: u64) -> Vec<Tendon> {
     // Uneven angles and radii, deterministic from the seed.
-    let mut x = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+    let mut x = seed
+        .wrapping_mul(6364136223846793005)
+        .wrapping_add(1442695040888963407);
     let mut next = || {
-        x = x.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        x = x
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
         (x >> 11) as f64 / (1u64 << 53) as f64
     };
     (0..count)
@@ -167,7 +200,12 @@ fn check_jacobian(r: &TendonPccRobot, q: &[f64], tol: f64) {
     let n = r.dof();
     let mut jac = Jacobian6::zeros(n);
     let t0 = r.tip_pose_jacobian(q, &mut jac).unwrap();
-    assert!((t0.to_homogeneous() - r.tip_pose(q).unwrap().to_homogeneous()).abs().max() < 1e-14);
+    assert!(
+        (t0.to_homogeneous() - r.tip_pose(q).unwrap().to_homogeneous())
+            .abs()
+            .max()
+            < 1e-14
+    );
     let h = 1e-6;
     for k in 0..n {
         let mut qp = q.to_vec();
@@ -180,8 +218,18 @@ fn check_jacobian(r: &TendonPccRobot, q: &[f64], tol: f64) {
         // Angular velocity from the rotation difference: (Rp Rmᵀ) ≈ exp(2h[ω]×).
         let dr = (tp.rotation * tm.rotation.inverse()).scaled_axis() / (2.0 * h);
         for i in 0..3 {
-            assert!((jac[(i, k)] - dp[i]).abs() < tol, "linear ({i},{k}) at {q:?}: {} vs {}", jac[(i, k)], dp[i]);
-            assert!((jac[(3 + i, k)] - dr[i]).abs() < tol, "angular ({i},{k}) at {q:?}: {} vs {}", jac[(3 + i, k)], dr[i]);
+            assert!(
+                (jac[(i, k)] - dp[i]).abs() < tol,
+                "linear ({i},{k}) at {q:?}: {} vs {}",
+                jac[(i, k)],
+                dp[i]
+            );
+            assert!(
+                (jac[(3 + i, k)] - dr[i]).abs() < tol,
+                "angular ({i},{k}) at {q:?}: {} vs {}",
+                jac[(3 + i, k)],
+                dr[i]
+            );
         }
     }
 }

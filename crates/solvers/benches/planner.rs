@@ -6,6 +6,8 @@
 //! - `rti/<backend>/T`: the same with one SQP iteration per step
 //!   (real-time iteration);
 //! - `cold/<backend>/20`: a step from scratch (every node at q_current).
+//!
+//! Each benchmark first runs 20 steps so the loop is in its steady state.
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use nalgebra::{Isometry3, Vector3};
@@ -17,8 +19,19 @@ use sinew_models::{evenly_spaced, Convention, RobotSpec, SegmentSpec, TendonPccR
 use std::hint::black_box;
 
 fn robot() -> TendonPccRobot {
-    let seg = SegmentSpec { length: 0.2, tendons: evenly_spaced(4, 0.012, std::f64::consts::FRAC_PI_4), kappa_max: 7.5, tendon_travel: 0.04, max_bending_rate: 1.5 };
-    TendonPccRobot::new(RobotSpec { segments: vec![seg.clone(), seg.clone(), seg], base: Isometry3::identity(), convention: Convention::TorsionFree }).unwrap()
+    let seg = SegmentSpec {
+        length: 0.2,
+        tendons: evenly_spaced(4, 0.012, std::f64::consts::FRAC_PI_4),
+        kappa_max: 7.5,
+        tendon_travel: 0.04,
+        max_bending_rate: 1.5,
+    };
+    TendonPccRobot::new(RobotSpec {
+        segments: vec![seg.clone(), seg.clone(), seg],
+        base: Isometry3::identity(),
+        convention: Convention::TorsionFree,
+    })
+    .unwrap()
 }
 
 const Q0: [f64; 6] = [0.6, 0.2, 0.5, -0.3, 0.4, 0.5];
@@ -40,10 +53,21 @@ impl<S: QpSolver> Loop<S> {
             q_prev: Q0.to_vec(),
             q_current: Q0.to_vec(),
             targets: vec![Vector3::zeros(); horizon + 1],
-            weights: Weights { accel: vec![1e-3; 6], align: [1.0; 3], vel: vec![1.0; 6], lambda_align: 1e3, lambda_vel: 1e-1 },
+            weights: Weights {
+                accel: vec![1e-3; 6],
+                align: [1.0; 3],
+                vel: vec![1.0; 6],
+                lambda_align: 1e3,
+                lambda_vel: 1e-1,
+            },
             terminal_tolerance: 0.005,
         };
-        let mut l = Loop { planner: Planner::new(r, solver, horizon, settings).unwrap(), window, centre, t: 0.0 };
+        let mut l = Loop {
+            planner: Planner::new(r, solver, horizon, settings).unwrap(),
+            window,
+            centre,
+            t: 0.0,
+        };
         l.targets();
         l
     }
@@ -70,7 +94,10 @@ impl<S: QpSolver> Loop<S> {
 }
 
 fn backends() -> Vec<(&'static str, fn() -> Box<dyn QpSolver>)> {
-    let mut v: Vec<(&'static str, fn() -> Box<dyn QpSolver>)> = vec![("clarabel", || Box::new(sinew_solvers::ClarabelQp::new()))];
+    let mut v: Vec<(&'static str, fn() -> Box<dyn QpSolver>)> = vec![
+        ("banded", || Box::new(sinew_solvers::BandedIpm::new())),
+        ("clarabel", || Box::new(sinew_solvers::ClarabelQp::new())),
+    ];
     #[cfg(feature = "osqp")]
     v.push(("osqp", || Box::new(sinew_solvers::OsqpQp::new())));
     v
@@ -81,16 +108,30 @@ fn bench(c: &mut Criterion) {
     g.sample_size(30);
     for (name, make) in backends() {
         for &t in &[10usize, 20, 40] {
-            for (mode, settings) in [("warm", PlannerSettings::default()), ("rti", PlannerSettings::default().with_rti(1))] {
-                let mut l = Loop::new(make(), t, settings);
-                for _ in 0..20 {
-                    l.step();
-                }
-                g.bench_with_input(BenchmarkId::new(format!("{mode}/{name}"), t), &t, |b, _| b.iter(|| l.step()));
+            for (mode, settings) in [
+                ("warm", PlannerSettings::default()),
+                ("rti", PlannerSettings::default().with_rti(1)),
+            ] {
+                g.bench_with_input(BenchmarkId::new(format!("{mode}/{name}"), t), &t, |b, _| {
+                    let mut l = Loop::new(make(), t, settings.clone());
+                    for _ in 0..20 {
+                        l.step();
+                    }
+                    b.iter(|| l.step())
+                });
             }
         }
-        let mut l = Loop::new(make(), 20, PlannerSettings::default().with_warm_start(WarmStart::Cold));
-        g.bench_with_input(BenchmarkId::new(format!("cold/{name}"), 20), &20, |b, _| b.iter(|| l.step()));
+        g.bench_with_input(BenchmarkId::new(format!("cold/{name}"), 20), &20, |b, _| {
+            let mut l = Loop::new(
+                make(),
+                20,
+                PlannerSettings::default().with_warm_start(WarmStart::Cold),
+            );
+            for _ in 0..20 {
+                l.step();
+            }
+            b.iter(|| l.step())
+        });
     }
     g.finish();
 }

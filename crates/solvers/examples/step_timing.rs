@@ -4,7 +4,7 @@
 
 use nalgebra::{Isometry3, Vector3};
 use sinew_core::planner::{Planner, PlannerSettings};
-use sinew_core::qp::{QpError, QpInfo, QpProblem, QpSettings, QpSolver, QpCapabilities};
+use sinew_core::qp::{QpCapabilities, QpError, QpInfo, QpProblem, QpSettings, QpSolver};
 use sinew_core::window::{Weights, Window};
 use sinew_models::{evenly_spaced, Convention, RobotSpec, SegmentSpec, TendonPccRobot};
 use std::time::{Duration, Instant};
@@ -27,7 +27,13 @@ impl<S: QpSolver> QpSolver for Timed<S> {
     fn setup(&mut self, p: &QpProblem, s: &QpSettings) -> Result<(), QpError> {
         self.inner.setup(p, s)
     }
-    fn solve(&mut self, p: &QpProblem, w: Option<(&[f64], &[f64])>, x: &mut [f64], z: &mut [f64]) -> Result<QpInfo, QpError> {
+    fn solve(
+        &mut self,
+        p: &QpProblem,
+        w: Option<(&[f64], &[f64])>,
+        x: &mut [f64],
+        z: &mut [f64],
+    ) -> Result<QpInfo, QpError> {
         let t = Instant::now();
         let r = self.inner.solve(p, w, x, z);
         self.spent += t.elapsed();
@@ -44,29 +50,61 @@ fn main() {
     let backend = args.get(1).map_or("clarabel", |s| s.as_str());
     let horizon: usize = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(20);
     let rti = args.get(3).is_some_and(|s| s == "rti");
-    let seg = SegmentSpec { length: 0.2, tendons: evenly_spaced(4, 0.012, std::f64::consts::FRAC_PI_4), kappa_max: 7.5, tendon_travel: 0.04, max_bending_rate: 1.5 };
-    let robot = TendonPccRobot::new(RobotSpec { segments: vec![seg.clone(), seg.clone(), seg], base: Isometry3::identity(), convention: Convention::TorsionFree }).unwrap();
+    let seg = SegmentSpec {
+        length: 0.2,
+        tendons: evenly_spaced(4, 0.012, std::f64::consts::FRAC_PI_4),
+        kappa_max: 7.5,
+        tendon_travel: 0.04,
+        max_bending_rate: 1.5,
+    };
+    let robot = TendonPccRobot::new(RobotSpec {
+        segments: vec![seg.clone(), seg.clone(), seg],
+        base: Isometry3::identity(),
+        convention: Convention::TorsionFree,
+    })
+    .unwrap();
     let q0 = [0.6, 0.2, 0.5, -0.3, 0.4, 0.5];
     let centre = Vector3::new(0.25, 0.0, 0.40);
     let solver = match sinew_solvers::by_name(backend) {
         Some(s) => s,
         None => {
-            eprintln!("unknown backend {backend}; available: {:?}", sinew_solvers::available());
+            eprintln!(
+                "unknown backend {backend}; available: {:?}",
+                sinew_solvers::available()
+            );
             std::process::exit(2);
         }
     };
-    let mut timed = Timed { inner: solver, spent: Duration::ZERO, solves: 0, iterations: 0 };
-    let settings = if rti { PlannerSettings::default().with_rti(1) } else { PlannerSettings::default() };
+    let mut timed = Timed {
+        inner: solver,
+        spent: Duration::ZERO,
+        solves: 0,
+        iterations: 0,
+    };
+    let settings = if rti {
+        PlannerSettings::default().with_rti(1)
+    } else {
+        PlannerSettings::default()
+    };
     let dt = 0.05;
     let mut w = Window {
         dt,
         q_prev: q0.to_vec(),
         q_current: q0.to_vec(),
         targets: vec![Vector3::zeros(); horizon + 1],
-        weights: Weights { accel: vec![1e-3; 6], align: [1.0; 3], vel: vec![1.0; 6], lambda_align: 1e3, lambda_vel: 1e-1 },
+        weights: Weights {
+            accel: vec![1e-3; 6],
+            align: [1.0; 3],
+            vel: vec![1.0; 6],
+            lambda_align: 1e3,
+            lambda_vel: 1e-1,
+        },
         terminal_tolerance: 0.005,
     };
-    let steps: usize = std::env::var("STEPS").ok().and_then(|v| v.parse().ok()).unwrap_or(200);
+    let steps: usize = std::env::var("STEPS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(200);
     let mut total = Duration::ZERO;
     let mut sqp = 0;
     let mut planner = Planner::new(robot, &mut timed, horizon, settings).unwrap();
@@ -80,7 +118,19 @@ fn main() {
         let rep = planner.plan(&w).unwrap();
         total += t0.elapsed();
         sqp += rep.iterations;
-        if std::env::var_os("VERBOSE").is_some() { eprintln!("{k} {:?} it {} kkt {:.2e} {:.2e} {:.2e} scale {:.1e} obj {:.4e} slack {:.2e}", rep.status, rep.iterations, rep.kkt.stationarity, rep.kkt.feasibility, rep.kkt.complementarity, rep.kkt.scale, rep.objective, rep.terminal_slack); }
+        if std::env::var_os("VERBOSE").is_some() {
+            eprintln!(
+                "{k} {:?} it {} kkt {:.2e} {:.2e} {:.2e} scale {:.1e} obj {:.4e} slack {:.2e}",
+                rep.status,
+                rep.iterations,
+                rep.kkt.stationarity,
+                rep.kkt.feasibility,
+                rep.kkt.complementarity,
+                rep.kkt.scale,
+                rep.objective,
+                rep.terminal_slack
+            );
+        }
         let next = planner.trajectory()[6..12].to_vec();
         w.q_prev.copy_from_slice(&w.q_current);
         w.q_current.copy_from_slice(&next);

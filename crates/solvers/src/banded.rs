@@ -11,7 +11,9 @@
 //! slacks at the start point), floored away from the boundary. Every buffer
 //! is allocated in `setup`; `solve` allocates nothing.
 
-use sinew_core::qp::{Cone, QpCapabilities, QpError, QpInfo, QpProblem, QpSettings, QpSolver, QpStatus};
+use sinew_core::qp::{
+    Cone, QpCapabilities, QpError, QpInfo, QpProblem, QpSettings, QpSolver, QpStatus,
+};
 use std::time::Instant;
 
 /// A banded primal-dual interior-point backend.
@@ -116,7 +118,11 @@ impl BandedIpm {
             if !d.is_finite() {
                 return false;
             }
-            let djj = if d > 1e-13 * (1.0 + diag_orig.abs()) { d.sqrt() } else { 1e32 };
+            let djj = if d > 1e-13 * (1.0 + diag_orig.abs()) {
+                d.sqrt()
+            } else {
+                1e32
+            };
             band[j * w + bw] = djj;
             for i in j + 1..(j + w).min(n) {
                 let lo_i = i - bw.min(i); // first column stored in row i
@@ -142,7 +148,12 @@ impl BandedIpm {
         for i in 0..n {
             let lo = i.saturating_sub(bw);
             let ri = i * w + (lo + bw - i);
-            let v = y[i] - band[ri..ri + (i - lo)].iter().zip(&y[lo..i]).map(|(a, b)| a * b).sum::<f64>();
+            let v = y[i]
+                - band[ri..ri + (i - lo)]
+                    .iter()
+                    .zip(&y[lo..i])
+                    .map(|(a, b)| a * b)
+                    .sum::<f64>();
             y[i] = v / band[i * w + bw];
         }
         for i in (0..n).rev() {
@@ -215,7 +226,10 @@ fn max_step(v: &[f64], dv: &[f64]) -> f64 {
 
 impl QpSolver for BandedIpm {
     fn capabilities(&self) -> QpCapabilities {
-        QpCapabilities { second_order_cones: false, warm_start: true }
+        QpCapabilities {
+            second_order_cones: false,
+            warm_start: true,
+        }
     }
 
     fn name(&self) -> &'static str {
@@ -308,8 +322,20 @@ impl QpSolver for BandedIpm {
         Ok(())
     }
 
-    fn solve(&mut self, p: &QpProblem, warm: Option<(&[f64], &[f64])>, x: &mut [f64], z: &mut [f64]) -> Result<QpInfo, QpError> {
-        if !self.ready || p.n() != self.n || p.m() != self.m || x.len() != self.n || z.len() != self.m || p.a.nzval.len() != self.rval.len() {
+    fn solve(
+        &mut self,
+        p: &QpProblem,
+        warm: Option<(&[f64], &[f64])>,
+        x: &mut [f64],
+        z: &mut [f64],
+    ) -> Result<QpInfo, QpError> {
+        if !self.ready
+            || p.n() != self.n
+            || p.m() != self.m
+            || x.len() != self.n
+            || z.len() != self.m
+            || p.a.nzval.len() != self.rval.len()
+        {
             return Err(QpError::NotSetUp);
         }
         let start = Instant::now();
@@ -327,7 +353,10 @@ impl QpSolver for BandedIpm {
         self.assemble();
         self.load_p(p, reg);
         if !self.factor() {
-            return Ok(QpInfo { status: QpStatus::NumericalError, iterations: 0 });
+            return Ok(QpInfo {
+                status: QpStatus::NumericalError,
+                iterations: 0,
+            });
         }
         for i in 0..n {
             self.rhs[i] = -p.q[i];
@@ -349,7 +378,13 @@ impl QpSolver for BandedIpm {
             smax = smax.max(v);
         }
         self.tmp_m = ax;
-        let shift_s = if smin < 0.0 { 1.0 - smin } else if smin < 1e-8 { 1.0 } else { 0.0 };
+        let shift_s = if smin < 0.0 {
+            1.0 - smin
+        } else if smin < 1e-8 {
+            1.0
+        } else {
+            0.0
+        };
         let shift_z = if smax > 0.0 { 1.0 + smax } else { 1.0 };
         let zscale = (1.0 + qnorm) / (1.0 + bnorm);
         match warm.filter(|(wx, wz)| wx.len() == n && wz.len() == m) {
@@ -397,7 +432,10 @@ impl QpSolver for BandedIpm {
             let mu = gap / m.max(1) as f64;
             let pres = self.rp.iter().fold(0.0_f64, |a, v| a.max(v.abs()));
             let dres = self.rd.iter().fold(0.0_f64, |a, v| a.max(v.abs()));
-            if pres <= self.tol * (1.0 + bnorm) && dres <= self.tol * (1.0 + qnorm) && gap <= self.tol * (1.0 + px.abs()) {
+            if pres <= self.tol * (1.0 + bnorm)
+                && dres <= self.tol * (1.0 + qnorm)
+                && gap <= self.tol * (1.0 + px.abs())
+            {
                 status = QpStatus::Solved;
                 break;
             }
@@ -422,7 +460,14 @@ impl QpSolver for BandedIpm {
             }
             self.direction();
             let a_aff = max_step(&self.s, &self.ds).min(max_step(&self.z, &self.dz));
-            let mu_aff: f64 = self.s.iter().zip(&self.ds).zip(self.z.iter().zip(&self.dz)).map(|((s, ds), (z, dz))| (s + a_aff * ds) * (z + a_aff * dz)).sum::<f64>() / m.max(1) as f64;
+            let mu_aff: f64 = self
+                .s
+                .iter()
+                .zip(&self.ds)
+                .zip(self.z.iter().zip(&self.dz))
+                .map(|((s, ds), (z, dz))| (s + a_aff * ds) * (z + a_aff * dz))
+                .sum::<f64>()
+                / m.max(1) as f64;
             let sigma = (mu_aff / mu).powi(3).clamp(0.0, 1.0);
             self.ds_aff.copy_from_slice(&self.ds);
             self.dz_aff.copy_from_slice(&self.dz);
@@ -431,7 +476,8 @@ impl QpSolver for BandedIpm {
                 self.rc[r] = self.s[r] * self.z[r] + self.ds_aff[r] * self.dz_aff[r] - sigma * mu;
             }
             self.direction();
-            let alpha = (0.99 * max_step(&self.s, &self.ds).min(max_step(&self.z, &self.dz))).min(1.0);
+            let alpha =
+                (0.99 * max_step(&self.s, &self.ds).min(max_step(&self.z, &self.dz))).min(1.0);
             for i in 0..n {
                 self.x[i] += alpha * self.dx[i];
             }
@@ -443,7 +489,9 @@ impl QpSolver for BandedIpm {
         }
         x.copy_from_slice(&self.x);
         z.copy_from_slice(&self.z);
-        Ok(QpInfo { status, iterations: it })
+        Ok(QpInfo {
+            status,
+            iterations: it,
+        })
     }
 }
-

@@ -7,8 +7,12 @@
 //! start; a given starting point is ignored.
 
 use clarabel::algebra::CscMatrix as ClCsc;
-use clarabel::solver::{DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
-use sinew_core::qp::{Cone, CscMatrix, QpCapabilities, QpError, QpInfo, QpProblem, QpSettings, QpSolver, QpStatus};
+use clarabel::solver::{
+    DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
+};
+use sinew_core::qp::{
+    Cone, CscMatrix, QpCapabilities, QpError, QpInfo, QpProblem, QpSettings, QpSolver, QpStatus,
+};
 
 /// Clarabel behind [`QpSolver`].
 #[derive(Default)]
@@ -25,7 +29,13 @@ impl ClarabelQp {
 }
 
 fn csc(m: &CscMatrix) -> ClCsc<f64> {
-    ClCsc::new(m.nrows, m.ncols, m.colptr.clone(), m.rowval.clone(), m.nzval.clone())
+    ClCsc::new(
+        m.nrows,
+        m.ncols,
+        m.colptr.clone(),
+        m.rowval.clone(),
+        m.nzval.clone(),
+    )
 }
 
 fn settings(s: &QpSettings) -> Result<DefaultSettings<f64>, QpError> {
@@ -45,7 +55,10 @@ fn settings(s: &QpSettings) -> Result<DefaultSettings<f64>, QpError> {
 
 impl QpSolver for ClarabelQp {
     fn capabilities(&self) -> QpCapabilities {
-        QpCapabilities { second_order_cones: true, warm_start: false }
+        QpCapabilities {
+            second_order_cones: true,
+            warm_start: false,
+        }
     }
 
     fn name(&self) -> &'static str {
@@ -69,12 +82,20 @@ impl QpSolver for ClarabelQp {
         Ok(())
     }
 
-    fn solve(&mut self, p: &QpProblem, _warm: Option<(&[f64], &[f64])>, x: &mut [f64], z: &mut [f64]) -> Result<QpInfo, QpError> {
+    fn solve(
+        &mut self,
+        p: &QpProblem,
+        _warm: Option<(&[f64], &[f64])>,
+        x: &mut [f64],
+        z: &mut [f64],
+    ) -> Result<QpInfo, QpError> {
         let solver = self.solver.as_mut().ok_or(QpError::NotSetUp)?;
         if self.dims != (p.n(), p.m()) || x.len() != p.n() || z.len() != p.m() {
             return Err(QpError::NotSetUp);
         }
-        let up = |r: Result<(), clarabel::solver::DataUpdateError>| r.map_err(|e| QpError::Setup(e.to_string()));
+        let up = |r: Result<(), clarabel::solver::DataUpdateError>| {
+            r.map_err(|e| QpError::Setup(e.to_string()))
+        };
         up(solver.update_P(&p.p.nzval))?;
         up(solver.update_q(&p.q))?;
         up(solver.update_A(&p.a.nzval))?;
@@ -88,10 +109,17 @@ impl QpSolver for ClarabelQp {
             SolverStatus::AlmostSolved => QpStatus::AlmostSolved,
             SolverStatus::MaxIterations => QpStatus::MaxIterations,
             SolverStatus::MaxTime => QpStatus::TimeLimit,
-            SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => QpStatus::PrimalInfeasible,
-            SolverStatus::DualInfeasible | SolverStatus::AlmostDualInfeasible => QpStatus::DualInfeasible,
+            SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => {
+                QpStatus::PrimalInfeasible
+            }
+            SolverStatus::DualInfeasible | SolverStatus::AlmostDualInfeasible => {
+                QpStatus::DualInfeasible
+            }
             _ => QpStatus::NumericalError,
         };
-        Ok(QpInfo { status, iterations: sol.iterations })
+        Ok(QpInfo {
+            status,
+            iterations: sol.iterations,
+        })
     }
 }

@@ -7,7 +7,9 @@
 //! OSQP updates its matrices in place and refactors.
 
 use osqp::{CscMatrix as OsqpCsc, Problem, Settings, Status};
-use sinew_core::qp::{Cone, CscMatrix, QpCapabilities, QpError, QpInfo, QpProblem, QpSettings, QpSolver, QpStatus};
+use sinew_core::qp::{
+    Cone, CscMatrix, QpCapabilities, QpError, QpInfo, QpProblem, QpSettings, QpSolver, QpStatus,
+};
 use std::borrow::Cow;
 
 /// OSQP's "infinity".
@@ -50,7 +52,10 @@ fn csc(m: &CscMatrix) -> OsqpCsc<'_> {
 
 impl QpSolver for OsqpQp {
     fn capabilities(&self) -> QpCapabilities {
-        QpCapabilities { second_order_cones: false, warm_start: true }
+        QpCapabilities {
+            second_order_cones: false,
+            warm_start: true,
+        }
     }
 
     fn name(&self) -> &'static str {
@@ -85,8 +90,18 @@ impl QpSolver for OsqpQp {
         Ok(())
     }
 
-    fn solve(&mut self, p: &QpProblem, warm: Option<(&[f64], &[f64])>, x: &mut [f64], z: &mut [f64]) -> Result<QpInfo, QpError> {
-        if self.problem.is_none() || self.dims != (p.n(), p.m()) || x.len() != p.n() || z.len() != p.m() {
+    fn solve(
+        &mut self,
+        p: &QpProblem,
+        warm: Option<(&[f64], &[f64])>,
+        x: &mut [f64],
+        z: &mut [f64],
+    ) -> Result<QpInfo, QpError> {
+        if self.problem.is_none()
+            || self.dims != (p.n(), p.m())
+            || x.len() != p.n()
+            || z.len() != p.m()
+        {
             return Err(QpError::NotSetUp);
         }
         self.bounds(&p.b);
@@ -104,8 +119,12 @@ impl QpSolver for OsqpQp {
             Status::SolvedInaccurate(_) => QpStatus::AlmostSolved,
             Status::MaxIterationsReached(_) => QpStatus::MaxIterations,
             Status::TimeLimitReached(_) => QpStatus::TimeLimit,
-            Status::PrimalInfeasible(_) | Status::PrimalInfeasibleInaccurate(_) => QpStatus::PrimalInfeasible,
-            Status::DualInfeasible(_) | Status::DualInfeasibleInaccurate(_) => QpStatus::DualInfeasible,
+            Status::PrimalInfeasible(_) | Status::PrimalInfeasibleInaccurate(_) => {
+                QpStatus::PrimalInfeasible
+            }
+            Status::DualInfeasible(_) | Status::DualInfeasibleInaccurate(_) => {
+                QpStatus::DualInfeasible
+            }
             _ => QpStatus::NumericalError,
         };
         if let Some(sol) = result.solution() {

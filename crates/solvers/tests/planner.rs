@@ -13,7 +13,11 @@ use sinew_solvers::ClarabelQp;
 
 pub const Q0: [f64; 6] = [0.6, 0.2, 0.5, -0.3, 0.4, 0.5];
 
-fn planner<S: QpSolver>(solver: S, horizon: usize, settings: PlannerSettings) -> Planner<TendonPccRobot, S> {
+fn planner<S: QpSolver>(
+    solver: S,
+    horizon: usize,
+    settings: PlannerSettings,
+) -> Planner<TendonPccRobot, S> {
     Planner::new(paper_robot(), solver, horizon, settings).unwrap()
 }
 
@@ -21,17 +25,40 @@ fn planner<S: QpSolver>(solver: S, horizon: usize, settings: PlannerSettings) ->
 pub fn windows() -> Vec<(&'static str, Window)> {
     let r = paper_robot();
     // A target that needs every segment bent to its limit in one plane.
-    let curled = r.tip_pose(&[1.5, 0.0, 1.5, 0.0, 1.5, 0.0]).unwrap().translation.vector;
+    let curled = r
+        .tip_pose(&[1.5, 0.0, 1.5, 0.0, 1.5, 0.0])
+        .unwrap()
+        .translation
+        .vector;
     vec![
-        ("slow", moving_window(&r, &Q0, 20, 0.05, Vector3::new(0.0, 0.05, 0.0))),
-        ("far", fixed_target_window(&Q0, 20, 0.05, Vector3::new(0.3, 0.3, 0.3))),
-        ("curled", fixed_target_window(&[1.2, 0.0, 1.2, 0.0, 1.2, 0.0], 20, 0.05, curled + Vector3::new(0.01, 0.0, -0.01))),
-        ("unreachable", fixed_target_window(&Q0, 20, 0.05, Vector3::new(1.0, 0.0, 0.0))),
+        (
+            "slow",
+            moving_window(&r, &Q0, 20, 0.05, Vector3::new(0.0, 0.05, 0.0)),
+        ),
+        (
+            "far",
+            fixed_target_window(&Q0, 20, 0.05, Vector3::new(0.3, 0.3, 0.3)),
+        ),
+        (
+            "curled",
+            fixed_target_window(
+                &[1.2, 0.0, 1.2, 0.0, 1.2, 0.0],
+                20,
+                0.05,
+                curled + Vector3::new(0.01, 0.0, -0.01),
+            ),
+        ),
+        (
+            "unreachable",
+            fixed_target_window(&Q0, 20, 0.05, Vector3::new(1.0, 0.0, 0.0)),
+        ),
     ]
 }
 
 fn settings() -> PlannerSettings {
-    PlannerSettings::default().with_max_iter(150).with_warm_start(WarmStart::Cold)
+    PlannerSettings::default()
+        .with_max_iter(150)
+        .with_warm_start(WarmStart::Cold)
 }
 
 /// Finite-difference gradient of the objective of Eq. 16 with respect to the
@@ -58,7 +85,14 @@ fn returned_plans_satisfy_kkt() {
     for (name, w) in windows() {
         let mut p = planner(ClarabelQp::new(), 20, settings());
         let rep = p.plan(&w).unwrap().clone();
-        assert!(matches!(rep.status, PlanStatus::Converged | PlanStatus::TerminalRelaxed), "{name}: {:?}", rep.status);
+        assert!(
+            matches!(
+                rep.status,
+                PlanStatus::Converged | PlanStatus::TerminalRelaxed
+            ),
+            "{name}: {:?}",
+            rep.status
+        );
         // Independent check: stationarity with a finite-difference gradient of
         // the objective, the QP's constraint Jacobian at the plan and its multipliers.
         let mut g = fd_gradient(&mut p, &w);
@@ -75,13 +109,25 @@ fn returned_plans_satisfy_kkt() {
         for cone in &qp.cones {
             let d = cone.dim();
             let (s, zc) = (&qp.b[row..row + d], &z[row..row + d]);
-            assert!(cone.violation(s) <= 1e-7, "{name}: infeasible row {row}: {s:?}");
-            assert!(cone.violation(zc) <= 1e-6 * (1.0 + zc.iter().fold(0.0_f64, |m, v| m.max(v.abs()))), "{name}: dual not in cone at {row}");
+            assert!(
+                cone.violation(s) <= 1e-7,
+                "{name}: infeasible row {row}: {s:?}"
+            );
+            assert!(
+                cone.violation(zc) <= 1e-6 * (1.0 + zc.iter().fold(0.0_f64, |m, v| m.max(v.abs()))),
+                "{name}: dual not in cone at {row}"
+            );
             let dot: f64 = s.iter().zip(zc).map(|(a, b)| a * b).sum();
-            assert!(dot.abs() <= 1e-4, "{name}: complementarity {dot:e} at row {row} ({cone:?})");
+            assert!(
+                dot.abs() <= 1e-4,
+                "{name}: complementarity {dot:e} at row {row} ({cone:?})"
+            );
             if let Cone::Nonnegative(_) = cone {
                 for (a, b) in s.iter().zip(zc) {
-                    assert!((a * b).abs() <= 1e-4, "{name}: complementarity at row {row}");
+                    assert!(
+                        (a * b).abs() <= 1e-4,
+                        "{name}: complementarity at row {row}"
+                    );
                 }
             }
             row += d;
@@ -97,8 +143,14 @@ fn curvature_limit_is_active_and_respected() {
     let rep = p.plan(&w).unwrap().clone();
     assert!(rep.max_violation.curvature <= 1e-7, "{rep:?}");
     let r = paper_robot();
-    let kmax = (1..=20).flat_map(|i| (0..3).map(move |s| (i, s))).map(|(i, s)| r.curvature(p.node(i), s).unwrap()).fold(0.0_f64, f64::max);
-    assert!((kmax - 7.5).abs() < 1e-6, "curvature limit not active: max κ = {kmax}");
+    let kmax = (1..=20)
+        .flat_map(|i| (0..3).map(move |s| (i, s)))
+        .map(|(i, s)| r.curvature(p.node(i), s).unwrap())
+        .fold(0.0_f64, f64::max);
+    assert!(
+        (kmax - 7.5).abs() < 1e-6,
+        "curvature limit not active: max κ = {kmax}"
+    );
 }
 
 #[test]
@@ -121,16 +173,26 @@ fn slow_reachable_target_is_tracked() {
 
 #[test]
 fn unreachable_target_relaxes_the_terminal_constraint_within_limits() {
-    let (_, w) = windows().into_iter().find(|(n, _)| *n == "unreachable").unwrap();
+    let (_, w) = windows()
+        .into_iter()
+        .find(|(n, _)| *n == "unreachable")
+        .unwrap();
     let mut p = planner(ClarabelQp::new(), 20, settings());
     let rep = p.plan(&w).unwrap().clone();
     assert_eq!(rep.status, PlanStatus::TerminalRelaxed, "{rep:?}");
     assert!(rep.terminal_slack > 0.4 && rep.terminal_slack.is_finite());
     assert!(p.trajectory().iter().all(|v| v.is_finite()));
     let mv = rep.max_violation;
-    assert!(mv.curvature <= 1e-7 && mv.travel <= 1e-9 && mv.rate <= 1e-7, "{mv:?}");
+    assert!(
+        mv.curvature <= 1e-7 && mv.travel <= 1e-9 && mv.rate <= 1e-7,
+        "{mv:?}"
+    );
     // The tip still gets as close as it can: nearly stretched towards the target.
-    let tip = paper_robot().tip_pose(p.node(20)).unwrap().translation.vector;
+    let tip = paper_robot()
+        .tip_pose(p.node(20))
+        .unwrap()
+        .translation
+        .vector;
     assert!(tip.x > 0.5, "tip {tip:?}");
 }
 
@@ -144,33 +206,60 @@ fn a_target_beyond_the_rate_limits_is_relaxed_too() {
     assert!(rep.max_violation.rate <= 1e-7);
     // Every rate limit is used at some node: the plan goes flat out.
     let lim = 1.5 * 0.05;
-    let max_step = (1..=4).flat_map(|i| (0..6).map(move |c| (i, c))).map(|(i, c)| (p.node(i)[c] - p.node(i - 1)[c]).abs()).fold(0.0_f64, f64::max);
-    assert!((max_step - lim).abs() < 1e-6, "max step {max_step} vs limit {lim}");
+    let max_step = (1..=4)
+        .flat_map(|i| (0..6).map(move |c| (i, c)))
+        .map(|(i, c)| (p.node(i)[c] - p.node(i - 1)[c]).abs())
+        .fold(0.0_f64, f64::max);
+    assert!(
+        (max_step - lim).abs() < 1e-6,
+        "max step {max_step} vs limit {lim}"
+    );
 }
 
 #[test]
 fn warm_start_by_shifting_converges_faster_than_cold() {
     let r = paper_robot();
     let w0 = moving_window(&r, &Q0, 20, 0.05, Vector3::new(0.0, 0.05, 0.02));
-    let mut warm = planner(ClarabelQp::new(), 20, PlannerSettings::default().with_warm_start(WarmStart::Shift));
+    let mut warm = planner(
+        ClarabelQp::new(),
+        20,
+        PlannerSettings::default().with_warm_start(WarmStart::Shift),
+    );
     warm.plan(&w0).unwrap();
     // Next window: the robot moved to node 1, targets slide by one node.
     let mut w1 = w0.clone();
     w1.q_prev = w0.q_current.clone();
     w1.q_current = warm.node(1).to_vec();
-    w1.targets = (1..=21).map(|i| w0.targets[0] + Vector3::new(0.0, 0.05, 0.02) * (i as f64 * 0.05)).collect();
+    w1.targets = (1..=21)
+        .map(|i| w0.targets[0] + Vector3::new(0.0, 0.05, 0.02) * (i as f64 * 0.05))
+        .collect();
     let warm_it = warm.plan(&w1).unwrap().iterations;
-    let mut cold = planner(ClarabelQp::new(), 20, PlannerSettings::default().with_warm_start(WarmStart::Cold));
+    let mut cold = planner(
+        ClarabelQp::new(),
+        20,
+        PlannerSettings::default().with_warm_start(WarmStart::Cold),
+    );
     let cold_rep = cold.plan(&w1).unwrap().clone();
     assert_eq!(cold_rep.status, PlanStatus::Converged);
-    assert!(warm_it < cold_rep.iterations, "warm {warm_it} vs cold {}", cold_rep.iterations);
-    eprintln!("SQP iterations: warm {warm_it}, cold {}", cold_rep.iterations);
+    assert!(
+        warm_it < cold_rep.iterations,
+        "warm {warm_it} vs cold {}",
+        cold_rep.iterations
+    );
+    eprintln!(
+        "SQP iterations: warm {warm_it}, cold {}",
+        cold_rep.iterations
+    );
 }
 
 #[test]
 fn real_time_iteration_mode_caps_iterations() {
     let (_, w) = windows().into_iter().find(|(n, _)| *n == "far").unwrap();
-    let mut p = planner(ClarabelQp::new(), 20, PlannerSettings::default().with_rti(2));
+    let mut p = planner(
+        ClarabelQp::new(),
+        20,
+        PlannerSettings::default().with_rti(2),
+    );
     let rep = p.plan(&w).unwrap().clone();
     assert_eq!(rep.iterations, 2);
     assert_eq!(rep.status, PlanStatus::IterationLimit);
@@ -179,8 +268,15 @@ fn real_time_iteration_mode_caps_iterations() {
 
 #[test]
 fn time_budget_is_respected_with_a_status() {
-    let (_, w) = windows().into_iter().find(|(n, _)| *n == "unreachable").unwrap();
-    let mut p = planner(ClarabelQp::new(), 20, settings().with_time_budget(std::time::Duration::from_micros(1)));
+    let (_, w) = windows()
+        .into_iter()
+        .find(|(n, _)| *n == "unreachable")
+        .unwrap();
+    let mut p = planner(
+        ClarabelQp::new(),
+        20,
+        settings().with_time_budget(std::time::Duration::from_micros(1)),
+    );
     let rep = p.plan(&w).unwrap().clone();
     assert_eq!(rep.status, PlanStatus::TimeLimit);
     assert!(rep.iterations <= 1);
@@ -211,10 +307,28 @@ fn agree_with_clarabel<S: QpSolver>(make: impl Fn() -> S) {
         let ra = a.plan(&w).unwrap().clone();
         let rb = b.plan(&w).unwrap().clone();
         let rel = (ra.objective - rb.objective).abs() / ra.objective.abs().max(1e-12);
-        eprintln!("{name}: clarabel {:.9e} ({:?}, {} it), {} {:.9e} ({:?}, {} it), rel {rel:.2e}", ra.objective, ra.status, ra.iterations, b.solver_name(), rb.objective, rb.status, rb.iterations);
+        eprintln!(
+            "{name}: clarabel {:.9e} ({:?}, {} it), {} {:.9e} ({:?}, {} it), rel {rel:.2e}",
+            ra.objective,
+            ra.status,
+            ra.iterations,
+            b.solver_name(),
+            rb.objective,
+            rb.status,
+            rb.iterations
+        );
         assert!(rel <= 1e-4, "{name}: objectives differ by {rel:e}");
-        assert!(rb.max_violation.curvature <= 1e-6 && rb.max_violation.rate <= 1e-6 && rb.max_violation.travel <= 1e-6, "{name}: {:?}", rb.max_violation);
-        assert!((ra.terminal_slack - rb.terminal_slack).abs() <= 1e-4, "{name}: slack");
+        assert!(
+            rb.max_violation.curvature <= 1e-6
+                && rb.max_violation.rate <= 1e-6
+                && rb.max_violation.travel <= 1e-6,
+            "{name}: {:?}",
+            rb.max_violation
+        );
+        assert!(
+            (ra.terminal_slack - rb.terminal_slack).abs() <= 1e-4,
+            "{name}: slack"
+        );
     }
 }
 
@@ -234,9 +348,26 @@ fn banded_plans_satisfy_kkt_and_limits() {
     for (name, w) in windows() {
         let mut p = planner(sinew_solvers::BandedIpm::new(), 20, settings());
         let rep = p.plan(&w).unwrap().clone();
-        assert!(matches!(rep.status, PlanStatus::Converged | PlanStatus::TerminalRelaxed), "{name}: {:?}", rep.status);
-        assert!(rep.kkt.stationarity <= p.settings().tol_stationarity * rep.kkt.scale, "{name}: {:?}", rep.kkt);
+        assert!(
+            matches!(
+                rep.status,
+                PlanStatus::Converged | PlanStatus::TerminalRelaxed
+            ),
+            "{name}: {:?}",
+            rep.status
+        );
+        assert!(
+            rep.kkt.stationarity <= p.settings().tol_stationarity * rep.kkt.scale,
+            "{name}: {:?}",
+            rep.kkt
+        );
         // Rows are met to 1e-7 rad; in curvature units (÷ L = 0.2 m) that is 5e-7 1/m.
-        assert!(rep.max_violation.curvature <= 5e-7 && rep.max_violation.rate <= 1e-6 && rep.max_violation.travel <= 1e-9, "{name}: {:?}", rep.max_violation);
+        assert!(
+            rep.max_violation.curvature <= 5e-7
+                && rep.max_violation.rate <= 1e-6
+                && rep.max_violation.travel <= 1e-9,
+            "{name}: {:?}",
+            rep.max_violation
+        );
     }
 }

@@ -14,21 +14,40 @@ pub fn paper_robot() -> TendonPccRobot {
         tendon_travel: 0.04,
         max_bending_rate: 1.5,
     };
-    TendonPccRobot::new(RobotSpec { segments: vec![seg.clone(), seg.clone(), seg], base: Isometry3::identity(), convention: Convention::TorsionFree }).unwrap()
+    TendonPccRobot::new(RobotSpec {
+        segments: vec![seg.clone(), seg.clone(), seg],
+        base: Isometry3::identity(),
+        convention: Convention::TorsionFree,
+    })
+    .unwrap()
 }
 
 pub fn weights(n: usize) -> Weights {
-    Weights { accel: vec![1e-3; n], align: [1.0; 3], vel: vec![1.0; n], lambda_align: 1e3, lambda_vel: 1e-1 }
+    Weights {
+        accel: vec![1e-3; n],
+        align: [1.0; 3],
+        vel: vec![1.0; n],
+        lambda_align: 1e3,
+        lambda_vel: 1e-1,
+    }
 }
 
 /// A window whose targets move from the tip at `q0` along `velocity` [m/s].
-pub fn moving_window(robot: &TendonPccRobot, q0: &[f64], horizon: usize, dt: f64, velocity: Vector3<f64>) -> Window {
+pub fn moving_window(
+    robot: &TendonPccRobot,
+    q0: &[f64],
+    horizon: usize,
+    dt: f64,
+    velocity: Vector3<f64>,
+) -> Window {
     let p0 = robot.tip_pose(q0).unwrap().translation.vector;
     Window {
         dt,
         q_prev: q0.to_vec(),
         q_current: q0.to_vec(),
-        targets: (0..=horizon).map(|i| p0 + velocity * (i as f64 * dt)).collect(),
+        targets: (0..=horizon)
+            .map(|i| p0 + velocity * (i as f64 * dt))
+            .collect(),
         weights: weights(q0.len()),
         terminal_tolerance: 0.005,
     }

@@ -1,0 +1,224 @@
+//! WINDOW.json: one planning window for `sinew plan` (see the README for the
+//! schema). Syntax errors name the line and column; invalid values name the
+//! field.
+
+use nalgebra::Vector3;
+use serde::Deserialize;
+use sinew_core::planner::{PlannerSettings, WarmStart};
+use sinew_core::window::{Weights, Window};
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+use thiserror::Error;
+
+/// A window file that could not be used.
+#[derive(Debug, Error)]
+pub enum WindowFileError {
+    /// The file could not be read.
+    #[error("{file}: cannot read: {source}")]
+    Io {
+        /// The file.
+        file: PathBuf,
+        /// The OS error.
+        source: std::io::Error,
+    },
+    /// Not valid JSON, an unknown or missing field, or a wrong type.
+    #[error("{file}:{line}:{column}: {reason}")]
+    Syntax {
+        /// The file.
+        file: PathBuf,
+        /// 1-based line.
+        line: usize,
+        /// 1-based column.
+        column: usize,
+        /// What the parser said.
+        reason: String,
+    },
+    /// A value is unacceptable.
+    #[error("{file}: `{field}`: {reason}")]
+    Invalid {
+        /// The file.
+        file: PathBuf,
+        /// The field, e.g. `dt`, `targets[3]`, `weights.accel`.
+        field: String,
+        /// Why.
+        reason: String,
+    },
+}
+
+#[derive(Deserialize)]
+#[serde(untagged)]
+enum Diagonal {
+    Scalar(f64),
+    Diagonal(Vec<f64>),
+}
+
+impl Diagonal {
+    fn expand(&self, n: usize) -> Vec<f64> {
+        match self {
+            Diagonal::Scalar(v) => vec![*v; n],
+            Diagonal::Diagonal(v) => v.clone(),
+        }
+    }
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawWeights {
+    accel: Diagonal,
+    align: Diagonal,
+    vel: Diagonal,
+    lambda_align: f64,
+    lambda_vel: f64,
+}
+
+/// Solver options a window file may carry (all optional).
+#[derive(Deserialize, Default, Debug, Clone, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct SolverOptions {
+    /// QP backend name (`clarabel`, `banded`, `osqp`).
+    pub backend: Option<String>,
+    /// SQP iteration cap.
+    pub max_iter: Option<usize>,
+    /// Real-time-iteration mode: SQP iterations per step.
+    pub rti_iterations: Option<usize>,
+    /// Wall-clock budget of the step [ms].
+    pub time_budget_ms: Option<f64>,
+    /// Stationarity tolerance (relative).
+    pub tol_stationarity: Option<f64>,
+    /// Feasibility tolerance.
+    pub tol_feasibility: Option<f64>,
+    /// L1 penalty ρ on the terminal slack.
+    pub terminal_penalty: Option<f64>,
+    /// QP backend iteration cap.
+    pub qp_max_iter: Option<u32>,
+    /// QP backend tolerance.
+    pub qp_tolerance: Option<f64>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawWindow {
+    dt: f64,
+    q_prev: Vec<f64>,
+    q_current: Vec<f64>,
+    targets: Vec<[f64; 3]>,
+    weights: RawWeights,
+    terminal_tolerance: f64,
+    #[serde(default)]
+    solver: SolverOptions,
+}
+
+/// A parsed window file: the window and its solver options.
+#[derive(Debug, Clone)]
+pub struct WindowFile {
+    /// The window (validated for the robot's `dof`).
+    pub window: Window,
+    /// Solver options from the file.
+    pub solver: SolverOptions,
+}
+
+impl SolverOptions {
+    /// Apply the options to default planner settings; `field` errors name
+    /// the offending option.
+    pub fn settings(&self) -> Result<PlannerSettings, (String, String)> {
+        let mut s = PlannerSettings::default().with_warm_start(WarmStart::Cold);
+        if let Some(v) = self.max_iter {
+            s.max_iter = v;
+        }
+        s.rti_iterations = self.rti_iterations;
+        if let Some(ms) = self.time_budget_ms {
+            if !(ms.is_finite() && ms > 0.0) {
+                return Err((
+                    "solver.time_budget_ms".into(),
+                    format!("must be a finite number > 0, got {ms}"),
+                ));
+            }
+            s.time_budget = Some(Duration::from_secs_f64(ms * 1e-3));
+        }
+        if let Some(v) = self.tol_stationarity {
+            s.tol_stationarity = v;
+        }
+        if let Some(v) = self.tol_feasibility {
+            s.tol_feasibility = v;
+        }
+        if let Some(v) = self.terminal_penalty {
+            s.terminal_penalty = v;
+        }
+        s.qp.max_iter = self.qp_max_iter;
+        s.qp.tolerance = self.qp_tolerance;
+        s.validate().map_err(|e| match e {
+            sinew_core::planner::PlannerError::Settings { field, reason } => {
+                (format!("solver.{field}"), reason)
+            }
+            other => ("solver".into(), other.to_string()),
+        })?;
+        Ok(s)
+    }
+}
+
+impl WindowFile {
+    /// Parse window JSON for a robot with `dof` configuration coordinates.
+    pub fn from_str(text: &str, file: &Path, dof: usize) -> Result<WindowFile, WindowFileError> {
+        let raw: RawWindow = serde_json::from_str(text).map_err(|e| WindowFileError::Syntax {
+            file: file.to_path_buf(),
+            line: e.line(),
+            column: e.column(),
+            reason: e
+                .to_string()
+                .split(" at line")
+                .next()
+                .unwrap_or_default()
+                .to_string(),
+        })?;
+        let invalid = |field: String, reason: String| WindowFileError::Invalid {
+            file: file.to_path_buf(),
+            field,
+            reason,
+        };
+        let align = raw.weights.align.expand(3);
+        if align.len() != 3 {
+            return Err(invalid(
+                "weights.align".into(),
+                format!(
+                    "needs 3 values (x, y, z) or one number, got {}",
+                    align.len()
+                ),
+            ));
+        }
+        let window = Window {
+            dt: raw.dt,
+            q_prev: raw.q_prev,
+            q_current: raw.q_current,
+            targets: raw
+                .targets
+                .iter()
+                .map(|p| Vector3::new(p[0], p[1], p[2]))
+                .collect(),
+            weights: Weights {
+                accel: raw.weights.accel.expand(dof),
+                align: [align[0], align[1], align[2]],
+                vel: raw.weights.vel.expand(dof),
+                lambda_align: raw.weights.lambda_align,
+                lambda_vel: raw.weights.lambda_vel,
+            },
+            terminal_tolerance: raw.terminal_tolerance,
+        };
+        window
+            .validate(dof)
+            .map_err(|e| invalid(e.field, e.reason))?;
+        raw.solver.settings().map_err(|(f, r)| invalid(f, r))?;
+        Ok(WindowFile {
+            window,
+            solver: raw.solver,
+        })
+    }
+
+    /// Read and parse a window file.
+    pub fn load(path: &Path, dof: usize) -> Result<WindowFile, WindowFileError> {
+        let text = std::fs::read_to_string(path).map_err(|source| WindowFileError::Io {
+            file: path.to_path_buf(),
+            source,
+        })?;
+        WindowFile::from_str(&text, path, dof)
+    }
+}

@@ -1,0 +1,121 @@
+//! No heap allocation per planning step after setup, shown with a counting
+//! global allocator: the whole step with sinew's `BandedIpm` backend
+//! allocates nothing; with Clarabel the count is reported (Clarabel's own
+//! internals allocate a few buffers per solve; see the README).
+
+use nalgebra::{Isometry3, Vector3};
+use sinew_core::planner::{Planner, PlannerSettings};
+use sinew_core::qp::QpSolver;
+use sinew_core::window::{Weights, Window};
+use sinew_models::{evenly_spaced, Convention, RobotSpec, SegmentSpec, TendonPccRobot};
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+struct Counting;
+static ALLOCS: AtomicUsize = AtomicUsize::new(0);
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
+        ALLOCS.fetch_add(1, Ordering::Relaxed);
+        unsafe { System.alloc(l) }
+    }
+    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
+        unsafe { System.dealloc(p, l) }
+    }
+    unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
+        ALLOCS.fetch_add(1, Ordering::Relaxed);
+        unsafe { System.realloc(p, l, n) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+fn robot() -> TendonPccRobot {
+    let seg = SegmentSpec {
+        length: 0.2,
+        tendons: evenly_spaced(4, 0.012, std::f64::consts::FRAC_PI_4),
+        kappa_max: 7.5,
+        tendon_travel: 0.04,
+        max_bending_rate: 1.5,
+    };
+    TendonPccRobot::new(RobotSpec {
+        segments: vec![seg.clone(), seg.clone(), seg],
+        base: Isometry3::identity(),
+        convention: Convention::TorsionFree,
+    })
+    .unwrap()
+}
+
+/// Allocations during `steps` receding-horizon steps after a first (setup) step.
+fn allocations_per_steps<S: QpSolver>(solver: S, settings: PlannerSettings, steps: usize) -> usize {
+    let q0 = [0.6, 0.2, 0.5, -0.3, 0.4, 0.5];
+    let horizon = 20;
+    let mut w = Window {
+        dt: 0.05,
+        q_prev: q0.to_vec(),
+        q_current: q0.to_vec(),
+        targets: vec![Vector3::zeros(); horizon + 1],
+        weights: Weights {
+            accel: vec![1e-3; 6],
+            align: [1.0; 3],
+            vel: vec![1.0; 6],
+            lambda_align: 1e3,
+            lambda_vel: 1e-1,
+        },
+        terminal_tolerance: 0.005,
+    };
+    let centre = Vector3::new(0.25, 0.0, 0.40);
+    let mut next = [0.0; 6];
+    let mut p = Planner::new(robot(), solver, horizon, settings).unwrap();
+    let mut count = 0;
+    for k in 0..=steps {
+        for (i, t) in w.targets.iter_mut().enumerate() {
+            let a = (k + i) as f64 * 0.05;
+            *t = centre + Vector3::new(0.0, 0.05 * a.cos(), 0.05 * a.sin());
+        }
+        let before = ALLOCS.load(Ordering::Relaxed);
+        let status = p.plan(&w).map(|r| r.status);
+        let after = ALLOCS.load(Ordering::Relaxed);
+        assert!(status.is_ok());
+        if k > 0 {
+            count += after - before;
+        }
+        next.copy_from_slice(&p.trajectory()[6..12]);
+        w.q_prev.copy_from_slice(&w.q_current);
+        w.q_current.copy_from_slice(&next);
+    }
+    count
+}
+
+#[test]
+fn planning_steps_do_not_allocate() {
+    // One test function: the counter is global, so nothing else may run at the same time.
+    let banded = allocations_per_steps(
+        sinew_solvers::BandedIpm::new(),
+        PlannerSettings::default(),
+        30,
+    );
+    assert_eq!(
+        banded, 0,
+        "sinew's code path with BandedIpm allocated {banded} times in 30 steps"
+    );
+    let rti = allocations_per_steps(
+        sinew_solvers::BandedIpm::new(),
+        PlannerSettings::default().with_rti(1),
+        30,
+    );
+    assert_eq!(rti, 0);
+    let clarabel = allocations_per_steps(
+        sinew_solvers::ClarabelQp::new(),
+        PlannerSettings::default(),
+        30,
+    );
+    eprintln!("allocations in 30 steps: banded {banded}, banded RTI {rti}, clarabel {clarabel}");
+    #[cfg(feature = "osqp")]
+    {
+        let osqp =
+            allocations_per_steps(sinew_solvers::OsqpQp::new(), PlannerSettings::default(), 30);
+        eprintln!("allocations in 30 steps: osqp {osqp}");
+    }
+}
