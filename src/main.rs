@@ -271,6 +271,7 @@ fn plan(config: &Path, window: &Path, solver: Option<&str>, as_json: bool) -> Cl
             "status": report.status.as_str(),
             "solve_time_us": report.solve_time.as_secs_f64() * 1e6,
             "solver": planner.solver_name(),
+            "kept_previous": report.kept_previous,
             "kkt": {"stationarity": report.kkt.stationarity, "feasibility": report.kkt.feasibility, "complementarity": report.kkt.complementarity},
         });
         println!(
