@@ -7,6 +7,7 @@
 //!   Jacobian, backbone, curvature, limits).
 #![warn(missing_docs)]
 
+pub mod estimator;
 pub mod model;
 
 pub use model::{CurvatureStructure, Jacobian6, KinematicModel, ModelError, Pose};

@@ -104,6 +104,10 @@ pub struct Config {
     pub robot: TendonPccRobot,
     /// The camera, when configured.
     pub camera: Option<CameraConfig>,
+    /// Palm measurement settings (`[vision]`, defaults when absent).
+    pub vision: crate::camera::VisionSettings,
+    /// Target filter settings (`[estimator]`, defaults when absent).
+    pub estimator: sinew_core::estimator::EkfSettings,
 }
 
 #[derive(Deserialize)]
@@ -111,6 +115,162 @@ pub struct Config {
 struct RawFile {
     robot: RawRobot,
     camera: Option<RawCamera>,
+    vision: Option<RawVision>,
+    estimator: Option<RawEstimator>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawVision {
+    nominal_hand_width: Option<Spanned<f64>>,
+    pixel_noise: Option<Spanned<f64>>,
+    hand_width_noise: Option<Spanned<f64>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawEstimator {
+    accel_noise: Option<Spanned<f64>>,
+    angular_accel_noise: Option<Spanned<f64>>,
+    orientation_noise: Option<Spanned<f64>>,
+    initial_velocity_std: Option<Spanned<f64>>,
+    gate_probability: Option<Spanned<f64>>,
+    reinit_after: Option<Spanned<f64>>,
+    max_consecutive_rejections: Option<Spanned<i64>>,
+}
+
+/// A present value must be finite and > 0 (or ≥ 0 with `allow_zero`).
+fn opt_positive(
+    loc: &Locator,
+    v: &Option<Spanned<f64>>,
+    key: &str,
+    default: f64,
+    allow_zero: bool,
+) -> Result<f64, ConfigError> {
+    match v {
+        None => Ok(default),
+        Some(s) => {
+            let x = *s.get_ref();
+            if x.is_finite() && (x > 0.0 || (allow_zero && x == 0.0)) {
+                Ok(x)
+            } else {
+                Err(loc.invalid(
+                    s.span(),
+                    key,
+                    format!(
+                        "must be a finite number {} 0, got {x}",
+                        if allow_zero { "≥" } else { ">" }
+                    ),
+                ))
+            }
+        }
+    }
+}
+
+fn vision(
+    loc: &Locator,
+    raw: &Option<RawVision>,
+) -> Result<crate::camera::VisionSettings, ConfigError> {
+    let d = crate::camera::VisionSettings::default();
+    let Some(v) = raw else { return Ok(d) };
+    Ok(crate::camera::VisionSettings {
+        nominal_hand_width: opt_positive(
+            loc,
+            &v.nominal_hand_width,
+            "vision.nominal_hand_width",
+            d.nominal_hand_width,
+            false,
+        )?,
+        pixel_noise: opt_positive(
+            loc,
+            &v.pixel_noise,
+            "vision.pixel_noise",
+            d.pixel_noise,
+            false,
+        )?,
+        hand_width_noise: opt_positive(
+            loc,
+            &v.hand_width_noise,
+            "vision.hand_width_noise",
+            d.hand_width_noise,
+            true,
+        )?,
+    })
+}
+
+fn estimator(
+    loc: &Locator,
+    raw: &Option<RawEstimator>,
+) -> Result<sinew_core::estimator::EkfSettings, ConfigError> {
+    let d = sinew_core::estimator::EkfSettings::default();
+    let Some(e) = raw else { return Ok(d) };
+    let gate = opt_positive(
+        loc,
+        &e.gate_probability,
+        "estimator.gate_probability",
+        d.gate_probability,
+        false,
+    )?;
+    if gate >= 1.0 {
+        let span = e.gate_probability.as_ref().map_or(0..0, |s| s.span());
+        return Err(loc.invalid(
+            span,
+            "estimator.gate_probability",
+            format!("must lie in (0, 1), got {gate}"),
+        ));
+    }
+    let max_rej = match &e.max_consecutive_rejections {
+        None => d.max_consecutive_rejections,
+        Some(s) => u32::try_from(*s.get_ref())
+            .ok()
+            .filter(|n| *n >= 1)
+            .ok_or_else(|| {
+                loc.invalid(
+                    s.span(),
+                    "estimator.max_consecutive_rejections",
+                    format!("must be a whole number ≥ 1, got {}", s.get_ref()),
+                )
+            })?,
+    };
+    Ok(sinew_core::estimator::EkfSettings {
+        accel_noise: opt_positive(
+            loc,
+            &e.accel_noise,
+            "estimator.accel_noise",
+            d.accel_noise,
+            false,
+        )?,
+        angular_accel_noise: opt_positive(
+            loc,
+            &e.angular_accel_noise,
+            "estimator.angular_accel_noise",
+            d.angular_accel_noise,
+            false,
+        )?,
+        orientation_noise: opt_positive(
+            loc,
+            &e.orientation_noise,
+            "estimator.orientation_noise",
+            d.orientation_noise,
+            false,
+        )?,
+        initial_velocity_std: opt_positive(
+            loc,
+            &e.initial_velocity_std,
+            "estimator.initial_velocity_std",
+            d.initial_velocity_std,
+            false,
+        )?,
+        gate_probability: gate,
+        reinit_after: opt_positive(
+            loc,
+            &e.reinit_after,
+            "estimator.reinit_after",
+            d.reinit_after,
+            false,
+        )?,
+        max_consecutive_rejections: max_rej,
+    })
 }
 
 #[derive(Deserialize)]
@@ -485,6 +645,8 @@ impl Config {
             robot_name: raw.robot.name.clone().unwrap_or_else(|| "robot".into()),
             robot: robot(&loc, &raw.robot)?,
             camera: raw.camera.as_ref().map(|c| camera(&loc, c)).transpose()?,
+            vision: vision(&loc, &raw.vision)?,
+            estimator: estimator(&loc, &raw.estimator)?,
         })
     }
 

@@ -5,8 +5,13 @@
 //! plots ([`plot`]).
 #![warn(missing_docs)]
 
+pub mod camera;
 pub mod config;
+pub mod intent;
+pub mod landmarks;
+pub mod metrics;
 pub mod plot;
+pub mod synth;
 pub mod window;
 
 pub use config::{CameraConfig, CameraMount, Config, ConfigError, Intrinsics};

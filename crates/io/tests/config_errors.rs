@@ -75,6 +75,12 @@ fn bad_files_are_rejected_with_location_key_and_reason() {
         (format!("{}{}", file(SEGMENT), camera.replace("\"tip\"", "\"shoulder\"")), 12, vec!["camera.mount", "unknown mount"]),
         (format!("{}{}distortion = [0.1]\n", file(SEGMENT), camera), 19, vec!["camera.distortion", "k1, k2, p1, p2"]),
         ("[planner]\nx = 1\n".into(), 1, vec!["unknown field", "planner"]),
+        (format!("{}\n[vision]\nnominal_hand_width = 0.0\n", file(SEGMENT)), 12, vec!["vision.nominal_hand_width", "> 0"]),
+        (format!("{}\n[vision]\npixel_noise = -1.0\n", file(SEGMENT)), 12, vec!["vision.pixel_noise"]),
+        (format!("{}\n[estimator]\ngate_probability = 1.5\n", file(SEGMENT)), 12, vec!["estimator.gate_probability", "(0, 1)"]),
+        (format!("{}\n[estimator]\naccel_noise = nan\n", file(SEGMENT)), 12, vec!["estimator.accel_noise", "finite"]),
+        (format!("{}\n[estimator]\nmax_consecutive_rejections = 0\n", file(SEGMENT)), 12, vec!["estimator.max_consecutive_rejections"]),
+        (format!("{}\n[estimator]\nwhatever = 1.0\n", file(SEGMENT)), 12, vec!["unknown field", "whatever"]),
     ];
     for (i, (text, line, fragments)) in cases.iter().enumerate() {
         let err = Config::from_str(text, Path::new("bad.toml"))

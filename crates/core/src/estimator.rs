@@ -1,0 +1,698 @@
+//! Target estimation (paper Sec. III-A, Eq. 13): the [`Estimator`] trait and
+//! an error-state extended Kalman filter on position, velocity, orientation
+//! and angular velocity ([`PoseEkf`]), plus a multi-hand [`Tracker`].
+//!
+//! Frames: positions and orientations are in the **world** frame [m];
+//! angular velocity is in the target's own (body) frame [rad/s]; times in s.
+
+use nalgebra::{Matrix3, SMatrix, SVector, UnitQuaternion, Vector3};
+
+/// One measurement of the target.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TargetMeasurement {
+    /// Time [s].
+    pub t: f64,
+    /// Position, world frame [m].
+    pub position: Vector3<f64>,
+    /// Covariance of `position` [m²].
+    pub position_cov: Matrix3<f64>,
+    /// Orientation world ← target, when measured.
+    pub orientation: Option<UnitQuaternion<f64>>,
+}
+
+/// The filtered target state.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TargetState {
+    /// Time of the state [s].
+    pub t: f64,
+    /// Position [m, world].
+    pub position: Vector3<f64>,
+    /// Velocity [m/s, world].
+    pub velocity: Vector3<f64>,
+    /// Orientation world ← target.
+    pub orientation: UnitQuaternion<f64>,
+    /// Angular velocity [rad/s, body frame].
+    pub angular_velocity: Vector3<f64>,
+    /// Error-state covariance (δp, δv, δθ, δω), 12 × 12.
+    pub covariance: SMatrix<f64, 12, 12>,
+}
+
+/// What an update did.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum UpdateOutcome {
+    /// First measurement (or after a long loss): the state was set from it.
+    Initialized,
+    /// Accepted; `d2` is the squared Mahalanobis distance of the innovation.
+    Accepted {
+        /// Normalized innovation squared.
+        d2: f64,
+    },
+    /// Rejected by the gate (an outlier); the state is unchanged.
+    Rejected {
+        /// Normalized innovation squared.
+        d2: f64,
+    },
+    /// The measurement was older than the state, or not finite: ignored.
+    Ignored,
+}
+
+/// A recursive estimator of a moving target.
+pub trait Estimator {
+    /// Propagate the state to time `t` (no-op when `t` is not later).
+    fn predict(&mut self, t: f64);
+    /// Predict to the measurement's time, then correct with it (or reject it).
+    fn update(&mut self, m: &TargetMeasurement) -> UpdateOutcome;
+    /// The present state, once initialized.
+    fn state(&self) -> Option<&TargetState>;
+    /// Position and its covariance extrapolated to time `t` ≥ state time
+    /// (the forecast of Eq. 14), without changing the state.
+    fn forecast(&self, t: f64) -> Option<(Vector3<f64>, Matrix3<f64>)>;
+    /// Forget everything.
+    fn reset(&mut self);
+}
+
+/// Settings of [`PoseEkf`]. All noise figures are standard deviations.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EkfSettings {
+    /// White-acceleration noise density of the constant-velocity model [m/s²/√Hz].
+    pub accel_noise: f64,
+    /// White angular-acceleration noise density [rad/s²/√Hz].
+    pub angular_accel_noise: f64,
+    /// Orientation measurement noise [rad].
+    pub orientation_noise: f64,
+    /// Initial velocity uncertainty [m/s].
+    pub initial_velocity_std: f64,
+    /// Gate: innovations with Mahalanobis d² above the chi-square quantile of
+    /// this probability are rejected.
+    pub gate_probability: f64,
+    /// After this long without an accepted measurement the next one
+    /// re-initializes the filter [s].
+    pub reinit_after: f64,
+    /// This many rejections in a row also re-initialize (a real jump, not an outlier).
+    pub max_consecutive_rejections: u32,
+}
+
+impl Default for EkfSettings {
+    fn default() -> Self {
+        EkfSettings {
+            accel_noise: 1.0,
+            angular_accel_noise: 3.0,
+            orientation_noise: 0.15,
+            initial_velocity_std: 0.5,
+            gate_probability: 0.999,
+            reinit_after: 1.0,
+            max_consecutive_rejections: 8,
+        }
+    }
+}
+
+/// Quantile of the chi-square distribution with `dof` degrees of freedom:
+/// the `x` with `P(χ² ≤ x) = p` (bisection on the regularized incomplete
+/// gamma function; relative accuracy 1e-10).
+pub fn chi_square_quantile(dof: usize, p: f64) -> f64 {
+    let k = dof.max(1) as f64;
+    let p = p.clamp(1e-12, 1.0 - 1e-12);
+    let (mut lo, mut hi) = (0.0, k + 10.0 * (2.0 * k).sqrt() + 50.0);
+    for _ in 0..200 {
+        let mid = 0.5 * (lo + hi);
+        if chi_square_cdf(dof, mid) < p {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+        if hi - lo <= 1e-10 * hi {
+            break;
+        }
+    }
+    0.5 * (lo + hi)
+}
+
+/// `P(χ²_dof ≤ x)`.
+pub fn chi_square_cdf(dof: usize, x: f64) -> f64 {
+    if x <= 0.0 {
+        return 0.0;
+    }
+    gamma_p(0.5 * dof.max(1) as f64, 0.5 * x)
+}
+
+/// Regularized lower incomplete gamma `P(a, x)` (series for x < a + 1,
+/// continued fraction otherwise; Numerical Recipes §6.2).
+fn gamma_p(a: f64, x: f64) -> f64 {
+    let gln = ln_gamma(a);
+    if x < a + 1.0 {
+        let (mut ap, mut sum, mut del) = (a, 1.0 / a, 1.0 / a);
+        for _ in 0..500 {
+            ap += 1.0;
+            del *= x / ap;
+            sum += del;
+            if del.abs() < sum.abs() * 1e-15 {
+                break;
+            }
+        }
+        sum * (-x + a * x.ln() - gln).exp()
+    } else {
+        let tiny = 1e-300;
+        let mut b = x + 1.0 - a;
+        let mut c = 1.0 / tiny;
+        let mut d = 1.0 / b;
+        let mut h = d;
+        for i in 1..500 {
+            let an = -(i as f64) * (i as f64 - a);
+            b += 2.0;
+            d = an * d + b;
+            if d.abs() < tiny {
+                d = tiny;
+            }
+            c = b + an / c;
+            if c.abs() < tiny {
+                c = tiny;
+            }
+            d = 1.0 / d;
+            let del = d * c;
+            h *= del;
+            if (del - 1.0).abs() < 1e-15 {
+                break;
+            }
+        }
+        1.0 - (-x + a * x.ln() - gln).exp() * h
+    }
+}
+
+/// `ln Γ(x)` for x > 0 (Lanczos, g = 7, 9 terms; ~1e-15).
+fn ln_gamma(x: f64) -> f64 {
+    const G: [f64; 9] = [
+        0.999_999_999_999_809_9,
+        676.5203681218851,
+        -1259.1392167224028,
+        771.323_428_777_653_1,
+        -176.615_029_162_140_6,
+        12.507343278686905,
+        -0.13857109526572012,
+        9.984_369_578_019_572e-6,
+        1.5056327351493116e-7,
+    ];
+    if x < 0.5 {
+        return (std::f64::consts::PI / (std::f64::consts::PI * x).sin()).ln() - ln_gamma(1.0 - x);
+    }
+    let x = x - 1.0;
+    let mut a = G[0];
+    let t = x + 7.5;
+    for (i, g) in G.iter().enumerate().skip(1) {
+        a += g / (x + i as f64);
+    }
+    0.5 * (2.0 * std::f64::consts::PI).ln() + (x + 0.5) * t.ln() - t + a.ln()
+}
+
+/// Standard normal quantile (Acklam's rational approximation, |ε| < 1.2e-9).
+pub fn normal_quantile(p: f64) -> f64 {
+    let p = p.clamp(1e-300, 1.0 - 1e-16);
+    const A: [f64; 6] = [
+        -3.969683028665376e1,
+        2.209460984245205e2,
+        -2.759285104469687e2,
+        1.383_577_518_672_69e2,
+        -3.066479806614716e1,
+        2.506628277459239,
+    ];
+    const B: [f64; 5] = [
+        -5.447609879822406e1,
+        1.615858368580409e2,
+        -1.556989798598866e2,
+        6.680131188771972e1,
+        -1.328068155288572e1,
+    ];
+    const C: [f64; 6] = [
+        -7.784894002430293e-3,
+        -3.223964580411365e-1,
+        -2.400758277161838,
+        -2.549732539343734,
+        4.374664141464968,
+        2.938163982698783,
+    ];
+    const D: [f64; 4] = [
+        7.784695709041462e-3,
+        3.224671290700398e-1,
+        2.445134137142996,
+        3.754408661907416,
+    ];
+    let lo = 0.02425;
+    if p < lo {
+        let q = (-2.0 * p.ln()).sqrt();
+        (((((C[0] * q + C[1]) * q + C[2]) * q + C[3]) * q + C[4]) * q + C[5])
+            / ((((D[0] * q + D[1]) * q + D[2]) * q + D[3]) * q + 1.0)
+    } else if p <= 1.0 - lo {
+        let q = p - 0.5;
+        let r = q * q;
+        (((((A[0] * r + A[1]) * r + A[2]) * r + A[3]) * r + A[4]) * r + A[5]) * q
+            / (((((B[0] * r + B[1]) * r + B[2]) * r + B[3]) * r + B[4]) * r + 1.0)
+    } else {
+        let q = (-2.0 * (1.0 - p).ln()).sqrt();
+        -(((((C[0] * q + C[1]) * q + C[2]) * q + C[3]) * q + C[4]) * q + C[5])
+            / ((((D[0] * q + D[1]) * q + D[2]) * q + D[3]) * q + 1.0)
+    }
+}
+
+type M12 = SMatrix<f64, 12, 12>;
+
+/// Error-state EKF with a constant-velocity, constant-angular-velocity model.
+///
+/// Nominal state `(p, v, q, ω)`; error state `(δp, δv, δθ, δω)` with the
+/// orientation error a body-frame rotation vector, `q_true = q ⊗ Exp(δθ)`.
+/// Position measurements `y = p + noise`; orientation measurements
+/// `Log(q⁻¹ ⊗ q_meas) = δθ + noise`.
+#[derive(Debug, Clone)]
+pub struct PoseEkf {
+    settings: EkfSettings,
+    state: Option<TargetState>,
+    /// Time of the last accepted measurement.
+    last_accepted: f64,
+    consecutive_rejections: u32,
+    gate3: f64,
+}
+
+impl PoseEkf {
+    /// A filter with the given settings (not yet initialized).
+    pub fn new(settings: EkfSettings) -> Self {
+        PoseEkf {
+            gate3: chi_square_quantile(3, settings.gate_probability),
+            settings,
+            state: None,
+            last_accepted: f64::NEG_INFINITY,
+            consecutive_rejections: 0,
+        }
+    }
+
+    /// Settings.
+    pub fn settings(&self) -> &EkfSettings {
+        &self.settings
+    }
+
+    /// Gate threshold on the squared Mahalanobis distance of a position
+    /// (or orientation) innovation (3 degrees of freedom).
+    pub fn gate(&self) -> f64 {
+        self.gate3
+    }
+
+    fn initialize(&mut self, m: &TargetMeasurement) {
+        let mut p = M12::zeros();
+        p.fixed_view_mut::<3, 3>(0, 0).copy_from(&m.position_cov);
+        let sv = self.settings.initial_velocity_std.powi(2);
+        let so = self.settings.orientation_noise.powi(2);
+        for i in 0..3 {
+            p[(3 + i, 3 + i)] = sv;
+            p[(6 + i, 6 + i)] = if m.orientation.is_some() {
+                so
+            } else {
+                std::f64::consts::PI.powi(2)
+            };
+            p[(9 + i, 9 + i)] = 1.0;
+        }
+        self.state = Some(TargetState {
+            t: m.t,
+            position: m.position,
+            velocity: Vector3::zeros(),
+            orientation: m.orientation.unwrap_or_else(UnitQuaternion::identity),
+            angular_velocity: Vector3::zeros(),
+            covariance: p,
+        });
+        self.last_accepted = m.t;
+        self.consecutive_rejections = 0;
+    }
+
+    /// Squared Mahalanobis distance of a measurement's position innovation at
+    /// its time (predicting a copy), or `None` before initialization.
+    pub fn position_distance(&self, m: &TargetMeasurement) -> Option<f64> {
+        let mut copy = self.clone();
+        copy.predict(m.t);
+        let s = copy.state?;
+        let r = m.position - s.position;
+        let cov = s.covariance.fixed_view::<3, 3>(0, 0) + m.position_cov;
+        cov.try_inverse()
+            .map(|inv| (r.transpose() * inv * r)[(0, 0)])
+    }
+}
+
+/// Transition and process noise of the error state over `dt`.
+fn transition(omega: &Vector3<f64>, dt: f64, sa: f64, sw: f64) -> (M12, M12) {
+    let mut f = M12::identity();
+    let rot = UnitQuaternion::from_scaled_axis(omega * dt)
+        .to_rotation_matrix()
+        .into_inner();
+    for i in 0..3 {
+        f[(i, 3 + i)] = dt;
+        f[(6 + i, 9 + i)] = dt;
+    }
+    f.fixed_view_mut::<3, 3>(6, 6).copy_from(&rot.transpose());
+    let mut q = M12::zeros();
+    let (d3, d2, d1) = (dt * dt * dt / 3.0, dt * dt / 2.0, dt);
+    for i in 0..3 {
+        let (a, w) = (sa * sa, sw * sw);
+        q[(i, i)] = a * d3;
+        q[(i, 3 + i)] = a * d2;
+        q[(3 + i, i)] = a * d2;
+        q[(3 + i, 3 + i)] = a * d1;
+        q[(6 + i, 6 + i)] = w * d3;
+        q[(6 + i, 9 + i)] = w * d2;
+        q[(9 + i, 6 + i)] = w * d2;
+        q[(9 + i, 9 + i)] = w * d1;
+    }
+    (f, q)
+}
+
+impl Estimator for PoseEkf {
+    fn predict(&mut self, t: f64) {
+        let (sa, sw) = (self.settings.accel_noise, self.settings.angular_accel_noise);
+        if let Some(s) = &mut self.state {
+            let dt = t - s.t;
+            if !(dt > 0.0 && dt.is_finite()) {
+                return;
+            }
+            let (f, q) = transition(&s.angular_velocity, dt, sa, sw);
+            s.position += s.velocity * dt;
+            s.orientation *= UnitQuaternion::from_scaled_axis(s.angular_velocity * dt);
+            s.covariance = f * s.covariance * f.transpose() + q;
+            s.t = t;
+        }
+    }
+
+    fn update(&mut self, m: &TargetMeasurement) -> UpdateOutcome {
+        if !(m.t.is_finite()
+            && m.position.iter().all(|v| v.is_finite())
+            && m.position_cov.iter().all(|v| v.is_finite()))
+        {
+            return UpdateOutcome::Ignored;
+        }
+        let stale = self.state.as_ref().is_some_and(|s| m.t < s.t);
+        if stale {
+            return UpdateOutcome::Ignored;
+        }
+        if self.state.is_none()
+            || m.t - self.last_accepted > self.settings.reinit_after
+            || self.consecutive_rejections >= self.settings.max_consecutive_rejections
+        {
+            self.initialize(m);
+            return UpdateOutcome::Initialized;
+        }
+        self.predict(m.t);
+        let so2 = self.settings.orientation_noise.powi(2);
+        let Some(s) = self.state.as_mut() else {
+            return UpdateOutcome::Ignored;
+        };
+        let rp = m.position - s.position;
+        // Gate on the position innovation (3 dof): depth jumps are the
+        // outliers that matter. The orientation joins the update only when
+        // its own innovation passes its gate.
+        let sp = s.covariance.fixed_view::<3, 3>(0, 0) + m.position_cov;
+        let Some(sp_inv) = sp.try_inverse() else {
+            return UpdateOutcome::Ignored;
+        };
+        let d2 = (rp.transpose() * sp_inv * rp)[(0, 0)];
+        let accepted = d2 <= self.gate3;
+        let orientation = m.orientation.and_then(|qm| {
+            let rq = (s.orientation.inverse() * qm).scaled_axis();
+            let so = s.covariance.fixed_view::<3, 3>(6, 6) + Matrix3::identity() * so2;
+            let d2q = so
+                .try_inverse()
+                .map(|inv| (rq.transpose() * inv * rq)[(0, 0)])?;
+            (d2q <= self.gate3).then_some(rq)
+        });
+        if accepted {
+            if let Some(rq) = orientation {
+                let mut r = SVector::<f64, 6>::zeros();
+                r.fixed_rows_mut::<3>(0).copy_from(&rp);
+                r.fixed_rows_mut::<3>(3).copy_from(&rq);
+                let mut h = SMatrix::<f64, 6, 12>::zeros();
+                for i in 0..3 {
+                    h[(i, i)] = 1.0;
+                    h[(3 + i, 6 + i)] = 1.0;
+                }
+                let mut rr = SMatrix::<f64, 6, 6>::zeros();
+                rr.fixed_view_mut::<3, 3>(0, 0).copy_from(&m.position_cov);
+                for i in 0..3 {
+                    rr[(3 + i, 3 + i)] = so2;
+                }
+                let ph = s.covariance * h.transpose();
+                let Some(sinv) = (h * ph + rr).try_inverse() else {
+                    return UpdateOutcome::Ignored;
+                };
+                let k = ph * sinv;
+                let dx = k * r;
+                let ikh = M12::identity() - k * h;
+                s.covariance = ikh * s.covariance * ikh.transpose() + k * rr * k.transpose();
+                apply(s, &dx);
+            } else {
+                let ph = s.covariance.fixed_columns::<3>(0).into_owned();
+                let k = ph * sp_inv;
+                let dx = k * rp;
+                let mut h = SMatrix::<f64, 3, 12>::zeros();
+                for i in 0..3 {
+                    h[(i, i)] = 1.0;
+                }
+                let ikh = M12::identity() - k * h;
+                s.covariance =
+                    ikh * s.covariance * ikh.transpose() + k * m.position_cov * k.transpose();
+                apply(s, &dx);
+            }
+        }
+        if accepted {
+            self.last_accepted = m.t;
+            self.consecutive_rejections = 0;
+            UpdateOutcome::Accepted { d2 }
+        } else {
+            self.consecutive_rejections += 1;
+            UpdateOutcome::Rejected { d2 }
+        }
+    }
+
+    fn state(&self) -> Option<&TargetState> {
+        self.state.as_ref()
+    }
+
+    fn forecast(&self, t: f64) -> Option<(Vector3<f64>, Matrix3<f64>)> {
+        let s = self.state.as_ref()?;
+        let dt = (t - s.t).max(0.0);
+        let (f, q) = transition(
+            &s.angular_velocity,
+            dt,
+            self.settings.accel_noise,
+            self.settings.angular_accel_noise,
+        );
+        let p = f * s.covariance * f.transpose() + q;
+        Some((
+            s.position + s.velocity * dt,
+            p.fixed_view::<3, 3>(0, 0).into_owned(),
+        ))
+    }
+
+    fn reset(&mut self) {
+        self.state = None;
+        self.last_accepted = f64::NEG_INFINITY;
+        self.consecutive_rejections = 0;
+    }
+}
+
+fn apply(s: &mut TargetState, dx: &SVector<f64, 12>) {
+    s.position += dx.fixed_rows::<3>(0);
+    s.velocity += dx.fixed_rows::<3>(3);
+    s.orientation *= UnitQuaternion::from_scaled_axis(dx.fixed_rows::<3>(6).into_owned());
+    s.angular_velocity += dx.fixed_rows::<3>(9);
+}
+
+/// A measured hand, as the tracker sees it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HandMeasurement {
+    /// The target measurement.
+    pub measurement: TargetMeasurement,
+    /// `true` for a right hand (MediaPipe's handedness label).
+    pub right: bool,
+    /// Detection confidence in [0, 1].
+    pub score: f64,
+}
+
+/// One tracked hand.
+#[derive(Debug, Clone)]
+pub struct Track {
+    /// Track number (unique over the tracker's life).
+    pub id: u32,
+    /// Handedness.
+    pub right: bool,
+    /// Its filter.
+    pub filter: PoseEkf,
+    /// Accepted measurements so far.
+    pub accepted: u32,
+    /// Rejected measurements so far.
+    pub rejected: u32,
+    /// Time of the last measurement associated with it [s].
+    pub last_seen: f64,
+    /// Running mean detection score.
+    pub mean_score: f64,
+}
+
+/// Several hands at once, one [`PoseEkf`] each.
+///
+/// Association: each detected hand goes to the live track of the same
+/// handedness with the smallest Mahalanobis distance (each track takes at
+/// most one hand per frame); a hand with no such track starts one. Tracks not
+/// seen for `reinit_after` are dropped.
+///
+/// **The followed hand** (the planner's target) is the live track with the
+/// most accepted measurements; ties go to the higher mean detection score.
+/// So a hand that has been followed keeps being followed while it is seen,
+/// and a briefly appearing second hand does not steal the target.
+#[derive(Debug, Clone)]
+pub struct Tracker {
+    settings: EkfSettings,
+    /// Live tracks.
+    pub tracks: Vec<Track>,
+    next_id: u32,
+    max_tracks: usize,
+}
+
+impl Tracker {
+    /// A tracker for at most `max_tracks` hands.
+    pub fn new(settings: EkfSettings, max_tracks: usize) -> Self {
+        Tracker {
+            settings,
+            tracks: Vec::with_capacity(max_tracks),
+            next_id: 0,
+            max_tracks: max_tracks.max(1),
+        }
+    }
+
+    /// Process one frame at time `t` with its detected hands. Writes, per
+    /// hand and in order, the track id it went to (`u32::MAX`: none, all
+    /// tracks taken) and the update outcome.
+    pub fn frame(
+        &mut self,
+        t: f64,
+        hands: &[HandMeasurement],
+        out: &mut Vec<(u32, UpdateOutcome)>,
+    ) {
+        out.clear();
+        let reinit = self.settings.reinit_after;
+        self.tracks.retain(|tr| t - tr.last_seen <= reinit);
+        let mut taken = [false; 16];
+        for h in hands {
+            let best = self
+                .tracks
+                .iter()
+                .enumerate()
+                .filter(|(i, tr)| tr.right == h.right && !taken.get(*i).copied().unwrap_or(true))
+                .filter_map(|(i, tr)| tr.filter.position_distance(&h.measurement).map(|d| (i, d)))
+                .min_by(|a, b| a.1.total_cmp(&b.1));
+            let index = match best {
+                Some((i, _)) => i,
+                None if self.tracks.len() < self.max_tracks.min(16) => {
+                    self.tracks.push(Track {
+                        id: self.next_id,
+                        right: h.right,
+                        filter: PoseEkf::new(self.settings),
+                        accepted: 0,
+                        rejected: 0,
+                        last_seen: t,
+                        mean_score: h.score,
+                    });
+                    self.next_id += 1;
+                    self.tracks.len() - 1
+                }
+                None => {
+                    out.push((u32::MAX, UpdateOutcome::Ignored));
+                    continue;
+                }
+            };
+            taken[index] = true;
+            let tr = &mut self.tracks[index];
+            let outcome = tr.filter.update(&h.measurement);
+            match outcome {
+                UpdateOutcome::Accepted { .. } | UpdateOutcome::Initialized => {
+                    tr.accepted += 1;
+                    tr.last_seen = t;
+                    tr.mean_score += (h.score - tr.mean_score) / tr.accepted as f64;
+                }
+                UpdateOutcome::Rejected { .. } => tr.rejected += 1,
+                UpdateOutcome::Ignored => {}
+            }
+            out.push((tr.id, outcome));
+        }
+        for tr in &mut self.tracks {
+            tr.filter.predict(t);
+        }
+    }
+
+    /// The followed track (see the type's documentation).
+    pub fn followed(&self) -> Option<&Track> {
+        self.tracks.iter().max_by(|a, b| {
+            a.accepted
+                .cmp(&b.accepted)
+                .then(a.mean_score.total_cmp(&b.mean_score))
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn chi_square_quantiles() {
+        // Tables: χ²₃(0.95) = 7.8147, χ²₃(0.999) = 16.2662, χ²₆(0.999) = 22.4577,
+        // χ²₃₀₀(0.025) = 253.9122.
+        assert!((chi_square_quantile(3, 0.95) - 7.8147).abs() < 1e-3);
+        assert!((chi_square_quantile(3, 0.999) - 16.2662).abs() < 1e-3);
+        assert!((chi_square_quantile(6, 0.999) - 22.4577).abs() < 1e-3);
+        assert!((chi_square_quantile(300, 0.025) - 253.9122).abs() < 1e-2);
+        assert!((normal_quantile(0.975) - 1.959964).abs() < 1e-6);
+    }
+
+    #[test]
+    fn constant_velocity_target_is_learned_and_forecast() {
+        let mut f = PoseEkf::new(EkfSettings::default());
+        let v = Vector3::new(0.1, -0.05, 0.02);
+        for k in 0..60 {
+            let t = k as f64 / 30.0;
+            let m = TargetMeasurement {
+                t,
+                position: v * t,
+                position_cov: Matrix3::identity() * 1e-6,
+                orientation: None,
+            };
+            f.update(&m);
+        }
+        let s = f.state().unwrap();
+        assert!((s.velocity - v).norm() < 1e-3, "{:?}", s.velocity);
+        let (p, cov) = f.forecast(s.t + 0.5).unwrap();
+        assert!((p - v * (s.t + 0.5)).norm() < 1e-3);
+        assert!(cov[(0, 0)] > s.covariance[(0, 0)]);
+    }
+
+    #[test]
+    fn orientation_and_angular_velocity_are_tracked() {
+        let mut f = PoseEkf::new(EkfSettings {
+            orientation_noise: 0.01,
+            ..EkfSettings::default()
+        });
+        let w = Vector3::new(0.0, 0.0, 0.8); // rad/s about body z
+        for k in 0..90 {
+            let t = k as f64 / 30.0;
+            let q = UnitQuaternion::from_scaled_axis(w * t);
+            let m = TargetMeasurement {
+                t,
+                position: Vector3::zeros(),
+                position_cov: Matrix3::identity() * 1e-6,
+                orientation: Some(q),
+            };
+            f.update(&m);
+        }
+        let s = f.state().unwrap();
+        assert!(
+            (s.angular_velocity - w).norm() < 0.02,
+            "{:?}",
+            s.angular_velocity
+        );
+        assert!(
+            s.orientation
+                .angle_to(&UnitQuaternion::from_scaled_axis(w * s.t))
+                < 0.01
+        );
+    }
+}

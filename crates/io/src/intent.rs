@@ -1,0 +1,128 @@
+//! The intent pipeline: landmark frames → palm measurement in the world
+//! frame → multi-hand tracker (one EKF per hand) → the followed target.
+
+use crate::camera::{camera_pose, palm_from_landmarks, to_world, VisionSettings};
+use crate::config::CameraConfig;
+use crate::landmarks::Frame;
+use nalgebra::Vector3;
+use sinew_core::estimator::{EkfSettings, HandMeasurement, TargetState, Tracker, UpdateOutcome};
+use sinew_core::KinematicModel;
+
+/// What one frame gave.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FrameResult {
+    /// Time [s].
+    pub t: f64,
+    /// Raw measured position of the followed hand this frame [m, world].
+    pub raw: Option<Vector3<f64>>,
+    /// Whether that measurement was rejected by the gate.
+    pub rejected: bool,
+    /// Filtered state of the followed hand after this frame.
+    pub filtered: Option<TargetState>,
+}
+
+/// Counters over a stream.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct IntentCounts {
+    /// Frames processed.
+    pub frames: usize,
+    /// Frames without any hand.
+    pub empty_frames: usize,
+    /// Measurements rejected by a gate.
+    pub rejected: usize,
+    /// Hands that gave no measurement (zero width, degenerate palm, camera pose unknown).
+    pub unusable_hands: usize,
+}
+
+/// Landmarks → filtered target, for one camera.
+pub struct IntentPipeline {
+    camera: CameraConfig,
+    vision: VisionSettings,
+    /// The multi-hand tracker.
+    pub tracker: Tracker,
+    /// Counters.
+    pub counts: IntentCounts,
+    hands: Vec<HandMeasurement>,
+    raw: Vec<Vector3<f64>>,
+    outcomes: Vec<(u32, UpdateOutcome)>,
+}
+
+impl IntentPipeline {
+    /// A pipeline for a camera, palm settings and filter settings.
+    pub fn new(camera: CameraConfig, vision: VisionSettings, estimator: EkfSettings) -> Self {
+        IntentPipeline {
+            camera,
+            vision,
+            tracker: Tracker::new(estimator, 4),
+            counts: IntentCounts::default(),
+            hands: Vec::with_capacity(4),
+            raw: Vec::with_capacity(4),
+            outcomes: Vec::with_capacity(4),
+        }
+    }
+
+    /// The camera.
+    pub fn camera(&self) -> &CameraConfig {
+        &self.camera
+    }
+
+    /// Process a frame. `q` is the robot configuration at the frame's time
+    /// (used for a tip-mounted camera; a frame's own `q` takes precedence).
+    pub fn process<M: KinematicModel>(
+        &mut self,
+        frame: &Frame,
+        robot: &M,
+        q: &[f64],
+    ) -> FrameResult {
+        self.counts.frames += 1;
+        if frame.hands.is_empty() {
+            self.counts.empty_frames += 1;
+        }
+        let q = frame
+            .q
+            .as_deref()
+            .filter(|fq| fq.len() == robot.dof())
+            .unwrap_or(q);
+        let pose = camera_pose(&self.camera, robot, q);
+        self.hands.clear();
+        self.raw.clear();
+        for h in &frame.hands {
+            match (
+                pose,
+                palm_from_landmarks(h, &self.camera.intrinsics, &self.vision),
+            ) {
+                (Some(world_from_camera), Ok(obs)) => {
+                    let m = to_world(&obs, &world_from_camera, frame.t);
+                    self.raw.push(m.position);
+                    self.hands.push(HandMeasurement {
+                        measurement: m,
+                        right: h.right,
+                        score: h.score,
+                    });
+                }
+                _ => self.counts.unusable_hands += 1,
+            }
+        }
+        self.tracker.frame(frame.t, &self.hands, &mut self.outcomes);
+        self.counts.rejected += self
+            .outcomes
+            .iter()
+            .filter(|(_, o)| matches!(o, UpdateOutcome::Rejected { .. }))
+            .count();
+        let followed = self.tracker.followed();
+        let (mut raw, mut rejected) = (None, false);
+        if let Some(tr) = followed {
+            if let Some(k) = self.outcomes.iter().position(|(id, _)| *id == tr.id) {
+                raw = self.raw.get(k).copied();
+                rejected = matches!(self.outcomes[k].1, UpdateOutcome::Rejected { .. });
+            }
+        }
+        use sinew_core::estimator::Estimator;
+        FrameResult {
+            t: frame.t,
+            raw,
+            rejected,
+            filtered: followed.and_then(|tr| tr.filter.state().copied()),
+        }
+    }
+}

@@ -1,0 +1,106 @@
+//! Motion statistics of target trajectories (the paper's Table I), in SI
+//! units: speeds in m/s, velocity changes in m/s (the paper's table mixes
+//! units; sinew does not).
+
+use nalgebra::Vector3;
+
+/// Statistics of one axis.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct AxisStats {
+    /// Mean of |v| along the axis [m/s].
+    pub avg_speed: f64,
+    /// Standard deviation of the velocity along the axis [m/s].
+    pub speed_std: f64,
+    /// Largest frame-to-frame change of the velocity along the axis [m/s].
+    pub max_velocity_change: f64,
+}
+
+/// Per-axis statistics (x, y, z of the world frame).
+pub type MotionStats = [AxisStats; 3];
+
+/// Velocities by finite differences between consecutive samples, then the
+/// statistics per axis. `None` with fewer than three samples or repeated
+/// times.
+pub fn motion_stats(times: &[f64], positions: &[Vector3<f64>]) -> Option<MotionStats> {
+    if times.len() != positions.len() || times.len() < 3 {
+        return None;
+    }
+    let mut v = Vec::with_capacity(times.len() - 1);
+    for k in 1..times.len() {
+        let dt = times[k] - times[k - 1];
+        if !(dt > 0.0) {
+            return None;
+        }
+        v.push((positions[k] - positions[k - 1]) / dt);
+    }
+    let n = v.len() as f64;
+    let mut out = [AxisStats::default(); 3];
+    for (a, o) in out.iter_mut().enumerate() {
+        let mean = v.iter().map(|x| x[a]).sum::<f64>() / n;
+        o.avg_speed = v.iter().map(|x| x[a].abs()).sum::<f64>() / n;
+        o.speed_std = (v.iter().map(|x| (x[a] - mean).powi(2)).sum::<f64>() / n).sqrt();
+        o.max_velocity_change = v
+            .windows(2)
+            .map(|w| (w[1][a] - w[0][a]).abs())
+            .fold(0.0, f64::max);
+    }
+    Some(out)
+}
+
+/// Reduction in percent, `100·(raw − filtered)/raw`, per axis and statistic.
+pub fn reduction_pct(raw: &MotionStats, filtered: &MotionStats) -> MotionStats {
+    let pct = |r: f64, f: f64| if r > 0.0 { 100.0 * (r - f) / r } else { 0.0 };
+    let mut out = [AxisStats::default(); 3];
+    for a in 0..3 {
+        out[a] = AxisStats {
+            avg_speed: pct(raw[a].avg_speed, filtered[a].avg_speed),
+            speed_std: pct(raw[a].speed_std, filtered[a].speed_std),
+            max_velocity_change: pct(raw[a].max_velocity_change, filtered[a].max_velocity_change),
+        };
+    }
+    out
+}
+
+/// JSON object `{"x": {...}, "y": {...}, "z": {...}}`.
+pub fn stats_json(s: &MotionStats) -> serde_json::Value {
+    let axis = |a: &AxisStats| serde_json::json!({"avg_speed": a.avg_speed, "speed_std": a.speed_std, "max_velocity_change": a.max_velocity_change});
+    serde_json::json!({"x": axis(&s[0]), "y": axis(&s[1]), "z": axis(&s[2])})
+}
+
+/// Table I as text: raw, filtered, Δ and reduction per axis and statistic.
+pub fn table(raw: &MotionStats, filtered: &MotionStats) -> String {
+    let red = reduction_pct(raw, filtered);
+    let mut s = format!(
+        "{:<24} {:>10} {:>10} {:>10} {:>10}\n",
+        "", "raw", "filtered", "Δ", "reduction"
+    );
+    for (a, name) in ["X", "Y", "Z"].iter().enumerate() {
+        s.push_str(&format!("{name} direction\n"));
+        for (label, r, f, p) in [
+            (
+                "avg speed [m/s]",
+                raw[a].avg_speed,
+                filtered[a].avg_speed,
+                red[a].avg_speed,
+            ),
+            (
+                "velocity std [m/s]",
+                raw[a].speed_std,
+                filtered[a].speed_std,
+                red[a].speed_std,
+            ),
+            (
+                "max Δv per frame [m/s]",
+                raw[a].max_velocity_change,
+                filtered[a].max_velocity_change,
+                red[a].max_velocity_change,
+            ),
+        ] {
+            s.push_str(&format!(
+                "  {label:<22} {r:>10.4} {f:>10.4} {:>10.4} {p:>9.1}%\n",
+                r - f
+            ));
+        }
+    }
+    s
+}

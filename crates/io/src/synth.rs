@@ -1,0 +1,189 @@
+//! Synthetic hands: MediaPipe-style landmark frames rendered from a known
+//! palm pose through a camera, with a seeded, configurable noise model.
+//! Used by the tests and by the closed-loop simulation.
+
+use crate::camera::PALM;
+use crate::config::Intrinsics;
+use crate::landmarks::{Frame, Hand, LANDMARKS};
+use nalgebra::{Isometry3, Vector3};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+/// A right hand in its palm frame [m] (x towards the index knuckle, y towards
+/// the fingers), scaled so the index–little knuckle distance is `width` and
+/// shifted so the palm centre (mean of 0, 5, 9, 13, 17) is the origin.
+pub fn hand_model(width: f64) -> [Vector3<f64>; LANDMARKS] {
+    let raw: [[f64; 2]; LANDMARKS] = [
+        [0.0, 0.0],
+        [0.025, 0.02],
+        [0.045, 0.035],
+        [0.06, 0.05],
+        [0.07, 0.065],
+        [0.04, 0.09],
+        [0.042, 0.125],
+        [0.043, 0.15],
+        [0.044, 0.17],
+        [0.0133, 0.095],
+        [0.014, 0.135],
+        [0.014, 0.163],
+        [0.014, 0.185],
+        [-0.0133, 0.092],
+        [-0.014, 0.13],
+        [-0.015, 0.155],
+        [-0.016, 0.175],
+        [-0.04, 0.085],
+        [-0.042, 0.115],
+        [-0.044, 0.135],
+        [-0.046, 0.15],
+    ];
+    let mut pts = raw.map(|[x, y]| Vector3::new(x, y, 0.0));
+    let scale = width / (pts[5] - pts[17]).norm();
+    let centre = PALM.iter().map(|&i| pts[i]).sum::<Vector3<f64>>() / PALM.len() as f64;
+    for p in pts.iter_mut() {
+        *p = (*p - centre) * scale;
+    }
+    pts
+}
+
+/// Render a hand at pose camera ← palm: image landmarks as MediaPipe gives
+/// them (x, y normalized by the image size; z relative to the wrist, scaled
+/// like x). `None` when any point is behind the camera.
+pub fn render(
+    intr: &Intrinsics,
+    camera_from_palm: &Isometry3<f64>,
+    width: f64,
+) -> Option<[[f64; 3]; LANDMARKS]> {
+    let model = hand_model(width);
+    let pts = model.map(|p| camera_from_palm.transform_point(&p.into()).coords);
+    let z0 = pts[0].z;
+    let mut out = [[0.0; 3]; LANDMARKS];
+    for (o, p) in out.iter_mut().zip(&pts) {
+        let (u, v) = intr.project(p)?;
+        *o = [
+            u / intr.width as f64,
+            v / intr.height as f64,
+            (p.z - z0) / z0 * intr.fx / intr.width as f64,
+        ];
+    }
+    Some(out)
+}
+
+/// Camera noise: configurable, seeded, deterministic.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct NoiseModel {
+    /// Landmark noise [px] (independent per landmark and axis).
+    pub pixel_std: f64,
+    /// Frame-to-frame relative jitter of the apparent hand size (depth error).
+    pub width_jitter: f64,
+    /// Probability that a frame has no detection.
+    pub drop_probability: f64,
+    /// Probability of an outlier: the apparent hand size off by a factor in
+    /// `outlier_scale` (a depth jump, as from a mis-measured hand width).
+    pub outlier_probability: f64,
+    /// Range of the outlier size factor (below or above 1 at random).
+    pub outlier_scale: (f64, f64),
+}
+
+impl Default for NoiseModel {
+    fn default() -> Self {
+        NoiseModel {
+            pixel_std: 2.0,
+            width_jitter: 0.03,
+            drop_probability: 0.02,
+            outlier_probability: 0.01,
+            outlier_scale: (1.3, 1.6),
+        }
+    }
+}
+
+/// What the noise did to one frame.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FrameFate {
+    /// Normal noisy detection.
+    Detected,
+    /// Dropped (no hand in the frame).
+    Dropped,
+    /// An outlier was injected.
+    Outlier,
+}
+
+/// A seeded source of noisy landmark frames.
+pub struct SyntheticCamera {
+    /// Intrinsics.
+    pub intrinsics: Intrinsics,
+    /// Noise.
+    pub noise: NoiseModel,
+    /// True hand width [m].
+    pub hand_width: f64,
+    rng: ChaCha8Rng,
+}
+
+impl SyntheticCamera {
+    /// A camera with a seed.
+    pub fn new(intrinsics: Intrinsics, noise: NoiseModel, hand_width: f64, seed: u64) -> Self {
+        SyntheticCamera {
+            intrinsics,
+            noise,
+            hand_width,
+            rng: ChaCha8Rng::seed_from_u64(seed),
+        }
+    }
+
+    fn gauss(&mut self) -> f64 {
+        // Box–Muller.
+        let u1: f64 = self.rng.random::<f64>().max(1e-300);
+        let u2: f64 = self.rng.random();
+        (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+    }
+
+    /// One frame at time `t` of a hand at `camera_from_palm`.
+    pub fn frame(
+        &mut self,
+        t: f64,
+        camera_from_palm: &Isometry3<f64>,
+        q: Option<Vec<f64>>,
+    ) -> (Frame, FrameFate) {
+        let (w, h) = (self.intrinsics.width, self.intrinsics.height);
+        let mut frame = Frame {
+            t,
+            width: w,
+            height: h,
+            hands: Vec::new(),
+            q,
+        };
+        if self.rng.random::<f64>() < self.noise.drop_probability {
+            return (frame, FrameFate::Dropped);
+        }
+        let mut fate = FrameFate::Detected;
+        let mut scale = 1.0 + self.noise.width_jitter * self.gauss();
+        if self.rng.random::<f64>() < self.noise.outlier_probability {
+            let (lo, hi) = self.noise.outlier_scale;
+            let f = lo + (hi - lo) * self.rng.random::<f64>();
+            scale *= if self.rng.random::<bool>() {
+                f
+            } else {
+                1.0 / f
+            };
+            fate = FrameFate::Outlier;
+        }
+        // A hand that looks `scale` times bigger: same rays, scaled model.
+        let Some(mut lm) = render(
+            &self.intrinsics,
+            camera_from_palm,
+            self.hand_width * scale.max(0.2),
+        ) else {
+            return (frame, FrameFate::Dropped);
+        };
+        for p in lm.iter_mut() {
+            p[0] += self.noise.pixel_std * self.gauss() / w as f64;
+            p[1] += self.noise.pixel_std * self.gauss() / h as f64;
+        }
+        frame.hands.push(Hand {
+            right: true,
+            score: 0.95,
+            landmarks: lm,
+            world_landmarks: None,
+        });
+        (frame, fate)
+    }
+}
