@@ -367,3 +367,106 @@ fn plan_rejects_bad_window_files_naming_the_field() {
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("unknown solver"));
 }
+
+#[test]
+fn filter_smooths_the_circle_fixture_without_lag() {
+    let dir = tmp("filter");
+    let o = sinew(&[
+        "filter",
+        "tests/data/circle_yz.toml",
+        "tests/data/circle_yz.jsonl",
+        "--json",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{o:?}");
+    let v: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
+    assert_eq!(v["frames"], 360);
+    assert_eq!(v["skipped_lines"], 0);
+    assert!(
+        v["rejected"].as_u64().unwrap() >= 1,
+        "the fixture has depth outliers"
+    );
+    for axis in ["x", "y", "z"] {
+        let r = v["reduction_pct"][axis]["speed_std"].as_f64().unwrap();
+        assert!(r >= 60.0, "{axis}: velocity-std reduction {r:.1} %");
+        assert!(
+            v["raw"][axis]["speed_std"].as_f64().unwrap()
+                > v["filtered"][axis]["speed_std"].as_f64().unwrap()
+        );
+    }
+    // Lag against the true circle (centre (0.30, 0, 0.35), r 0.08 m, period 6 s).
+    let csv = std::fs::read_to_string(dir.join("filtered.csv")).unwrap();
+    let rows: Vec<Vec<String>> = csv
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').map(str::to_string).collect())
+        .collect();
+    let samples: Vec<(f64, f64, f64)> = rows
+        .iter()
+        .filter(|r| !r[5].is_empty())
+        .map(|r| {
+            (
+                r[0].parse().unwrap(),
+                r[5].parse().unwrap(),
+                r[6].parse().unwrap(),
+            )
+        })
+        .filter(|s: &(f64, f64, f64)| s.0 >= 2.0)
+        .collect();
+    let rms = |tau: f64| {
+        let s: f64 = samples
+            .iter()
+            .map(|(t, y, z)| {
+                let a = std::f64::consts::TAU * (t - tau) / 6.0;
+                (y - 0.08 * a.cos()).powi(2) + (z - 0.35 - 0.08 * a.sin()).powi(2)
+            })
+            .sum();
+        (s / samples.len() as f64).sqrt()
+    };
+    let lag = (-300..=300)
+        .map(|k| k as f64 * 1e-3)
+        .min_by(|a, b| rms(*a).total_cmp(&rms(*b)))
+        .unwrap();
+    eprintln!(
+        "filtered lag {lag:.3} s, rms error at that lag {:.4} m",
+        rms(lag)
+    );
+    assert!(lag.abs() < 0.1, "lag {lag} s");
+    assert!(rms(lag) < 0.01);
+    let svg = std::fs::read_to_string(dir.join("filtered.svg")).unwrap();
+    assert!(svg.starts_with("<svg") && svg.contains("<polyline"));
+}
+
+#[test]
+fn filter_reports_skipped_lines_and_goes_on() {
+    let dir = tmp("filter-bad");
+    let text = std::fs::read_to_string("tests/data/circle_yz.jsonl").unwrap();
+    let mut lines: Vec<&str> = text.lines().take(60).collect();
+    lines.insert(10, "{broken");
+    lines.insert(20, "{\"t\": 100.0, \"width\": 0, \"height\": 1080}");
+    let f = dir.join("bad.jsonl");
+    std::fs::write(&f, lines.join("\n")).unwrap();
+    let o = sinew(&[
+        "filter",
+        "tests/data/circle_yz.toml",
+        f.to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(o.status.success(), "{o:?}");
+    let v: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
+    assert_eq!(v["skipped_lines"], 2);
+    assert_eq!(v["frames"], 60);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("bad.jsonl:11: skipped: bad JSON") && err.contains("bad.jsonl:21: skipped"),
+        "{err}"
+    );
+    // No camera section: a clear error naming it.
+    let paper = std::fs::read_to_string("examples/paper.toml").unwrap();
+    let no_camera = dir.join("no_camera.toml");
+    std::fs::write(&no_camera, paper.split("\n[camera]").next().unwrap()).unwrap();
+    let o = sinew(&["filter", no_camera.to_str().unwrap(), f.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("`camera`: a [camera] section is needed"));
+}

@@ -95,7 +95,7 @@ pub struct EkfSettings {
 impl Default for EkfSettings {
     fn default() -> Self {
         EkfSettings {
-            accel_noise: 1.0,
+            accel_noise: 0.3,
             angular_accel_noise: 3.0,
             orientation_noise: 0.15,
             initial_velocity_std: 0.5,

@@ -91,3 +91,96 @@ pub fn workspace_svg(points: &[Vector3<f64>], title: &str, path: &Path) -> Resul
     root.present().map_err(&e)?;
     Ok(())
 }
+
+/// Colour of raw series.
+pub const RAW: RGBColor = RGBColor(214, 39, 40);
+/// Colour of filtered series.
+pub const FILTERED: RGBColor = RGBColor(31, 119, 180);
+
+/// A time series of positions [s, m].
+pub struct Series<'a> {
+    /// Legend label.
+    pub label: &'a str,
+    /// Times [s].
+    pub t: &'a [f64],
+    /// Positions [m].
+    pub p: &'a [Vector3<f64>],
+    /// Drawn dashed (raw) or solid (filtered).
+    pub dashed: bool,
+    /// Colour.
+    pub color: RGBColor,
+}
+
+/// Raw (dashed) and filtered (solid) trajectories like the paper's Fig. 6:
+/// x, y and z over time and the 3-D path.
+pub fn trajectories_svg(series: &[Series], title: &str, path: &Path) -> Result<(), PlotError> {
+    let e = err(path);
+    let root = SVGBackend::new(path, (1200, 900)).into_drawing_area();
+    root.fill(&WHITE).map_err(&e)?;
+    let root = root.titled(title, ("sans-serif", 22)).map_err(&e)?;
+    let panels = root.split_evenly((2, 2));
+    let tr = range(series.iter().flat_map(|s| s.t.iter().copied()));
+    for (a, name) in ["x", "y", "z"].iter().enumerate() {
+        let yr = range(series.iter().flat_map(|s| s.p.iter().map(move |p| p[a])));
+        let mut chart = ChartBuilder::on(&panels[a])
+            .caption(format!("{name}(t)"), ("sans-serif", 16))
+            .margin(10)
+            .x_label_area_size(35)
+            .y_label_area_size(60)
+            .build_cartesian_2d(tr.clone(), yr)
+            .map_err(&e)?;
+        chart
+            .configure_mesh()
+            .x_desc("t [s]")
+            .y_desc(format!("{name} [m]"))
+            .draw()
+            .map_err(&e)?;
+        for s in series {
+            let pts = s.t.iter().zip(s.p).map(|(t, p)| (*t, p[a]));
+            if s.dashed {
+                chart
+                    .draw_series(DashedLineSeries::new(pts, 4, 3, s.color.stroke_width(1)))
+                    .map_err(&e)?
+                    .label(s.label)
+                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], s.color));
+            } else {
+                chart
+                    .draw_series(LineSeries::new(pts, s.color.stroke_width(2)))
+                    .map_err(&e)?
+                    .label(s.label)
+                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], s.color));
+            }
+        }
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .draw()
+            .map_err(&e)?;
+    }
+    let (xr, yr, zr) = (
+        range(series.iter().flat_map(|s| s.p.iter().map(|p| p.x))),
+        range(series.iter().flat_map(|s| s.p.iter().map(|p| p.y))),
+        range(series.iter().flat_map(|s| s.p.iter().map(|p| p.z))),
+    );
+    let mut chart = ChartBuilder::on(&panels[3])
+        .caption("3-D path", ("sans-serif", 16))
+        .margin(10)
+        .build_cartesian_3d(xr, zr, yr)
+        .map_err(&e)?;
+    chart.configure_axes().draw().map_err(&e)?;
+    for s in series {
+        let pts = s.p.iter().map(|p| (p.x, p.z, p.y));
+        if s.dashed {
+            chart
+                .draw_series(DashedLineSeries::new(pts, 4, 3, s.color.stroke_width(1)))
+                .map_err(&e)?;
+        } else {
+            chart
+                .draw_series(LineSeries::new(pts, s.color.stroke_width(2)))
+                .map_err(&e)?;
+        }
+    }
+    root.present().map_err(&e)?;
+    Ok(())
+}

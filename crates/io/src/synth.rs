@@ -187,3 +187,28 @@ impl SyntheticCamera {
         (frame, fate)
     }
 }
+
+/// A palm moving on a circle: centre [m, world], radius [m], period [s],
+/// and the plane spanned by the world unit vectors `u`, `v`
+/// (`p(t) = c + r(cos ωt·u + sin ωt·v)`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Circle {
+    /// Centre [m].
+    pub centre: Vector3<f64>,
+    /// Radius [m].
+    pub radius: f64,
+    /// Period [s].
+    pub period: f64,
+    /// First in-plane direction.
+    pub u: Vector3<f64>,
+    /// Second in-plane direction.
+    pub v: Vector3<f64>,
+}
+
+impl Circle {
+    /// Position at time `t`.
+    pub fn at(&self, t: f64) -> Vector3<f64> {
+        let a = std::f64::consts::TAU * t / self.period;
+        self.centre + (self.u * a.cos() + self.v * a.sin()) * self.radius
+    }
+}
