@@ -54,7 +54,7 @@ enum Command {
     Filter {
         /// Configuration file (TOML) with a [camera] section.
         config: PathBuf,
-        /// Landmark stream, one JSON frame per line.
+        /// Landmark stream, one JSON frame per line (`-`: standard input).
         landmarks: PathBuf,
         /// Print one JSON object instead of the table.
         #[arg(long)]
