@@ -342,9 +342,14 @@ fn filter(config: &Path, landmarks: &Path, as_json: bool, out: Option<&Path>) ->
             config.display()
         )
     })?;
-    let file = std::fs::File::open(landmarks)
-        .map_err(|e| format!("{}: cannot read: {e}", landmarks.display()))?;
-    let mut reader = LandmarkReader::new(std::io::BufReader::new(file));
+    let input: Box<dyn std::io::BufRead> = if landmarks == Path::new("-") {
+        Box::new(std::io::stdin().lock())
+    } else {
+        let file = std::fs::File::open(landmarks)
+            .map_err(|e| format!("{}: cannot read: {e}", landmarks.display()))?;
+        Box::new(std::io::BufReader::new(file))
+    };
+    let mut reader = LandmarkReader::new(input);
     let mut pipeline = IntentPipeline::new(camera, cfg.vision, cfg.estimator);
     let q0 = vec![0.0; cfg.robot.dof()];
     let (mut tr, mut raw, mut tf, mut filt) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
