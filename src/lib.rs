@@ -13,3 +13,5 @@ pub use sinew_core as core;
 pub use sinew_io as io;
 pub use sinew_models as models;
 pub use sinew_solvers as solvers;
+
+pub mod sim;

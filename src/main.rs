@@ -63,6 +63,30 @@ enum Command {
         #[arg(long)]
         out: Option<PathBuf>,
     },
+    /// Run the paper's experiments in closed-loop simulation and report
+    /// Tables I and II.
+    Simulate {
+        /// Configuration file (TOML) with [camera], [simulation] and [[scenario]].
+        config: PathBuf,
+        /// Scenario name, or `all`.
+        #[arg(long, default_value = "all")]
+        scenario: String,
+        /// QP backend (overrides [simulation] solver).
+        #[arg(long)]
+        solver: Option<String>,
+        /// Random seed of the camera noise.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Shorten every scenario by this factor (0 < f ≤ 1).
+        #[arg(long, default_value_t = 1.0)]
+        duration_scale: f64,
+        /// Print one JSON object instead of the tables.
+        #[arg(long)]
+        json: bool,
+        /// Write per-step CSV and Fig. 6/7-style SVG plots here.
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
     /// Sample the reachable workspace: CSV of tip positions and an SVG picture.
     Workspace {
         /// Configuration file (TOML).
@@ -102,6 +126,23 @@ fn main() -> ExitCode {
             json,
             out,
         } => filter(&config, &landmarks, json, out.as_deref()),
+        Command::Simulate {
+            config,
+            scenario,
+            solver,
+            seed,
+            duration_scale,
+            json,
+            out,
+        } => simulate(
+            &config,
+            &scenario,
+            solver.as_deref(),
+            seed,
+            duration_scale,
+            json,
+            out.as_deref(),
+        ),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -462,5 +503,249 @@ fn filter(config: &Path, landmarks: &Path, as_json: bool, out: Option<&Path>) ->
         );
         print!("{}", table(&rs, &fs));
     }
+    Ok(())
+}
+
+fn simulate(
+    config: &Path,
+    which: &str,
+    solver: Option<&str>,
+    seed: u64,
+    scale: f64,
+    as_json: bool,
+    out: Option<&Path>,
+) -> CliResult {
+    use std::io::IsTerminal;
+    if !(scale > 0.0 && scale <= 1.0) {
+        return Err(format!("--duration-scale must lie in (0, 1], got {scale}"));
+    }
+    let cfg = load(config)?;
+    let scenarios: Vec<_> = cfg
+        .scenarios
+        .iter()
+        .filter(|s| which == "all" || s.name == which)
+        .collect();
+    if scenarios.is_empty() {
+        let names: Vec<&str> = cfg.scenarios.iter().map(|s| s.name.as_str()).collect();
+        return Err(format!(
+            "{}: no scenario {which:?}; it has {names:?}",
+            config.display()
+        ));
+    }
+    let solver = solver.unwrap_or(&cfg.simulation.solver).to_string();
+    let bar = (std::io::stderr().is_terminal() && !as_json).then(|| {
+        let b = indicatif::ProgressBar::new(0);
+        b.set_style(
+            indicatif::ProgressStyle::with_template(
+                "{prefix:>18} [{bar:40}] {pos}/{len} steps {elapsed}",
+            )
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
+            .progress_chars("=> "),
+        );
+        b
+    });
+    let mut results = Vec::new();
+    for sc in scenarios {
+        if let Some(b) = &bar {
+            b.set_prefix(sc.name.clone());
+            b.set_position(0);
+        }
+        let r = sinew::sim::run(&cfg, sc, &solver, seed, scale, &mut |done, total| {
+            if let Some(b) = &bar {
+                b.set_length(total as u64);
+                b.set_position(done as u64);
+            }
+        })
+        .map_err(|e| format!("{}: scenario {}: {e}", config.display(), sc.name))?;
+        if let Some(dir) = out {
+            write_scenario(dir, &r)?;
+        }
+        results.push(r);
+    }
+    if let Some(b) = bar {
+        b.finish_and_clear();
+    }
+    if as_json {
+        let list: Vec<_> = results.iter().map(scenario_json).collect();
+        println!(
+            "{}",
+            serde_json::to_string_pretty(
+                &json!({"solver": solver, "seed": seed, "scenarios": list})
+            )
+            .map_err(|e| e.to_string())?
+        );
+        return Ok(());
+    }
+    println!(
+        "sinew simulate {} — backend {solver}, seed {seed}",
+        config.display()
+    );
+    println!();
+    println!("Table II — tracking (errors after the warm-up, tip vs target at the same time)");
+    println!(
+        "{:<18} {:>6} {:>22} {:>20} {:>20} {:>7} {:>8} {:>5} {:>7} {:>7} {:>7}",
+        "scenario",
+        "steps",
+        "plan µs med/p99/max",
+        "err cm mean/rms/max",
+        "true cm mean/rms/max",
+        "rel %",
+        "ang °/s",
+        "viol",
+        "relaxed",
+        "misses",
+        "dropped"
+    );
+    for r in &results {
+        println!(
+            "{:<18} {:>6} {:>22} {:>20} {:>20} {:>7.2} {:>8.2} {:>5} {:>7} {:>7} {:>7}",
+            r.name,
+            r.steps,
+            format!(
+                "{:.0}/{:.0}/{:.0}",
+                r.plan_time_us[0], r.plan_time_us[1], r.plan_time_us[2]
+            ),
+            format!(
+                "{:.3}/{:.3}/{:.3}",
+                r.error_cm[0], r.error_cm[1], r.error_cm[2]
+            ),
+            format!(
+                "{:.3}/{:.3}/{:.3}",
+                r.true_error_cm[0], r.true_error_cm[1], r.true_error_cm[2]
+            ),
+            r.relative_error_pct,
+            r.avg_angular_velocity_deg_s,
+            r.violations,
+            r.relaxed_steps,
+            r.deadline_misses,
+            r.dropped_frames
+        );
+    }
+    println!();
+    println!("Table I — velocity std of the target, raw → filtered [m/s] (reduction)");
+    for r in &results {
+        if let Some((raw, f)) = &r.filter {
+            let red = sinew::io::metrics::reduction_pct(raw, f);
+            let cell = |a: usize| {
+                format!(
+                    "{:.3} → {:.3} ({:.0} %)",
+                    raw[a].speed_std, f[a].speed_std, red[a].speed_std
+                )
+            };
+            println!(
+                "{:<18} x {:<26} y {:<26} z {:<26}",
+                r.name,
+                cell(0),
+                cell(1),
+                cell(2)
+            );
+        }
+    }
+    Ok(())
+}
+
+fn scenario_json(r: &sinew::sim::ScenarioResult) -> serde_json::Value {
+    let trio = |v: [f64; 3]| json!({"mean": v[0], "rms": v[1], "max": v[2]});
+    let filter = r.filter.as_ref().map(|(raw, f)| {
+        json!({
+            "raw": sinew::io::metrics::stats_json(raw),
+            "filtered": sinew::io::metrics::stats_json(f),
+            "reduction_pct": sinew::io::metrics::stats_json(&sinew::io::metrics::reduction_pct(raw, f)),
+            "rejected": r.rejected,
+        })
+    });
+    json!({
+        "name": r.name,
+        "steps": r.steps,
+        "plan_time_us": {"median": r.plan_time_us[0], "p99": r.plan_time_us[1], "max": r.plan_time_us[2]},
+        "error_cm": trio(r.error_cm),
+        "true_error_cm": trio(r.true_error_cm),
+        "relative_error_pct": r.relative_error_pct,
+        "avg_angular_velocity_deg_s": r.avg_angular_velocity_deg_s,
+        "violations": r.violations,
+        "relaxed_steps": r.relaxed_steps,
+        "deadline_misses": r.deadline_misses,
+        "dropped_frames": r.dropped_frames,
+        "filter": filter,
+    })
+}
+
+fn write_scenario(dir: &Path, r: &sinew::sim::ScenarioResult) -> CliResult {
+    std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+    let mut csv =
+        String::from("t,tip_x,tip_y,tip_z,target_x,target_y,target_z,true_x,true_y,true_z,error_m");
+    let n = r.log.first().map_or(0, |l| l.q.len());
+    for i in 0..n {
+        csv.push_str(&format!(",q{i}"));
+    }
+    csv.push_str(",plan_time_us,status\n");
+    for l in &r.log {
+        csv.push_str(&format!(
+            "{},{},{},{},{},{},{},{},{},{},{}",
+            l.t,
+            l.tip.x,
+            l.tip.y,
+            l.tip.z,
+            l.target.x,
+            l.target.y,
+            l.target.z,
+            l.truth.x,
+            l.truth.y,
+            l.truth.z,
+            (l.tip - l.target).norm()
+        ));
+        for q in &l.q {
+            csv.push_str(&format!(",{q}"));
+        }
+        csv.push_str(&format!(",{},{}\n", l.plan_time * 1e6, l.status.as_str()));
+    }
+    let path = dir.join(format!("{}.csv", r.name));
+    std::fs::write(&path, csv).map_err(|e| format!("{}: {e}", path.display()))?;
+    let t: Vec<f64> = r.log.iter().map(|l| l.t).collect();
+    let tip: Vec<_> = r.log.iter().map(|l| l.tip).collect();
+    let target: Vec<_> = r.log.iter().map(|l| l.target).collect();
+    let bend: Vec<Vec<f64>> = r
+        .log
+        .iter()
+        .map(|l| l.q.chunks(2).map(|c| c[0].hypot(c[1])).collect())
+        .collect();
+    let plan_us: Vec<f64> = r.log.iter().map(|l| l.plan_time * 1e6).collect();
+    let rec = sinew::io::plot::Tracking {
+        t: &t,
+        tip: &tip,
+        target: &target,
+        bend: &bend,
+        plan_us: &plan_us,
+    };
+    sinew::io::plot::tracking_svg(
+        &format!("{}: closed-loop tracking", r.name),
+        &rec,
+        &dir.join(format!("{}-tracking.svg", r.name)),
+    )
+    .map_err(|e| e.to_string())?;
+    let (rt, rp): (Vec<f64>, Vec<_>) = r.raw.iter().cloned().unzip();
+    let (ft, fp): (Vec<f64>, Vec<_>) = r.filtered.iter().cloned().unzip();
+    let series = [
+        sinew::io::plot::Series {
+            label: "raw",
+            t: &rt,
+            p: &rp,
+            dashed: true,
+            color: sinew::io::plot::RAW,
+        },
+        sinew::io::plot::Series {
+            label: "EKF",
+            t: &ft,
+            p: &fp,
+            dashed: false,
+            color: sinew::io::plot::FILTERED,
+        },
+    ];
+    sinew::io::plot::trajectories_svg(
+        &series,
+        &format!("{}: target raw (dashed) and filtered (solid)", r.name),
+        &dir.join(format!("{}-target.svg", r.name)),
+    )
+    .map_err(|e| e.to_string())?;
     Ok(())
 }

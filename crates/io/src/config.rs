@@ -108,6 +108,10 @@ pub struct Config {
     pub vision: crate::camera::VisionSettings,
     /// Target filter settings (`[estimator]`, defaults when absent).
     pub estimator: sinew_core::estimator::EkfSettings,
+    /// Closed-loop simulation settings (`[simulation]`, defaults when absent).
+    pub simulation: crate::scenario::SimulationConfig,
+    /// Scenarios (`[[scenario]]`).
+    pub scenarios: Vec<crate::scenario::Scenario>,
 }
 
 #[derive(Deserialize)]
@@ -117,6 +121,9 @@ struct RawFile {
     camera: Option<RawCamera>,
     vision: Option<RawVision>,
     estimator: Option<RawEstimator>,
+    simulation: Option<Spanned<crate::scenario::RawSimulation>>,
+    #[serde(default)]
+    scenario: Vec<Spanned<crate::scenario::RawScenario>>,
 }
 
 #[derive(Deserialize)]
@@ -647,6 +654,8 @@ impl Config {
             camera: raw.camera.as_ref().map(|c| camera(&loc, c)).transpose()?,
             vision: vision(&loc, &raw.vision)?,
             estimator: estimator(&loc, &raw.estimator)?,
+            simulation: crate::scenario::simulation(&loc, &raw.simulation)?,
+            scenarios: crate::scenario::scenarios(&loc, &raw.scenario)?,
         })
     }
 

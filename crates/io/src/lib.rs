@@ -11,6 +11,7 @@ pub mod intent;
 pub mod landmarks;
 pub mod metrics;
 pub mod plot;
+pub mod scenario;
 pub mod synth;
 pub mod window;
 

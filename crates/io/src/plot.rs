@@ -184,3 +184,145 @@ pub fn trajectories_svg(series: &[Series], title: &str, path: &Path) -> Result<(
     root.present().map_err(&e)?;
     Ok(())
 }
+
+/// Closed-loop tracking like the paper's Fig. 7: actual (solid) vs desired
+/// (dashed) tip position per axis [m], the Euclidean error [cm], the
+/// segments' bending angles [deg] and the planning time per step [µs].
+pub struct Tracking<'a> {
+    /// Times [s].
+    pub t: &'a [f64],
+    /// Actual tip positions [m].
+    pub tip: &'a [Vector3<f64>],
+    /// Desired (filtered target) positions [m].
+    pub target: &'a [Vector3<f64>],
+    /// Bending angle |θ_s| of each segment per step [rad].
+    pub bend: &'a [Vec<f64>],
+    /// Planning time per step [µs].
+    pub plan_us: &'a [f64],
+}
+
+/// Draw a [`Tracking`] record.
+pub fn tracking_svg(title: &str, d: &Tracking, path: &Path) -> Result<(), PlotError> {
+    let e = err(path);
+    let root = SVGBackend::new(path, (1500, 900)).into_drawing_area();
+    root.fill(&WHITE).map_err(&e)?;
+    let root = root.titled(title, ("sans-serif", 22)).map_err(&e)?;
+    let panels = root.split_evenly((2, 3));
+    let tr = range(d.t.iter().copied());
+    let line_panel = |i: usize,
+                      caption: &str,
+                      ylabel: &str,
+                      lines: Vec<(Vec<(f64, f64)>, RGBColor, bool, String)>|
+     -> Result<(), PlotError> {
+        let yr = range(lines.iter().flat_map(|l| l.0.iter().map(|p| p.1)));
+        let mut chart = ChartBuilder::on(&panels[i])
+            .caption(caption, ("sans-serif", 16))
+            .margin(10)
+            .x_label_area_size(35)
+            .y_label_area_size(60)
+            .build_cartesian_2d(tr.clone(), yr)
+            .map_err(&e)?;
+        chart
+            .configure_mesh()
+            .x_desc("t [s]")
+            .y_desc(ylabel)
+            .draw()
+            .map_err(&e)?;
+        for (pts, color, dashed, label) in lines {
+            let c = color;
+            if dashed {
+                chart
+                    .draw_series(DashedLineSeries::new(pts, 5, 3, c.stroke_width(2)))
+                    .map_err(&e)?
+                    .label(label)
+                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], c));
+            } else {
+                chart
+                    .draw_series(LineSeries::new(pts, c.stroke_width(2)))
+                    .map_err(&e)?
+                    .label(label)
+                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], c));
+            }
+        }
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .draw()
+            .map_err(&e)?;
+        Ok(())
+    };
+    for (a, name) in ["x", "y", "z"].iter().enumerate() {
+        line_panel(
+            a,
+            &format!("tip {name}: actual vs desired"),
+            &format!("{name} [m]"),
+            vec![
+                (
+                    d.t.iter().zip(d.target).map(|(t, p)| (*t, p[a])).collect(),
+                    RAW,
+                    true,
+                    "desired".into(),
+                ),
+                (
+                    d.t.iter().zip(d.tip).map(|(t, p)| (*t, p[a])).collect(),
+                    FILTERED,
+                    false,
+                    "actual".into(),
+                ),
+            ],
+        )?;
+    }
+    line_panel(
+        3,
+        "Euclidean error",
+        "error [cm]",
+        vec![(
+            d.t.iter()
+                .zip(d.tip.iter().zip(d.target))
+                .map(|(t, (a, b))| (*t, (a - b).norm() * 100.0))
+                .collect(),
+            RAW,
+            false,
+            "|tip − desired|".into(),
+        )],
+    )?;
+    let palette = [
+        RGBColor(31, 119, 180),
+        RGBColor(255, 127, 14),
+        RGBColor(44, 160, 44),
+        RGBColor(148, 103, 189),
+    ];
+    let nseg = d.bend.first().map_or(0, |b| b.len());
+    line_panel(
+        4,
+        "bending angles",
+        "|θ| [deg]",
+        (0..nseg)
+            .map(|s| {
+                (
+                    d.t.iter()
+                        .zip(d.bend)
+                        .map(|(t, b)| (*t, b[s].to_degrees()))
+                        .collect(),
+                    palette[s % 4],
+                    false,
+                    format!("θ{}", s + 1),
+                )
+            })
+            .collect(),
+    )?;
+    line_panel(
+        5,
+        "planning time per step",
+        "time [µs]",
+        vec![(
+            d.t.iter().copied().zip(d.plan_us.iter().copied()).collect(),
+            FILTERED,
+            false,
+            "plan".into(),
+        )],
+    )?;
+    root.present().map_err(&e)?;
+    Ok(())
+}

@@ -1,0 +1,535 @@
+//! `[simulation]` and `[[scenario]]` sections: the closed-loop simulation of
+//! the paper's experiments (see the README for the schema).
+
+use crate::config::Locator;
+use crate::synth::NoiseModel;
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use serde::Deserialize;
+use toml::Spanned;
+
+/// Plane of a planar palm motion, spanned by two world axes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Plane {
+    /// y and z (vertical, facing x).
+    Yz,
+    /// x and y (horizontal).
+    Xy,
+    /// x and z (vertical, facing y).
+    Xz,
+}
+
+impl Plane {
+    /// The two in-plane unit vectors.
+    pub fn axes(&self) -> (Vector3<f64>, Vector3<f64>) {
+        match self {
+            Plane::Yz => (Vector3::y(), Vector3::z()),
+            Plane::Xy => (Vector3::x(), Vector3::y()),
+            Plane::Xz => (Vector3::x(), Vector3::z()),
+        }
+    }
+}
+
+/// What the palm does in a scenario.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Motion {
+    /// Eight-direction following: the robot bends towards `directions`
+    /// azimuths in turn; in each, the palm moves forward and back along the
+    /// tip camera's depth axis with `amplitude` [m] and `period` [s].
+    Depth {
+        /// Number of directions (8 in the paper).
+        directions: usize,
+        /// Bending angle of each segment towards the direction [rad].
+        bend: f64,
+        /// Camera-to-palm distance at rest [m].
+        distance: f64,
+        /// Half stroke along the depth axis [m].
+        amplitude: f64,
+        /// Period of the stroke [s].
+        period: f64,
+    },
+    /// A circle of `radius` [m] about `centre` [m] in `plane`, at `speed` [m/s].
+    Circle {
+        /// Plane.
+        plane: Plane,
+        /// Centre [m, world].
+        centre: Vector3<f64>,
+        /// Radius [m].
+        radius: f64,
+        /// Path speed [m/s].
+        speed: f64,
+    },
+    /// A figure eight (Lissajous 1:2) of half-width `size` [m] in `plane`,
+    /// with peak speed `speed` [m/s].
+    Figure8 {
+        /// Plane.
+        plane: Plane,
+        /// Centre [m, world].
+        centre: Vector3<f64>,
+        /// Half-width [m].
+        size: f64,
+        /// Peak path speed [m/s].
+        speed: f64,
+    },
+}
+
+/// A camera placement for a scenario.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ScenarioCamera {
+    /// The configured tip-mounted camera.
+    Tip,
+    /// A world-fixed camera at this pose (world ← camera); intrinsics from `[camera]`.
+    World(Isometry3<f64>),
+}
+
+/// One scenario.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Scenario {
+    /// Name (used by `--scenario`).
+    pub name: String,
+    /// Palm motion.
+    pub motion: Motion,
+    /// Duration [s] (for `Depth`: per direction).
+    pub duration: f64,
+    /// Camera.
+    pub camera: ScenarioCamera,
+    /// The target is the palm moved back by this distance along the approach
+    /// axis (the camera's depth axis at the start) [m].
+    pub standoff: f64,
+}
+
+/// Planner weights for the simulation.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SimWeights {
+    /// `W_a` (all coordinates).
+    pub accel: f64,
+    /// `W_p` (all axes).
+    pub align: f64,
+    /// `W_v` (all coordinates).
+    pub vel: f64,
+    /// λ1.
+    pub lambda_align: f64,
+    /// λ2.
+    pub lambda_vel: f64,
+}
+
+/// The `[simulation]` section.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SimulationConfig {
+    /// Control (and camera) rate [Hz]; the planner's node spacing is its inverse.
+    pub control_rate: f64,
+    /// Planning horizon T_w.
+    pub horizon: usize,
+    /// QP backend.
+    pub solver: String,
+    /// SQP iterations per step (real-time iteration); `None`: to convergence.
+    pub rti_iterations: Option<usize>,
+    /// Planning deadline per step [s] (a miss is counted; the plan is still used).
+    pub deadline: f64,
+    /// Actuator first-order time constant [s].
+    pub actuator_lag: f64,
+    /// Plant model mismatch: segment lengths and tendon radii off by this fraction.
+    pub model_mismatch: f64,
+    /// Time excluded from the error metrics at the start [s].
+    pub warmup: f64,
+    /// Camera latency [s].
+    pub latency: f64,
+    /// Camera noise.
+    pub noise: NoiseModel,
+    /// Planner weights.
+    pub weights: SimWeights,
+    /// `ε_terminal` [m].
+    pub terminal_tolerance: f64,
+}
+
+impl Default for SimulationConfig {
+    fn default() -> Self {
+        SimulationConfig {
+            control_rate: 30.0,
+            horizon: 20,
+            solver: "banded".into(),
+            rti_iterations: None,
+            deadline: 1.0 / 30.0,
+            actuator_lag: 0.03,
+            model_mismatch: 0.0,
+            warmup: 0.5,
+            latency: 0.03,
+            noise: NoiseModel::default(),
+            weights: SimWeights {
+                accel: 1e-4,
+                align: 1.0,
+                vel: 1.0,
+                lambda_align: 1e3,
+                lambda_vel: 0.1,
+            },
+            terminal_tolerance: 0.01,
+        }
+    }
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct RawSimulation {
+    control_rate: Option<f64>,
+    horizon: Option<i64>,
+    solver: Option<String>,
+    rti_iterations: Option<i64>,
+    deadline_ms: Option<f64>,
+    actuator_lag: Option<f64>,
+    model_mismatch: Option<f64>,
+    warmup: Option<f64>,
+    latency: Option<f64>,
+    pixel_noise: Option<f64>,
+    hand_width_jitter: Option<f64>,
+    drop_probability: Option<f64>,
+    outlier_probability: Option<f64>,
+    weights: Option<RawSimWeights>,
+    terminal_tolerance: Option<f64>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct RawSimWeights {
+    accel: Option<f64>,
+    align: Option<f64>,
+    vel: Option<f64>,
+    lambda_align: Option<f64>,
+    lambda_vel: Option<f64>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct RawScenario {
+    name: String,
+    kind: String,
+    duration: f64,
+    camera: Option<String>,
+    camera_position: Option<Vec<f64>>,
+    camera_rpy: Option<Vec<f64>>,
+    standoff: Option<f64>,
+    plane: Option<String>,
+    centre: Option<Vec<f64>>,
+    radius: Option<f64>,
+    size: Option<f64>,
+    speed: Option<f64>,
+    directions: Option<i64>,
+    bend: Option<f64>,
+    distance: Option<f64>,
+    amplitude: Option<f64>,
+    period: Option<f64>,
+}
+
+fn check(
+    loc: &Locator,
+    span: std::ops::Range<usize>,
+    key: String,
+    v: f64,
+    lo: f64,
+    hi: f64,
+    what: &str,
+) -> Result<f64, crate::ConfigError> {
+    if v.is_finite() && v >= lo && v <= hi {
+        Ok(v)
+    } else {
+        Err(loc.invalid(span, key, format!("must be {what}, got {v}")))
+    }
+}
+
+pub(crate) fn simulation(
+    loc: &Locator,
+    raw: &Option<Spanned<RawSimulation>>,
+) -> Result<SimulationConfig, crate::ConfigError> {
+    let mut s = SimulationConfig::default();
+    let Some(raw) = raw else { return Ok(s) };
+    let span = raw.span();
+    let r = raw.get_ref();
+    let pos = |v: Option<f64>, key: &str, d: f64| -> Result<f64, crate::ConfigError> {
+        v.map_or(Ok(d), |v| {
+            check(
+                loc,
+                span.clone(),
+                format!("simulation.{key}"),
+                v,
+                f64::MIN_POSITIVE,
+                f64::MAX,
+                "a finite number > 0",
+            )
+        })
+    };
+    let nonneg = |v: Option<f64>, key: &str, d: f64| -> Result<f64, crate::ConfigError> {
+        v.map_or(Ok(d), |v| {
+            check(
+                loc,
+                span.clone(),
+                format!("simulation.{key}"),
+                v,
+                0.0,
+                f64::MAX,
+                "a finite number ≥ 0",
+            )
+        })
+    };
+    let prob = |v: Option<f64>, key: &str, d: f64| -> Result<f64, crate::ConfigError> {
+        v.map_or(Ok(d), |v| {
+            check(
+                loc,
+                span.clone(),
+                format!("simulation.{key}"),
+                v,
+                0.0,
+                1.0,
+                "a probability in [0, 1]",
+            )
+        })
+    };
+    s.control_rate = pos(r.control_rate, "control_rate", s.control_rate)?;
+    s.deadline = 1.0 / s.control_rate;
+    if let Some(h) = r.horizon {
+        s.horizon = usize::try_from(h)
+            .ok()
+            .filter(|h| (1..=500).contains(h))
+            .ok_or_else(|| {
+                loc.invalid(
+                    span.clone(),
+                    "simulation.horizon",
+                    format!("must be a whole number from 1 to 500, got {h}"),
+                )
+            })?;
+    }
+    if let Some(v) = &r.solver {
+        s.solver = v.clone();
+    }
+    if let Some(n) = r.rti_iterations {
+        s.rti_iterations = match n {
+            0 => None,
+            n if n > 0 => Some(n as usize),
+            _ => {
+                return Err(loc.invalid(
+                    span.clone(),
+                    "simulation.rti_iterations",
+                    format!("must be ≥ 0 (0: iterate to convergence), got {n}"),
+                ))
+            }
+        };
+    }
+    s.deadline = pos(r.deadline_ms.map(|v| v * 1e-3), "deadline_ms", s.deadline)?;
+    s.actuator_lag = nonneg(r.actuator_lag, "actuator_lag", s.actuator_lag)?;
+    s.model_mismatch = r.model_mismatch.map_or(Ok(0.0), |v| {
+        check(
+            loc,
+            span.clone(),
+            "simulation.model_mismatch".into(),
+            v,
+            -0.5,
+            0.5,
+            "a fraction in [-0.5, 0.5]",
+        )
+    })?;
+    s.warmup = nonneg(r.warmup, "warmup", s.warmup)?;
+    s.latency = nonneg(r.latency, "latency", s.latency)?;
+    s.noise.pixel_std = nonneg(r.pixel_noise, "pixel_noise", s.noise.pixel_std)?;
+    s.noise.width_jitter = nonneg(
+        r.hand_width_jitter,
+        "hand_width_jitter",
+        s.noise.width_jitter,
+    )?;
+    s.noise.drop_probability = prob(
+        r.drop_probability,
+        "drop_probability",
+        s.noise.drop_probability,
+    )?;
+    s.noise.outlier_probability = prob(
+        r.outlier_probability,
+        "outlier_probability",
+        s.noise.outlier_probability,
+    )?;
+    s.terminal_tolerance = nonneg(
+        r.terminal_tolerance,
+        "terminal_tolerance",
+        s.terminal_tolerance,
+    )?;
+    if let Some(w) = &r.weights {
+        s.weights.accel = nonneg(w.accel, "weights.accel", s.weights.accel)?;
+        s.weights.align = nonneg(w.align, "weights.align", s.weights.align)?;
+        s.weights.vel = nonneg(w.vel, "weights.vel", s.weights.vel)?;
+        s.weights.lambda_align = nonneg(
+            w.lambda_align,
+            "weights.lambda_align",
+            s.weights.lambda_align,
+        )?;
+        s.weights.lambda_vel = nonneg(w.lambda_vel, "weights.lambda_vel", s.weights.lambda_vel)?;
+    }
+    Ok(s)
+}
+
+fn vec3(
+    loc: &Locator,
+    span: &std::ops::Range<usize>,
+    key: &str,
+    v: &Option<Vec<f64>>,
+    d: Vector3<f64>,
+) -> Result<Vector3<f64>, crate::ConfigError> {
+    match v {
+        None => Ok(d),
+        Some(v) if v.len() == 3 && v.iter().all(|x| x.is_finite()) => {
+            Ok(Vector3::new(v[0], v[1], v[2]))
+        }
+        Some(v) => Err(loc.invalid(
+            span.clone(),
+            key,
+            format!("needs 3 finite numbers, got {v:?}"),
+        )),
+    }
+}
+
+pub(crate) fn scenarios(
+    loc: &Locator,
+    raw: &[Spanned<RawScenario>],
+) -> Result<Vec<Scenario>, crate::ConfigError> {
+    let mut out: Vec<Scenario> = Vec::new();
+    for (i, rs) in raw.iter().enumerate() {
+        let span = rs.span();
+        let r = rs.get_ref();
+        let key = |k: &str| format!("scenario[{i}].{k}");
+        let pos = |v: Option<f64>, k: &str, d: f64| -> Result<f64, crate::ConfigError> {
+            v.map_or(Ok(d), |v| {
+                check(
+                    loc,
+                    span.clone(),
+                    key(k),
+                    v,
+                    f64::MIN_POSITIVE,
+                    f64::MAX,
+                    "a finite number > 0",
+                )
+            })
+        };
+        if r.name.is_empty() || r.name == "all" || out.iter().any(|s| s.name == r.name) {
+            return Err(loc.invalid(
+                span.clone(),
+                key("name"),
+                format!(
+                    "must be unique, non-empty and not \"all\", got {:?}",
+                    r.name
+                ),
+            ));
+        }
+        let duration = pos(Some(r.duration), "duration", 1.0)?;
+        let plane = match r.plane.as_deref() {
+            None | Some("yz") => Plane::Yz,
+            Some("xy") => Plane::Xy,
+            Some("xz") => Plane::Xz,
+            Some(p) => {
+                return Err(loc.invalid(
+                    span.clone(),
+                    key("plane"),
+                    format!("unknown plane {p:?}; use \"yz\", \"xy\" or \"xz\""),
+                ))
+            }
+        };
+        let centre = vec3(
+            loc,
+            &span,
+            &key("centre"),
+            &r.centre,
+            Vector3::new(0.25, 0.0, 0.4),
+        )?;
+        let motion = match r.kind.as_str() {
+            "depth" => Motion::Depth {
+                directions: match r.directions {
+                    None => 8,
+                    Some(n) if (1..=64).contains(&n) => n as usize,
+                    Some(n) => {
+                        return Err(loc.invalid(
+                            span.clone(),
+                            key("directions"),
+                            format!("must be 1 to 64, got {n}"),
+                        ))
+                    }
+                },
+                bend: pos(r.bend, "bend", 0.35)?,
+                distance: pos(r.distance, "distance", 0.3)?,
+                amplitude: pos(r.amplitude, "amplitude", 0.04)?,
+                period: pos(r.period, "period", 3.0)?,
+            },
+            "circle" => Motion::Circle {
+                plane,
+                centre,
+                radius: pos(r.radius, "radius", 0.08)?,
+                speed: pos(r.speed, "speed", 0.1)?,
+            },
+            "figure8" => Motion::Figure8 {
+                plane,
+                centre,
+                size: pos(r.size, "size", 0.06)?,
+                speed: pos(r.speed, "speed", 0.1)?,
+            },
+            k => {
+                return Err(loc.invalid(
+                    span.clone(),
+                    key("kind"),
+                    format!("unknown kind {k:?}; use \"depth\", \"circle\" or \"figure8\""),
+                ))
+            }
+        };
+        let camera = match r.camera.as_deref() {
+            None | Some("tip") if r.camera_position.is_none() => ScenarioCamera::Tip,
+            Some("world") | None => {
+                let p = vec3(
+                    loc,
+                    &span,
+                    &key("camera_position"),
+                    &r.camera_position,
+                    Vector3::new(0.9, 0.0, 0.4),
+                )?;
+                let rpy = vec3(
+                    loc,
+                    &span,
+                    &key("camera_rpy"),
+                    &r.camera_rpy,
+                    Vector3::new(
+                        -std::f64::consts::FRAC_PI_2,
+                        0.0,
+                        std::f64::consts::FRAC_PI_2,
+                    ),
+                )?;
+                ScenarioCamera::World(Isometry3::from_parts(
+                    Translation3::from(p),
+                    UnitQuaternion::from_euler_angles(rpy.x, rpy.y, rpy.z),
+                ))
+            }
+            Some("tip") => {
+                return Err(loc.invalid(
+                    span.clone(),
+                    key("camera_position"),
+                    "a tip camera takes its pose from [camera]; remove camera_position",
+                ))
+            }
+            Some(c) => {
+                return Err(loc.invalid(
+                    span.clone(),
+                    key("camera"),
+                    format!("unknown camera {c:?}; use \"tip\" or \"world\""),
+                ))
+            }
+        };
+        let standoff = r.standoff.map_or(Ok(0.0), |v| {
+            check(
+                loc,
+                span.clone(),
+                key("standoff"),
+                v,
+                0.0,
+                2.0,
+                "a distance in [0, 2] m",
+            )
+        })?;
+        out.push(Scenario {
+            name: r.name.clone(),
+            motion,
+            duration,
+            camera,
+            standoff,
+        });
+    }
+    Ok(out)
+}
