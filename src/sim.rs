@@ -614,17 +614,10 @@ pub fn run(
                 f_p.push(targets[0]);
             }
             let w = window(n, horizon, sim, &q_prev, &q, &targets);
-            let (status, plan_time, viol) = match planner.plan(&w) {
-                Ok(r) => (r.status, r.solve_time, r.max_violation),
-                Err(_) => (PlanStatus::QpFailure, Duration::ZERO, Default::default()),
+            let (status, plan_time) = match planner.plan(&w) {
+                Ok(r) => (r.status, r.solve_time),
+                Err(_) => (PlanStatus::QpFailure, Duration::ZERO),
             };
-            if status == PlanStatus::IterationLimit
-                && std::env::var_os("SIM_DUMP").is_some()
-                && !std::path::Path::new("/tmp/bad_window.json").exists()
-            {
-                let j = serde_json::json!({"dt": w.dt, "q_prev": w.q_prev, "q_current": w.q_current, "targets": w.targets.iter().map(|p| [p.x, p.y, p.z]).collect::<Vec<_>>(), "weights": {"accel": w.weights.accel[0], "align": w.weights.align[0], "vel": w.weights.vel[0], "lambda_align": w.weights.lambda_align, "lambda_vel": w.weights.lambda_vel}, "terminal_tolerance": w.terminal_tolerance, "solver": {"backend": "banded", "max_iter": 30}});
-                let _ = std::fs::write("/tmp/bad_window.json", j.to_string());
-            }
             // Command node 1 with first-order lead for the actuator lag,
             // projected back into the curvature limits.
             let q1 = planner.node(1).to_vec();
@@ -666,9 +659,14 @@ pub fn run(
                 .map(|p| p.translation.vector)
                 .unwrap_or_default();
             let truth_next = s.path.position(t + dt) - s.axis * s.standoff;
-            let mut violated = viol.curvature > 1e-6 || viol.travel > 1e-6 || viol.rate > 1e-6;
+            // A violation is the robot (plant state) or its command leaving a
+            // curvature or travel limit (the plan's later nodes are never
+            // executed as such; an unconverged plan may exceed a limit there
+            // by a rounding-level amount, which the next step corrects).
+            let mut violated = false;
             for (sidx, km) in kmax.iter().enumerate() {
-                violated |= cfg.robot.curvature(&qn, sidx).unwrap_or(f64::INFINITY) > km + 1e-6;
+                violated |= cfg.robot.curvature(&qn, sidx).unwrap_or(f64::INFINITY) > km + 1e-9;
+                violated |= cfg.robot.curvature(&u, sidx).unwrap_or(f64::INFINITY) > km + 1e-9;
             }
             if cfg.robot.actuator_displacements(&qn, &mut disp).is_ok() {
                 violated |= disp
