@@ -52,7 +52,12 @@ impl KinematicModel for WithTool {
         }
         Ok(tool)
     }
-    fn backbone_poses(&self, q: &[f64], samples: usize, out: &mut Vec<Pose>) -> Result<(), ModelError> {
+    fn backbone_poses(
+        &self,
+        q: &[f64],
+        samples: usize,
+        out: &mut Vec<Pose>,
+    ) -> Result<(), ModelError> {
         self.robot.backbone_poses(q, samples, out)?;
         let tip = *out.last().unwrap_or(&Pose::identity());
         out.push(self.offset(&tip));
@@ -91,8 +96,14 @@ impl KinematicModel for WithTool {
 }
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let cfg = Config::load(Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/examples/paper.toml")))?;
-    let model = WithTool { robot: cfg.robot, tool: 0.05 };
+    let cfg = Config::load(Path::new(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/examples/paper.toml"
+    )))?;
+    let model = WithTool {
+        robot: cfg.robot,
+        tool: 0.05,
+    };
     // Check the Jacobian against central differences before trusting it.
     let q = [0.4, -0.2, 0.3, 0.5, -0.6, 0.1];
     let mut jac = Jacobian6::zeros(6);
@@ -101,8 +112,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let (mut a, mut b) = (q, q);
         a[k] += 1e-6;
         b[k] -= 1e-6;
-        let fd = (model.tip_pose(&a)?.translation.vector - model.tip_pose(&b)?.translation.vector) / 2e-6;
-        assert!((fd - jac.fixed_view::<3, 1>(0, k)).norm() < 1e-7, "column {k}");
+        let fd = (model.tip_pose(&a)?.translation.vector - model.tip_pose(&b)?.translation.vector)
+            / 2e-6;
+        assert!(
+            (fd - jac.fixed_view::<3, 1>(0, k)).norm() < 1e-7,
+            "column {k}"
+        );
     }
     // Plan the tool tip to a point 3 cm away.
     let p0 = model.tip_pose(&q)?.translation.vector;
@@ -113,13 +128,33 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         q_prev: q.to_vec(),
         q_current: q.to_vec(),
         targets: vec![goal; horizon + 1],
-        weights: Weights { accel: vec![1e-4; 6], align: [1.0; 3], vel: vec![1.0; 6], lambda_align: 1e3, lambda_vel: 0.1 },
+        weights: Weights {
+            accel: vec![1e-4; 6],
+            align: [1.0; 3],
+            vel: vec![1.0; 6],
+            lambda_align: 1e3,
+            lambda_vel: 0.1,
+        },
         terminal_tolerance: 0.001,
     };
-    let mut planner = Planner::new(model, ClarabelQp::new(), horizon, PlannerSettings::default())?;
+    let mut planner = Planner::new(
+        model,
+        ClarabelQp::new(),
+        horizon,
+        PlannerSettings::default(),
+    )?;
     let report = planner.plan(&window)?.clone();
-    let reached = planner.model().tip_pose(planner.node(horizon))?.translation.vector;
-    println!("tool tip planned to within {:.2} mm of the goal ({}, {} SQP iterations)", (reached - goal).norm() * 1e3, report.status.as_str(), report.iterations);
+    let reached = planner
+        .model()
+        .tip_pose(planner.node(horizon))?
+        .translation
+        .vector;
+    println!(
+        "tool tip planned to within {:.2} mm of the goal ({}, {} SQP iterations)",
+        (reached - goal).norm() * 1e3,
+        report.status.as_str(),
+        report.iterations
+    );
     assert!((reached - goal).norm() <= 0.001 + 1e-6);
     Ok(())
 }

@@ -8,7 +8,9 @@
 
 use nalgebra::{DMatrix, DVector};
 use sinew::core::planner::{Planner, PlannerSettings};
-use sinew::core::qp::{Cone, QpCapabilities, QpError, QpInfo, QpProblem, QpSettings, QpSolver, QpStatus};
+use sinew::core::qp::{
+    Cone, QpCapabilities, QpError, QpInfo, QpProblem, QpSettings, QpSolver, QpStatus,
+};
 use sinew::core::window::{Weights, Window};
 use sinew::core::KinematicModel;
 use sinew::io::Config;
@@ -37,12 +39,19 @@ fn dense(m: &sinew::core::qp::CscMatrix, symmetric_upper: bool) -> DMatrix<f64> 
 }
 
 fn step_to_boundary(v: &DVector<f64>, dv: &DVector<f64>) -> f64 {
-    v.iter().zip(dv.iter()).filter(|(_, d)| **d < 0.0).map(|(x, d)| -x / d).fold(1.0, f64::min)
+    v.iter()
+        .zip(dv.iter())
+        .filter(|(_, d)| **d < 0.0)
+        .map(|(x, d)| -x / d)
+        .fold(1.0, f64::min)
 }
 
 impl QpSolver for DenseIpm {
     fn capabilities(&self) -> QpCapabilities {
-        QpCapabilities { second_order_cones: false, warm_start: false }
+        QpCapabilities {
+            second_order_cones: false,
+            warm_start: false,
+        }
     }
     fn name(&self) -> &'static str {
         "dense-ipm"
@@ -55,9 +64,18 @@ impl QpSolver for DenseIpm {
         self.tol = s.tolerance.unwrap_or(1e-9);
         Ok(())
     }
-    fn solve(&mut self, p: &QpProblem, _warm: Option<(&[f64], &[f64])>, x: &mut [f64], z: &mut [f64]) -> Result<QpInfo, QpError> {
+    fn solve(
+        &mut self,
+        p: &QpProblem,
+        _warm: Option<(&[f64], &[f64])>,
+        x: &mut [f64],
+        z: &mut [f64],
+    ) -> Result<QpInfo, QpError> {
         let (pm, a) = (dense(&p.p, true), dense(&p.a, false));
-        let (q, b) = (DVector::from_column_slice(&p.q), DVector::from_column_slice(&p.b));
+        let (q, b) = (
+            DVector::from_column_slice(&p.q),
+            DVector::from_column_slice(&p.b),
+        );
         let m = p.m() as f64;
         let mut xv = DVector::zeros(p.n());
         let mut s = DVector::from_element(p.m(), 1.0);
@@ -70,12 +88,22 @@ impl QpSolver for DenseIpm {
             if rd.amax() < self.tol * scale && rp.amax() < self.tol * scale && mu < self.tol {
                 x.copy_from_slice(xv.as_slice());
                 z.copy_from_slice(zv.as_slice());
-                return Ok(QpInfo { status: QpStatus::Solved, iterations: it });
+                return Ok(QpInfo {
+                    status: QpStatus::Solved,
+                    iterations: it,
+                });
             }
             // Normal matrix P + Aᵀ diag(z/s) A.
             let d = zv.component_div(&s);
-            let k = &pm + a.transpose() * DMatrix::from_diagonal(&d) * &a + DMatrix::identity(p.n(), p.n()) * 1e-10;
-            let Some(chol) = k.cholesky() else { return Ok(QpInfo { status: QpStatus::NumericalError, iterations: it }) };
+            let k = &pm
+                + a.transpose() * DMatrix::from_diagonal(&d) * &a
+                + DMatrix::identity(p.n(), p.n()) * 1e-10;
+            let Some(chol) = k.cholesky() else {
+                return Ok(QpInfo {
+                    status: QpStatus::NumericalError,
+                    iterations: it,
+                });
+            };
             let dir = |rc: &DVector<f64>| {
                 let rhs = -&rd + a.transpose() * (rc - zv.component_mul(&rp)).component_div(&s);
                 let dx = chol.solve(&rhs);
@@ -87,7 +115,8 @@ impl QpSolver for DenseIpm {
             let alpha_a = step_to_boundary(&s, &ds_a).min(step_to_boundary(&zv, &dz_a));
             let mu_a = (&s + &ds_a * alpha_a).dot(&(&zv + &dz_a * alpha_a)) / m;
             let sigma = (mu_a / mu).powi(3).min(1.0);
-            let rc = s.component_mul(&zv) + ds_a.component_mul(&dz_a) - DVector::from_element(p.m(), sigma * mu);
+            let rc = s.component_mul(&zv) + ds_a.component_mul(&dz_a)
+                - DVector::from_element(p.m(), sigma * mu);
             let (dx, ds, dz) = dir(&rc);
             let alpha = (0.99 * step_to_boundary(&s, &ds).min(step_to_boundary(&zv, &dz))).min(1.0);
             xv += dx * alpha;
@@ -96,12 +125,18 @@ impl QpSolver for DenseIpm {
         }
         x.copy_from_slice(xv.as_slice());
         z.copy_from_slice(zv.as_slice());
-        Ok(QpInfo { status: QpStatus::MaxIterations, iterations: self.max_iter })
+        Ok(QpInfo {
+            status: QpStatus::MaxIterations,
+            iterations: self.max_iter,
+        })
     }
 }
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let cfg = Config::load(Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/examples/paper.toml")))?;
+    let cfg = Config::load(Path::new(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/examples/paper.toml"
+    )))?;
     let q0 = vec![0.6, 0.2, 0.5, -0.3, 0.4, 0.5];
     let p0 = cfg.robot.tip_pose(&q0)?.translation.vector;
     let horizon = 8;
@@ -109,13 +144,31 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         dt: 0.05,
         q_prev: q0.clone(),
         q_current: q0.clone(),
-        targets: (0..=horizon).map(|i| p0 + nalgebra::Vector3::new(0.0, 0.003 * i as f64, 0.0)).collect(),
-        weights: Weights { accel: vec![1e-3; 6], align: [1.0; 3], vel: vec![1.0; 6], lambda_align: 1e3, lambda_vel: 0.1 },
+        targets: (0..=horizon)
+            .map(|i| p0 + nalgebra::Vector3::new(0.0, 0.003 * i as f64, 0.0))
+            .collect(),
+        weights: Weights {
+            accel: vec![1e-3; 6],
+            align: [1.0; 3],
+            vel: vec![1.0; 6],
+            lambda_align: 1e3,
+            lambda_vel: 0.1,
+        },
         terminal_tolerance: 0.005,
     };
     let settings = PlannerSettings::default();
-    let mut mine = Planner::new(cfg.robot.clone(), DenseIpm::default(), horizon, settings.clone())?;
-    let mut reference = Planner::new(cfg.robot, sinew::solvers::ClarabelQp::new(), horizon, settings)?;
+    let mut mine = Planner::new(
+        cfg.robot.clone(),
+        DenseIpm::default(),
+        horizon,
+        settings.clone(),
+    )?;
+    let mut reference = Planner::new(
+        cfg.robot,
+        sinew::solvers::ClarabelQp::new(),
+        horizon,
+        settings,
+    )?;
     let a = mine.plan(&window)?.clone();
     let b = reference.plan(&window)?.clone();
     let rel = (a.objective - b.objective).abs() / b.objective;

@@ -15,22 +15,37 @@ use sinew::solvers::BandedIpm;
 use std::path::Path;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let cfg = Config::load(Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/examples/paper.toml")))?;
+    let cfg = Config::load(Path::new(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/examples/paper.toml"
+    )))?;
     let robot = cfg.robot;
     let (n, horizon, dt) = (robot.dof(), 10, 1.0 / 30.0);
     let mut q = vec![0.5, 0.0, 0.5, 0.0, 0.5, 0.0];
     let start = robot.tip_pose(&q)?.translation.vector;
     // Setup: the planner and one window, reused every step.
-    let mut planner = Planner::new(robot.clone(), BandedIpm::new(), horizon, PlannerSettings::default())?;
+    let mut planner = Planner::new(
+        robot.clone(),
+        BandedIpm::new(),
+        horizon,
+        PlannerSettings::default(),
+    )?;
     let mut window = Window {
         dt,
         q_prev: q.clone(),
         q_current: q.clone(),
         targets: vec![start; horizon + 1],
-        weights: Weights { accel: vec![1e-7; n], align: [1.0; 3], vel: vec![1.0; n], lambda_align: 1e3, lambda_vel: 0.1 },
+        weights: Weights {
+            accel: vec![1e-7; n],
+            align: [1.0; 3],
+            vel: vec![1.0; n],
+            lambda_align: 1e3,
+            lambda_vel: 0.1,
+        },
         terminal_tolerance: 0.03,
     };
-    let target = |t: f64| start + Vector3::new(0.0, 0.05 * (t * 1.5).sin(), 0.03 * (t * 1.5).cos() - 0.03);
+    let target =
+        |t: f64| start + Vector3::new(0.0, 0.05 * (t * 1.5).sin(), 0.03 * (t * 1.5).cos() - 0.03);
     let (mut worst, mut slowest) = (0.0_f64, 0.0_f64);
     for k in 0..90 {
         let t = k as f64 * dt;
@@ -54,7 +69,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             worst = worst.max(e);
         }
     }
-    println!("90 steps at 30 Hz: worst tip error {:.2} mm, slowest step {:.0} µs", worst * 1e3, slowest * 1e6);
+    println!(
+        "90 steps at 30 Hz: worst tip error {:.2} mm, slowest step {:.0} µs",
+        worst * 1e3,
+        slowest * 1e6
+    );
     assert!(worst < 0.005, "tracking error {worst} m");
     Ok(())
 }
