@@ -302,47 +302,27 @@ pub trait QpSolver {
     ) -> Result<QpInfo, QpError>;
 }
 
-impl<S: QpSolver + ?Sized> QpSolver for Box<S> {
-    fn capabilities(&self) -> QpCapabilities {
-        (**self).capabilities()
-    }
-    fn name(&self) -> &'static str {
-        (**self).name()
-    }
-    fn setup(&mut self, problem: &QpProblem, settings: &QpSettings) -> Result<(), QpError> {
-        (**self).setup(problem, settings)
-    }
-    fn solve(
-        &mut self,
-        problem: &QpProblem,
-        warm: Option<(&[f64], &[f64])>,
-        x: &mut [f64],
-        z: &mut [f64],
-    ) -> Result<QpInfo, QpError> {
-        (**self).solve(problem, warm, x, z)
-    }
+/// Forward [`QpSolver`] through a pointer type.
+macro_rules! forward_qp_solver {
+    ($($ty:ty),*) => {$(
+        impl<S: QpSolver + ?Sized> QpSolver for $ty {
+            fn capabilities(&self) -> QpCapabilities {
+                (**self).capabilities()
+            }
+            fn name(&self) -> &'static str {
+                (**self).name()
+            }
+            fn setup(&mut self, problem: &QpProblem, settings: &QpSettings) -> Result<(), QpError> {
+                (**self).setup(problem, settings)
+            }
+            fn solve(&mut self, problem: &QpProblem, warm: Option<(&[f64], &[f64])>, x: &mut [f64], z: &mut [f64]) -> Result<QpInfo, QpError> {
+                (**self).solve(problem, warm, x, z)
+            }
+        }
+    )*};
 }
 
-impl<S: QpSolver + ?Sized> QpSolver for &mut S {
-    fn capabilities(&self) -> QpCapabilities {
-        (**self).capabilities()
-    }
-    fn name(&self) -> &'static str {
-        (**self).name()
-    }
-    fn setup(&mut self, problem: &QpProblem, settings: &QpSettings) -> Result<(), QpError> {
-        (**self).setup(problem, settings)
-    }
-    fn solve(
-        &mut self,
-        problem: &QpProblem,
-        warm: Option<(&[f64], &[f64])>,
-        x: &mut [f64],
-        z: &mut [f64],
-    ) -> Result<QpInfo, QpError> {
-        (**self).solve(problem, warm, x, z)
-    }
-}
+forward_qp_solver!(Box<S>, &mut S);
 
 #[cfg(test)]
 mod tests {

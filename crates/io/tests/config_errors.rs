@@ -115,3 +115,18 @@ fn the_paper_example_is_valid() {
     assert!(c.camera.is_some());
     assert_eq!(sinew_core::KinematicModel::dof(&c.robot), 6);
 }
+
+#[test]
+fn the_paper_preset_matches_the_paper_example() {
+    let c = Config::load(Path::new(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../examples/paper.toml"
+    )))
+    .unwrap();
+    let preset = sinew_models::TendonPccRobot::paper();
+    let from_file: Vec<_> = c.robot.segment_specs().cloned().collect();
+    let from_code: Vec<_> = preset.segment_specs().cloned().collect();
+    assert_eq!(from_file, from_code);
+    assert_eq!(c.robot.convention(), preset.convention());
+    assert_eq!(c.robot.base(), preset.base());
+}

@@ -153,6 +153,26 @@ impl TendonPccRobot {
         })
     }
 
+    /// The paper's robot as `examples/paper.toml` describes it: three 0.2 m
+    /// segments, four tendons each at π/4 + (j−1)π/2 and 12 mm, κmax 7.5 1/m,
+    /// tendon travel ±0.04 m, bending rate 1.5 rad/s, base at the origin,
+    /// torsion-free.
+    pub fn paper() -> Self {
+        let seg = SegmentSpec {
+            length: 0.2,
+            tendons: crate::tendon::evenly_spaced(4, 0.012, std::f64::consts::FRAC_PI_4),
+            kappa_max: 7.5,
+            tendon_travel: 0.04,
+            max_bending_rate: 1.5,
+        };
+        TendonPccRobot::new(RobotSpec {
+            segments: vec![seg.clone(), seg.clone(), seg],
+            base: Pose::identity(),
+            convention: Convention::TorsionFree,
+        })
+        .expect("the paper's robot is valid")
+    }
+
     /// Segment specifications, proximal first.
     pub fn segment_specs(&self) -> impl Iterator<Item = &SegmentSpec> {
         self.segments.iter().map(|s| &s.spec)

@@ -10,28 +10,15 @@
 //! Each benchmark first runs 20 steps so the loop is in its steady state.
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
-use nalgebra::{Isometry3, Vector3};
+use nalgebra::Vector3;
 use sinew_core::planner::{Planner, PlannerSettings, WarmStart};
 use sinew_core::qp::QpSolver;
 use sinew_core::window::{Weights, Window};
-use sinew_core::KinematicModel;
-use sinew_models::{evenly_spaced, Convention, RobotSpec, SegmentSpec, TendonPccRobot};
+use sinew_models::TendonPccRobot;
 use std::hint::black_box;
 
 fn robot() -> TendonPccRobot {
-    let seg = SegmentSpec {
-        length: 0.2,
-        tendons: evenly_spaced(4, 0.012, std::f64::consts::FRAC_PI_4),
-        kappa_max: 7.5,
-        tendon_travel: 0.04,
-        max_bending_rate: 1.5,
-    };
-    TendonPccRobot::new(RobotSpec {
-        segments: vec![seg.clone(), seg.clone(), seg],
-        base: Isometry3::identity(),
-        convention: Convention::TorsionFree,
-    })
-    .unwrap()
+    TendonPccRobot::paper()
 }
 
 const Q0: [f64; 6] = [0.6, 0.2, 0.5, -0.3, 0.4, 0.5];

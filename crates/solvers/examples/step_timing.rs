@@ -2,11 +2,11 @@
 //! own assembly, kinematics and step control). Run in release:
 //! `cargo run --release -p sinew-solvers --example step_timing [-- clarabel|osqp [T [rti]]]`.
 
-use nalgebra::{Isometry3, Vector3};
+use nalgebra::Vector3;
 use sinew_core::planner::{Planner, PlannerSettings};
 use sinew_core::qp::{QpCapabilities, QpError, QpInfo, QpProblem, QpSettings, QpSolver};
 use sinew_core::window::{Weights, Window};
-use sinew_models::{evenly_spaced, Convention, RobotSpec, SegmentSpec, TendonPccRobot};
+use sinew_models::TendonPccRobot;
 use std::time::{Duration, Instant};
 
 /// Wraps a backend and adds up the time spent in it.
@@ -50,19 +50,7 @@ fn main() {
     let backend = args.get(1).map_or("clarabel", |s| s.as_str());
     let horizon: usize = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(20);
     let rti = args.get(3).is_some_and(|s| s == "rti");
-    let seg = SegmentSpec {
-        length: 0.2,
-        tendons: evenly_spaced(4, 0.012, std::f64::consts::FRAC_PI_4),
-        kappa_max: 7.5,
-        tendon_travel: 0.04,
-        max_bending_rate: 1.5,
-    };
-    let robot = TendonPccRobot::new(RobotSpec {
-        segments: vec![seg.clone(), seg.clone(), seg],
-        base: Isometry3::identity(),
-        convention: Convention::TorsionFree,
-    })
-    .unwrap();
+    let robot = TendonPccRobot::paper();
     let q0 = [0.6, 0.2, 0.5, -0.3, 0.4, 0.5];
     let centre = Vector3::new(0.25, 0.0, 0.40);
     let solver = match sinew_solvers::by_name(backend) {

@@ -3,11 +3,11 @@
 //! allocates nothing; with Clarabel the count is reported (Clarabel's own
 //! internals allocate a few buffers per solve; see the README).
 
-use nalgebra::{Isometry3, Vector3};
+use nalgebra::Vector3;
 use sinew_core::planner::{Planner, PlannerSettings};
 use sinew_core::qp::QpSolver;
 use sinew_core::window::{Weights, Window};
-use sinew_models::{evenly_spaced, Convention, RobotSpec, SegmentSpec, TendonPccRobot};
+use sinew_models::TendonPccRobot;
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
@@ -32,19 +32,7 @@ unsafe impl GlobalAlloc for Counting {
 static GLOBAL: Counting = Counting;
 
 fn robot() -> TendonPccRobot {
-    let seg = SegmentSpec {
-        length: 0.2,
-        tendons: evenly_spaced(4, 0.012, std::f64::consts::FRAC_PI_4),
-        kappa_max: 7.5,
-        tendon_travel: 0.04,
-        max_bending_rate: 1.5,
-    };
-    TendonPccRobot::new(RobotSpec {
-        segments: vec![seg.clone(), seg.clone(), seg],
-        base: Isometry3::identity(),
-        convention: Convention::TorsionFree,
-    })
-    .unwrap()
+    TendonPccRobot::paper()
 }
 
 /// Allocations during `steps` receding-horizon steps after a first (setup) step.

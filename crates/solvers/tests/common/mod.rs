@@ -1,25 +1,13 @@
 //! Shared fixtures for the planner tests: the paper's robot and windows.
 #![allow(dead_code)]
 
-use nalgebra::{Isometry3, Vector3};
+use nalgebra::Vector3;
 use sinew_core::window::{Weights, Window};
 use sinew_core::KinematicModel;
-use sinew_models::{evenly_spaced, Convention, RobotSpec, SegmentSpec, TendonPccRobot};
+use sinew_models::TendonPccRobot;
 
 pub fn paper_robot() -> TendonPccRobot {
-    let seg = SegmentSpec {
-        length: 0.2,
-        tendons: evenly_spaced(4, 0.012, std::f64::consts::FRAC_PI_4),
-        kappa_max: 7.5,
-        tendon_travel: 0.04,
-        max_bending_rate: 1.5,
-    };
-    TendonPccRobot::new(RobotSpec {
-        segments: vec![seg.clone(), seg.clone(), seg],
-        base: Isometry3::identity(),
-        convention: Convention::TorsionFree,
-    })
-    .unwrap()
+    TendonPccRobot::paper()
 }
 
 pub fn weights(n: usize) -> Weights {
