@@ -651,7 +651,9 @@ fn scenario_json(r: &sinew::sim::ScenarioResult) -> serde_json::Value {
             "raw": sinew::io::metrics::stats_json(raw),
             "filtered": sinew::io::metrics::stats_json(f),
             "reduction_pct": sinew::io::metrics::stats_json(&sinew::io::metrics::reduction_pct(raw, f)),
+            "frames": r.steps,
             "rejected": r.rejected,
+            "skipped_lines": 0,
         })
     });
     json!({

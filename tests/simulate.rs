@@ -131,3 +131,39 @@ fn out_writes_csv_and_plots() {
         );
     }
 }
+
+#[test]
+fn a_mismatched_plant_is_still_followed_within_limits() {
+    // Plant segments and tendon radii 2 % longer than the planner believes:
+    // the tip is off by about the mismatch times the reach (open-loop
+    // kinematics), and every limit still holds.
+    let paper =
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/examples/paper.toml"))
+            .unwrap();
+    let text = paper.replace("model_mismatch = 0.0 ", "model_mismatch = 0.02 ");
+    assert_ne!(text, paper);
+    let f = std::env::temp_dir().join(format!("sinew-mismatch-{}.toml", std::process::id()));
+    std::fs::write(&f, text).unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_sinew"))
+        .args([
+            "simulate",
+            f.to_str().unwrap(),
+            "--json",
+            "--duration-scale",
+            "0.3",
+            "--scenario",
+            "vertical-plane",
+        ])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_str(&String::from_utf8_lossy(&o.stdout)).unwrap();
+    let s = &v["scenarios"][0];
+    assert_eq!(s["violations"], 0);
+    let max = s["error_cm"]["max"].as_f64().unwrap();
+    eprintln!(
+        "with 2 % model mismatch: max error {max:.3} cm, mean {:.3} cm",
+        s["error_cm"]["mean"].as_f64().unwrap()
+    );
+    assert!(max < 0.02 * 60.0 + 1.0, "max error {max} cm");
+}

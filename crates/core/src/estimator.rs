@@ -695,4 +695,49 @@ mod tests {
                 < 0.01
         );
     }
+
+    #[test]
+    fn tracker_follows_the_established_hand() {
+        let mut tr = Tracker::new(EkfSettings::default(), 4);
+        let cov = Matrix3::identity() * 1e-6;
+        let hand = |t: f64, p: Vector3<f64>, right: bool| HandMeasurement {
+            measurement: TargetMeasurement {
+                t,
+                position: p,
+                position_cov: cov,
+                orientation: None,
+            },
+            right,
+            score: 0.9,
+        };
+        let mut out = Vec::new();
+        let (a, b) = (Vector3::new(0.3, 0.0, 0.4), Vector3::new(0.1, 0.2, 0.4));
+        for k in 0..30 {
+            let t = k as f64 / 30.0;
+            let mut hands = vec![hand(t, a + Vector3::new(0.0, 0.01 * t, 0.0), true)];
+            // A left hand appears for a few frames, and a second right hand
+            // far away for one frame.
+            if (10..15).contains(&k) {
+                hands.push(hand(t, b, false));
+            }
+            if k == 20 {
+                hands.push(hand(t, b, true));
+            }
+            tr.frame(t, &hands, &mut out);
+            assert_eq!(out.len(), hands.len());
+            let followed = tr.followed().unwrap();
+            assert!(followed.right);
+            assert!(
+                (followed.filter.state().unwrap().position - a).norm() < 0.02,
+                "frame {k}: followed the wrong hand"
+            );
+        }
+        assert!(
+            tr.tracks.iter().any(|t| !t.right),
+            "the left hand got its own track"
+        );
+        // A hand lost for longer than reinit_after is dropped.
+        tr.frame(5.0, &[], &mut out);
+        assert!(tr.tracks.is_empty());
+    }
 }
