@@ -338,6 +338,22 @@ pub struct Planner<M: KinematicModel, S: QpSolver> {
     report: PlanReport,
 }
 
+/// An [`Eval`] of `$traj`/`$slack` borrowing the planner's fields one by
+/// one (so the terms can be borrowed mutably beside it).
+macro_rules! eval {
+    ($s:ident, $traj:expr, $slack:expr) => {
+        Eval {
+            model: &$s.model,
+            layout: $s.layout,
+            window: &$s.window,
+            traj: $traj,
+            slack: $slack,
+            tips: &$s.tips,
+            jacs: &$s.jacs,
+        }
+    };
+}
+
 /// Tip positions (and Jacobians) of nodes 0 … T.
 fn kinematics<M: KinematicModel>(
     model: &M,
@@ -625,15 +641,7 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
             &mut self.jacs,
             false,
         );
-        let e = Eval {
-            model: &self.model,
-            layout: self.layout,
-            window: &self.window,
-            traj: &self.trial,
-            slack: 0.0,
-            tips: &self.tips,
-            jacs: &self.jacs,
-        };
+        let e = eval!(self, &self.trial, 0.0);
         out.clear();
         let mut total = 0.0;
         for c in self.costs.iter_mut() {
@@ -665,15 +673,7 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
     /// `traj`/`slack`; tips must be evaluated.
     fn objective_and_violation(&mut self, use_trial: bool, slack: f64) -> (f64, f64) {
         let traj = if use_trial { &self.trial } else { &self.traj };
-        let e = Eval {
-            model: &self.model,
-            layout: self.layout,
-            window: &self.window,
-            traj,
-            slack,
-            tips: &self.tips,
-            jacs: &self.jacs,
-        };
+        let e = eval!(self, traj, slack);
         let j: f64 = self.costs.iter_mut().map(|c| c.value(&e)).sum();
         let tol = self.settings.tol_feasibility;
         let v: f64 = self
@@ -921,15 +921,7 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
             &mut self.jacs,
             false,
         );
-        let e = Eval {
-            model: &self.model,
-            layout: self.layout,
-            window: &self.window,
-            traj: &self.traj,
-            slack: self.slack,
-            tips: &self.tips,
-            jacs: &self.jacs,
-        };
+        let e = eval!(self, &self.traj, self.slack);
         let tol = self.settings.tol_feasibility;
         self.constraints.iter_mut().all(|c| {
             let mut v = Violation::default();
@@ -963,15 +955,7 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
 
     /// Linearize every term at `traj`; write q (= gradient), A and b.
     fn linearize(&mut self, rho: f64, with_curvature: bool) {
-        let e = Eval {
-            model: &self.model,
-            layout: self.layout,
-            window: &self.window,
-            traj: &self.traj,
-            slack: self.slack,
-            tips: &self.tips,
-            jacs: &self.jacs,
-        };
+        let e = eval!(self, &self.traj, self.slack);
         self.grad.fill(0.0);
         for (c, &(s, t)) in self.costs.iter_mut().zip(&self.hess_range) {
             c.linearize(&e, &mut self.grad, &mut self.hess[s..t]);
@@ -1090,15 +1074,7 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
             &mut self.jacs,
             false,
         );
-        let e = Eval {
-            model: &self.model,
-            layout: l,
-            window: &self.window,
-            traj: &self.traj,
-            slack: self.slack,
-            tips: &self.tips,
-            jacs: &self.jacs,
-        };
+        let e = eval!(self, &self.traj, self.slack);
         let r = &mut self.report;
         r.objective_terms.clear();
         r.objective = 0.0;
