@@ -128,13 +128,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         q_prev: q.to_vec(),
         q_current: q.to_vec(),
         targets: vec![goal; horizon + 1],
-        weights: Weights {
-            accel: vec![1e-4; 6],
-            align: [1.0; 3],
-            vel: vec![1.0; 6],
-            lambda_align: 1e3,
-            lambda_vel: 0.1,
-        },
+        weights: Weights::uniform(6, 1e-4, 1.0, 1.0, 1e3, 0.1),
         terminal_tolerance: 0.001,
     };
     let mut planner = Planner::new(

@@ -147,13 +147,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         targets: (0..=horizon)
             .map(|i| p0 + nalgebra::Vector3::new(0.0, 0.003 * i as f64, 0.0))
             .collect(),
-        weights: Weights {
-            accel: vec![1e-3; 6],
-            align: [1.0; 3],
-            vel: vec![1.0; 6],
-            lambda_align: 1e3,
-            lambda_vel: 0.1,
-        },
+        weights: Weights::uniform(6, 1e-3, 1.0, 1.0, 1e3, 0.1),
         terminal_tolerance: 0.005,
     };
     let settings = PlannerSettings::default();

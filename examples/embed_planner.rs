@@ -35,13 +35,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         q_prev: q.clone(),
         q_current: q.clone(),
         targets: vec![start; horizon + 1],
-        weights: Weights {
-            accel: vec![1e-7; n],
-            align: [1.0; 3],
-            vel: vec![1.0; n],
-            lambda_align: 1e3,
-            lambda_vel: 0.1,
-        },
+        weights: Weights::uniform(n, 1e-7, 1.0, 1.0, 1e3, 0.1),
         terminal_tolerance: 0.03,
     };
     let target =

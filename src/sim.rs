@@ -389,13 +389,7 @@ fn window(
         q_prev: q_prev.to_vec(),
         q_current: q.to_vec(),
         targets: targets[..horizon + 1].to_vec(),
-        weights: Weights {
-            accel: vec![w.accel; n],
-            align: [w.align; 3],
-            vel: vec![w.vel; n],
-            lambda_align: w.lambda_align,
-            lambda_vel: w.lambda_vel,
-        },
+        weights: Weights::uniform(n, w.accel, w.align, w.vel, w.lambda_align, w.lambda_vel),
         terminal_tolerance: sim.terminal_tolerance,
     }
 }

@@ -492,13 +492,7 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
             q_prev: vec![0.0; n],
             q_current: vec![0.0; n],
             targets: vec![Vector3::zeros(); horizon + 1],
-            weights: crate::window::Weights {
-                accel: vec![0.0; n],
-                align: [0.0; 3],
-                vel: vec![0.0; n],
-                lambda_align: 0.0,
-                lambda_vel: 0.0,
-            },
+            weights: crate::window::Weights::uniform(n, 0.0, 0.0, 0.0, 0.0, 0.0),
             terminal_tolerance: 0.0,
         };
         let ncost = costs.len();

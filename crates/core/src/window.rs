@@ -26,6 +26,27 @@ pub struct Weights {
     pub lambda_vel: f64,
 }
 
+impl Weights {
+    /// The same weight on every coordinate (`accel`, `vel`) and axis
+    /// (`align`) for a model with `n` coordinates.
+    pub fn uniform(
+        n: usize,
+        accel: f64,
+        align: f64,
+        vel: f64,
+        lambda_align: f64,
+        lambda_vel: f64,
+    ) -> Self {
+        Weights {
+            accel: vec![accel; n],
+            align: [align; 3],
+            vel: vec![vel; n],
+            lambda_align,
+            lambda_vel,
+        }
+    }
+}
+
 /// One planning window.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Window {

@@ -218,19 +218,25 @@ pub(crate) struct RawScenario {
     period: Option<f64>,
 }
 
-fn check(
+/// An accepted range of a number and how to say it.
+type Bound = (f64, f64, &'static str);
+const POSITIVE: Bound = (f64::MIN_POSITIVE, f64::MAX, "a finite number > 0");
+const NONNEG: Bound = (0.0, f64::MAX, "a finite number ≥ 0");
+const PROBABILITY: Bound = (0.0, 1.0, "a probability in [0, 1]");
+
+/// `v` if present and within `bound`, `default` if absent, else an error at `span`.
+fn bounded(
     loc: &Locator,
-    span: std::ops::Range<usize>,
+    span: &std::ops::Range<usize>,
     key: String,
-    v: f64,
-    lo: f64,
-    hi: f64,
-    what: &str,
+    v: Option<f64>,
+    default: f64,
+    (lo, hi, what): Bound,
 ) -> Result<f64, crate::ConfigError> {
-    if v.is_finite() && v >= lo && v <= hi {
-        Ok(v)
-    } else {
-        Err(loc.invalid(span, key, format!("must be {what}, got {v}")))
+    match v {
+        None => Ok(default),
+        Some(v) if v.is_finite() && v >= lo && v <= hi => Ok(v),
+        Some(v) => Err(loc.invalid(span.clone(), key, format!("must be {what}, got {v}"))),
     }
 }
 
@@ -242,45 +248,12 @@ pub(crate) fn simulation(
     let Some(raw) = raw else { return Ok(s) };
     let span = raw.span();
     let r = raw.get_ref();
-    let pos = |v: Option<f64>, key: &str, d: f64| -> Result<f64, crate::ConfigError> {
-        v.map_or(Ok(d), |v| {
-            check(
-                loc,
-                span.clone(),
-                format!("simulation.{key}"),
-                v,
-                f64::MIN_POSITIVE,
-                f64::MAX,
-                "a finite number > 0",
-            )
-        })
+    let get = |v: Option<f64>, key: &str, d: f64, bound: Bound| {
+        bounded(loc, &span, format!("simulation.{key}"), v, d, bound)
     };
-    let nonneg = |v: Option<f64>, key: &str, d: f64| -> Result<f64, crate::ConfigError> {
-        v.map_or(Ok(d), |v| {
-            check(
-                loc,
-                span.clone(),
-                format!("simulation.{key}"),
-                v,
-                0.0,
-                f64::MAX,
-                "a finite number ≥ 0",
-            )
-        })
-    };
-    let prob = |v: Option<f64>, key: &str, d: f64| -> Result<f64, crate::ConfigError> {
-        v.map_or(Ok(d), |v| {
-            check(
-                loc,
-                span.clone(),
-                format!("simulation.{key}"),
-                v,
-                0.0,
-                1.0,
-                "a probability in [0, 1]",
-            )
-        })
-    };
+    let pos = |v, key, d| get(v, key, d, POSITIVE);
+    let nonneg = |v, key, d| get(v, key, d, NONNEG);
+    let prob = |v, key, d| get(v, key, d, PROBABILITY);
     s.control_rate = pos(r.control_rate, "control_rate", s.control_rate)?;
     s.deadline = 1.0 / s.control_rate;
     if let Some(h) = r.horizon {
@@ -313,17 +286,12 @@ pub(crate) fn simulation(
     }
     s.deadline = pos(r.deadline_ms.map(|v| v * 1e-3), "deadline_ms", s.deadline)?;
     s.actuator_lag = nonneg(r.actuator_lag, "actuator_lag", s.actuator_lag)?;
-    s.model_mismatch = r.model_mismatch.map_or(Ok(0.0), |v| {
-        check(
-            loc,
-            span.clone(),
-            "simulation.model_mismatch".into(),
-            v,
-            -0.5,
-            0.5,
-            "a fraction in [-0.5, 0.5]",
-        )
-    })?;
+    s.model_mismatch = get(
+        r.model_mismatch,
+        "model_mismatch",
+        0.0,
+        (-0.5, 0.5, "a fraction in [-0.5, 0.5]"),
+    )?;
     s.warmup = nonneg(r.warmup, "warmup", s.warmup)?;
     s.latency = nonneg(r.latency, "latency", s.latency)?;
     s.noise.pixel_std = nonneg(r.pixel_noise, "pixel_noise", s.noise.pixel_std)?;
@@ -390,19 +358,7 @@ pub(crate) fn scenarios(
         let span = rs.span();
         let r = rs.get_ref();
         let key = |k: &str| format!("scenario[{i}].{k}");
-        let pos = |v: Option<f64>, k: &str, d: f64| -> Result<f64, crate::ConfigError> {
-            v.map_or(Ok(d), |v| {
-                check(
-                    loc,
-                    span.clone(),
-                    key(k),
-                    v,
-                    f64::MIN_POSITIVE,
-                    f64::MAX,
-                    "a finite number > 0",
-                )
-            })
-        };
+        let pos = |v: Option<f64>, k: &str, d: f64| bounded(loc, &span, key(k), v, d, POSITIVE);
         if r.name.is_empty() || r.name == "all" || out.iter().any(|s| s.name == r.name) {
             return Err(loc.invalid(
                 span.clone(),
@@ -512,17 +468,14 @@ pub(crate) fn scenarios(
                 ))
             }
         };
-        let standoff = r.standoff.map_or(Ok(0.0), |v| {
-            check(
-                loc,
-                span.clone(),
-                key("standoff"),
-                v,
-                0.0,
-                2.0,
-                "a distance in [0, 2] m",
-            )
-        })?;
+        let standoff = bounded(
+            loc,
+            &span,
+            key("standoff"),
+            r.standoff,
+            0.0,
+            (0.0, 2.0, "a distance in [0, 2] m"),
+        )?;
         out.push(Scenario {
             name: r.name.clone(),
             motion,

@@ -40,13 +40,7 @@ impl<S: QpSolver> Loop<S> {
             q_prev: Q0.to_vec(),
             q_current: Q0.to_vec(),
             targets: vec![Vector3::zeros(); horizon + 1],
-            weights: Weights {
-                accel: vec![1e-3; 6],
-                align: [1.0; 3],
-                vel: vec![1.0; 6],
-                lambda_align: 1e3,
-                lambda_vel: 1e-1,
-            },
+            weights: Weights::uniform(6, 1e-3, 1.0, 1.0, 1e3, 1e-1),
             terminal_tolerance: 0.005,
         };
         let mut l = Loop {

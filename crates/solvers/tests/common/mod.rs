@@ -11,13 +11,7 @@ pub fn paper_robot() -> TendonPccRobot {
 }
 
 pub fn weights(n: usize) -> Weights {
-    Weights {
-        accel: vec![1e-3; n],
-        align: [1.0; 3],
-        vel: vec![1.0; n],
-        lambda_align: 1e3,
-        lambda_vel: 1e-1,
-    }
+    Weights::uniform(n, 1e-3, 1.0, 1.0, 1e3, 1e-1)
 }
 
 /// A window whose targets move from the tip at `q0` along `velocity` [m/s].
