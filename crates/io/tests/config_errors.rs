@@ -81,6 +81,10 @@ fn bad_files_are_rejected_with_location_key_and_reason() {
         (format!("{}\n[estimator]\naccel_noise = nan\n", file(SEGMENT)), 12, vec!["estimator.accel_noise", "finite"]),
         (format!("{}\n[estimator]\nmax_consecutive_rejections = 0\n", file(SEGMENT)), 12, vec!["estimator.max_consecutive_rejections"]),
         (format!("{}\n[estimator]\nwhatever = 1.0\n", file(SEGMENT)), 12, vec!["unknown field", "whatever"]),
+        (format!("{}\n[simulation]\ndrop_probability = 1.5\n", file(SEGMENT)), 11, vec!["simulation.drop_probability", "probability in [0, 1]"]),
+        (format!("{}\n[simulation]\nhorizon = 0\n", file(SEGMENT)), 11, vec!["simulation.horizon", "1 to 500"]),
+        (format!("{}\n[[scenario]]\nname = \"a\"\nkind = \"spiral\"\nduration = 1.0\n", file(SEGMENT)), 11, vec!["scenario[0].kind", "unknown kind"]),
+        (format!("{}\n[[scenario]]\nname = \"a\"\nkind = \"circle\"\nduration = -1.0\n", file(SEGMENT)), 11, vec!["scenario[0].duration", "> 0"]),
     ];
     for (i, (text, line, fragments)) in cases.iter().enumerate() {
         let err = Config::from_str(text, Path::new("bad.toml"))
