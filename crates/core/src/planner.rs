@@ -524,6 +524,12 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
                 a: a.matrix,
                 b: vec![0.0; rows],
                 cones,
+                stages: Some(crate::qp::StageStructure {
+                    stages: horizon,
+                    nx: n,
+                    globals: 1,
+                    reach: 2,
+                }),
             },
             set_up: false,
             window,

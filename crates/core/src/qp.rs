@@ -172,6 +172,28 @@ pub struct QpProblem {
     pub b: Vec<f64>,
     /// Cones, in row order; their dimensions add up to `m`.
     pub cones: Vec<Cone>,
+    /// The optimal-control (stage) structure of the problem, when it has one;
+    /// a structure-exploiting backend uses it instead of rediscovering it.
+    pub stages: Option<StageStructure>,
+}
+
+/// The stage structure of a sliding-window QP: the variables are
+/// `stages` blocks of `nx` each, node-major (stage `k` owns
+/// `x[k·nx .. (k+1)·nx]`), followed by `globals` variables that may couple to
+/// any stage (the terminal slack). Every entry of `P` and every row of `A`
+/// touches stage variables of stages at most `reach` apart (plus globals):
+/// `reach = 2` for the acceleration stencil of Eq. 16. A backend that relies
+/// on it checks the patterns at setup and rejects a problem that breaks it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct StageStructure {
+    /// Number of stages (free nodes) `N`.
+    pub stages: usize,
+    /// Variables per stage.
+    pub nx: usize,
+    /// Trailing global variables after the stages.
+    pub globals: usize,
+    /// Largest stage distance coupled by `P` or by one row of `A`.
+    pub reach: usize,
 }
 
 impl QpProblem {
