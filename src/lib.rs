@@ -3,15 +3,20 @@
 //! Real-time trajectory optimization for tendon-driven continuum robots.
 //! This facade re-exports the workspace crates:
 //!
-//! - [`core`]: traits (kinematic model, …) and, later, the SQP driver and EKF;
-//! - [`models`]: tendon-driven PCC robots;
+//! - [`core`]: traits (kinematic model, estimator, cost and constraint
+//!   terms, QP solver), the SQP planner and the EKF;
+//! - [`models`]: robot models (tendon-driven PCC, rigid tool) and the kinds
+//!   a TOML file can name;
 //! - [`solvers`]: QP backends;
-//! - [`io`]: configuration, camera, hardware, logs and plots.
+//! - [`vision`]: camera geometry, palm target, multi-hand tracking;
+//! - [`io`]: file formats (configuration, windows, landmark streams), the
+//!   closed loop's ports, plots;
+//! - [`sim`]: the closed loop and the simulator.
 #![warn(missing_docs)]
 
 pub use sinew_core as core;
 pub use sinew_io as io;
 pub use sinew_models as models;
+pub use sinew_sim as sim;
 pub use sinew_solvers as solvers;
-
-pub mod sim;
+pub use sinew_vision as vision;

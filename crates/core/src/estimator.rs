@@ -1,6 +1,7 @@
 //! Target estimation (paper Sec. III-A, Eq. 13): the [`Estimator`] trait and
 //! an error-state extended Kalman filter on position, velocity, orientation
-//! and angular velocity ([`PoseEkf`]), plus a multi-hand [`Tracker`].
+//! and angular velocity ([`PoseEkf`]). (The multi-hand tracker built on
+//! any [`Estimator`] is in `sinew-vision`.)
 //!
 //! Frames: positions and orientations are in the **world** frame [m];
 //! angular velocity is in the target's own (body) frame [rad/s]; times in s.
@@ -67,6 +68,10 @@ pub trait Estimator {
     /// Position and its covariance extrapolated to time `t` ≥ state time
     /// (the forecast of Eq. 14), without changing the state.
     fn forecast(&self, t: f64) -> Option<(Vector3<f64>, Matrix3<f64>)>;
+    /// Squared Mahalanobis distance of the measurement's position from the
+    /// predicted position at its time (for data association), once
+    /// initialized.
+    fn position_distance(&self, m: &TargetMeasurement) -> Option<f64>;
     /// Forget everything.
     fn reset(&mut self);
 }
@@ -360,6 +365,9 @@ fn transition(omega: &Vector3<f64>, dt: f64, sa: f64, sw: f64) -> (M12, M12) {
 }
 
 impl Estimator for PoseEkf {
+    fn position_distance(&self, m: &TargetMeasurement) -> Option<f64> {
+        PoseEkf::position_distance(self, m)
+    }
     fn predict(&mut self, t: f64) {
         let (sa, sw) = (self.settings.accel_noise, self.settings.angular_accel_noise);
         if let Some(s) = &mut self.state {
@@ -498,137 +506,6 @@ fn apply(s: &mut TargetState, dx: &SVector<f64, 12>) {
     s.angular_velocity += dx.fixed_rows::<3>(9);
 }
 
-/// A measured hand, as the tracker sees it.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct HandMeasurement {
-    /// The target measurement.
-    pub measurement: TargetMeasurement,
-    /// `true` for a right hand (MediaPipe's handedness label).
-    pub right: bool,
-    /// Detection confidence in [0, 1].
-    pub score: f64,
-}
-
-/// One tracked hand.
-#[derive(Debug, Clone)]
-pub struct Track {
-    /// Track number (unique over the tracker's life).
-    pub id: u32,
-    /// Handedness.
-    pub right: bool,
-    /// Its filter.
-    pub filter: PoseEkf,
-    /// Accepted measurements so far.
-    pub accepted: u32,
-    /// Rejected measurements so far.
-    pub rejected: u32,
-    /// Time of the last measurement associated with it [s].
-    pub last_seen: f64,
-    /// Running mean detection score.
-    pub mean_score: f64,
-}
-
-/// Several hands at once, one [`PoseEkf`] each.
-///
-/// Association: each detected hand goes to the live track of the same
-/// handedness with the smallest Mahalanobis distance (each track takes at
-/// most one hand per frame); a hand with no such track starts one. Tracks not
-/// seen for `reinit_after` are dropped.
-///
-/// **The followed hand** (the planner's target) is the live track with the
-/// most accepted measurements; ties go to the higher mean detection score.
-/// So a hand that has been followed keeps being followed while it is seen,
-/// and a briefly appearing second hand does not steal the target.
-#[derive(Debug, Clone)]
-pub struct Tracker {
-    settings: EkfSettings,
-    /// Live tracks.
-    pub tracks: Vec<Track>,
-    next_id: u32,
-    max_tracks: usize,
-}
-
-impl Tracker {
-    /// A tracker for at most `max_tracks` hands.
-    pub fn new(settings: EkfSettings, max_tracks: usize) -> Self {
-        Tracker {
-            settings,
-            tracks: Vec::with_capacity(max_tracks),
-            next_id: 0,
-            max_tracks: max_tracks.max(1),
-        }
-    }
-
-    /// Process one frame at time `t` with its detected hands. Writes, per
-    /// hand and in order, the track id it went to (`u32::MAX`: none, all
-    /// tracks taken) and the update outcome.
-    pub fn frame(
-        &mut self,
-        t: f64,
-        hands: &[HandMeasurement],
-        out: &mut Vec<(u32, UpdateOutcome)>,
-    ) {
-        out.clear();
-        let reinit = self.settings.reinit_after;
-        self.tracks.retain(|tr| t - tr.last_seen <= reinit);
-        let mut taken = [false; 16];
-        for h in hands {
-            let best = self
-                .tracks
-                .iter()
-                .enumerate()
-                .filter(|(i, tr)| tr.right == h.right && !taken.get(*i).copied().unwrap_or(true))
-                .filter_map(|(i, tr)| tr.filter.position_distance(&h.measurement).map(|d| (i, d)))
-                .min_by(|a, b| a.1.total_cmp(&b.1));
-            let index = match best {
-                Some((i, _)) => i,
-                None if self.tracks.len() < self.max_tracks.min(16) => {
-                    self.tracks.push(Track {
-                        id: self.next_id,
-                        right: h.right,
-                        filter: PoseEkf::new(self.settings),
-                        accepted: 0,
-                        rejected: 0,
-                        last_seen: t,
-                        mean_score: h.score,
-                    });
-                    self.next_id += 1;
-                    self.tracks.len() - 1
-                }
-                None => {
-                    out.push((u32::MAX, UpdateOutcome::Ignored));
-                    continue;
-                }
-            };
-            taken[index] = true;
-            let tr = &mut self.tracks[index];
-            let outcome = tr.filter.update(&h.measurement);
-            match outcome {
-                UpdateOutcome::Accepted { .. } | UpdateOutcome::Initialized => {
-                    tr.accepted += 1;
-                    tr.last_seen = t;
-                    tr.mean_score += (h.score - tr.mean_score) / tr.accepted as f64;
-                }
-                UpdateOutcome::Rejected { .. } => tr.rejected += 1,
-                UpdateOutcome::Ignored => {}
-            }
-            out.push((tr.id, outcome));
-        }
-        for tr in &mut self.tracks {
-            tr.filter.predict(t);
-        }
-    }
-
-    /// The followed track (see the type's documentation).
-    pub fn followed(&self) -> Option<&Track> {
-        self.tracks.iter().max_by(|a, b| {
-            a.accepted
-                .cmp(&b.accepted)
-                .then(a.mean_score.total_cmp(&b.mean_score))
-        })
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -694,50 +571,5 @@ mod tests {
                 .angle_to(&UnitQuaternion::from_scaled_axis(w * s.t))
                 < 0.01
         );
-    }
-
-    #[test]
-    fn tracker_follows_the_established_hand() {
-        let mut tr = Tracker::new(EkfSettings::default(), 4);
-        let cov = Matrix3::identity() * 1e-6;
-        let hand = |t: f64, p: Vector3<f64>, right: bool| HandMeasurement {
-            measurement: TargetMeasurement {
-                t,
-                position: p,
-                position_cov: cov,
-                orientation: None,
-            },
-            right,
-            score: 0.9,
-        };
-        let mut out = Vec::new();
-        let (a, b) = (Vector3::new(0.3, 0.0, 0.4), Vector3::new(0.1, 0.2, 0.4));
-        for k in 0..30 {
-            let t = k as f64 / 30.0;
-            let mut hands = vec![hand(t, a + Vector3::new(0.0, 0.01 * t, 0.0), true)];
-            // A left hand appears for a few frames, and a second right hand
-            // far away for one frame.
-            if (10..15).contains(&k) {
-                hands.push(hand(t, b, false));
-            }
-            if k == 20 {
-                hands.push(hand(t, b, true));
-            }
-            tr.frame(t, &hands, &mut out);
-            assert_eq!(out.len(), hands.len());
-            let followed = tr.followed().unwrap();
-            assert!(followed.right);
-            assert!(
-                (followed.filter.state().unwrap().position - a).norm() < 0.02,
-                "frame {k}: followed the wrong hand"
-            );
-        }
-        assert!(
-            tr.tracks.iter().any(|t| !t.right),
-            "the left hand got its own track"
-        );
-        // A hand lost for longer than reinit_after is dropped.
-        tr.frame(5.0, &[], &mut out);
-        assert!(tr.tracks.is_empty());
     }
 }

@@ -7,7 +7,9 @@
 //! The trait is written so that a model of another kind (Cosserat rod,
 //! variable-length segments, …) fits behind it without changing callers: it asks
 //! only for tip pose, Jacobian, backbone samples, per-segment curvature with its
-//! gradient, and limits. All methods write into caller-owned buffers so that a
+//! gradient, and limits. **No method has a default**: a model (or a wrapper
+//! forwarding to one) states every limit it has, or explicitly that it has
+//! none (`f64::INFINITY`, zero actuators), so no limit can be dropped silently. All methods write into caller-owned buffers so that a
 //! planner can evaluate a model in its hot loop without allocating.
 
 use nalgebra::{Dyn, Isometry3, OMatrix, U6};
@@ -110,47 +112,87 @@ pub trait KinematicModel {
     fn curvature_limit(&self, segment: usize) -> f64;
 
     /// The structure of the curvature of `segment` (exact cone or general).
-    fn curvature_structure(&self, segment: usize) -> CurvatureStructure {
-        let _ = segment;
-        CurvatureStructure::General
-    }
+    fn curvature_structure(&self, segment: usize) -> CurvatureStructure;
+
+    /// Bending angle of `segment` [rad] (κ·L for a constant-curvature
+    /// segment): the angle its tip frame turns by relative to its base.
+    fn bending_angle(&self, q: &[f64], segment: usize) -> Result<f64, ModelError>;
+
+    /// Move `q` (in place) onto the nearest configuration within every
+    /// segment's curvature limit, leaving configurations already inside
+    /// unchanged (used to keep commands feasible).
+    fn project_to_curvature_limits(&self, q: &mut [f64]);
+
+    /// The configuration that bends every segment by `angle` [rad] towards
+    /// the azimuth `azimuth` [rad] (about its base `z` axis, from `x`),
+    /// written into `out` (length `dof()`): start poses of scenarios and
+    /// initial guesses.
+    fn uniform_bend(&self, azimuth: f64, angle: f64, out: &mut [f64]);
 
     /// Largest admissible rate of each configuration coordinate [unit of q per
     /// second], written into `out` (length `dof()`); `f64::INFINITY` = none.
-    fn rate_limits(&self, out: &mut [f64]) {
-        out.fill(f64::INFINITY);
-    }
+    fn rate_limits(&self, out: &mut [f64]);
 
-    /// Number of actuators (tendons, …) whose travel is limited.
-    fn actuator_count(&self) -> usize {
-        0
-    }
+    /// Number of actuators (tendons, …) whose travel is limited (0 for a
+    /// model without actuators: say so explicitly).
+    fn actuator_count(&self) -> usize;
 
     /// Actuator displacements from the straight pose [m], written into `out`
     /// (length `actuator_count()`).
-    fn actuator_displacements(&self, q: &[f64], out: &mut [f64]) -> Result<(), ModelError> {
-        let _ = (q, out);
-        Ok(())
-    }
+    fn actuator_displacements(&self, q: &[f64], out: &mut [f64]) -> Result<(), ModelError>;
 
     /// Jacobian of the actuator displacements, row-major
     /// `actuator_count() × dof()` [m per unit of q].
-    fn actuator_jacobian(&self, q: &[f64], out: &mut [f64]) -> Result<(), ModelError> {
-        let _ = (q, out);
-        Ok(())
-    }
+    fn actuator_jacobian(&self, q: &[f64], out: &mut [f64]) -> Result<(), ModelError>;
 
     /// Whether the actuator displacements are linear in `q` (constant
     /// Jacobian). Planners use it to drop duplicate limit rows.
-    fn actuators_linear(&self) -> bool {
-        false
-    }
+    fn actuators_linear(&self) -> bool;
 
     /// Travel limits `(min, max)` of each actuator displacement [m].
-    fn actuator_limits(&self, out: &mut [(f64, f64)]) {
-        out.fill((f64::NEG_INFINITY, f64::INFINITY));
-    }
+    fn actuator_limits(&self, out: &mut [(f64, f64)]);
 }
+
+/// Forwarding through references and boxes, so `&M`, `Box<M>` and
+/// `Box<dyn KinematicModel>` are models too (every method forwarded: none
+/// can fall back to a default).
+macro_rules! forward_model {
+    ($($ty:ty),*) => {$(
+        impl<T: KinematicModel + ?Sized> KinematicModel for $ty {
+            fn dof(&self) -> usize { (**self).dof() }
+            fn segment_count(&self) -> usize { (**self).segment_count() }
+            fn backbone_length(&self) -> f64 { (**self).backbone_length() }
+            fn tip_pose(&self, q: &[f64]) -> Result<Pose, ModelError> { (**self).tip_pose(q) }
+            fn tip_pose_jacobian(&self, q: &[f64], jac: &mut Jacobian6) -> Result<Pose, ModelError> {
+                (**self).tip_pose_jacobian(q, jac)
+            }
+            fn backbone_poses(&self, q: &[f64], k: usize, out: &mut Vec<Pose>) -> Result<(), ModelError> {
+                (**self).backbone_poses(q, k, out)
+            }
+            fn curvature(&self, q: &[f64], s: usize) -> Result<f64, ModelError> { (**self).curvature(q, s) }
+            fn curvature_gradient(&self, q: &[f64], s: usize, g: &mut [f64]) -> Result<(), ModelError> {
+                (**self).curvature_gradient(q, s, g)
+            }
+            fn curvature_limit(&self, s: usize) -> f64 { (**self).curvature_limit(s) }
+            fn curvature_structure(&self, s: usize) -> CurvatureStructure { (**self).curvature_structure(s) }
+            fn bending_angle(&self, q: &[f64], s: usize) -> Result<f64, ModelError> { (**self).bending_angle(q, s) }
+            fn project_to_curvature_limits(&self, q: &mut [f64]) { (**self).project_to_curvature_limits(q) }
+            fn uniform_bend(&self, azimuth: f64, angle: f64, out: &mut [f64]) { (**self).uniform_bend(azimuth, angle, out) }
+            fn rate_limits(&self, out: &mut [f64]) { (**self).rate_limits(out) }
+            fn actuator_count(&self) -> usize { (**self).actuator_count() }
+            fn actuator_displacements(&self, q: &[f64], out: &mut [f64]) -> Result<(), ModelError> {
+                (**self).actuator_displacements(q, out)
+            }
+            fn actuator_jacobian(&self, q: &[f64], out: &mut [f64]) -> Result<(), ModelError> {
+                (**self).actuator_jacobian(q, out)
+            }
+            fn actuators_linear(&self) -> bool { (**self).actuators_linear() }
+            fn actuator_limits(&self, out: &mut [(f64, f64)]) { (**self).actuator_limits(out) }
+        }
+    )*};
+}
+
+forward_model!(&T, Box<T>);
 
 /// Check that a slice has the length a model expects.
 pub fn check_len(expected: usize, got: usize) -> Result<(), ModelError> {

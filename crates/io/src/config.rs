@@ -7,93 +7,15 @@
 
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use serde::Deserialize;
+pub use crate::locate::{ConfigError, Locator};
+use sinew_vision::camera::{CameraConfig, CameraMount, Intrinsics, VisionSettings};
 use sinew_models::{
-    evenly_spaced, Convention, RobotSpec, SegmentSpec, SpecError, Tendon, TendonPccRobot,
+    evenly_spaced, Convention, RigidTool, Robot, RobotSpec, SegmentSpec, SpecError, Tendon,
+    TendonPccRobot,
 };
 use std::ops::Range;
-use std::path::{Path, PathBuf};
-use thiserror::Error;
+use std::path::Path;
 use toml::Spanned;
-
-/// A configuration that could not be read or is invalid.
-#[derive(Debug, Error)]
-pub enum ConfigError {
-    /// The file could not be read.
-    #[error("{file}: cannot read: {source}")]
-    Io {
-        /// The file.
-        file: PathBuf,
-        /// The OS error.
-        source: std::io::Error,
-    },
-    /// The file is not valid TOML, has an unknown key, a missing key or a
-    /// value of the wrong type.
-    #[error("{file}:{line}:{column}: {reason}")]
-    Syntax {
-        /// The file.
-        file: PathBuf,
-        /// 1-based line.
-        line: usize,
-        /// 1-based column.
-        column: usize,
-        /// What the parser said.
-        reason: String,
-    },
-    /// A value parses but is not acceptable.
-    #[error("{file}:{line}:{column}: `{key}`: {reason}")]
-    Invalid {
-        /// The file.
-        file: PathBuf,
-        /// 1-based line.
-        line: usize,
-        /// 1-based column.
-        column: usize,
-        /// Dotted key path, e.g. `robot.segments[1].length`.
-        key: String,
-        /// Why it is rejected.
-        reason: String,
-    },
-}
-
-/// Where a camera is mounted.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum CameraMount {
-    /// Eye-in-hand: fixed to the robot tip, moving with it; `pose` is tip ← camera.
-    Tip,
-    /// Fixed in the world; `pose` is world ← camera.
-    World,
-}
-
-/// Pinhole intrinsics with optional radial-tangential (OpenCV "plumb bob")
-/// distortion. Camera frame: z along the optical axis, x right, y down.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Intrinsics {
-    /// Image width [px].
-    pub width: u32,
-    /// Image height [px].
-    pub height: u32,
-    /// Focal lengths [px].
-    pub fx: f64,
-    /// Focal length along y [px].
-    pub fy: f64,
-    /// Principal point [px].
-    pub cx: f64,
-    /// Principal point y [px].
-    pub cy: f64,
-    /// `[k1, k2, p1, p2, k3]` (zeros when absent).
-    pub distortion: [f64; 5],
-}
-
-/// A camera and where it sits.
-#[derive(Debug, Clone, PartialEq)]
-pub struct CameraConfig {
-    /// Mount kind.
-    pub mount: CameraMount,
-    /// tip ← camera (tip mount) or world ← camera (world mount).
-    pub pose: Isometry3<f64>,
-    /// Intrinsics.
-    pub intrinsics: Intrinsics,
-}
 
 /// A validated configuration.
 #[derive(Debug, Clone)]
@@ -101,11 +23,12 @@ pub struct Config {
     /// Name of the robot (free text).
     pub robot_name: String,
     /// The robot model.
-    pub robot: TendonPccRobot,
+    /// The robot model (its kind from `robot.kind`).
+    pub robot: Robot,
     /// The camera, when configured.
     pub camera: Option<CameraConfig>,
     /// Palm measurement settings (`[vision]`, defaults when absent).
-    pub vision: crate::camera::VisionSettings,
+    pub vision: VisionSettings,
     /// Target filter settings (`[estimator]`, defaults when absent).
     pub estimator: sinew_core::estimator::EkfSettings,
     /// Closed-loop simulation settings (`[simulation]`, defaults when absent).
@@ -177,10 +100,10 @@ fn opt_positive(
 fn vision(
     loc: &Locator,
     raw: &Option<RawVision>,
-) -> Result<crate::camera::VisionSettings, ConfigError> {
-    let d = crate::camera::VisionSettings::default();
+) -> Result<VisionSettings, ConfigError> {
+    let d = VisionSettings::default();
     let Some(v) = raw else { return Ok(d) };
-    Ok(crate::camera::VisionSettings {
+    Ok(VisionSettings {
         nominal_hand_width: opt_positive(
             loc,
             &v.nominal_hand_width,
@@ -284,6 +207,8 @@ fn estimator(
 #[serde(deny_unknown_fields)]
 struct RawRobot {
     name: Option<String>,
+    kind: Option<Spanned<String>>,
+    tool_length: Option<Spanned<f64>>,
     convention: Option<Spanned<String>>,
     base_position: Option<Spanned<Vec<f64>>>,
     base_rpy: Option<Spanned<Vec<f64>>>,
@@ -323,65 +248,6 @@ struct RawCamera {
     cx: Spanned<f64>,
     cy: Spanned<f64>,
     distortion: Option<Spanned<Vec<f64>>>,
-}
-
-/// Turns byte spans into `file:line:column` errors.
-pub struct Locator<'a> {
-    file: &'a Path,
-    text: &'a str,
-}
-
-impl<'a> Locator<'a> {
-    /// A locator for `text` read from `file`.
-    pub fn new(file: &'a Path, text: &'a str) -> Self {
-        Locator { file, text }
-    }
-
-    /// 1-based (line, column) of a byte offset.
-    pub fn line_column(&self, offset: usize) -> (usize, usize) {
-        let offset = offset.min(self.text.len());
-        let before = &self.text.as_bytes()[..offset];
-        let line = before.iter().filter(|&&b| b == b'\n').count() + 1;
-        let start = before
-            .iter()
-            .rposition(|&b| b == b'\n')
-            .map_or(0, |p| p + 1);
-        let column = self.text[start..offset].chars().count() + 1;
-        (line, column)
-    }
-
-    /// An [`ConfigError::Invalid`] at `span`.
-    pub fn invalid(
-        &self,
-        span: Range<usize>,
-        key: impl Into<String>,
-        reason: impl Into<String>,
-    ) -> ConfigError {
-        let (line, column) = self.line_column(span.start);
-        ConfigError::Invalid {
-            file: self.file.to_path_buf(),
-            line,
-            column,
-            key: key.into(),
-            reason: reason.into(),
-        }
-    }
-
-    /// A [`ConfigError::Syntax`] from a TOML error.
-    pub fn syntax(&self, e: &toml::de::Error) -> ConfigError {
-        let (line, column) = self.line_column(e.span().map_or(0, |s| s.start));
-        ConfigError::Syntax {
-            file: self.file.to_path_buf(),
-            line,
-            column,
-            reason: e.message().trim().to_string(),
-        }
-    }
-
-    /// Parse `text` as TOML into `T`.
-    pub fn parse<T: serde::de::DeserializeOwned>(&self) -> Result<T, ConfigError> {
-        toml::from_str(self.text).map_err(|e| self.syntax(&e))
-    }
 }
 
 fn vec3(
@@ -508,7 +374,57 @@ fn segment_field_span(s: &RawSegment, field: &str) -> (Range<usize>, &'static st
     }
 }
 
-fn robot(loc: &Locator, raw: &RawRobot) -> Result<TendonPccRobot, ConfigError> {
+/// The robot of `[robot]`, of the kind `robot.kind` names (the registry of
+/// kinds is [`Robot`]; a new kind is one more arm here).
+fn robot(loc: &Locator, raw: &RawRobot) -> Result<Robot, ConfigError> {
+    let kind = raw
+        .kind
+        .as_ref()
+        .map_or(Robot::KINDS[0], |k| k.get_ref().as_str());
+    let tool = match (kind, &raw.tool_length) {
+        ("tendon-pcc", None) => None,
+        ("tendon-pcc-tool", Some(l)) => {
+            if !(l.get_ref().is_finite() && *l.get_ref() >= 0.0) {
+                return Err(loc.invalid(
+                    l.span(),
+                    "robot.tool_length",
+                    format!("must be a finite number ≥ 0 [m], got {}", l.get_ref()),
+                ));
+            }
+            Some(*l.get_ref())
+        }
+        ("tendon-pcc-tool", None) => {
+            let span = raw.kind.as_ref().map_or(0..0, |k| k.span());
+            return Err(loc.invalid(
+                span,
+                "robot.tool_length",
+                "kind \"tendon-pcc-tool\" needs `tool_length` [m]",
+            ));
+        }
+        ("tendon-pcc", Some(l)) => {
+            return Err(loc.invalid(
+                l.span(),
+                "robot.tool_length",
+                "only kind \"tendon-pcc-tool\" has a tool",
+            ))
+        }
+        (other, _) => {
+            let span = raw.kind.as_ref().map_or(0..0, |k| k.span());
+            return Err(loc.invalid(
+                span,
+                "robot.kind",
+                format!("unknown robot kind {other:?}; known kinds: {:?}", Robot::KINDS),
+            ));
+        }
+    };
+    let pcc = tendon_pcc(loc, raw)?;
+    Ok(match tool {
+        None => Robot::TendonPcc(pcc),
+        Some(length) => Robot::TendonPccTool(RigidTool::new(pcc, length)),
+    })
+}
+
+fn tendon_pcc(loc: &Locator, raw: &RawRobot) -> Result<TendonPccRobot, ConfigError> {
     let convention = match &raw.convention {
         None => Convention::TorsionFree,
         Some(c) => match c.get_ref().as_str() {

@@ -1,19 +1,29 @@
 //! # sinew-io
 //!
-//! Everything that touches the outside world: the TOML configuration
-//! ([`config`]), planning windows ([`window`]), and (in later issues) camera input, hardware output, logs and
-//! plots ([`plot`]).
+//! File formats and adapters — everything that touches the outside world:
+//!
+//! - [`config`]: the robot/camera/vision/estimator/simulation TOML, with
+//!   `file:line:column` errors ([`locate`]); [`scenario`]: its `[simulation]`
+//!   and `[[scenario]]` sections;
+//! - [`window`]: planning windows (WINDOW.json);
+//! - [`landmarks`]: MediaPipe landmark streams (JSON lines);
+//! - [`ports`]: the closed loop's [`FrameSource`](ports::FrameSource) and
+//!   [`CommandSink`](ports::CommandSink) with file/stream adapters;
+//! - [`plot`]: SVG figures.
+//!
+//! Depends on `sinew-core`, `sinew-models` (robot kinds) and `sinew-vision`
+//! (camera types); nothing here runs the closed loop (`sinew-sim`).
 #![warn(missing_docs)]
 
-pub mod camera;
 pub mod config;
-pub mod intent;
 pub mod landmarks;
-pub mod metrics;
+pub mod locate;
 pub mod plot;
+pub mod ports;
 pub mod scenario;
-pub mod synth;
 pub mod window;
 
-pub use config::{CameraConfig, CameraMount, Config, ConfigError, Intrinsics};
+pub use config::{Config, ConfigError};
+pub use ports::{CommandSink, FrameSource};
+pub use sinew_vision::camera::{CameraConfig, CameraMount, Intrinsics};
 pub use window::{SolverOptions, WindowFile, WindowFileError};

@@ -1,11 +1,38 @@
 //! `[simulation]` and `[[scenario]]` sections: the closed-loop simulation of
 //! the paper's experiments (see the README for the schema).
 
-use crate::config::Locator;
-use crate::synth::NoiseModel;
+use crate::locate::{ConfigError, Locator};
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use serde::Deserialize;
 use toml::Spanned;
+
+/// Camera noise: configurable, seeded, deterministic.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct NoiseModel {
+    /// Landmark noise [px] (independent per landmark and axis).
+    pub pixel_std: f64,
+    /// Frame-to-frame relative jitter of the apparent hand size (depth error).
+    pub width_jitter: f64,
+    /// Probability that a frame has no detection.
+    pub drop_probability: f64,
+    /// Probability of an outlier: the apparent hand size off by a factor in
+    /// `outlier_scale` (a depth jump, as from a mis-measured hand width).
+    pub outlier_probability: f64,
+    /// Range of the outlier size factor (below or above 1 at random).
+    pub outlier_scale: (f64, f64),
+}
+
+impl Default for NoiseModel {
+    fn default() -> Self {
+        NoiseModel {
+            pixel_std: 2.0,
+            width_jitter: 0.03,
+            drop_probability: 0.02,
+            outlier_probability: 0.01,
+            outlier_scale: (1.3, 1.6),
+        }
+    }
+}
 
 /// Plane of a planar palm motion, spanned by two world axes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -232,7 +259,7 @@ fn bounded(
     v: Option<f64>,
     default: f64,
     (lo, hi, what): Bound,
-) -> Result<f64, crate::ConfigError> {
+) -> Result<f64, ConfigError> {
     match v {
         None => Ok(default),
         Some(v) if v.is_finite() && v >= lo && v <= hi => Ok(v),
@@ -243,7 +270,7 @@ fn bounded(
 pub(crate) fn simulation(
     loc: &Locator,
     raw: &Option<Spanned<RawSimulation>>,
-) -> Result<SimulationConfig, crate::ConfigError> {
+) -> Result<SimulationConfig, ConfigError> {
     let mut s = SimulationConfig::default();
     let Some(raw) = raw else { return Ok(s) };
     let span = raw.span();
@@ -335,7 +362,7 @@ fn vec3(
     key: &str,
     v: &Option<Vec<f64>>,
     d: Vector3<f64>,
-) -> Result<Vector3<f64>, crate::ConfigError> {
+) -> Result<Vector3<f64>, ConfigError> {
     match v {
         None => Ok(d),
         Some(v) if v.len() == 3 && v.iter().all(|x| x.is_finite()) => {
@@ -352,7 +379,7 @@ fn vec3(
 pub(crate) fn scenarios(
     loc: &Locator,
     raw: &[Spanned<RawScenario>],
-) -> Result<Vec<Scenario>, crate::ConfigError> {
+) -> Result<Vec<Scenario>, ConfigError> {
     let mut out: Vec<Scenario> = Vec::new();
     for (i, rs) in raw.iter().enumerate() {
         let span = rs.span();

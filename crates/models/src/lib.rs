@@ -2,7 +2,9 @@
 //!
 //! Robot models for sinew. [`TendonPccRobot`] is a tendon-driven,
 //! multi-segment piecewise-constant-curvature robot with any number (≥ 3) of
-//! tendons per segment, each at its own angle and radius.
+//! tendons per segment, each at its own angle and radius; [`RigidTool`]
+//! puts a rigid tool on any model's tip; [`Robot`] lists the kinds a TOML
+//! file can name.
 //!
 //! ## Conventions
 //! - SI units: metres, radians, seconds.
@@ -20,12 +22,16 @@
 //!   length change is `Δl = −r Σ_{m≤s} (θx_m cos α + θy_m sin α)`.
 #![warn(missing_docs)]
 
+pub mod kind;
 pub mod pcc;
 pub mod robot;
 pub mod tendon;
+pub mod tool;
 pub mod workspace;
 
+pub use kind::Robot;
 pub use pcc::Convention;
 pub use robot::{RobotSpec, SegmentSpec, SpecError, TendonPccRobot};
 pub use tendon::{evenly_spaced, Tendon};
+pub use tool::RigidTool;
 pub use workspace::sample_workspace;

@@ -430,6 +430,41 @@ impl KinematicModel for TendonPccRobot {
         }
     }
 
+    fn bending_angle(&self, q: &[f64], segment: usize) -> Result<f64, ModelError> {
+        check_len(self.dof(), q.len())?;
+        if segment >= self.segments.len() {
+            return Err(ModelError::Segment {
+                index: segment,
+                count: self.segments.len(),
+            });
+        }
+        Ok(q[2 * segment].hypot(q[2 * segment + 1]))
+    }
+
+    /// Scales each segment's bending vector back onto its limit
+    /// `‖θ_s‖ ≤ κmax_s·L_s` (the nearest point of the disc).
+    fn project_to_curvature_limits(&self, q: &mut [f64]) {
+        for (s, seg) in self.segments.iter().enumerate() {
+            if q.len() < 2 * s + 2 {
+                break;
+            }
+            let (a, b) = (q[2 * s], q[2 * s + 1]);
+            let norm = a.hypot(b);
+            let r = seg.spec.kappa_max * seg.spec.length;
+            if norm > r {
+                q[2 * s] *= r / norm;
+                q[2 * s + 1] *= r / norm;
+            }
+        }
+    }
+
+    fn uniform_bend(&self, azimuth: f64, angle: f64, out: &mut [f64]) {
+        for pair in out.chunks_exact_mut(2).take(self.segments.len()) {
+            pair[0] = angle * azimuth.cos();
+            pair[1] = angle * azimuth.sin();
+        }
+    }
+
     fn rate_limits(&self, out: &mut [f64]) {
         for (s, seg) in self.segments.iter().enumerate() {
             for k in 0..2 {

@@ -1,6 +1,6 @@
 //! Sampling the reachable workspace (paper Fig. 2).
 
-use crate::robot::TendonPccRobot;
+use crate::kind::Robot;
 use nalgebra::Vector3;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -9,10 +9,11 @@ use sinew_core::KinematicModel;
 /// Tip positions [m, world frame] for `samples` configurations drawn uniformly
 /// over each segment's admissible disk `|θ| ≤ κmax·L`, with a fixed seed so
 /// the picture is reproducible.
-pub fn sample_workspace(robot: &TendonPccRobot, samples: usize, seed: u64) -> Vec<Vector3<f64>> {
+pub fn sample_workspace(robot: &Robot, samples: usize, seed: u64) -> Vec<Vector3<f64>> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut q = vec![0.0; robot.dof()];
     let radii: Vec<f64> = robot
+        .pcc()
         .segment_specs()
         .map(|s| s.kappa_max * s.length)
         .collect();

@@ -2,9 +2,9 @@
 //! palm pose through a camera, with a seeded, configurable noise model.
 //! Used by the tests and by the closed-loop simulation.
 
-use crate::camera::PALM;
-use crate::config::Intrinsics;
-use crate::landmarks::{Frame, Hand, LANDMARKS};
+use sinew_io::scenario::NoiseModel;
+use sinew_vision::camera::{Intrinsics, PALM};
+use sinew_vision::frame::{Frame, Hand, LANDMARKS};
 use nalgebra::{Isometry3, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -66,34 +66,6 @@ pub fn render(
         ];
     }
     Some(out)
-}
-
-/// Camera noise: configurable, seeded, deterministic.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct NoiseModel {
-    /// Landmark noise [px] (independent per landmark and axis).
-    pub pixel_std: f64,
-    /// Frame-to-frame relative jitter of the apparent hand size (depth error).
-    pub width_jitter: f64,
-    /// Probability that a frame has no detection.
-    pub drop_probability: f64,
-    /// Probability of an outlier: the apparent hand size off by a factor in
-    /// `outlier_scale` (a depth jump, as from a mis-measured hand width).
-    pub outlier_probability: f64,
-    /// Range of the outlier size factor (below or above 1 at random).
-    pub outlier_scale: (f64, f64),
-}
-
-impl Default for NoiseModel {
-    fn default() -> Self {
-        NoiseModel {
-            pixel_std: 2.0,
-            width_jitter: 0.03,
-            drop_probability: 0.02,
-            outlier_probability: 0.01,
-            outlier_scale: (1.3, 1.6),
-        }
-    }
 }
 
 /// What the noise did to one frame.

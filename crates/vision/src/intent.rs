@@ -1,11 +1,11 @@
 //! The intent pipeline: landmark frames → palm measurement in the world
 //! frame → multi-hand tracker (one EKF per hand) → the followed target.
 
-use crate::camera::{camera_pose, palm_from_landmarks, to_world, VisionSettings};
-use crate::config::CameraConfig;
-use crate::landmarks::Frame;
+use crate::camera::{camera_pose, palm_from_landmarks, to_world, CameraConfig, VisionSettings};
+use crate::frame::Frame;
+use crate::tracker::{HandMeasurement, Tracker};
 use nalgebra::Vector3;
-use sinew_core::estimator::{EkfSettings, HandMeasurement, TargetState, Tracker, UpdateOutcome};
+use sinew_core::estimator::{EkfSettings, Estimator, PoseEkf, TargetState, UpdateOutcome};
 use sinew_core::KinematicModel;
 
 /// What one frame gave.
@@ -34,12 +34,13 @@ pub struct IntentCounts {
     pub unusable_hands: usize,
 }
 
-/// Landmarks → filtered target, for one camera.
-pub struct IntentPipeline {
+/// Landmarks → filtered target, for one camera, with one estimator `E` per
+/// hand (the paper's EKF, [`PoseEkf`], by default).
+pub struct IntentPipeline<E: Estimator + Clone = PoseEkf> {
     camera: CameraConfig,
     vision: VisionSettings,
     /// The multi-hand tracker.
-    pub tracker: Tracker,
+    pub tracker: Tracker<E>,
     /// Counters.
     pub counts: IntentCounts,
     hands: Vec<HandMeasurement>,
@@ -47,13 +48,27 @@ pub struct IntentPipeline {
     outcomes: Vec<(u32, UpdateOutcome)>,
 }
 
-impl IntentPipeline {
-    /// A pipeline for a camera, palm settings and filter settings.
+impl IntentPipeline<PoseEkf> {
+    /// A pipeline with the paper's EKF ([`PoseEkf`] with `estimator`
+    /// settings; tracks dropped after `estimator.reinit_after`).
     pub fn new(camera: CameraConfig, vision: VisionSettings, estimator: EkfSettings) -> Self {
+        Self::with_estimator(camera, vision, PoseEkf::new(estimator), estimator.reinit_after)
+    }
+}
+
+impl<E: Estimator + Clone> IntentPipeline<E> {
+    /// A pipeline whose tracks each run a clone of `prototype`; a track not
+    /// seen for `track_timeout` seconds is dropped.
+    pub fn with_estimator(
+        camera: CameraConfig,
+        vision: VisionSettings,
+        prototype: E,
+        track_timeout: f64,
+    ) -> Self {
         IntentPipeline {
             camera,
             vision,
-            tracker: Tracker::new(estimator, 4),
+            tracker: Tracker::new(prototype, track_timeout, 4),
             counts: IntentCounts::default(),
             hands: Vec::with_capacity(4),
             raw: Vec::with_capacity(4),
@@ -117,7 +132,6 @@ impl IntentPipeline {
                 rejected = matches!(self.outcomes[k].1, UpdateOutcome::Rejected { .. });
             }
         }
-        use sinew_core::estimator::Estimator;
         FrameResult {
             t: frame.t,
             raw,

@@ -7,14 +7,53 @@
 //! y from the wrist towards the knuckles, x from the little-finger knuckle
 //! (17) towards the index knuckle (5), z = x × y (the palm normal).
 
-use crate::config::{CameraConfig, CameraMount, Intrinsics};
-use crate::landmarks::Hand;
+use crate::frame::Hand;
 use nalgebra::{Isometry3, Matrix3, Rotation3, UnitQuaternion, Vector3};
 use sinew_core::estimator::TargetMeasurement;
 use sinew_core::KinematicModel;
 
 /// Landmarks whose mean is the palm centre.
 pub const PALM: [usize; 5] = [0, 5, 9, 13, 17];
+
+/// Where a camera is mounted.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CameraMount {
+    /// Eye-in-hand: fixed to the robot tip, moving with it; `pose` is tip ← camera.
+    Tip,
+    /// Fixed in the world; `pose` is world ← camera.
+    World,
+}
+
+/// Pinhole intrinsics with optional radial-tangential (OpenCV "plumb bob")
+/// distortion. Camera frame: z along the optical axis, x right, y down.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Intrinsics {
+    /// Image width [px].
+    pub width: u32,
+    /// Image height [px].
+    pub height: u32,
+    /// Focal lengths [px].
+    pub fx: f64,
+    /// Focal length along y [px].
+    pub fy: f64,
+    /// Principal point [px].
+    pub cx: f64,
+    /// Principal point y [px].
+    pub cy: f64,
+    /// `[k1, k2, p1, p2, k3]` (zeros when absent).
+    pub distortion: [f64; 5],
+}
+
+/// A camera and where it sits.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CameraConfig {
+    /// Mount kind.
+    pub mount: CameraMount,
+    /// tip ← camera (tip mount) or world ← camera (world mount).
+    pub pose: Isometry3<f64>,
+    /// Intrinsics.
+    pub intrinsics: Intrinsics,
+}
 
 /// Settings of the palm measurement.
 #[derive(Debug, Clone, Copy, PartialEq)]

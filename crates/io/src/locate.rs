@@ -1,0 +1,106 @@
+//! Errors of configuration files and the [`Locator`] that turns byte spans
+//! into `file:line:column` positions.
+
+use std::ops::Range;
+use std::path::{Path, PathBuf};
+use thiserror::Error;
+
+/// A configuration that could not be read or is invalid.
+#[derive(Debug, Error)]
+pub enum ConfigError {
+    /// The file could not be read.
+    #[error("{file}: cannot read: {source}")]
+    Io {
+        /// The file.
+        file: PathBuf,
+        /// The OS error.
+        source: std::io::Error,
+    },
+    /// The file is not valid TOML, has an unknown key, a missing key or a
+    /// value of the wrong type.
+    #[error("{file}:{line}:{column}: {reason}")]
+    Syntax {
+        /// The file.
+        file: PathBuf,
+        /// 1-based line.
+        line: usize,
+        /// 1-based column.
+        column: usize,
+        /// What the parser said.
+        reason: String,
+    },
+    /// A value parses but is not acceptable.
+    #[error("{file}:{line}:{column}: `{key}`: {reason}")]
+    Invalid {
+        /// The file.
+        file: PathBuf,
+        /// 1-based line.
+        line: usize,
+        /// 1-based column.
+        column: usize,
+        /// Dotted key path, e.g. `robot.segments[1].length`.
+        key: String,
+        /// Why it is rejected.
+        reason: String,
+    },
+}
+
+/// Turns byte spans into `file:line:column` errors.
+pub struct Locator<'a> {
+    file: &'a Path,
+    text: &'a str,
+}
+
+impl<'a> Locator<'a> {
+    /// A locator for `text` read from `file`.
+    pub fn new(file: &'a Path, text: &'a str) -> Self {
+        Locator { file, text }
+    }
+
+    /// 1-based (line, column) of a byte offset.
+    pub fn line_column(&self, offset: usize) -> (usize, usize) {
+        let offset = offset.min(self.text.len());
+        let before = &self.text.as_bytes()[..offset];
+        let line = before.iter().filter(|&&b| b == b'\n').count() + 1;
+        let start = before
+            .iter()
+            .rposition(|&b| b == b'\n')
+            .map_or(0, |p| p + 1);
+        let column = self.text[start..offset].chars().count() + 1;
+        (line, column)
+    }
+
+    /// An [`ConfigError::Invalid`] at `span`.
+    pub fn invalid(
+        &self,
+        span: Range<usize>,
+        key: impl Into<String>,
+        reason: impl Into<String>,
+    ) -> ConfigError {
+        let (line, column) = self.line_column(span.start);
+        ConfigError::Invalid {
+            file: self.file.to_path_buf(),
+            line,
+            column,
+            key: key.into(),
+            reason: reason.into(),
+        }
+    }
+
+    /// A [`ConfigError::Syntax`] from a TOML error.
+    pub fn syntax(&self, e: &toml::de::Error) -> ConfigError {
+        let (line, column) = self.line_column(e.span().map_or(0, |s| s.start));
+        ConfigError::Syntax {
+            file: self.file.to_path_buf(),
+            line,
+            column,
+            reason: e.message().trim().to_string(),
+        }
+    }
+
+    /// Parse `text` as TOML into `T`.
+    pub fn parse<T: serde::de::DeserializeOwned>(&self) -> Result<T, ConfigError> {
+        toml::from_str(self.text).map_err(|e| self.syntax(&e))
+    }
+}
+

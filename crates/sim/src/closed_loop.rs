@@ -1,0 +1,396 @@
+//! The closed loop, one step at a time: frames from a [`FrameSource`] → the
+//! intent pipeline (palm, tracker, one estimator per hand) → forecast over
+//! the window → the SQP planner → a command to a [`CommandSink`] → the
+//! measured configuration, which moves a tip-mounted camera. The same
+//! function runs a simulation (synthetic hand, simulated robot) and a live
+//! run (camera stream, tendon hardware): [`run_loop`] takes the parts it is
+//! given.
+
+use crate::metrics::{motion_stats, AxisStats, MotionStats};
+use nalgebra::{Isometry3, Vector3};
+use sinew_core::estimator::Estimator;
+use sinew_core::planner::{PlanStatus, Planner};
+use sinew_core::qp::QpSolver;
+use sinew_core::window::{Weights, Window};
+use sinew_core::KinematicModel;
+use sinew_io::landmarks::Frame;
+use sinew_io::ports::{CommandSink, FrameSource};
+use sinew_vision::camera::camera_pose;
+use sinew_vision::intent::IntentPipeline;
+use std::time::Duration;
+
+/// What the simulator knows and a live run does not: the true target, the
+/// true camera pose and the true tip (through the plant's own model).
+pub trait GroundTruth {
+    /// The true target at time `t` [m, world].
+    fn target(&self, t: f64) -> Option<Vector3<f64>>;
+    /// The true world ← camera pose with the robot at `q`.
+    fn camera(&self, q: &[f64]) -> Option<Isometry3<f64>>;
+    /// The true tip position with the robot at `q` [m, world].
+    fn tip(&self, q: &[f64]) -> Option<Vector3<f64>>;
+}
+
+/// Settings of the loop.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LoopSettings {
+    /// Control period = time between window nodes [s].
+    pub dt: f64,
+    /// First-order actuator lag the command leads for [s].
+    pub actuator_lag: f64,
+    /// Errors before this time are not counted [s].
+    pub warmup: f64,
+    /// Planning deadline [s].
+    pub deadline: f64,
+    /// Cost weights of the window.
+    pub weights: Weights,
+    /// `ε_terminal` [m].
+    pub terminal_tolerance: f64,
+    /// The target is the filtered palm minus this offset [m, world].
+    pub target_offset: Vector3<f64>,
+    /// Time of this run's first step in the combined log [s].
+    pub time_offset: f64,
+}
+
+/// One logged control step.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StepLog {
+    /// Time [s].
+    pub t: f64,
+    /// Tip position (true plant tip when known, else the nominal model's) [m].
+    pub tip: Vector3<f64>,
+    /// Filtered target used by the planner [m].
+    pub target: Vector3<f64>,
+    /// True target, when known [m].
+    pub truth: Option<Vector3<f64>>,
+    /// Configuration [rad].
+    pub q: Vec<f64>,
+    /// Planning time [s].
+    pub plan_time: f64,
+    /// Planner status.
+    pub status: PlanStatus,
+    /// Bending angle of every segment [rad].
+    pub bend: Vec<f64>,
+}
+
+/// Per-step figures collected over one or more runs of the loop.
+#[derive(Debug, Clone, Default)]
+pub struct Accumulator {
+    errors: Vec<f64>,
+    true_errors: Vec<f64>,
+    times: Vec<f64>,
+    ang: Vec<f64>,
+    raw_t: Vec<f64>,
+    raw_p: Vec<Vector3<f64>>,
+    f_t: Vec<f64>,
+    f_p: Vec<Vector3<f64>>,
+    run_stats: Vec<(MotionStats, MotionStats)>,
+    /// Steps run.
+    pub steps: usize,
+    /// Steps with a limit violated (plant state or command).
+    pub violations: usize,
+    /// Steps whose plan relaxed the terminal constraint.
+    pub relaxed_steps: usize,
+    /// Steps whose planning exceeded the deadline.
+    pub deadline_misses: usize,
+    /// Camera frames without a detection.
+    pub dropped_frames: usize,
+    /// Gate rejections in the filter.
+    pub rejected: usize,
+    /// Per-step log.
+    pub log: Vec<StepLog>,
+}
+
+/// Statistics of a scenario (Tables I and II).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ScenarioResult {
+    /// Name.
+    pub name: String,
+    /// Control steps.
+    pub steps: usize,
+    /// Planning time median, p99, max [µs].
+    pub plan_time_us: [f64; 3],
+    /// Tip error against the filtered target: mean, RMS, max [cm] (`None`:
+    /// no step after the warm-up).
+    pub error_cm: Option<[f64; 3]>,
+    /// Tip error against the true target: mean, RMS, max [cm] (`None`: no
+    /// ground truth, as in a live run).
+    pub true_error_cm: Option<[f64; 3]>,
+    /// Largest error against the filtered target as % of the robot length.
+    pub relative_error_pct: Option<f64>,
+    /// Mean |d/dt| of the segments' bending angles [deg/s].
+    pub avg_angular_velocity_deg_s: Option<f64>,
+    /// Steps with a limit violated (plan or plant).
+    pub violations: usize,
+    /// Steps whose plan relaxed the terminal constraint.
+    pub relaxed_steps: usize,
+    /// Steps whose planning exceeded the deadline.
+    pub deadline_misses: usize,
+    /// Camera frames without a detection.
+    pub dropped_frames: usize,
+    /// Gate rejections in the filter.
+    pub rejected: usize,
+    /// Raw and filtered target statistics (Table I).
+    pub filter: Option<(MotionStats, MotionStats)>,
+    /// Raw target samples (t, p) for plots.
+    pub raw: Vec<(f64, Vector3<f64>)>,
+    /// Filtered target samples (t, p) for plots.
+    pub filtered: Vec<(f64, Vector3<f64>)>,
+    /// Per-step log.
+    pub log: Vec<StepLog>,
+}
+
+fn stats3(v: &[f64]) -> Option<[f64; 3]> {
+    if v.is_empty() {
+        return None;
+    }
+    let n = v.len() as f64;
+    Some([
+        v.iter().sum::<f64>() / n,
+        (v.iter().map(|x| x * x).sum::<f64>() / n).sqrt(),
+        v.iter().cloned().fold(0.0, f64::max),
+    ])
+}
+
+fn percentile(v: &mut [f64], p: f64) -> f64 {
+    if v.is_empty() {
+        return 0.0;
+    }
+    v.sort_by(f64::total_cmp);
+    let k = ((v.len() - 1) as f64 * p).round() as usize;
+    v[k]
+}
+
+/// Pool per-run statistics (runs of equal length): mean speeds, pooled
+/// standard deviations, largest changes.
+fn combine(runs: &[(MotionStats, MotionStats)]) -> Option<(MotionStats, MotionStats)> {
+    if runs.is_empty() {
+        return None;
+    }
+    let pool = |pick: &dyn Fn(&(MotionStats, MotionStats)) -> MotionStats| {
+        let mut out = [AxisStats::default(); 3];
+        let n = runs.len() as f64;
+        for (a, o) in out.iter_mut().enumerate() {
+            o.avg_speed = runs.iter().map(|r| pick(r)[a].avg_speed).sum::<f64>() / n;
+            o.speed_std = (runs
+                .iter()
+                .map(|r| pick(r)[a].speed_std.powi(2))
+                .sum::<f64>()
+                / n)
+                .sqrt();
+            o.max_velocity_change = runs
+                .iter()
+                .map(|r| pick(r)[a].max_velocity_change)
+                .fold(0.0, f64::max);
+        }
+        out
+    };
+    Some((pool(&|r| r.0), pool(&|r| r.1)))
+}
+
+impl Accumulator {
+    /// The scenario's statistics; `backbone_length` [m] scales the relative error.
+    pub fn finish(self, name: &str, backbone_length: f64) -> ScenarioResult {
+        let error_cm = stats3(&self.errors);
+        let median = percentile(&mut self.times.clone(), 0.5);
+        let p99 = percentile(&mut self.times.clone(), 0.99);
+        ScenarioResult {
+            name: name.to_string(),
+            steps: self.steps,
+            plan_time_us: [median, p99, self.times.iter().cloned().fold(0.0, f64::max)],
+            error_cm,
+            true_error_cm: stats3(&self.true_errors),
+            relative_error_pct: error_cm.map(|e| e[2] / 100.0 / backbone_length * 100.0),
+            avg_angular_velocity_deg_s: (!self.ang.is_empty())
+                .then(|| self.ang.iter().sum::<f64>() / self.ang.len() as f64),
+            violations: self.violations,
+            relaxed_steps: self.relaxed_steps,
+            deadline_misses: self.deadline_misses,
+            dropped_frames: self.dropped_frames,
+            rejected: self.rejected,
+            // Table I within runs only (a jump between directions is not motion).
+            filter: combine(&self.run_stats),
+            raw: self.raw_t.into_iter().zip(self.raw_p).collect(),
+            filtered: self.f_t.into_iter().zip(self.f_p).collect(),
+            log: self.log,
+        }
+    }
+}
+
+/// The window of one step.
+fn window(s: &LoopSettings, q_prev: &[f64], q: &[f64], targets: &[Vector3<f64>]) -> Window {
+    Window {
+        dt: s.dt,
+        q_prev: q_prev.to_vec(),
+        q_current: q.to_vec(),
+        targets: targets.to_vec(),
+        weights: s.weights.clone(),
+        terminal_tolerance: s.terminal_tolerance,
+    }
+}
+
+/// Run the loop for `steps` control steps from the sink's present state,
+/// adding every step's figures to `acc`. The planner's model is the nominal
+/// one the software believes (camera transform, command limits); `truth`,
+/// when given, supplies the true camera pose, tip and target for the
+/// metrics. `progress` is called after every step.
+#[allow(clippy::too_many_arguments)]
+pub fn run_loop<M, S, E>(
+    settings: &LoopSettings,
+    planner: &mut Planner<M, S>,
+    pipeline: &mut IntentPipeline<E>,
+    source: &mut dyn FrameSource,
+    sink: &mut dyn CommandSink,
+    truth: Option<&dyn GroundTruth>,
+    steps: usize,
+    acc: &mut Accumulator,
+    progress: &mut dyn FnMut(),
+) where
+    M: KinematicModel,
+    S: QpSolver,
+    E: Estimator + Clone,
+{
+    let dt = settings.dt;
+    let horizon = planner.horizon();
+    let n = planner.model().dof();
+    let segments = planner.model().segment_count();
+    let mut disp = vec![0.0; planner.model().actuator_count()];
+    let mut lim = vec![(0.0, 0.0); planner.model().actuator_count()];
+    planner.model().actuator_limits(&mut lim);
+    let kmax: Vec<f64> = (0..segments)
+        .map(|s| planner.model().curvature_limit(s))
+        .collect();
+    planner.reset();
+    let mut q_prev = sink.state().to_vec();
+    let (raw_start, f_start) = (acc.raw_t.len(), acc.f_t.len());
+    let mut frames: Vec<Frame> = Vec::new();
+    let mut targets = vec![Vector3::zeros(); horizon + 1];
+    let t_offset = settings.time_offset;
+    let offset = settings.target_offset;
+    let rejected_before = pipeline.counts.rejected;
+    for k in 0..steps {
+        let t = k as f64 * dt;
+        let q = sink.state().to_vec();
+        let model = planner.model();
+        // Camera: the true pose for the frame source; the pipeline uses the
+        // nominal model (the pose the software believes).
+        let wc = truth
+            .and_then(|g| g.camera(&q))
+            .or_else(|| camera_pose(pipeline.camera(), model, &q))
+            .unwrap_or_else(Isometry3::identity);
+        frames.clear();
+        source.poll(t, &wc, &q, &mut frames);
+        for f in &frames {
+            let r = pipeline.process(f, model, &q);
+            if let Some(p) = r.raw {
+                acc.raw_t.push(t_offset + r.t);
+                acc.raw_p.push(p - offset);
+            }
+        }
+        // Forecast over the window.
+        let tip_nominal = model
+            .tip_pose(&q)
+            .map(|p| p.translation.vector)
+            .unwrap_or_default();
+        let followed = pipeline.tracker.followed().map(|tr| tr.filter.clone());
+        for (i, tg) in targets.iter_mut().enumerate() {
+            *tg = match followed
+                .as_ref()
+                .and_then(|f| f.forecast(t + i as f64 * dt))
+            {
+                Some((p, _)) => p - offset,
+                None => tip_nominal,
+            };
+        }
+        if followed.is_some() {
+            acc.f_t.push(t_offset + t);
+            acc.f_p.push(targets[0]);
+        }
+        let w = window(settings, &q_prev, &q, &targets);
+        let (status, plan_time) = match planner.plan(&w) {
+            Ok(r) => (r.status, r.solve_time),
+            Err(_) => (PlanStatus::QpFailure, Duration::ZERO),
+        };
+        let model = planner.model();
+        // Command node 1 with first-order lead for the actuator lag,
+        // projected back into the curvature limits.
+        let q1 = planner.node(1).to_vec();
+        let mut u: Vec<f64> = q1
+            .iter()
+            .zip(&q)
+            .map(|(a, b)| a + settings.actuator_lag * (a - b) / dt)
+            .collect();
+        model.project_to_curvature_limits(&mut u);
+        // The lead may not push a tendon past its travel: fall back to q1.
+        if model.actuator_displacements(&u, &mut disp).is_err()
+            || disp
+                .iter()
+                .zip(&lim)
+                .any(|(d, (lo, hi))| *d < *lo || *d > *hi)
+        {
+            u.copy_from_slice(&q1);
+        }
+        q_prev = q.clone();
+        sink.apply(&u, dt);
+        let qn = sink.state().to_vec();
+        // Metrics.
+        let tip = truth
+            .and_then(|g| g.tip(&qn))
+            .or_else(|| model.tip_pose(&qn).ok().map(|p| p.translation.vector))
+            .unwrap_or_default();
+        let truth_next = truth.and_then(|g| g.target(t + dt)).map(|p| p - offset);
+        // A violation is the robot (its state) or its command leaving a
+        // curvature or travel limit (the plan's later nodes are never
+        // executed as such; an unconverged plan may exceed a limit there
+        // by a rounding-level amount, which the next step corrects).
+        let mut violated = false;
+        for (sidx, km) in kmax.iter().enumerate() {
+            violated |= model.curvature(&qn, sidx).unwrap_or(f64::INFINITY) > km + 1e-9;
+            violated |= model.curvature(&u, sidx).unwrap_or(f64::INFINITY) > km + 1e-9;
+        }
+        if model.actuator_displacements(&qn, &mut disp).is_ok() {
+            violated |= disp
+                .iter()
+                .zip(&lim)
+                .any(|(d, (lo, hi))| *d < lo - 1e-6 || *d > hi + 1e-6);
+        }
+        acc.violations += violated as usize;
+        acc.relaxed_steps += (status == PlanStatus::TerminalRelaxed) as usize;
+        acc.deadline_misses += (plan_time.as_secs_f64() > settings.deadline) as usize;
+        acc.times.push(plan_time.as_secs_f64() * 1e6);
+        // The tip at t + dt against the target for t + dt (node 1 of this plan).
+        if t + dt >= settings.warmup {
+            acc.errors.push((tip - targets[1]).norm() * 100.0);
+            if let Some(tn) = truth_next {
+                acc.true_errors.push((tip - tn).norm() * 100.0);
+            }
+            for sidx in 0..segments {
+                if let (Ok(a0), Ok(a1)) = (model.bending_angle(&q, sidx), model.bending_angle(&qn, sidx)) {
+                    acc.ang.push(((a1 - a0) / dt).abs().to_degrees());
+                }
+            }
+        }
+        acc.log.push(StepLog {
+            t: t_offset + t + dt,
+            tip,
+            target: targets[1],
+            truth: truth_next,
+            q: qn.clone(),
+            plan_time: plan_time.as_secs_f64(),
+            status,
+            bend: (0..segments)
+                .map(|s| model.bending_angle(&qn, s).unwrap_or(f64::NAN))
+                .collect(),
+        });
+        acc.steps += 1;
+        progress();
+    }
+    let _ = n;
+    if let (Some(a), Some(b)) = (
+        motion_stats(&acc.raw_t[raw_start..], &acc.raw_p[raw_start..]),
+        motion_stats(&acc.f_t[f_start..], &acc.f_p[f_start..]),
+    ) {
+        acc.run_stats.push((a, b));
+    }
+    acc.dropped_frames += source.dropped();
+    acc.rejected += pipeline.counts.rejected - rejected_before;
+}

@@ -1,0 +1,26 @@
+//! # sinew-sim
+//!
+//! Closed-loop simulation of the whole system (paper Sec. IV): a synthetic
+//! hand ([`hand`], rendered by [`synth`]) → camera (tip-mounted or fixed) →
+//! landmark frames → the same palm and estimator code as live input
+//! (`sinew-vision`) → forecast → SQP planner → a simulated robot ([`plant`])
+//! → the camera's new pose.
+//!
+//! - [`closed_loop`]: [`run_loop`](closed_loop::run_loop), the loop over any
+//!   [`FrameSource`](sinew_io::ports::FrameSource),
+//!   [`CommandSink`](sinew_io::ports::CommandSink) and estimator;
+//! - [`scenarios`]: the `[[scenario]]` runner (start poses, synthetic parts);
+//! - [`metrics`]: Table I statistics of a target signal.
+//!
+//! Depends on every other library crate; nothing depends on it but the CLI.
+#![warn(missing_docs)]
+
+pub mod closed_loop;
+pub mod hand;
+pub mod metrics;
+pub mod plant;
+pub mod scenarios;
+pub mod synth;
+
+pub use closed_loop::{run_loop, Accumulator, GroundTruth, LoopSettings, ScenarioResult, StepLog};
+pub use scenarios::{run, SimError};

@@ -1,0 +1,272 @@
+//! Running the scenarios of a configuration (`[[scenario]]`): for each run,
+//! the start pose, the synthetic hand on its palm path, the simulated robot
+//! (possibly mismatched), the intent pipeline and the planner, handed to
+//! [`run_loop`].
+
+use crate::closed_loop::{run_loop, Accumulator, GroundTruth, LoopSettings, ScenarioResult};
+use crate::hand::{PalmPath, SyntheticHand};
+use crate::plant::SimulatedRobot;
+use crate::synth::SyntheticCamera;
+use nalgebra::{Isometry3, UnitQuaternion, Vector3};
+use sinew_core::planner::{Planner, PlannerSettings, WarmStart};
+use sinew_core::qp::QpSolver;
+use sinew_core::window::{Weights, Window};
+use sinew_core::KinematicModel;
+use sinew_io::config::Config;
+use sinew_io::scenario::{Motion, Scenario, ScenarioCamera, SimulationConfig};
+use sinew_models::Robot;
+use sinew_vision::camera::{camera_pose, CameraConfig, CameraMount};
+use sinew_vision::intent::IntentPipeline;
+
+/// Why a scenario cannot run.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SimError {
+    /// The configuration lacks something the scenario needs.
+    #[error("{0}")]
+    Config(String),
+    /// The planner could not be built.
+    #[error("planner: {0}")]
+    Planner(#[from] sinew_core::planner::PlannerError),
+}
+
+struct Setup {
+    camera: CameraConfig,
+    path: PalmPath,
+    q0: Vec<f64>,
+    /// Target = palm − standoff·axis.
+    axis: Vector3<f64>,
+    standoff: f64,
+}
+
+/// The simulator's ground truth: the palm path, the plant's own model.
+struct Truth<'a> {
+    path: &'a PalmPath,
+    camera: &'a CameraConfig,
+    plant: &'a Robot,
+}
+
+impl GroundTruth for Truth<'_> {
+    fn target(&self, t: f64) -> Option<Vector3<f64>> {
+        Some(self.path.position(t))
+    }
+    fn camera(&self, q: &[f64]) -> Option<Isometry3<f64>> {
+        camera_pose(self.camera, self.plant, q)
+    }
+    fn tip(&self, q: &[f64]) -> Option<Vector3<f64>> {
+        self.plant.tip_pose(q).ok().map(|p| p.translation.vector)
+    }
+}
+
+fn weights(n: usize, sim: &SimulationConfig) -> Weights {
+    let w = &sim.weights;
+    Weights::uniform(n, w.accel, w.align, w.vel, w.lambda_align, w.lambda_vel)
+}
+
+/// Plan repeatedly towards a fixed target from `q` (teleporting along the
+/// plan) until the tip stops moving: an inverse-kinematics start pose.
+fn settle(
+    robot: &Robot,
+    solver: &str,
+    target: Vector3<f64>,
+    q: &[f64],
+    sim: &SimulationConfig,
+) -> Vec<f64> {
+    let Some(backend) = sinew_solvers::by_name(solver) else {
+        return q.to_vec();
+    };
+    let horizon = 10;
+    let n = robot.dof();
+    let mut w = Window {
+        dt: 1.0 / sim.control_rate,
+        q_prev: q.to_vec(),
+        q_current: q.to_vec(),
+        targets: vec![target; horizon + 1],
+        weights: weights(n, sim),
+        terminal_tolerance: sim.terminal_tolerance,
+    };
+    let Ok(mut p) = Planner::new(
+        robot.clone(),
+        backend,
+        horizon,
+        PlannerSettings::default().with_warm_start(WarmStart::Cold),
+    ) else {
+        return q.to_vec();
+    };
+    let mut q = q.to_vec();
+    for _ in 0..20 {
+        if p.plan(&w).is_err() {
+            break;
+        }
+        q = p.node(horizon).to_vec();
+        w.q_prev.copy_from_slice(&q);
+        w.q_current.copy_from_slice(&q);
+        let tip = robot
+            .tip_pose(&q)
+            .map(|t| t.translation.vector)
+            .unwrap_or(target);
+        if (tip - target).norm() < 1e-5 {
+            break;
+        }
+    }
+    q
+}
+
+/// Start pose, camera and palm path of one run (`direction` for `Depth`).
+fn setup(cfg: &Config, sc: &Scenario, direction: usize, solver: &str) -> Result<Setup, SimError> {
+    let robot = &cfg.robot;
+    let base_camera = cfg.camera.clone().ok_or_else(|| {
+        SimError::Config("the simulation needs a [camera] section (intrinsics)".into())
+    })?;
+    let n = robot.dof();
+    let face = UnitQuaternion::from_euler_angles(std::f64::consts::PI, 0.0, 0.0);
+    let camera = match sc.camera {
+        ScenarioCamera::Tip => CameraConfig {
+            mount: CameraMount::Tip,
+            ..base_camera
+        },
+        ScenarioCamera::World(pose) => CameraConfig {
+            mount: CameraMount::World,
+            pose,
+            ..base_camera
+        },
+    };
+    match &sc.motion {
+        Motion::Depth {
+            directions,
+            bend,
+            distance,
+            ..
+        } => {
+            let beta = std::f64::consts::TAU * direction as f64 / *directions as f64;
+            let mut q0 = vec![0.0; n];
+            robot.uniform_bend(beta, *bend, &mut q0);
+            let wc = camera_pose(&camera, robot, &q0)
+                .ok_or_else(|| SimError::Config("camera pose".into()))?;
+            let axis = wc.rotation * Vector3::z();
+            let origin = wc.translation.vector;
+            let tip = robot
+                .tip_pose(&q0)
+                .map_err(|e| SimError::Config(e.to_string()))?
+                .translation
+                .vector;
+            let path = PalmPath {
+                motion: sc.motion.clone(),
+                origin,
+                axis,
+                rotation: wc.rotation * face,
+            };
+            // The target starts at the tip: standoff = palm-to-tip along the axis.
+            let standoff = (origin + axis * *distance - tip).dot(&axis);
+            Ok(Setup {
+                camera,
+                path,
+                q0,
+                axis,
+                standoff,
+            })
+        }
+        _ => {
+            let straight = vec![0.0; n];
+            let wc = camera_pose(&camera, robot, &straight)
+                .ok_or_else(|| SimError::Config("camera pose".into()))?;
+            let axis = wc.rotation * Vector3::z();
+            let path = PalmPath {
+                motion: sc.motion.clone(),
+                origin: Vector3::zeros(),
+                axis,
+                rotation: wc.rotation * face,
+            };
+            let target0 = path.position(0.0) - axis * sc.standoff;
+            let mut guess = vec![0.0; n];
+            robot.uniform_bend(0.0, 0.3, &mut guess);
+            let q0 = settle(robot, solver, target0, &guess, &cfg.simulation);
+            Ok(Setup {
+                camera,
+                path,
+                q0,
+                axis,
+                standoff: sc.standoff,
+            })
+        }
+    }
+}
+
+/// Run one scenario with the backend named `solver`. `duration_scale`
+/// shortens it (tests); `progress` is called after every step with (done,
+/// total).
+pub fn run(
+    cfg: &Config,
+    sc: &Scenario,
+    solver: &str,
+    seed: u64,
+    duration_scale: f64,
+    progress: &mut dyn FnMut(usize, usize),
+) -> Result<ScenarioResult, SimError> {
+    let sim = &cfg.simulation;
+    let runs = match sc.motion {
+        Motion::Depth { directions, .. } => directions,
+        _ => 1,
+    };
+    let dt = 1.0 / sim.control_rate;
+    let steps_per_run = ((sc.duration * duration_scale) / dt).round().max(2.0) as usize;
+    let total = runs * steps_per_run;
+    let n = cfg.robot.dof();
+    let backend: Box<dyn QpSolver> = sinew_solvers::by_name(solver).ok_or_else(|| {
+        SimError::Config(format!(
+            "unknown solver {solver:?}; this build has {:?}",
+            sinew_solvers::available()
+        ))
+    })?;
+    let mut settings = PlannerSettings::default().with_warm_start(WarmStart::Shift);
+    settings.rti_iterations = sim.rti_iterations;
+    let mut planner = Planner::new(cfg.robot.clone(), backend, sim.horizon, settings)?;
+    let plant_model = cfg.robot.scaled(sim.model_mismatch);
+    let mut acc = Accumulator::default();
+    acc.log.reserve(total);
+    let mut done = 0;
+    for run_index in 0..runs {
+        let s = setup(cfg, sc, run_index, solver)?;
+        let mut source = SyntheticHand::new(
+            s.path.clone(),
+            SyntheticCamera::new(
+                s.camera.intrinsics.clone(),
+                sim.noise,
+                cfg.vision.nominal_hand_width,
+                seed.wrapping_mul(1000).wrapping_add(run_index as u64),
+            ),
+            sim.latency,
+        );
+        let mut plant = SimulatedRobot::new(plant_model.clone(), &s.q0, sim.actuator_lag);
+        let mut pipeline = IntentPipeline::new(s.camera.clone(), cfg.vision, cfg.estimator);
+        let truth = Truth {
+            path: &s.path,
+            camera: &s.camera,
+            plant: &plant_model,
+        };
+        let settings = LoopSettings {
+            dt,
+            actuator_lag: sim.actuator_lag,
+            warmup: sim.warmup,
+            deadline: sim.deadline,
+            weights: weights(n, sim),
+            terminal_tolerance: sim.terminal_tolerance,
+            target_offset: s.axis * s.standoff,
+            time_offset: run_index as f64 * steps_per_run as f64 * dt,
+        };
+        run_loop(
+            &settings,
+            &mut planner,
+            &mut pipeline,
+            &mut source,
+            &mut plant,
+            Some(&truth),
+            steps_per_run,
+            &mut acc,
+            &mut || {
+                done += 1;
+                progress(done, total);
+            },
+        );
+    }
+    Ok(acc.finish(&sc.name, cfg.robot.backbone_length()))
+}

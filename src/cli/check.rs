@@ -1,0 +1,40 @@
+//! `sinew check`: validate a configuration and print a summary.
+
+use super::{load, CliResult};
+use sinew::core::KinematicModel;
+use std::path::Path;
+
+pub fn run(path: &Path) -> CliResult {
+    let cfg = load(path)?;
+    let r = &cfg.robot;
+    println!("{}: valid", path.display());
+    println!(
+        "robot {:?}: {} segments, {} configuration coordinates, backbone {:.4} m, convention {:?}",
+        cfg.robot_name,
+        r.segment_count(),
+        r.dof(),
+        r.backbone_length(),
+        r.pcc().convention()
+    );
+    println!("kind: {}", r.kind());
+    for (i, s) in r.pcc().segment_specs().enumerate() {
+        println!(
+            "  segment {i}: L = {:.4} m, {} tendons, κmax = {:.3} 1/m (bend ≤ {:.1}°), travel ±{:.4} m, rate ≤ {:.3} rad/s",
+            s.length,
+            s.tendons.len(),
+            s.kappa_max,
+            (s.kappa_max * s.length).to_degrees(),
+            s.tendon_travel,
+            s.max_bending_rate
+        );
+    }
+    match &cfg.camera {
+        Some(c) => println!(
+            "camera: {:?} mount, {}×{} px, fx = {:.1} px",
+            c.mount, c.intrinsics.width, c.intrinsics.height, c.intrinsics.fx
+        ),
+        None => println!("camera: none"),
+    }
+    Ok(())
+}
+

@@ -1,0 +1,170 @@
+//! The `sinew` command line: one module per command, [`render`] for the
+//! output they share.
+
+use clap::{Parser, Subcommand};
+
+use sinew::io::Config;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+pub mod check;
+pub mod filter;
+pub mod fk;
+pub mod plan;
+pub mod render;
+pub mod simulate;
+pub mod workspace;
+
+#[derive(Parser)]
+#[command(
+    name = "sinew",
+    version,
+    about = "Real-time trajectory optimization for tendon-driven continuum robots"
+)]
+pub struct Cli {
+    #[command(subcommand)]
+    /// The command.
+    pub command: Command,
+}
+
+#[derive(Subcommand)]
+pub enum Command {
+    /// Validate a configuration file and print a short summary.
+    Check {
+        /// Configuration file (TOML).
+        config: PathBuf,
+    },
+    /// Forward kinematics: tip pose, curvatures and tendon lengths for a configuration.
+    Fk {
+        /// Configuration file (TOML).
+        config: PathBuf,
+        /// Configuration q = θx1,θy1,θx2,θy2,… [rad], comma separated.
+        #[arg(long, allow_hyphen_values = true)]
+        q: String,
+        /// Print one JSON object instead of a table.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Plan one sliding window (WINDOW.json) with the SQP planner.
+    Plan {
+        /// Configuration file (TOML).
+        config: PathBuf,
+        /// Window file (JSON; schema in the README).
+        window: PathBuf,
+        /// QP backend (overrides the window file's `solver.backend`).
+        #[arg(long)]
+        solver: Option<String>,
+        /// Print one JSON object instead of a summary.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Filter a MediaPipe landmark stream (JSON lines) into a target
+    /// trajectory and report Table I (raw vs filtered velocity statistics).
+    Filter {
+        /// Configuration file (TOML) with a [camera] section.
+        config: PathBuf,
+        /// Landmark stream, one JSON frame per line (`-`: standard input).
+        landmarks: PathBuf,
+        /// Print one JSON object instead of the table.
+        #[arg(long)]
+        json: bool,
+        /// Write the filtered trajectory (CSV) and a Fig. 6-style SVG here.
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// Run the paper's experiments in closed-loop simulation and report
+    /// Tables I and II.
+    Simulate {
+        /// Configuration file (TOML) with [camera], [simulation] and [[scenario]].
+        config: PathBuf,
+        /// Scenario name, or `all`.
+        #[arg(long, default_value = "all")]
+        scenario: String,
+        /// QP backend (overrides [simulation] solver).
+        #[arg(long)]
+        solver: Option<String>,
+        /// Random seed of the camera noise.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Shorten every scenario by this factor (0 < f ≤ 1).
+        #[arg(long, default_value_t = 1.0)]
+        duration_scale: f64,
+        /// Print one JSON object instead of the tables.
+        #[arg(long)]
+        json: bool,
+        /// Write per-step CSV and Fig. 6/7-style SVG plots here.
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// Sample the reachable workspace: CSV of tip positions and an SVG picture.
+    Workspace {
+        /// Configuration file (TOML).
+        config: PathBuf,
+        /// Number of sampled configurations.
+        #[arg(long, default_value_t = 5000)]
+        samples: usize,
+        /// Random seed (the sampling is reproducible).
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Output directory (created if missing).
+        #[arg(long)]
+        out: PathBuf,
+    },
+}
+
+/// Run a parsed command line; the exit code of the process.
+pub fn main_with(cli: Cli) -> ExitCode {
+    let result = match cli.command {
+        Command::Check { config } => check::run(&config),
+        Command::Fk { config, q, json } => fk::run(&config, &q, json),
+        Command::Workspace {
+            config,
+            samples,
+            seed,
+            out,
+        } => workspace::run(&config, samples, seed, &out),
+        Command::Plan {
+            config,
+            window,
+            solver,
+            json,
+        } => plan::run(&config, &window, solver.as_deref(), json),
+        Command::Filter {
+            config,
+            landmarks,
+            json,
+            out,
+        } => filter::run(&config, &landmarks, json, out.as_deref()),
+        Command::Simulate {
+            config,
+            scenario,
+            solver,
+            seed,
+            duration_scale,
+            json,
+            out,
+        } => simulate::run(
+            &config,
+            &scenario,
+            solver.as_deref(),
+            seed,
+            duration_scale,
+            json,
+            out.as_deref(),
+        ),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(message) => {
+            eprintln!("error: {message}");
+            ExitCode::from(2)
+        }
+    }
+}
+
+pub(crate) type CliResult = Result<(), String>;
+
+pub(crate) fn load(path: &Path) -> Result<Config, String> {
+    Config::load(path).map_err(|e| e.to_string())
+}
+

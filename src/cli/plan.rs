@@ -1,0 +1,90 @@
+//! `sinew plan`: solve one sliding window.
+
+use super::{load, CliResult};
+use serde_json::json;
+use sinew::core::KinematicModel;
+use std::path::Path;
+
+pub fn run(config: &Path, window: &Path, solver: Option<&str>, as_json: bool) -> CliResult {
+    use sinew::core::planner::Planner;
+    let cfg = load(config)?;
+    let robot = cfg.robot;
+    let n = robot.dof();
+    let file = sinew::io::WindowFile::load(window, n).map_err(|e| e.to_string())?;
+    let name = solver
+        .or(file.solver.backend.as_deref())
+        .unwrap_or("clarabel");
+    let backend = sinew::solvers::by_name(name).ok_or_else(|| {
+        format!(
+            "unknown solver {name:?}; this build has {:?}",
+            sinew::solvers::available()
+        )
+    })?;
+    let settings = file
+        .solver
+        .settings()
+        .map_err(|(f, r)| format!("{}: `{f}`: {r}", window.display()))?;
+    let horizon = file.window.horizon();
+    let mut planner = Planner::new(robot, backend, horizon, settings).map_err(|e| e.to_string())?;
+    let report = planner
+        .plan(&file.window)
+        .map_err(|e| format!("{}: {e}", window.display()))?
+        .clone();
+    let nodes: Vec<Vec<f64>> = (0..=horizon).map(|i| planner.node(i).to_vec()).collect();
+    let term = |k: &str| report.term(k).unwrap_or(0.0);
+    if as_json {
+        let out = json!({
+            "q": nodes,
+            "objective": report.objective,
+            "objective_terms": {"smooth": term("smooth"), "align": term("align"), "cont": term("cont")},
+            "max_violation": {
+                "curvature": report.max_violation.curvature,
+                "travel": report.max_violation.travel,
+                "rate": report.max_violation.rate,
+            },
+            "terminal_error": report.terminal_error,
+            "terminal_slack": report.terminal_slack,
+            "iterations": report.iterations,
+            "status": report.status.as_str(),
+            "solve_time_us": report.solve_time.as_secs_f64() * 1e6,
+            "solver": planner.solver_name(),
+            "kept_previous": report.kept_previous,
+            "kkt": {"stationarity": report.kkt.stationarity, "feasibility": report.kkt.feasibility, "complementarity": report.kkt.complementarity},
+        });
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&out).map_err(|e| e.to_string())?
+        );
+    } else {
+        println!(
+            "{}: {} after {} SQP iterations in {:.0} µs ({} backend)",
+            window.display(),
+            report.status.as_str(),
+            report.iterations,
+            report.solve_time.as_secs_f64() * 1e6,
+            planner.solver_name()
+        );
+        println!(
+            "objective {:.6e} = smooth {:.6e} + align {:.6e} + cont {:.6e}",
+            report.objective,
+            term("smooth"),
+            term("align"),
+            term("cont")
+        );
+        println!(
+            "terminal error {:.4} m, slack {:.4} m",
+            report.terminal_error, report.terminal_slack
+        );
+        let v = report.max_violation;
+        println!(
+            "max violation: curvature {:.1e} 1/m, travel {:.1e} m, rate {:.1e} rad/s",
+            v.curvature, v.travel, v.rate
+        );
+        for (i, q) in nodes.iter().enumerate() {
+            let q: Vec<String> = q.iter().map(|v| format!("{v:>9.5}")).collect();
+            println!("  node {i:>3}: {}", q.join(" "));
+        }
+    }
+    Ok(())
+}
+

@@ -1,0 +1,159 @@
+//! Output shared by the commands: JSON of scenario results, Table I, per-step CSV and plots.
+
+use super::CliResult;
+use sinew::sim::metrics::{reduction_pct, AxisStats, MotionStats};
+use serde_json::json;
+use std::path::Path;
+
+pub fn scenario_json(r: &sinew::sim::ScenarioResult) -> serde_json::Value {
+    let trio = |v: Option<[f64; 3]>| v.map(|v| json!({"mean": v[0], "rms": v[1], "max": v[2]}));
+    let filter = r.filter.as_ref().map(|(raw, f)| {
+        json!({
+            "raw": stats_json(raw),
+            "filtered": stats_json(f),
+            "reduction_pct": stats_json(&reduction_pct(raw, f)),
+            "frames": r.steps,
+            "rejected": r.rejected,
+            "skipped_lines": 0,
+        })
+    });
+    json!({
+        "name": r.name,
+        "steps": r.steps,
+        "plan_time_us": {"median": r.plan_time_us[0], "p99": r.plan_time_us[1], "max": r.plan_time_us[2]},
+        "error_cm": trio(r.error_cm),
+        "true_error_cm": trio(r.true_error_cm),
+        "relative_error_pct": r.relative_error_pct,
+        "avg_angular_velocity_deg_s": r.avg_angular_velocity_deg_s,
+        "violations": r.violations,
+        "relaxed_steps": r.relaxed_steps,
+        "deadline_misses": r.deadline_misses,
+        "dropped_frames": r.dropped_frames,
+        "filter": filter,
+    })
+}
+
+pub fn write_scenario(dir: &Path, r: &sinew::sim::ScenarioResult) -> CliResult {
+    std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+    let mut csv =
+        String::from("t,tip_x,tip_y,tip_z,target_x,target_y,target_z,true_x,true_y,true_z,error_m");
+    let n = r.log.first().map_or(0, |l| l.q.len());
+    for i in 0..n {
+        csv.push_str(&format!(",q{i}"));
+    }
+    csv.push_str(",plan_time_us,status\n");
+    for l in &r.log {
+        csv.push_str(&format!(
+            "{},{},{},{},{},{},{},{},{},{},{}",
+            l.t,
+            l.tip.x,
+            l.tip.y,
+            l.tip.z,
+            l.target.x,
+            l.target.y,
+            l.target.z,
+            opt(l.truth.map(|p| p.x)),
+            opt(l.truth.map(|p| p.y)),
+            opt(l.truth.map(|p| p.z)),
+            (l.tip - l.target).norm()
+        ));
+        for q in &l.q {
+            csv.push_str(&format!(",{q}"));
+        }
+        csv.push_str(&format!(",{},{}\n", l.plan_time * 1e6, l.status.as_str()));
+    }
+    let path = dir.join(format!("{}.csv", r.name));
+    std::fs::write(&path, csv).map_err(|e| format!("{}: {e}", path.display()))?;
+    let t: Vec<f64> = r.log.iter().map(|l| l.t).collect();
+    let tip: Vec<_> = r.log.iter().map(|l| l.tip).collect();
+    let target: Vec<_> = r.log.iter().map(|l| l.target).collect();
+    let bend: Vec<Vec<f64>> = r.log.iter().map(|l| l.bend.clone()).collect();
+    let plan_us: Vec<f64> = r.log.iter().map(|l| l.plan_time * 1e6).collect();
+    let rec = sinew::io::plot::Tracking {
+        t: &t,
+        tip: &tip,
+        target: &target,
+        bend: &bend,
+        plan_us: &plan_us,
+    };
+    sinew::io::plot::tracking_svg(
+        &format!("{}: closed-loop tracking", r.name),
+        &rec,
+        &dir.join(format!("{}-tracking.svg", r.name)),
+    )
+    .map_err(|e| e.to_string())?;
+    let (rt, rp): (Vec<f64>, Vec<_>) = r.raw.iter().cloned().unzip();
+    let (ft, fp): (Vec<f64>, Vec<_>) = r.filtered.iter().cloned().unzip();
+    let series = [
+        sinew::io::plot::Series {
+            label: "raw",
+            t: &rt,
+            p: &rp,
+            dashed: true,
+            color: sinew::io::plot::RAW,
+        },
+        sinew::io::plot::Series {
+            label: "EKF",
+            t: &ft,
+            p: &fp,
+            dashed: false,
+            color: sinew::io::plot::FILTERED,
+        },
+    ];
+    sinew::io::plot::trajectories_svg(
+        &series,
+        &format!("{}: target raw (dashed) and filtered (solid)", r.name),
+        &dir.join(format!("{}-target.svg", r.name)),
+    )
+    .map_err(|e| e.to_string())?;
+    Ok(())
+}
+
+/// A number, or an empty CSV cell when it is missing.
+fn opt(v: Option<f64>) -> String {
+    v.map_or(String::new(), |v| v.to_string())
+}
+
+/// JSON object `{"x": {...}, "y": {...}, "z": {...}}`.
+pub fn stats_json(s: &MotionStats) -> serde_json::Value {
+    let axis = |a: &AxisStats| serde_json::json!({"avg_speed": a.avg_speed, "speed_std": a.speed_std, "max_velocity_change": a.max_velocity_change});
+    serde_json::json!({"x": axis(&s[0]), "y": axis(&s[1]), "z": axis(&s[2])})
+}
+
+/// Table I as text: raw, filtered, Δ and reduction per axis and statistic.
+pub fn table(raw: &MotionStats, filtered: &MotionStats) -> String {
+    let red = reduction_pct(raw, filtered);
+    let mut s = format!(
+        "{:<24} {:>10} {:>10} {:>10} {:>10}\n",
+        "", "raw", "filtered", "Δ", "reduction"
+    );
+    for (a, name) in ["X", "Y", "Z"].iter().enumerate() {
+        s.push_str(&format!("{name} direction\n"));
+        for (label, r, f, p) in [
+            (
+                "avg speed [m/s]",
+                raw[a].avg_speed,
+                filtered[a].avg_speed,
+                red[a].avg_speed,
+            ),
+            (
+                "velocity std [m/s]",
+                raw[a].speed_std,
+                filtered[a].speed_std,
+                red[a].speed_std,
+            ),
+            (
+                "max Δv per frame [m/s]",
+                raw[a].max_velocity_change,
+                filtered[a].max_velocity_change,
+                red[a].max_velocity_change,
+            ),
+        ] {
+            s.push_str(&format!(
+                "  {label:<22} {r:>10.4} {f:>10.4} {:>10.4} {p:>9.1}%\n",
+                r - f
+            ));
+        }
+    }
+    s
+}
