@@ -1116,7 +1116,7 @@ mod tests {
     //! Derivative checks of the assembled QP against finite differences, on a
     //! small analytic model (a planar 2-link arm with curvature-like limits).
     use super::*;
-    use crate::model::{check_len, ModelError, Pose};
+    use crate::model::{check_len, CurvatureStructure, ModelError, Pose};
     use crate::qp::{QpCapabilities, QpInfo};
     use crate::window::Weights;
     use nalgebra::{Isometry3, Translation3, UnitQuaternion};
@@ -1173,6 +1173,36 @@ mod tests {
         fn curvature_limit(&self, _: usize) -> f64 {
             1.2
         }
+        fn curvature_structure(&self, _: usize) -> CurvatureStructure {
+            CurvatureStructure::General
+        }
+        fn bending_angle(&self, q: &[f64], _: usize) -> Result<f64, ModelError> {
+            Ok(q[1].abs())
+        }
+        fn project_to_curvature_limits(&self, q: &mut [f64]) {
+            q[1] = q[1].clamp(-1.2, 1.2);
+        }
+        fn uniform_bend(&self, _: f64, angle: f64, out: &mut [f64]) {
+            out[0] = 0.0;
+            out[1] = angle;
+        }
+        // The arm has no rate limits and no actuators.
+        fn rate_limits(&self, out: &mut [f64]) {
+            out.fill(f64::INFINITY);
+        }
+        fn actuator_count(&self) -> usize {
+            0
+        }
+        fn actuator_displacements(&self, _: &[f64], _: &mut [f64]) -> Result<(), ModelError> {
+            Ok(())
+        }
+        fn actuator_jacobian(&self, _: &[f64], _: &mut [f64]) -> Result<(), ModelError> {
+            Ok(())
+        }
+        fn actuators_linear(&self) -> bool {
+            true
+        }
+        fn actuator_limits(&self, _: &mut [(f64, f64)]) {}
     }
 
     /// A backend that is never called.

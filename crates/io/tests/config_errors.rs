@@ -128,9 +128,9 @@ fn the_paper_preset_matches_the_paper_example() {
     )))
     .unwrap();
     let preset = sinew_models::TendonPccRobot::paper();
-    let from_file: Vec<_> = c.robot.segment_specs().cloned().collect();
+    let from_file: Vec<_> = c.robot.pcc().segment_specs().cloned().collect();
     let from_code: Vec<_> = preset.segment_specs().cloned().collect();
     assert_eq!(from_file, from_code);
-    assert_eq!(c.robot.convention(), preset.convention());
-    assert_eq!(c.robot.base(), preset.base());
+    assert_eq!(c.robot.pcc().convention(), preset.convention());
+    assert_eq!(c.robot.pcc().base(), preset.base());
 }

@@ -7,9 +7,10 @@ use sinew_core::estimator::{
     chi_square_quantile, EkfSettings, Estimator, PoseEkf, TargetMeasurement, UpdateOutcome,
 };
 use sinew_core::KinematicModel;
-use sinew_io::camera::{camera_pose, palm_from_landmarks, to_world, VisionSettings};
 use sinew_io::landmarks::{Hand, LandmarkReader};
-use sinew_io::synth::{render, NoiseModel, SyntheticCamera};
+use sinew_io::scenario::NoiseModel;
+use sinew_sim::synth::{render, SyntheticCamera};
+use sinew_vision::camera::{camera_pose, palm_from_landmarks, to_world, VisionSettings};
 use sinew_io::{CameraConfig, CameraMount, Config, Intrinsics};
 use std::path::Path;
 
@@ -223,14 +224,14 @@ fn gating_rejects_outliers_and_keeps_clean_frames() {
         let obs = palm_from_landmarks(h, &intr, &vs).unwrap();
         let out = f.update(&to_world(&obs, &Isometry3::identity(), t));
         let rejected = matches!(out, UpdateOutcome::Rejected { .. });
-        if std::env::var_os("GATE_DEBUG").is_some() && fate == sinew_io::synth::FrameFate::Outlier {
+        if std::env::var_os("GATE_DEBUG").is_some() && fate == sinew_sim::synth::FrameFate::Outlier {
             eprintln!("outlier {out:?} z {:.3}", obs.position.z);
         }
         if k < 30 {
             continue; // converge first
         }
         match fate {
-            sinew_io::synth::FrameFate::Outlier => {
+            sinew_sim::synth::FrameFate::Outlier => {
                 outliers += 1;
                 outliers_rejected += rejected as usize;
             }
