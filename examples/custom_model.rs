@@ -56,14 +56,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         q_prev: q.to_vec(),
         q_current: q.to_vec(),
         targets: vec![goal; horizon + 1],
-        weights: Weights::uniform(6, 1e-4, 1.0, 1.0, 1e3, 0.1),
         terminal_tolerance: 0.001,
     };
-    let mut planner = Planner::new(
+    let mut planner = Planner::paper(
         model,
         ClarabelQp::new(),
         horizon,
         PlannerSettings::default(),
+        &Weights::uniform(6, 1e-4, 1.0, 1.0, 1e3, 0.1),
     )?;
     let report = planner.plan(&window)?.clone();
     let reached = planner

@@ -147,21 +147,23 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         targets: (0..=horizon)
             .map(|i| p0 + nalgebra::Vector3::new(0.0, 0.003 * i as f64, 0.0))
             .collect(),
-        weights: Weights::uniform(6, 1e-3, 1.0, 1.0, 1e3, 0.1),
         terminal_tolerance: 0.005,
     };
     let settings = PlannerSettings::default();
-    let mut mine = Planner::new(
+    let weights = Weights::uniform(6, 1e-3, 1.0, 1.0, 1e3, 0.1);
+    let mut mine = Planner::paper(
         cfg.robot.clone(),
         DenseIpm::default(),
         horizon,
         settings.clone(),
+        &weights,
     )?;
-    let mut reference = Planner::new(
+    let mut reference = Planner::paper(
         cfg.robot,
         sinew::solvers::ClarabelQp::new(),
         horizon,
         settings,
+        &weights,
     )?;
     let a = mine.plan(&window)?.clone();
     let b = reference.plan(&window)?.clone();

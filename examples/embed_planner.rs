@@ -7,7 +7,8 @@
 //! `cargo run --release --example embed_planner`
 
 use nalgebra::Vector3;
-use sinew::core::planner::{PlanStatus, Planner, PlannerSettings};
+use sinew::core::planner::{PlanStatus, Planner};
+use sinew::core::terms;
 use sinew::core::window::{Weights, Window};
 use sinew::core::KinematicModel;
 use sinew::io::Config;
@@ -24,18 +25,16 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut q = vec![0.5, 0.0, 0.5, 0.0, 0.5, 0.0];
     let start = robot.tip_pose(&q)?.translation.vector;
     // Setup: the planner and one window, reused every step.
-    let mut planner = Planner::new(
-        robot.clone(),
-        BandedIpm::new(),
-        horizon,
-        PlannerSettings::default(),
-    )?;
+    let weights = Weights::uniform(n, 1e-7, 1.0, 1.0, 1e3, 0.1);
+    let mut planner = Planner::builder(robot.clone(), BandedIpm::new())
+        .horizon(horizon)
+        .terms(terms::paper(&robot, &weights)?)
+        .build()?;
     let mut window = Window {
         dt,
         q_prev: q.clone(),
         q_current: q.clone(),
         targets: vec![start; horizon + 1],
-        weights: Weights::uniform(n, 1e-7, 1.0, 1.0, 1e3, 0.1),
         terminal_tolerance: 0.03,
     };
     let target =
@@ -53,7 +52,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         // 3. Plan; a status, never a panic.
         let report = planner.plan(&window)?;
         slowest = slowest.max(report.solve_time.as_secs_f64());
-        if report.status == PlanStatus::QpFailure {
+        if matches!(report.status, PlanStatus::QpFailure { .. }) {
             eprintln!("step {k}: QP failure, keeping the last feasible plan");
         }
         // 4. Send node 1 (one period ahead) to the actuators.

@@ -25,7 +25,16 @@ pub fn run(config: &Path, window: &Path, solver: Option<&str>, as_json: bool) ->
         .settings()
         .map_err(|(f, r)| format!("{}: `{f}`: {r}", window.display()))?;
     let horizon = file.window.horizon();
-    let mut planner = Planner::new(robot, backend, horizon, settings).map_err(|e| e.to_string())?;
+    let terms = sinew::core::terms::paper(&robot, &file.weights)
+        .map_err(|e| format!("{}: {e}", window.display()))?;
+    let mut builder = Planner::builder(robot, backend)
+        .horizon(horizon)
+        .settings(settings)
+        .terms(terms);
+    for h in file.tip_halfspaces {
+        builder = builder.constraint(Box::new(h));
+    }
+    let mut planner = builder.build().map_err(|e| e.to_string())?;
     let report = planner
         .plan(&file.window)
         .map_err(|e| format!("{}: {e}", window.display()))?
@@ -49,6 +58,12 @@ pub fn run(config: &Path, window: &Path, solver: Option<&str>, as_json: bool) ->
             "solve_time_us": report.solve_time.as_secs_f64() * 1e6,
             "solver": planner.solver_name(),
             "kept_previous": report.kept_previous,
+            "violations": report
+                .violations
+                .iter()
+                .map(|v| (v.name.clone(), json!(v.max)))
+                .collect::<serde_json::Map<_, _>>(),
+            "failure": failure(&report.status),
             "kkt": {"stationarity": report.kkt.stationarity, "feasibility": report.kkt.feasibility, "complementarity": report.kkt.complementarity},
         });
         println!(
@@ -88,3 +103,13 @@ pub fn run(config: &Path, window: &Path, solver: Option<&str>, as_json: bool) ->
     Ok(())
 }
 
+
+/// What failed, for a failure status (`null` otherwise).
+fn failure(status: &sinew::core::planner::PlanStatus) -> serde_json::Value {
+    use sinew::core::planner::PlanStatus;
+    match status {
+        PlanStatus::QpFailure { cause } => json!(format!("{cause:?}")),
+        PlanStatus::ModelFailure { node, error } => json!(format!("node {node}: {error}")),
+        _ => serde_json::Value::Null,
+    }
+}

@@ -11,17 +11,14 @@
 //! 3. solve the QP for the step `δ` with the backend;
 //! 4. backtrack on the exact-penalty merit `J + ρσ + ν·Σ violations`.
 //!
-//! Everything is allocated in [`Planner::new`] and at the first call of
+//! Everything is allocated in [`PlannerBuilder::build`] and at the first call of
 //! [`Planner::plan`] (which sets up the QP backend); later calls do not
 //! allocate in sinew's own code.
 
 use crate::model::KinematicModel;
 use crate::qp::{Cone, Pattern, QpError, QpProblem, QpSettings, QpSolver};
-use crate::terms::{
-    Alignment, ConstraintKind, ConstraintTerm, CostTerm, CurvatureLimit, RateLimit, Stencil,
-    Terminal, TravelLimit, Violation,
-};
-use crate::window::{Eval, Layout, Window, WindowError};
+use crate::terms::{ConstraintKind, ConstraintTerm, CostTerm, TermSet, Violation};
+use crate::window::{Eval, Layout, Weights, Window, WindowError};
 use crate::Jacobian6;
 use nalgebra::Vector3;
 use std::time::{Duration, Instant};
@@ -105,6 +102,12 @@ pub enum PlannerError {
     /// The QP backend could not be set up.
     #[error(transparent)]
     Qp(#[from] QpError),
+    /// The cost weights do not fit the model.
+    #[error("weights: {0}")]
+    Weights(#[from] WindowError),
+    /// More than one terminal constraint term.
+    #[error("at most one terminal constraint term may be given, got {0}")]
+    Terminals(usize),
 }
 
 impl PlannerSettings {
@@ -205,8 +208,35 @@ pub enum PlanStatus {
     IterationLimit,
     /// The wall-clock budget ran out.
     TimeLimit,
-    /// The QP backend failed; the last feasible plan is returned.
-    QpFailure,
+    /// The QP backend failed (`cause` says how); the last feasible plan is
+    /// returned.
+    QpFailure {
+        /// What failed.
+        cause: QpFailureCause,
+    },
+    /// The window was rejected before planning (the caller's status for an
+    /// [`Err`] of [`Planner::plan`]; the planner itself never returns it).
+    InvalidWindow,
+    /// The model could not be evaluated at a node of an iterate.
+    ModelFailure {
+        /// The node (1 … T).
+        node: usize,
+        /// The model's error.
+        error: crate::model::ModelError,
+    },
+}
+
+/// How a QP backend failed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum QpFailureCause {
+    /// `setup` rejected the problem.
+    Setup,
+    /// `solve` returned an error (dimension mismatch, not set up, …).
+    Solve,
+    /// The backend finished with a status whose solution cannot be used.
+    Status(crate::qp::QpStatus),
+    /// The step had non-finite entries.
+    NonFinite,
 }
 
 impl PlanStatus {
@@ -217,7 +247,9 @@ impl PlanStatus {
             PlanStatus::TerminalRelaxed => "terminal-relaxed",
             PlanStatus::IterationLimit => "iteration-limit",
             PlanStatus::TimeLimit => "time-limit",
-            PlanStatus::QpFailure => "qp-failure",
+            PlanStatus::QpFailure { .. } => "qp-failure",
+            PlanStatus::ModelFailure { .. } => "model-failure",
+            PlanStatus::InvalidWindow => "invalid-window",
         }
     }
 }
@@ -249,6 +281,17 @@ pub struct MaxViolation {
     pub terminal: f64,
 }
 
+/// The largest violation of one constraint term.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TermViolation {
+    /// The term's name.
+    pub name: String,
+    /// Its kind.
+    pub kind: ConstraintKind,
+    /// Largest violation in the term's units (0: met).
+    pub max: f64,
+}
+
 /// Everything measured about one planning step.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PlanReport {
@@ -266,8 +309,11 @@ pub struct PlanReport {
     pub terminal_error: f64,
     /// Terminal slack σ [m].
     pub terminal_slack: f64,
-    /// Constraint violations.
+    /// Constraint violations by kind (the paper's families).
     pub max_violation: MaxViolation,
+    /// The largest violation of every constraint term at the plan, by the
+    /// term's name (a user's own term included), in its units.
+    pub violations: Vec<TermViolation>,
     /// KKT residuals.
     pub kkt: Kkt,
     /// Wall-clock time of the step.
@@ -277,6 +323,14 @@ pub struct PlanReport {
 }
 
 impl PlanReport {
+    /// Largest violation of the constraint term `name`, if present.
+    pub fn violation(&self, name: &str) -> Option<f64> {
+        self.violations
+            .iter()
+            .find(|v| v.name == name)
+            .map(|v| v.max)
+    }
+
     /// Value of the cost term `name`, if present.
     pub fn term(&self, name: &str) -> Option<f64> {
         self.objective_terms
@@ -362,7 +416,7 @@ fn kinematics<M: KinematicModel>(
     tips: &mut [Vector3<f64>],
     jacs: &mut [Jacobian6],
     with_jac: bool,
-) -> bool {
+) -> Result<(), (usize, crate::model::ModelError)> {
     for i in 0..=l.horizon {
         let s = l.store(i as isize);
         let q = &traj[s..s + l.n];
@@ -373,10 +427,10 @@ fn kinematics<M: KinematicModel>(
         };
         match pose {
             Ok(p) => tips[i] = p.translation.vector,
-            Err(_) => return false,
+            Err(e) => return Err((i, e)),
         }
     }
-    true
+    Ok(())
 }
 
 /// Copy `src` into `dst` without allocating when the sizes agree.
@@ -393,44 +447,103 @@ fn copy_window(dst: &mut Window, src: &Window) {
     copy(&mut dst.q_prev, &src.q_prev);
     copy(&mut dst.q_current, &src.q_current);
     copy(&mut dst.targets, &src.targets);
-    copy(&mut dst.weights.accel, &src.weights.accel);
-    copy(&mut dst.weights.vel, &src.weights.vel);
-    dst.weights.align = src.weights.align;
-    dst.weights.lambda_align = src.weights.lambda_align;
-    dst.weights.lambda_vel = src.weights.lambda_vel;
     dst.terminal_tolerance = src.terminal_tolerance;
 }
 
+/// Builds a [`Planner`]: the model, the QP backend, the horizon, the
+/// settings, and the problem — cost and constraint terms — given by the
+/// caller (`terms::paper` gives the paper's set).
+///
+/// ```ignore
+/// let planner = Planner::builder(model, solver)
+///     .horizon(20)
+///     .terms(terms::paper(&model, &weights)?)
+///     .constraint(Box::new(my_plane))
+///     .build()?;
+/// ```
+pub struct PlannerBuilder<M: KinematicModel, S: QpSolver> {
+    model: M,
+    solver: S,
+    horizon: usize,
+    settings: PlannerSettings,
+    costs: Vec<Box<dyn CostTerm<M>>>,
+    constraints: Vec<Box<dyn ConstraintTerm<M>>>,
+}
+
+impl<M: KinematicModel, S: QpSolver> PlannerBuilder<M, S> {
+    /// The horizon `T_w` (free nodes), ≥ 1.
+    pub fn horizon(mut self, horizon: usize) -> Self {
+        self.horizon = horizon;
+        self
+    }
+    /// The planner settings.
+    pub fn settings(mut self, settings: PlannerSettings) -> Self {
+        self.settings = settings;
+        self
+    }
+    /// Add a cost term.
+    pub fn cost(mut self, term: Box<dyn CostTerm<M>>) -> Self {
+        self.costs.push(term);
+        self
+    }
+    /// Add a constraint term. A term of kind [`ConstraintKind::Terminal`]
+    /// uses the slack variable; at most one may be present.
+    pub fn constraint(mut self, term: Box<dyn ConstraintTerm<M>>) -> Self {
+        self.constraints.push(term);
+        self
+    }
+    /// Add a set of terms (e.g. `terms::paper`).
+    pub fn terms(mut self, set: TermSet<M>) -> Self {
+        self.costs.extend(set.costs);
+        self.constraints.extend(set.constraints);
+        self
+    }
+    /// Validate and allocate everything the planner needs.
+    pub fn build(self) -> Result<Planner<M, S>, PlannerError> {
+        Planner::with_terms(
+            self.model,
+            self.solver,
+            self.horizon,
+            self.settings,
+            self.costs,
+            self.constraints,
+        )
+    }
+}
+
 impl<M: KinematicModel + 'static, S: QpSolver> Planner<M, S> {
-    /// A planner with the paper's terms: smoothness, alignment and continuity
-    /// costs; curvature, terminal (slack-relaxed), tendon-travel and rate
-    /// constraints.
-    pub fn new(
+    /// A builder: add a horizon, settings and terms, then `build`.
+    pub fn builder(model: M, solver: S) -> PlannerBuilder<M, S> {
+        PlannerBuilder {
+            model,
+            solver,
+            horizon: 0,
+            settings: PlannerSettings::default(),
+            costs: Vec::new(),
+            constraints: Vec::new(),
+        }
+    }
+
+    /// The paper's planner in one call: [`terms::paper`](crate::terms::paper)
+    /// with `weights` (Eq. 16–17 plus the robot's limits).
+    pub fn paper(
         model: M,
         solver: S,
         horizon: usize,
         settings: PlannerSettings,
+        weights: &Weights,
     ) -> Result<Self, PlannerError> {
-        let costs: Vec<Box<dyn CostTerm<M>>> = vec![
-            Box::new(Stencil::Smooth),
-            Box::new(Alignment),
-            Box::new(Stencil::Continuity),
-        ];
-        let constraints: Vec<Box<dyn ConstraintTerm<M>>> = vec![
-            Box::new(CurvatureLimit::new(&model)),
-            Box::new(Terminal),
-            Box::new(TravelLimit::new(&model)),
-            Box::new(RateLimit::new(&model)),
-        ];
-        Self::with_terms(model, solver, horizon, settings, costs, constraints)
+        let terms = crate::terms::paper(&model, weights)?;
+        Self::builder(model, solver)
+            .horizon(horizon)
+            .settings(settings)
+            .terms(terms)
+            .build()
     }
 }
 
 impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
-    /// A planner with the given terms. A term of kind
-    /// [`ConstraintKind::Terminal`] uses the slack variable; at most one
-    /// should be present.
-    pub fn with_terms(
+    fn with_terms(
         model: M,
         solver: S,
         horizon: usize,
@@ -441,6 +554,13 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
         settings.validate()?;
         if horizon == 0 {
             return Err(PlannerError::Horizon);
+        }
+        let terminals = constraints
+            .iter()
+            .filter(|c| c.kind() == ConstraintKind::Terminal)
+            .count();
+        if terminals > 1 {
+            return Err(PlannerError::Terminals(terminals));
         }
         let n = model.dof();
         let layout = Layout { n, horizon };
@@ -492,10 +612,17 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
             q_prev: vec![0.0; n],
             q_current: vec![0.0; n],
             targets: vec![Vector3::zeros(); horizon + 1],
-            weights: crate::window::Weights::uniform(n, 0.0, 0.0, 0.0, 0.0, 0.0),
             terminal_tolerance: 0.0,
         };
         let ncost = costs.len();
+        let violations = constraints
+            .iter()
+            .map(|c| TermViolation {
+                name: c.name().to_string(),
+                kind: c.kind(),
+                max: 0.0,
+            })
+            .collect();
         Ok(Planner {
             model,
             solver,
@@ -555,6 +682,7 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
                 terminal_error: 0.0,
                 terminal_slack: 0.0,
                 max_violation: MaxViolation::default(),
+                violations,
                 kkt: Kkt::default(),
                 solve_time: Duration::ZERO,
                 kept_previous: false,
@@ -640,7 +768,11 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
             &mut self.tips,
             &mut self.jacs,
             false,
-        );
+        )
+        .map_err(|(node, e)| WindowError {
+            field: format!("nodes[{node}]"),
+            reason: format!("the model cannot be evaluated: {e}"),
+        })?;
         let e = eval!(self, &self.trial, 0.0);
         out.clear();
         let mut total = 0.0;
@@ -743,7 +875,7 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
         let mut kkt = Kkt::default();
         loop {
             // 1. Linearize at the present iterate.
-            if !kinematics(
+            if let Err((node, error)) = kinematics(
                 &self.model,
                 l,
                 &self.traj,
@@ -751,7 +883,7 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
                 &mut self.jacs,
                 true,
             ) {
-                status = PlanStatus::QpFailure;
+                status = PlanStatus::ModelFailure { node, error };
                 break;
             }
             if iterations == 0 {
@@ -793,8 +925,10 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
             // 3. QP.
             self.assemble_hessian();
             if !self.set_up {
-                if let Err(_e) = self.solver.setup(&self.qp, &self.settings.qp) {
-                    status = PlanStatus::QpFailure;
+                if self.solver.setup(&self.qp, &self.settings.qp).is_err() {
+                    status = PlanStatus::QpFailure {
+                        cause: QpFailureCause::Setup,
+                    };
                     break;
                 }
                 self.set_up = true;
@@ -810,14 +944,24 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
             let info = match self.solver.solve(&self.qp, warm, &mut self.x, &mut self.z) {
                 Ok(info) => info,
                 Err(_) => {
-                    status = PlanStatus::QpFailure;
+                    status = PlanStatus::QpFailure {
+                        cause: QpFailureCause::Solve,
+                    };
                     break;
                 }
             };
             iterations += 1;
             qp_iterations += info.iterations;
-            if !info.status.is_usable() || self.x.iter().any(|v| !v.is_finite()) {
-                status = PlanStatus::QpFailure;
+            if !info.status.is_usable() {
+                status = PlanStatus::QpFailure {
+                    cause: QpFailureCause::Status(info.status),
+                };
+                break;
+            }
+            if self.x.iter().any(|v| !v.is_finite()) {
+                status = PlanStatus::QpFailure {
+                    cause: QpFailureCause::NonFinite,
+                };
                 break;
             }
             have_z = true;
@@ -854,7 +998,8 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
                 &mut self.tips,
                 &mut self.jacs,
                 false,
-            );
+            )
+            .is_ok();
             let slack = if ok {
                 self.elastic_slack()
             } else {
@@ -899,7 +1044,10 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
             }
         }
         let mut kept_previous = false;
-        if matches!(status, PlanStatus::QpFailure | PlanStatus::TimeLimit)
+        if matches!(
+            status,
+            PlanStatus::QpFailure { .. } | PlanStatus::ModelFailure { .. } | PlanStatus::TimeLimit
+        )
             && !self.feasible_now()
             && best_feasible
         {
@@ -913,14 +1061,18 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
 
     /// Exact feasibility of the present iterate (curvature, travel, rate).
     fn feasible_now(&mut self) -> bool {
-        kinematics(
+        if kinematics(
             &self.model,
             self.layout,
             &self.traj,
             &mut self.tips,
             &mut self.jacs,
             false,
-        );
+        )
+        .is_err()
+        {
+            return false;
+        }
         let e = eval!(self, &self.traj, self.slack);
         let tol = self.settings.tol_feasibility;
         self.constraints.iter_mut().all(|c| {
@@ -1066,7 +1218,9 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
         start: Instant,
     ) {
         let l = self.layout;
-        kinematics(
+        // (A failure here leaves the last evaluated tips; the status already
+        // says what went wrong.)
+        let _ = kinematics(
             &self.model,
             l,
             &self.traj,
@@ -1084,10 +1238,11 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
             r.objective_terms.push((c.name(), v));
         }
         let mut mv = MaxViolation::default();
-        for c in self.constraints.iter_mut() {
+        for (c, tv) in self.constraints.iter_mut().zip(r.violations.iter_mut()) {
             let mut v = Violation::default();
             c.violation(&e, &mut v);
             let v = v.max;
+            tv.max = v;
             match c.kind() {
                 ConstraintKind::Curvature => mv.curvature = mv.curvature.max(v),
                 ConstraintKind::Travel => mv.travel = mv.travel.max(v),
@@ -1239,13 +1394,6 @@ mod tests {
             targets: (0..=t)
                 .map(|i| Vector3::new(0.1 + 0.01 * i as f64, 0.3, 0.2))
                 .collect(),
-            weights: Weights {
-                accel: vec![0.01, 0.02],
-                align: [1.0, 2.0, 3.0],
-                vel: vec![0.5, 0.7],
-                lambda_align: 10.0,
-                lambda_vel: 0.3,
-            },
             terminal_tolerance: 0.01,
         }
     }
@@ -1253,7 +1401,14 @@ mod tests {
     #[test]
     fn gradient_hessian_and_constraint_rows_match_finite_differences() {
         let t = 4;
-        let mut p = Planner::new(Arm, Never, t, PlannerSettings::default()).unwrap();
+        let weights = Weights {
+            accel: vec![0.01, 0.02],
+            align: [1.0, 2.0, 3.0],
+            vel: vec![0.5, 0.7],
+            lambda_align: 10.0,
+            lambda_vel: 0.3,
+        };
+        let mut p = Planner::paper(Arm, Never, t, PlannerSettings::default(), &weights).unwrap();
         let w = window(t);
         p.load_window(&w).unwrap();
         let n = 2;
@@ -1267,11 +1422,11 @@ mod tests {
         let x0 = p.traj.clone();
         let objective = |p: &mut Planner<Arm, Never>, traj: &[f64]| {
             p.traj.copy_from_slice(traj);
-            kinematics(&p.model, p.layout, &p.traj, &mut p.tips, &mut p.jacs, false);
+            kinematics(&p.model, p.layout, &p.traj, &mut p.tips, &mut p.jacs, false).unwrap();
             p.objective_and_violation(false, 0.003).0
         };
         p.traj.copy_from_slice(&x0);
-        kinematics(&p.model, p.layout, &p.traj, &mut p.tips, &mut p.jacs, true);
+        kinematics(&p.model, p.layout, &p.traj, &mut p.tips, &mut p.jacs, true).unwrap();
         p.linearize(0.0, false);
         p.assemble_hessian();
         let grad = p.grad.clone();
@@ -1294,11 +1449,11 @@ mod tests {
                 );
                 // Constraint rows: b(x) − b(x + h e_v) ≈ A e_v h (s = b − Aδ).
                 p.traj.copy_from_slice(&xp);
-                kinematics(&p.model, p.layout, &p.traj, &mut p.tips, &mut p.jacs, true);
+                kinematics(&p.model, p.layout, &p.traj, &mut p.tips, &mut p.jacs, true).unwrap();
                 p.linearize(0.0, false);
                 let bp = p.qp.b.clone();
                 p.traj.copy_from_slice(&xm);
-                kinematics(&p.model, p.layout, &p.traj, &mut p.tips, &mut p.jacs, true);
+                kinematics(&p.model, p.layout, &p.traj, &mut p.tips, &mut p.jacs, true).unwrap();
                 p.linearize(0.0, false);
                 let bm = p.qp.b.clone();
                 let mut col = vec![0.0; a.nrows];

@@ -9,7 +9,7 @@
 
 use crate::model::{CurvatureStructure, KinematicModel};
 use crate::qp::Cone;
-use crate::window::{Eval, Layout};
+use crate::window::{Eval, Layout, Weights};
 use nalgebra::Vector3;
 
 /// A least-squares cost term.
@@ -74,8 +74,8 @@ impl Violation {
 
 /// A constraint term.
 pub trait ConstraintTerm<M: KinematicModel + ?Sized> {
-    /// Name used in reports.
-    fn name(&self) -> &'static str;
+    /// Name used in reports (unique among a planner's constraint terms).
+    fn name(&self) -> &str;
     /// What it limits.
     fn kind(&self) -> ConstraintKind;
     /// Its cones in row order; `conic` says whether second-order cones may be
@@ -103,6 +103,46 @@ pub trait ConstraintTerm<M: KinematicModel + ?Sized> {
     }
 }
 
+/// A problem: cost and constraint terms, handed to the planner builder.
+pub struct TermSet<M: ?Sized> {
+    /// Cost terms.
+    pub costs: Vec<Box<dyn CostTerm<M>>>,
+    /// Constraint terms.
+    pub constraints: Vec<Box<dyn ConstraintTerm<M>>>,
+}
+
+/// The paper's problem (Eq. 16–17) with the limits of a real robot:
+/// smoothness, alignment and continuity costs with `weights`; curvature,
+/// terminal (slack-relaxed), tendon-travel and rate constraints from the
+/// model's limits. Errors if the weights do not fit the model.
+pub fn paper<M: KinematicModel + 'static>(
+    model: &M,
+    weights: &Weights,
+) -> Result<TermSet<M>, crate::window::WindowError> {
+    weights.validate(model.dof())?;
+    Ok(TermSet {
+        costs: vec![
+            Box::new(Stencil::Smooth {
+                accel: weights.accel.clone(),
+            }),
+            Box::new(Alignment {
+                align: weights.align,
+                lambda_align: weights.lambda_align,
+            }),
+            Box::new(Stencil::Continuity {
+                lambda_vel: weights.lambda_vel,
+                vel: weights.vel.clone(),
+            }),
+        ],
+        constraints: vec![
+            Box::new(CurvatureLimit::new(model)),
+            Box::new(Terminal),
+            Box::new(TravelLimit::new(model)),
+            Box::new(RateLimit::new(model)),
+        ],
+    })
+}
+
 /// Upper-triangle pattern of the dense `n × n` block of node `j`.
 fn node_block(l: &Layout, j: isize, out: &mut Vec<(usize, usize)>) {
     for b in 0..l.n {
@@ -117,29 +157,37 @@ fn node_block(l: &Layout, j: isize, out: &mut Vec<(usize, usize)>) {
 /// The linear finite-difference terms of Eq. 16: acceleration smoothness
 /// `Σ_{i=0}^{T−1} ‖(q_{i+1} − 2q_i + q_{i−1})/dt²‖²_{W_a}` and velocity
 /// continuity `λ2 Σ_{i=0}^{T−1} ‖q_{i+1} − q_i‖²_{W_v}`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq)]
 pub enum Stencil {
-    /// Acceleration smoothness (`smooth`).
-    Smooth,
-    /// Velocity continuity (`cont`).
-    Continuity,
+    /// Acceleration smoothness (`smooth`) with `W_a` (one entry per
+    /// coordinate).
+    Smooth {
+        /// `W_a` diagonal [1/(rad/s²)²].
+        accel: Vec<f64>,
+    },
+    /// Velocity continuity (`cont`) with `λ2` and `W_v`.
+    Continuity {
+        /// `λ2`.
+        lambda_vel: f64,
+        /// `W_v` diagonal [1/rad²].
+        vel: Vec<f64>,
+    },
 }
 
 impl Stencil {
     /// (first node offset relative to i, coefficients) of residual i.
     fn coefs(&self) -> (isize, &'static [f64]) {
         match self {
-            Stencil::Smooth => (-1, &[1.0, -2.0, 1.0]),
-            Stencil::Continuity => (0, &[-1.0, 1.0]),
+            Stencil::Smooth { .. } => (-1, &[1.0, -2.0, 1.0]),
+            Stencil::Continuity { .. } => (0, &[-1.0, 1.0]),
         }
     }
 
     /// Residual scale and weight of coordinate c: J = Σ weight·(scale·Σ coef q)².
     fn scale_weight<M: ?Sized>(&self, e: &Eval<M>, c: usize) -> (f64, f64) {
-        let w = &e.window.weights;
         match self {
-            Stencil::Smooth => (1.0 / (e.window.dt * e.window.dt), w.accel[c]),
-            Stencil::Continuity => (1.0, w.lambda_vel * w.vel[c]),
+            Stencil::Smooth { accel } => (1.0 / (e.window.dt * e.window.dt), accel[c]),
+            Stencil::Continuity { lambda_vel, vel } => (1.0, lambda_vel * vel[c]),
         }
     }
 }
@@ -147,8 +195,8 @@ impl Stencil {
 impl<M: KinematicModel + ?Sized> CostTerm<M> for Stencil {
     fn name(&self) -> &'static str {
         match self {
-            Stencil::Smooth => "smooth",
-            Stencil::Continuity => "cont",
+            Stencil::Smooth { .. } => "smooth",
+            Stencil::Continuity { .. } => "cont",
         }
     }
 
@@ -219,8 +267,13 @@ impl<M: KinematicModel + ?Sized> CostTerm<M> for Stencil {
 }
 
 /// Tip alignment `λ1 Σ_{i=0}^{T} ‖f_FK(q_i) − p(t_i)‖²_{W_p}` (`align`).
-#[derive(Debug, Clone, Copy, Default)]
-pub struct Alignment;
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Alignment {
+    /// `W_p` diagonal, per world axis [1/m²].
+    pub align: [f64; 3],
+    /// `λ1`.
+    pub lambda_align: f64,
+}
 
 impl<M: KinematicModel + ?Sized> CostTerm<M> for Alignment {
     fn name(&self) -> &'static str {
@@ -234,7 +287,7 @@ impl<M: KinematicModel + ?Sized> CostTerm<M> for Alignment {
     }
 
     fn value(&mut self, e: &Eval<M>) -> f64 {
-        let w = &e.window.weights;
+        let w = *self;
         (0..=e.layout.horizon)
             .map(|i| {
                 let d = e.tip_error(i);
@@ -246,7 +299,7 @@ impl<M: KinematicModel + ?Sized> CostTerm<M> for Alignment {
 
     fn linearize(&mut self, e: &Eval<M>, grad: &mut [f64], hess: &mut [f64]) {
         let l = e.layout;
-        let w = &e.window.weights;
+        let w = *self;
         let wd = [
             w.lambda_align * w.align[0],
             w.lambda_align * w.align[1],
@@ -832,6 +885,70 @@ impl<M: KinematicModel + ?Sized> ConstraintTerm<M> for Terminal {
                 hess[k] = lambda * ja.dot(&pb);
                 k += 1;
             }
+        }
+    }
+}
+
+/// The tip stays on one side of a plane at every free node:
+/// `n̂ · (f_FK(q_j) − point) ≥ 0` for `j = 1 … T` (a table, a wall, the
+/// person's side of the workspace), linearized with the tip Jacobian.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TipHalfSpace {
+    name: String,
+    point: Vector3<f64>,
+    normal: Vector3<f64>,
+}
+
+impl TipHalfSpace {
+    /// The half-space `{p : normal · (p − point) ≥ 0}` [m, world]; `None` if
+    /// `normal` is zero or not finite. `name` appears in reports.
+    pub fn new(name: impl Into<String>, point: Vector3<f64>, normal: Vector3<f64>) -> Option<Self> {
+        let normal = normal.try_normalize(1e-12)?;
+        (point.iter().chain(normal.iter()).all(|v| v.is_finite())).then(|| TipHalfSpace {
+            name: name.into(),
+            point,
+            normal,
+        })
+    }
+
+    /// Signed distance of `p` from the plane (positive: inside) [m].
+    pub fn distance(&self, p: &Vector3<f64>) -> f64 {
+        self.normal.dot(&(p - self.point))
+    }
+}
+
+impl<M: KinematicModel + ?Sized> ConstraintTerm<M> for TipHalfSpace {
+    fn name(&self) -> &str {
+        &self.name
+    }
+    fn kind(&self) -> ConstraintKind {
+        ConstraintKind::Other
+    }
+    fn cones(&self, l: &Layout, _: bool, out: &mut Vec<Cone>) {
+        out.push(Cone::Nonnegative(l.horizon));
+    }
+    fn jacobian_pattern(&self, l: &Layout, _: bool, out: &mut Vec<(usize, usize)>) {
+        for j in 1..=l.horizon {
+            out.extend((0..l.n).map(|c| (j - 1, l.var(j as isize, c).unwrap())));
+        }
+    }
+    fn linearize(&mut self, e: &Eval<M>, _: bool, a: &mut [f64], b: &mut [f64]) {
+        // s = d(q) + n̂ᵀJ δ ≥ 0  ⇔  (−n̂ᵀJ) δ + s = d(q).
+        let mut k = 0;
+        for j in 1..=e.layout.horizon {
+            let jac = &e.jacs[j];
+            for c in 0..e.layout.n {
+                a[k] = -(self.normal.x * jac[(0, c)]
+                    + self.normal.y * jac[(1, c)]
+                    + self.normal.z * jac[(2, c)]);
+                k += 1;
+            }
+            b[j - 1] = self.distance(&e.tips[j]);
+        }
+    }
+    fn violation(&mut self, e: &Eval<M>, v: &mut Violation) {
+        for j in 1..=e.layout.horizon {
+            v.add(-self.distance(&e.tips[j]));
         }
     }
 }

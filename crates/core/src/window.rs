@@ -1,5 +1,5 @@
-//! The data of one planning step (one sliding window) and the layout of the
-//! decision variables.
+//! The data of one planning step (one sliding window), the paper's cost
+//! weights, and the layout of the decision variables.
 //!
 //! Node indices are relative to the present step `k`: node `−1` is the
 //! previous configuration `q_{k−1}`, node `0` the present one `q_k` (both
@@ -47,7 +47,26 @@ impl Weights {
     }
 }
 
-/// One planning window.
+impl Weights {
+    /// Check every weight for a model with `dof` coordinates (field names as
+    /// in WINDOW.json: `weights.accel`, …).
+    pub fn validate(&self, dof: usize) -> Result<(), WindowError> {
+        let w = self;
+        for (name, v) in [("weights.accel", &w.accel), ("weights.vel", &w.vel)] {
+            if v.len() != dof {
+                return Err(bad(name, format!("needs {dof} values, got {}", v.len())));
+            }
+            nonneg(name, v)?;
+        }
+        nonneg("weights.align", &w.align)?;
+        nonneg("weights.lambda_align", &[w.lambda_align])?;
+        nonneg("weights.lambda_vel", &[w.lambda_vel])?;
+        Ok(())
+    }
+}
+
+/// One planning window: the state, the targets and the time step (the cost
+/// weights belong to the cost terms, see `terms::paper`).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Window {
     /// Time between nodes [s], > 0.
@@ -58,8 +77,6 @@ pub struct Window {
     pub q_current: Vec<f64>,
     /// Targets `p(t_k) … p(t_{k+T})` in the world frame [m]; `T + 1` points.
     pub targets: Vec<Vector3<f64>>,
-    /// Cost weights.
-    pub weights: Weights,
     /// `ε_terminal` [m], ≥ 0.
     pub terminal_tolerance: f64,
 }
@@ -145,16 +162,6 @@ impl Window {
         {
             finite(&format!("targets[{i}]"), self.targets[i].as_slice())?;
         }
-        let w = &self.weights;
-        for (name, v) in [("weights.accel", &w.accel), ("weights.vel", &w.vel)] {
-            if v.len() != dof {
-                return Err(bad(name, format!("needs {dof} values, got {}", v.len())));
-            }
-            nonneg(name, v)?;
-        }
-        nonneg("weights.align", &w.align)?;
-        nonneg("weights.lambda_align", &[w.lambda_align])?;
-        nonneg("weights.lambda_vel", &[w.lambda_vel])?;
         if !(self.terminal_tolerance.is_finite() && self.terminal_tolerance >= 0.0) {
             return Err(bad(
                 "terminal_tolerance",

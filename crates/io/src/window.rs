@@ -5,6 +5,7 @@
 use nalgebra::Vector3;
 use serde::Deserialize;
 use sinew_core::planner::{PlannerSettings, WarmStart};
+use sinew_core::terms::TipHalfSpace;
 use sinew_core::window::{Weights, Window};
 use std::path::{Path, PathBuf};
 use std::time::Duration;
@@ -106,6 +107,16 @@ struct RawWindow {
     terminal_tolerance: f64,
     #[serde(default)]
     solver: SolverOptions,
+    #[serde(default)]
+    tip_halfspaces: Vec<RawHalfSpace>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawHalfSpace {
+    name: String,
+    point: [f64; 3],
+    normal: [f64; 3],
 }
 
 /// A parsed window file: the window and its solver options.
@@ -113,6 +124,11 @@ struct RawWindow {
 pub struct WindowFile {
     /// The window (validated for the robot's `dof`).
     pub window: Window,
+    /// The cost weights of Eq. 16 (validated).
+    pub weights: Weights,
+    /// Extra constraints: the tip stays in these half-spaces
+    /// (`tip_halfspaces`, each reported by its name).
+    pub tip_halfspaces: Vec<TipHalfSpace>,
     /// Solver options from the file.
     pub solver: SolverOptions,
 }
@@ -194,21 +210,50 @@ impl WindowFile {
                 .iter()
                 .map(|p| Vector3::new(p[0], p[1], p[2]))
                 .collect(),
-            weights: Weights {
-                accel: raw.weights.accel.expand(dof),
-                align: [align[0], align[1], align[2]],
-                vel: raw.weights.vel.expand(dof),
-                lambda_align: raw.weights.lambda_align,
-                lambda_vel: raw.weights.lambda_vel,
-            },
             terminal_tolerance: raw.terminal_tolerance,
+        };
+        let weights = Weights {
+            accel: raw.weights.accel.expand(dof),
+            align: [align[0], align[1], align[2]],
+            vel: raw.weights.vel.expand(dof),
+            lambda_align: raw.weights.lambda_align,
+            lambda_vel: raw.weights.lambda_vel,
         };
         window
             .validate(dof)
             .map_err(|e| invalid(e.field, e.reason))?;
+        weights
+            .validate(dof)
+            .map_err(|e| invalid(e.field, e.reason))?;
+        let mut tip_halfspaces = Vec::with_capacity(raw.tip_halfspaces.len());
+        for (i, h) in raw.tip_halfspaces.iter().enumerate() {
+            let v = |a: [f64; 3]| Vector3::new(a[0], a[1], a[2]);
+            let reserved = ["curvature", "terminal", "travel", "rate"];
+            if h.name.is_empty()
+                || reserved.contains(&h.name.as_str())
+                || raw.tip_halfspaces[..i].iter().any(|o| o.name == h.name)
+            {
+                return Err(invalid(
+                    format!("tip_halfspaces[{i}].name"),
+                    format!(
+                        "must be a non-empty name not used by another constraint ({reserved:?} are taken), got {:?}",
+                        h.name
+                    ),
+                ));
+            }
+            let term = TipHalfSpace::new(h.name.clone(), v(h.point), v(h.normal)).ok_or_else(|| {
+                invalid(
+                    format!("tip_halfspaces[{i}]"),
+                    "point and normal must be finite and the normal non-zero".into(),
+                )
+            })?;
+            tip_halfspaces.push(term);
+        }
         raw.solver.settings().map_err(|(f, r)| invalid(f, r))?;
         Ok(WindowFile {
             window,
+            weights,
+            tip_halfspaces,
             solver: raw.solver,
         })
     }

@@ -11,7 +11,7 @@ use nalgebra::{Isometry3, Vector3};
 use sinew_core::estimator::Estimator;
 use sinew_core::planner::{PlanStatus, Planner};
 use sinew_core::qp::QpSolver;
-use sinew_core::window::{Weights, Window};
+use sinew_core::window::Window;
 use sinew_core::KinematicModel;
 use sinew_io::landmarks::Frame;
 use sinew_io::ports::{CommandSink, FrameSource};
@@ -41,8 +41,6 @@ pub struct LoopSettings {
     pub warmup: f64,
     /// Planning deadline [s].
     pub deadline: f64,
-    /// Cost weights of the window.
-    pub weights: Weights,
     /// `ε_terminal` [m].
     pub terminal_tolerance: f64,
     /// The target is the filtered palm minus this offset [m, world].
@@ -223,7 +221,6 @@ fn window(s: &LoopSettings, q_prev: &[f64], q: &[f64], targets: &[Vector3<f64>])
         q_prev: q_prev.to_vec(),
         q_current: q.to_vec(),
         targets: targets.to_vec(),
-        weights: s.weights.clone(),
         terminal_tolerance: s.terminal_tolerance,
     }
 }
@@ -308,7 +305,7 @@ pub fn run_loop<M, S, E>(
         let w = window(settings, &q_prev, &q, &targets);
         let (status, plan_time) = match planner.plan(&w) {
             Ok(r) => (r.status, r.solve_time),
-            Err(_) => (PlanStatus::QpFailure, Duration::ZERO),
+            Err(_) => (PlanStatus::InvalidWindow, Duration::ZERO),
         };
         let model = planner.model();
         // Command node 1 with first-order lead for the actuator lag,

@@ -81,14 +81,14 @@ fn settle(
         q_prev: q.to_vec(),
         q_current: q.to_vec(),
         targets: vec![target; horizon + 1],
-        weights: weights(n, sim),
         terminal_tolerance: sim.terminal_tolerance,
     };
-    let Ok(mut p) = Planner::new(
+    let Ok(mut p) = Planner::paper(
         robot.clone(),
         backend,
         horizon,
         PlannerSettings::default().with_warm_start(WarmStart::Cold),
+        &weights(n, sim),
     ) else {
         return q.to_vec();
     };
@@ -219,7 +219,13 @@ pub fn run(
     })?;
     let mut settings = PlannerSettings::default().with_warm_start(WarmStart::Shift);
     settings.rti_iterations = sim.rti_iterations;
-    let mut planner = Planner::new(cfg.robot.clone(), backend, sim.horizon, settings)?;
+    let mut planner = Planner::paper(
+        cfg.robot.clone(),
+        backend,
+        sim.horizon,
+        settings,
+        &weights(n, sim),
+    )?;
     let plant_model = cfg.robot.scaled(sim.model_mismatch);
     let mut acc = Accumulator::default();
     acc.log.reserve(total);
@@ -248,7 +254,6 @@ pub fn run(
             actuator_lag: sim.actuator_lag,
             warmup: sim.warmup,
             deadline: sim.deadline,
-            weights: weights(n, sim),
             terminal_tolerance: sim.terminal_tolerance,
             target_offset: s.axis * s.standoff,
             time_offset: run_index as f64 * steps_per_run as f64 * dt,

@@ -40,11 +40,17 @@ impl<S: QpSolver> Loop<S> {
             q_prev: Q0.to_vec(),
             q_current: Q0.to_vec(),
             targets: vec![Vector3::zeros(); horizon + 1],
-            weights: Weights::uniform(6, 1e-3, 1.0, 1.0, 1e3, 1e-1),
             terminal_tolerance: 0.005,
         };
         let mut l = Loop {
-            planner: Planner::new(r, solver, horizon, settings).unwrap(),
+            planner: Planner::paper(
+                r,
+                solver,
+                horizon,
+                settings,
+                &Weights::uniform(6, 1e-3, 1.0, 1.0, 1e3, 1e-1),
+            )
+            .unwrap(),
             window,
             centre,
             t: 0.0,

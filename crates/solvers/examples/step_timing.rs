@@ -80,7 +80,6 @@ fn main() {
         q_prev: q0.to_vec(),
         q_current: q0.to_vec(),
         targets: vec![Vector3::zeros(); horizon + 1],
-        weights: Weights::uniform(6, 1e-3, 1.0, 1.0, 1e3, 1e-1),
         terminal_tolerance: 0.005,
     };
     let steps: usize = std::env::var("STEPS")
@@ -89,7 +88,8 @@ fn main() {
         .unwrap_or(200);
     let mut total = Duration::ZERO;
     let mut sqp = 0;
-    let mut planner = Planner::new(robot, &mut timed, horizon, settings).unwrap();
+    let weights = Weights::uniform(6, 1e-3, 1.0, 1.0, 1e3, 1e-1);
+    let mut planner = Planner::paper(robot, &mut timed, horizon, settings, &weights).unwrap();
     for k in 0..steps {
         let t = k as f64 * dt;
         for (i, p) in w.targets.iter_mut().enumerate() {

@@ -44,12 +44,12 @@ fn allocations_per_steps<S: QpSolver>(solver: S, settings: PlannerSettings, step
         q_prev: q0.to_vec(),
         q_current: q0.to_vec(),
         targets: vec![Vector3::zeros(); horizon + 1],
-        weights: Weights::uniform(6, 1e-3, 1.0, 1.0, 1e3, 1e-1),
         terminal_tolerance: 0.005,
     };
     let centre = Vector3::new(0.25, 0.0, 0.40);
     let mut next = [0.0; 6];
-    let mut p = Planner::new(robot(), solver, horizon, settings).unwrap();
+    let weights = Weights::uniform(6, 1e-3, 1.0, 1.0, 1e3, 1e-1);
+    let mut p = Planner::paper(robot(), solver, horizon, settings, &weights).unwrap();
     let mut count = 0;
     for k in 0..=steps {
         for (i, t) in w.targets.iter_mut().enumerate() {

@@ -18,7 +18,7 @@ fn planner<S: QpSolver>(
     horizon: usize,
     settings: PlannerSettings,
 ) -> Planner<TendonPccRobot, S> {
-    Planner::new(paper_robot(), solver, horizon, settings).unwrap()
+    Planner::paper(paper_robot(), solver, horizon, settings, &weights(6)).unwrap()
 }
 
 /// Windows used across tests: (name, window).
@@ -162,7 +162,7 @@ fn slow_reachable_target_is_tracked() {
     assert!(rep.terminal_error <= w.terminal_tolerance + 1e-9, "{rep:?}");
     assert!(rep.terminal_slack <= 1e-9);
     // Alignment ≈ 0: the mean tip error over the window is below 1 mm.
-    let mean_sq = rep.term("align").unwrap() / (w.weights.lambda_align * 21.0);
+    let mean_sq = rep.term("align").unwrap() / (weights(6).lambda_align * 21.0);
     assert!(mean_sq.sqrt() < 1e-3, "rms tip error {}", mean_sq.sqrt());
     let r = paper_robot();
     for i in 0..=20 {

@@ -30,7 +30,6 @@ pub fn moving_window(
         targets: (0..=horizon)
             .map(|i| p0 + velocity * (i as f64 * dt))
             .collect(),
-        weights: weights(q0.len()),
         terminal_tolerance: 0.005,
     }
 }
@@ -42,7 +41,6 @@ pub fn fixed_target_window(q0: &[f64], horizon: usize, dt: f64, p: Vector3<f64>)
         q_prev: q0.to_vec(),
         q_current: q0.to_vec(),
         targets: vec![p; horizon + 1],
-        weights: weights(q0.len()),
         terminal_tolerance: 0.005,
     }
 }
