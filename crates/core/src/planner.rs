@@ -454,7 +454,7 @@ fn copy_window(dst: &mut Window, src: &Window) {
 /// settings, and the problem — cost and constraint terms — given by the
 /// caller (`terms::paper` gives the paper's set).
 ///
-/// ```ignore
+/// ```text
 /// let planner = Planner::builder(model, solver)
 ///     .horizon(20)
 ///     .terms(terms::paper(&model, &weights)?)
