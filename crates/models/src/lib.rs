@@ -22,6 +22,7 @@
 
 pub mod pcc;
 pub mod robot;
+pub mod second_order;
 pub mod tendon;
 pub mod workspace;
 
