@@ -25,6 +25,7 @@
 pub mod kind;
 pub mod pcc;
 pub mod robot;
+pub mod second_order;
 pub mod tendon;
 pub mod tool;
 pub mod workspace;
