@@ -6,6 +6,8 @@
 //! - [`model`]: the [`KinematicModel`](model::KinematicModel) trait (tip pose,
 //!   Jacobian, backbone, curvature, limits).
 #![warn(missing_docs)]
+// Index loops mirror the maths (rows, columns, nodes) in the numeric code.
+#![allow(clippy::needless_range_loop)]
 
 pub mod estimator;
 pub mod model;

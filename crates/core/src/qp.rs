@@ -275,7 +275,7 @@ pub enum QpError {
 }
 
 /// Settings every backend understands.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct QpSettings {
     /// Iteration cap of the backend (`None`: the backend's own default).
     pub max_iter: Option<u32>,
@@ -284,16 +284,6 @@ pub struct QpSettings {
     /// Absolute and relative tolerance on primal/dual residuals (`None`: the
     /// backend's own default).
     pub tolerance: Option<f64>,
-}
-
-impl Default for QpSettings {
-    fn default() -> Self {
-        QpSettings {
-            max_iter: None,
-            time_limit: None,
-            tolerance: None,
-        }
-    }
 }
 
 /// A QP backend.

@@ -14,6 +14,10 @@
 //! Depends on `sinew-core`, `sinew-models` (robot kinds) and `sinew-vision`
 //! (camera types); nothing here runs the closed loop (`sinew-sim`).
 #![warn(missing_docs)]
+// `!(x > 0.0)` is how validation rejects NaN together with the bad range.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+// Plot closures take their series and styles as tuples.
+#![allow(clippy::type_complexity)]
 
 pub mod config;
 pub mod landmarks;

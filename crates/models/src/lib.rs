@@ -21,6 +21,8 @@
 //!   segment frame) and radius `r`; it runs through segments `0..=s` and its
 //!   length change is `Δl = −r Σ_{m≤s} (θx_m cos α + θy_m sin α)`.
 #![warn(missing_docs)]
+// `!(x > 0.0)` is how validation rejects NaN together with the bad range.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
 
 pub mod kind;
 pub mod pcc;

@@ -14,6 +14,8 @@
 //!
 //! Depends on every other library crate; nothing depends on it but the CLI.
 #![warn(missing_docs)]
+// `!(x > 0.0)` is how validation rejects NaN together with the bad range.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
 
 pub mod closed_loop;
 pub mod hand;

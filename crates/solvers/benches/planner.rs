@@ -80,8 +80,11 @@ impl<S: QpSolver> Loop<S> {
     }
 }
 
-fn backends() -> Vec<(&'static str, fn() -> Box<dyn QpSolver>)> {
-    let mut v: Vec<(&'static str, fn() -> Box<dyn QpSolver>)> = vec![
+type Backend = (&'static str, fn() -> Box<dyn QpSolver>);
+
+fn backends() -> Vec<Backend> {
+    #[allow(unused_mut)] // pushed to with the `osqp` feature
+    let mut v: Vec<Backend> = vec![
         ("banded", || Box::new(sinew_solvers::BandedIpm::new())),
         ("clarabel", || Box::new(sinew_solvers::ClarabelQp::new())),
     ];

@@ -9,6 +9,8 @@
 //! | [`BandedIpm`] | nonnegative (norms linearized) | no | sinew's own banded interior point, for node-ordered problems |
 //! | `OsqpQp` (feature `osqp`) | zero, nonnegative | yes | ADMM (C library), polished |
 #![warn(missing_docs)]
+// Index loops mirror the maths (band rows and columns) in the factorizations.
+#![allow(clippy::needless_range_loop)]
 
 pub mod banded;
 pub mod clarabel;

@@ -13,6 +13,8 @@
 //! Depends only on `sinew-core` (the estimator and model traits); file
 //! formats are in `sinew-io`.
 #![warn(missing_docs)]
+// `!(x > 0.0)` is how validation rejects NaN together with the bad range.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
 
 pub mod camera;
 pub mod frame;
