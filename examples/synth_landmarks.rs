@@ -12,10 +12,10 @@
 //! 2 % dropped frames, 1 % depth outliers (hand size off by 1.3–1.6×).
 
 use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3};
-use sinew::vision::camera::Intrinsics;
 use sinew::io::landmarks::frame_json;
 use sinew::io::scenario::NoiseModel;
 use sinew::sim::synth::{Circle, SyntheticCamera};
+use sinew::vision::camera::Intrinsics;
 use std::io::Write;
 
 fn main() -> std::io::Result<()> {

@@ -17,7 +17,11 @@ fn sinew(args: &[&str]) -> Output {
 
 fn ok_json(args: &[&str]) -> Value {
     let o = sinew(args);
-    assert!(o.status.success(), "{args:?}: {}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        o.status.success(),
+        "{args:?}: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
     serde_json::from_slice(&o.stdout).unwrap_or_else(|e| panic!("{args:?}: {e}"))
 }
 
@@ -60,7 +64,10 @@ fn every_command(config: &str, n: usize, kind: &str) {
     let check = sinew(&["check", config]);
     assert!(check.status.success());
     let text = String::from_utf8_lossy(&check.stdout);
-    assert!(text.contains(&format!("{} configuration coordinates", n)), "{text}");
+    assert!(
+        text.contains(&format!("{} configuration coordinates", n)),
+        "{text}"
+    );
     assert!(text.contains(&format!("kind: {kind}")), "{text}");
 
     let q: Vec<f64> = (0..n).map(|i| 0.2 + 0.05 * i as f64).collect();
@@ -70,14 +77,28 @@ fn every_command(config: &str, n: usize, kind: &str) {
     assert!(fk["tip_position"][2].as_f64().unwrap().is_finite());
 
     let out = tmp(&format!("ws-{n}-{kind}"));
-    let ws = sinew(&["workspace", config, "--samples", "200", "--out", out.to_str().unwrap()]);
+    let ws = sinew(&[
+        "workspace",
+        config,
+        "--samples",
+        "200",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
     assert!(ws.status.success());
     let csv = std::fs::read_to_string(out.join("workspace.csv")).unwrap();
     assert_eq!(csv.lines().count(), 201);
 
     let w = window_file(config, &q, "");
     for solver in ["clarabel", "banded"] {
-        let plan = ok_json(&["plan", config, w.to_str().unwrap(), "--solver", solver, "--json"]);
+        let plan = ok_json(&[
+            "plan",
+            config,
+            w.to_str().unwrap(),
+            "--solver",
+            solver,
+            "--json",
+        ]);
         assert_eq!(plan["status"], "converged", "{config} {solver}: {plan}");
         assert_eq!(plan["q"].as_array().unwrap().len(), 11);
         assert_eq!(plan["q"][0].as_array().unwrap().len(), n);
@@ -87,7 +108,10 @@ fn every_command(config: &str, n: usize, kind: &str) {
     let sim = ok_json(&["simulate", config, "--duration-scale", "0.25", "--json"]);
     for sc in sim["scenarios"].as_array().unwrap() {
         assert_eq!(sc["violations"], 0, "{config}: {sc}");
-        assert!(sc["error_cm"]["max"].as_f64().unwrap() < 5.0, "{config}: {sc}");
+        assert!(
+            sc["error_cm"]["max"].as_f64().unwrap() < 5.0,
+            "{config}: {sc}"
+        );
     }
 
     let f = ok_json(&["filter", config, "tests/data/circle_yz.jsonl", "--json"]);
@@ -124,17 +148,31 @@ fn an_unknown_robot_kind_is_an_error_naming_the_key() {
     let o = sinew(&["check", f.to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(2));
     let err = String::from_utf8_lossy(&o.stderr);
-    assert!(err.contains("r.toml:2:8") && err.contains("robot.kind"), "{err}");
+    assert!(
+        err.contains("r.toml:2:8") && err.contains("robot.kind"),
+        "{err}"
+    );
 }
 
 #[test]
 fn a_tip_halfspace_from_the_window_file_is_planned_and_reported_by_name() {
     let q = [0.4, 0.1, 0.3, -0.2, 0.2, 0.1];
     let plain = window_file("examples/paper.toml", &q, "");
-    let free = ok_json(&["plan", "examples/paper.toml", plain.to_str().unwrap(), "--json"]);
+    let free = ok_json(&[
+        "plan",
+        "examples/paper.toml",
+        plain.to_str().unwrap(),
+        "--json",
+    ]);
     // A plane through the start tip whose normal points against the targets'
     // motion (+x, −y): the targets lie outside, so the plane binds.
-    let fk = ok_json(&["fk", "examples/paper.toml", "--q", "0.4,0.1,0.3,-0.2,0.2,0.1", "--json"]);
+    let fk = ok_json(&[
+        "fk",
+        "examples/paper.toml",
+        "--q",
+        "0.4,0.1,0.3,-0.2,0.2,0.1",
+        "--json",
+    ]);
     let tip = &fk["tip_position"];
     let extra = format!(
         r#", "tip_halfspaces": [{{"name": "wall", "point": [{}, {}, {}], "normal": [-1.0, 1.0, 0.0]}}]"#,
@@ -142,8 +180,17 @@ fn a_tip_halfspace_from_the_window_file_is_planned_and_reported_by_name() {
     );
     let w = window_file("examples/paper.toml", &q, &extra);
     for solver in ["clarabel", "banded"] {
-        let plan = ok_json(&["plan", "examples/paper.toml", w.to_str().unwrap(), "--solver", solver, "--json"]);
-        let wall = plan["violations"]["wall"].as_f64().expect("the wall is reported by name");
+        let plan = ok_json(&[
+            "plan",
+            "examples/paper.toml",
+            w.to_str().unwrap(),
+            "--solver",
+            solver,
+            "--json",
+        ]);
+        let wall = plan["violations"]["wall"]
+            .as_f64()
+            .expect("the wall is reported by name");
         assert!(wall <= 1e-6, "{solver}: wall violated by {wall}");
         assert!(plan["violations"]["curvature"].is_number());
         // The wall costs alignment: the objective rises above the free plan's.

@@ -37,4 +37,3 @@ pub fn run(path: &Path) -> CliResult {
     }
     Ok(())
 }
-

@@ -6,10 +6,10 @@ use sinew::core::KinematicModel;
 use std::path::Path;
 
 pub fn run(config: &Path, landmarks: &Path, as_json: bool, out: Option<&Path>) -> CliResult {
-    use sinew::vision::intent::IntentPipeline;
-    use sinew::io::landmarks::LandmarkReader;
     use super::render::{stats_json, table};
+    use sinew::io::landmarks::LandmarkReader;
     use sinew::sim::metrics::{motion_stats, reduction_pct};
+    use sinew::vision::intent::IntentPipeline;
     let cfg = load(config)?;
     let camera = cfg.camera.clone().ok_or_else(|| {
         format!(
@@ -139,4 +139,3 @@ pub fn run(config: &Path, landmarks: &Path, as_json: bool, out: Option<&Path>) -
     }
     Ok(())
 }
-

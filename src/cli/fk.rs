@@ -73,4 +73,3 @@ pub fn run(path: &Path, q: &str, as_json: bool) -> CliResult {
     }
     Ok(())
 }
-

@@ -167,4 +167,3 @@ pub(crate) type CliResult = Result<(), String>;
 pub(crate) fn load(path: &Path) -> Result<Config, String> {
     Config::load(path).map_err(|e| e.to_string())
 }
-

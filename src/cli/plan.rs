@@ -103,7 +103,6 @@ pub fn run(config: &Path, window: &Path, solver: Option<&str>, as_json: bool) ->
     Ok(())
 }
 
-
 /// What failed, for a failure status (`null` otherwise).
 fn failure(status: &sinew::core::planner::PlanStatus) -> serde_json::Value {
     use sinew::core::planner::PlanStatus;

@@ -1,8 +1,8 @@
 //! Output shared by the commands: JSON of scenario results, Table I, per-step CSV and plots.
 
 use super::CliResult;
-use sinew::sim::metrics::{reduction_pct, AxisStats, MotionStats};
 use serde_json::json;
+use sinew::sim::metrics::{reduction_pct, AxisStats, MotionStats};
 use std::path::Path;
 
 pub fn scenario_json(r: &sinew::sim::ScenarioResult) -> serde_json::Value {

@@ -138,10 +138,11 @@ pub fn run(
     Ok(())
 }
 
-
 /// `mean/rms/max` with 3 decimals, or `–` when missing.
 fn trio(v: Option<[f64; 3]>) -> String {
-    v.map_or("–".into(), |v| format!("{:.3}/{:.3}/{:.3}", v[0], v[1], v[2]))
+    v.map_or("–".into(), |v| {
+        format!("{:.3}/{:.3}/{:.3}", v[0], v[1], v[2])
+    })
 }
 
 /// A number with 2 decimals, or `–` when missing.

@@ -30,4 +30,3 @@ pub fn run(path: &Path, samples: usize, seed: u64, out: &Path) -> CliResult {
     println!("wrote {} and {}", csv.display(), svg.display());
     Ok(())
 }
-

@@ -9,7 +9,12 @@
 //! 2. stop when the KKT conditions hold (stationarity, feasibility,
 //!    complementarity), or at the iteration cap / wall-clock budget;
 //! 3. solve the QP for the step `δ` with the backend;
-//! 4. backtrack on the exact-penalty merit `J + ρσ + ν·Σ violations`.
+//! 4. accept or reject the step on the exact-penalty merit
+//!    `J + ρσ + Σ ν_t·violation_t` with a Levenberg-Marquardt trust region
+//!    (the damping grows after a rejected step, shrinks after a good one).
+//!
+//! The problem — cost and constraint terms — comes from the caller through
+//! [`Planner::builder`] (the paper's set: `terms::paper`).
 //!
 //! Everything is allocated in [`PlannerBuilder::build`] and at the first call of
 //! [`Planner::plan`] (which sets up the QP backend); later calls do not
@@ -1047,8 +1052,7 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
         if matches!(
             status,
             PlanStatus::QpFailure { .. } | PlanStatus::ModelFailure { .. } | PlanStatus::TimeLimit
-        )
-            && !self.feasible_now()
+        ) && !self.feasible_now()
             && best_feasible
         {
             self.traj.copy_from_slice(&self.best);

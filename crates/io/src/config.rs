@@ -5,14 +5,14 @@
 //! [`ConfigError`] naming the file, line, column, key and reason. Unknown keys
 //! are errors. Nothing here panics on user input.
 
+pub use crate::locate::{ConfigError, Locator};
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use serde::Deserialize;
-pub use crate::locate::{ConfigError, Locator};
-use sinew_vision::camera::{CameraConfig, CameraMount, Intrinsics, VisionSettings};
 use sinew_models::{
     evenly_spaced, Convention, RigidTool, Robot, RobotSpec, SegmentSpec, SpecError, Tendon,
     TendonPccRobot,
 };
+use sinew_vision::camera::{CameraConfig, CameraMount, Intrinsics, VisionSettings};
 use std::ops::Range;
 use std::path::Path;
 use toml::Spanned;
@@ -97,10 +97,7 @@ fn opt_positive(
     }
 }
 
-fn vision(
-    loc: &Locator,
-    raw: &Option<RawVision>,
-) -> Result<VisionSettings, ConfigError> {
+fn vision(loc: &Locator, raw: &Option<RawVision>) -> Result<VisionSettings, ConfigError> {
     let d = VisionSettings::default();
     let Some(v) = raw else { return Ok(d) };
     Ok(VisionSettings {
@@ -413,7 +410,10 @@ fn robot(loc: &Locator, raw: &RawRobot) -> Result<Robot, ConfigError> {
             return Err(loc.invalid(
                 span,
                 "robot.kind",
-                format!("unknown robot kind {other:?}; known kinds: {:?}", Robot::KINDS),
+                format!(
+                    "unknown robot kind {other:?}; known kinds: {:?}",
+                    Robot::KINDS
+                ),
             ));
         }
     };

@@ -103,4 +103,3 @@ impl<'a> Locator<'a> {
         toml::from_str(self.text).map_err(|e| self.syntax(&e))
     }
 }
-

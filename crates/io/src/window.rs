@@ -241,12 +241,13 @@ impl WindowFile {
                     ),
                 ));
             }
-            let term = TipHalfSpace::new(h.name.clone(), v(h.point), v(h.normal)).ok_or_else(|| {
-                invalid(
-                    format!("tip_halfspaces[{i}]"),
-                    "point and normal must be finite and the normal non-zero".into(),
-                )
-            })?;
+            let term =
+                TipHalfSpace::new(h.name.clone(), v(h.point), v(h.normal)).ok_or_else(|| {
+                    invalid(
+                        format!("tip_halfspaces[{i}]"),
+                        "point and normal must be finite and the normal non-zero".into(),
+                    )
+                })?;
             tip_halfspaces.push(term);
         }
         raw.solver.settings().map_err(|(f, r)| invalid(f, r))?;

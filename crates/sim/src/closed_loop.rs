@@ -361,7 +361,10 @@ pub fn run_loop<M, S, E>(
                 acc.true_errors.push((tip - tn).norm() * 100.0);
             }
             for sidx in 0..segments {
-                if let (Ok(a0), Ok(a1)) = (model.bending_angle(&q, sidx), model.bending_angle(&qn, sidx)) {
+                if let (Ok(a0), Ok(a1)) = (
+                    model.bending_angle(&q, sidx),
+                    model.bending_angle(&qn, sidx),
+                ) {
                     acc.ang.push(((a1 - a0) / dt).abs().to_degrees());
                 }
             }

@@ -60,4 +60,3 @@ pub fn reduction_pct(raw: &MotionStats, filtered: &MotionStats) -> MotionStats {
     }
     out
 }
-

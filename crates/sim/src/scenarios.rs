@@ -108,6 +108,9 @@ fn settle(
             break;
         }
     }
+    // A plan meets its limits to the planner's tolerance (~1e-7); the plant
+    // starts exactly inside them.
+    robot.project_to_curvature_limits(&mut q);
     q
 }
 

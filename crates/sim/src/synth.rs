@@ -2,12 +2,12 @@
 //! palm pose through a camera, with a seeded, configurable noise model.
 //! Used by the tests and by the closed-loop simulation.
 
-use sinew_io::scenario::NoiseModel;
-use sinew_vision::camera::{Intrinsics, PALM};
-use sinew_vision::frame::{Frame, Hand, LANDMARKS};
 use nalgebra::{Isometry3, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use sinew_io::scenario::NoiseModel;
+use sinew_vision::camera::{Intrinsics, PALM};
+use sinew_vision::frame::{Frame, Hand, LANDMARKS};
 
 /// A right hand in its palm frame [m] (x towards the index knuckle, y towards
 /// the fingers), scaled so the index–little knuckle distance is `width` and

@@ -77,7 +77,11 @@ fn the_loop_runs_with_parts_defined_by_the_caller() {
     // Camera at (0.9, 0, 0.4) looking along −x; the palm faces it.
     let camera = Isometry3::from_parts(
         Translation3::new(0.9, 0.0, 0.4),
-        UnitQuaternion::from_euler_angles(-std::f64::consts::FRAC_PI_2, 0.0, std::f64::consts::FRAC_PI_2),
+        UnitQuaternion::from_euler_angles(
+            -std::f64::consts::FRAC_PI_2,
+            0.0,
+            std::f64::consts::FRAC_PI_2,
+        ),
     );
     let target = Vector3::new(0.25, 0.05, 0.45);
     let palm = Isometry3::from_parts(
@@ -147,7 +151,10 @@ fn the_loop_runs_with_parts_defined_by_the_caller() {
     assert!(result.true_error_cm.is_none());
     // The tip reaches the (noise-free) palm and stays there.
     let tip = robot.tip_pose(&sink.q).unwrap().translation.vector;
-    assert!((tip - target).norm() < 0.005, "tip {tip:?} vs palm {target:?}");
+    assert!(
+        (tip - target).norm() < 0.005,
+        "tip {tip:?} vs palm {target:?}"
+    );
     // Every command within the curvature limits and the rate limits.
     let mut prev = q0;
     for u in &sink.commands {
@@ -155,7 +162,11 @@ fn the_loop_runs_with_parts_defined_by_the_caller() {
             assert!(robot.curvature(u, s).unwrap() <= 7.5 + 1e-9);
         }
         for (a, b) in u.iter().zip(&prev) {
-            assert!((a - b).abs() <= 1.5 / 30.0 + 1e-6, "command jump {}", (a - b).abs());
+            assert!(
+                (a - b).abs() <= 1.5 / 30.0 + 1e-6,
+                "command jump {}",
+                (a - b).abs()
+            );
         }
         prev = u.clone();
     }

@@ -9,9 +9,9 @@ use sinew_core::estimator::{
 use sinew_core::KinematicModel;
 use sinew_io::landmarks::{Hand, LandmarkReader};
 use sinew_io::scenario::NoiseModel;
+use sinew_io::{CameraConfig, CameraMount, Config, Intrinsics};
 use sinew_sim::synth::{render, SyntheticCamera};
 use sinew_vision::camera::{camera_pose, palm_from_landmarks, to_world, VisionSettings};
-use sinew_io::{CameraConfig, CameraMount, Config, Intrinsics};
 use std::path::Path;
 
 fn intrinsics(distortion: [f64; 5]) -> Intrinsics {
@@ -224,7 +224,8 @@ fn gating_rejects_outliers_and_keeps_clean_frames() {
         let obs = palm_from_landmarks(h, &intr, &vs).unwrap();
         let out = f.update(&to_world(&obs, &Isometry3::identity(), t));
         let rejected = matches!(out, UpdateOutcome::Rejected { .. });
-        if std::env::var_os("GATE_DEBUG").is_some() && fate == sinew_sim::synth::FrameFate::Outlier {
+        if std::env::var_os("GATE_DEBUG").is_some() && fate == sinew_sim::synth::FrameFate::Outlier
+        {
             eprintln!("outlier {out:?} z {:.3}", obs.position.z);
         }
         if k < 30 {

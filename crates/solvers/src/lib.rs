@@ -6,7 +6,7 @@
 //! | backend | cones | warm start | notes |
 //! | --- | --- | --- | --- |
 //! | [`ClarabelQp`] (default) | zero, nonnegative, second-order (exact curvature) | no | pure Rust interior point |
-//! | [`BandedIpm`] | nonnegative (norms linearized) | no | sinew's own banded interior point, for node-ordered problems |
+//! | [`BandedIpm`] | nonnegative (norms linearized) | yes (previous multipliers) | sinew's own banded interior point, for node-ordered problems |
 //! | `OsqpQp` (feature `osqp`) | zero, nonnegative | yes | ADMM (C library), polished |
 #![warn(missing_docs)]
 // Index loops mirror the maths (band rows and columns) in the factorizations.

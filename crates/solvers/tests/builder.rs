@@ -77,7 +77,13 @@ fn a_user_constraint_is_enforced_and_reported_by_name() {
     let rf = free.plan(&w).unwrap().clone();
     assert!(rf.violation("above-plane").is_none());
     assert!(
-        free.model().tip_pose(free.node(horizon)).unwrap().translation.vector.z < height - 0.005,
+        free.model()
+            .tip_pose(free.node(horizon))
+            .unwrap()
+            .translation
+            .vector
+            .z
+            < height - 0.005,
         "without the plane the tip goes below it"
     );
     let mut planner = build(true);
@@ -85,11 +91,23 @@ fn a_user_constraint_is_enforced_and_reported_by_name() {
     let v = r.violation("above-plane").expect("reported by name");
     assert!(v <= 1e-7, "violation {v}");
     for j in 1..=horizon {
-        let z = planner.model().tip_pose(planner.node(j)).unwrap().translation.vector.z;
+        let z = planner
+            .model()
+            .tip_pose(planner.node(j))
+            .unwrap()
+            .translation
+            .vector
+            .z;
         assert!(z >= height - 1e-7, "node {j}: z {z} below {height}");
     }
     // The plane binds at the end: the tip rests on it.
-    let zt = planner.model().tip_pose(planner.node(horizon)).unwrap().translation.vector.z;
+    let zt = planner
+        .model()
+        .tip_pose(planner.node(horizon))
+        .unwrap()
+        .translation
+        .vector
+        .z;
     assert!((zt - height).abs() < 1e-4, "tip at {zt}, plane at {height}");
     assert!(matches!(
         r.status.as_str(),

@@ -32,4 +32,3 @@ pub struct Frame {
     /// Robot configuration at the frame's time (for a tip-mounted camera), if logged.
     pub q: Option<Vec<f64>>,
 }
-

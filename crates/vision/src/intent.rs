@@ -52,7 +52,12 @@ impl IntentPipeline<PoseEkf> {
     /// A pipeline with the paper's EKF ([`PoseEkf`] with `estimator`
     /// settings; tracks dropped after `estimator.reinit_after`).
     pub fn new(camera: CameraConfig, vision: VisionSettings, estimator: EkfSettings) -> Self {
-        Self::with_estimator(camera, vision, PoseEkf::new(estimator), estimator.reinit_after)
+        Self::with_estimator(
+            camera,
+            vision,
+            PoseEkf::new(estimator),
+            estimator.reinit_after,
+        )
     }
 }
 

@@ -142,7 +142,6 @@ impl<E: Estimator + Clone> Tracker<E> {
     }
 }
 
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -151,7 +150,11 @@ mod tests {
 
     #[test]
     fn tracker_follows_the_established_hand() {
-        let mut tr = Tracker::new(PoseEkf::new(EkfSettings::default()), EkfSettings::default().reinit_after, 4);
+        let mut tr = Tracker::new(
+            PoseEkf::new(EkfSettings::default()),
+            EkfSettings::default().reinit_after,
+            4,
+        );
         let cov = Matrix3::identity() * 1e-6;
         let hand = |t: f64, p: Vector3<f64>, right: bool| HandMeasurement {
             measurement: TargetMeasurement {
