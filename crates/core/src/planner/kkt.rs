@@ -1,0 +1,41 @@
+//! The KKT test of the present iterate.
+
+use super::*;
+
+impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
+    /// KKT residuals at the present linearization with multipliers `z`.
+    pub(super) fn kkt(&mut self) -> Kkt {
+        // stationarity: ∇J + ρe_σ + Aᵀz (grad already holds ρ).
+        self.x.copy_from_slice(&self.grad);
+        self.qp.a.mul_transpose_add(&self.z, &mut self.x);
+        let stationarity = self.x.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
+        let (mut feasibility, mut complementarity) = (0.0_f64, 0.0_f64);
+        let mut row = 0;
+        for cone in &self.qp.cones {
+            let d = cone.dim();
+            let s = &self.qp.b[row..row + d];
+            let z = &self.z[row..row + d];
+            feasibility = feasibility.max(cone.violation(s));
+            match cone {
+                Cone::Nonnegative(_) | Cone::Zero(_) => {
+                    for (a, b) in s.iter().zip(z) {
+                        complementarity = complementarity.max((a * b).abs());
+                    }
+                }
+                Cone::SecondOrder(_) => {
+                    let dot: f64 = s.iter().zip(z).map(|(a, b)| a * b).sum();
+                    complementarity = complementarity.max(dot.abs());
+                }
+            }
+            row += d;
+        }
+        self.x.fill(0.0);
+        let scale = self.grad.iter().fold(1.0_f64, |m, v| m.max(v.abs()));
+        Kkt {
+            stationarity,
+            feasibility,
+            complementarity,
+            scale,
+        }
+    }
+}

@@ -1,0 +1,444 @@
+//! The sliding-window SQP planner (paper Sec. III-B, Algorithm 1).
+//!
+//! At each step it solves the window problem of Eq. 16–17 (see the README for
+//! the exact objective) by sequential quadratic programming with a
+//! Gauss-Newton Hessian:
+//!
+//! 1. evaluate kinematics at every node; linearize costs (gradient, `2JᵀJ`)
+//!    and constraints (Eq. 19) on patterns fixed at setup;
+//! 2. stop when the KKT conditions hold (stationarity, feasibility,
+//!    complementarity), or at the iteration cap / wall-clock budget;
+//! 3. solve the QP for the step `δ` with the backend;
+//! 4. accept or reject the step on the exact-penalty merit
+//!    `J + ρσ + Σ ν_t·violation_t` with a Levenberg-Marquardt trust region
+//!    (the damping grows after a rejected step, shrinks after a good one).
+//!
+//! The problem — cost and constraint terms — comes from the caller through
+//! [`Planner::builder`] (the paper's set: `terms::paper`).
+//!
+//! Everything is allocated in [`PlannerBuilder::build`] and at the first call of
+//! [`Planner::plan`] (which sets up the QP backend); later calls do not
+//! allocate in sinew's own code.
+
+/// An [`Eval`] of `$traj`/`$slack` borrowing the planner's fields one by
+/// one (so the terms can be borrowed mutably beside it).
+macro_rules! eval {
+    ($s:ident, $traj:expr, $slack:expr) => {
+        Eval {
+            model: &$s.model,
+            layout: $s.layout,
+            window: &$s.window,
+            traj: $traj,
+            slack: $slack,
+            tips: &$s.tips,
+            jacs: &$s.jacs,
+        }
+    };
+}
+
+mod assembly;
+mod builder;
+mod kkt;
+mod report;
+mod settings;
+mod step;
+#[cfg(test)]
+mod tests;
+
+pub use builder::PlannerBuilder;
+pub use report::{Kkt, MaxViolation, PlanReport, PlanStatus, QpFailureCause, TermViolation};
+pub use settings::{PlannerError, PlannerSettings, WarmStart};
+
+use crate::model::KinematicModel;
+use crate::qp::{Cone, Pattern, QpProblem, QpSolver};
+use crate::terms::{ConstraintKind, ConstraintTerm, CostTerm, Violation};
+use crate::window::{Eval, Layout, Window, WindowError};
+use crate::Jacobian6;
+use nalgebra::Vector3;
+use std::time::Duration;
+
+/// The sliding-window SQP planner, generic over the robot model and the QP
+/// backend. Cost and constraint terms are trait objects, so users can add
+/// their own ([`Planner::with_terms`]).
+pub struct Planner<M: KinematicModel, S: QpSolver> {
+    model: M,
+    solver: S,
+    settings: PlannerSettings,
+    layout: Layout,
+    conic: bool,
+    costs: Vec<Box<dyn CostTerm<M>>>,
+    constraints: Vec<Box<dyn ConstraintTerm<M>>>,
+    // Hessian: per-cost slot ranges, then one regularization slot per variable.
+    hess_range: Vec<(usize, usize)>,
+    /// Per-constraint slot ranges of Lagrangian-curvature entries.
+    con_hess_range: Vec<(usize, usize)>,
+    /// First regularization slot.
+    reg_start: usize,
+    hess: Vec<f64>,
+    p_slot: Vec<usize>,
+    // Constraints: per-term slot and row ranges.
+    a_range: Vec<(usize, usize)>,
+    row_range: Vec<(usize, usize)>,
+    kinds: Vec<ConstraintKind>,
+    /// Merit penalty per constraint term.
+    nu: Vec<f64>,
+    /// Present Levenberg damping μ.
+    mu: f64,
+    /// Mean Gauss-Newton Hessian diagonal (scale for μ).
+    hscale: f64,
+    hd: Vec<f64>,
+    a_vals: Vec<f64>,
+    a_slot: Vec<usize>,
+    qp: QpProblem,
+    set_up: bool,
+    // Iterates (nodes −1 … T).
+    window: Window,
+    traj: Vec<f64>,
+    trial: Vec<f64>,
+    best: Vec<f64>,
+    prev: Vec<f64>,
+    has_prev: bool,
+    slack: f64,
+    x: Vec<f64>,
+    z: Vec<f64>,
+    z_prev: Vec<f64>,
+    x_zero: Vec<f64>,
+    grad: Vec<f64>,
+    tips: Vec<Vector3<f64>>,
+    jacs: Vec<Jacobian6>,
+    report: PlanReport,
+}
+
+/// Tip positions (and Jacobians) of nodes 0 … T.
+pub(super) fn kinematics<M: KinematicModel>(
+    model: &M,
+    l: Layout,
+    traj: &[f64],
+    tips: &mut [Vector3<f64>],
+    jacs: &mut [Jacobian6],
+    with_jac: bool,
+) -> Result<(), (usize, crate::model::ModelError)> {
+    for i in 0..=l.horizon {
+        let s = l.store(i as isize);
+        let q = &traj[s..s + l.n];
+        let pose = if with_jac {
+            model.tip_pose_jacobian(q, &mut jacs[i])
+        } else {
+            model.tip_pose(q)
+        };
+        match pose {
+            Ok(p) => tips[i] = p.translation.vector,
+            Err(e) => return Err((i, e)),
+        }
+    }
+    Ok(())
+}
+
+/// Copy `src` into `dst` without allocating when the sizes agree.
+fn copy_window(dst: &mut Window, src: &Window) {
+    fn copy<T: Copy>(d: &mut Vec<T>, s: &[T]) {
+        if d.len() == s.len() {
+            d.copy_from_slice(s);
+        } else {
+            d.clear();
+            d.extend_from_slice(s);
+        }
+    }
+    dst.dt = src.dt;
+    copy(&mut dst.q_prev, &src.q_prev);
+    copy(&mut dst.q_current, &src.q_current);
+    copy(&mut dst.targets, &src.targets);
+    dst.terminal_tolerance = src.terminal_tolerance;
+}
+
+impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
+    fn with_terms(
+        model: M,
+        solver: S,
+        horizon: usize,
+        settings: PlannerSettings,
+        costs: Vec<Box<dyn CostTerm<M>>>,
+        constraints: Vec<Box<dyn ConstraintTerm<M>>>,
+    ) -> Result<Self, PlannerError> {
+        settings.validate()?;
+        if horizon == 0 {
+            return Err(PlannerError::Horizon);
+        }
+        let terminals = constraints
+            .iter()
+            .filter(|c| c.kind() == ConstraintKind::Terminal)
+            .count();
+        if terminals > 1 {
+            return Err(PlannerError::Terminals(terminals));
+        }
+        let n = model.dof();
+        let layout = Layout { n, horizon };
+        let nvar = layout.nvar();
+        let conic = solver.capabilities().second_order_cones;
+
+        let mut entries = Vec::new();
+        let mut hess_range = Vec::new();
+        for c in &costs {
+            let start = entries.len();
+            c.hessian_pattern(&layout, &mut entries);
+            hess_range.push((start, entries.len()));
+        }
+        let mut con_hess_range = Vec::new();
+        for c in &constraints {
+            let start = entries.len();
+            c.hessian_pattern(&layout, conic, &mut entries);
+            con_hess_range.push((start, entries.len()));
+        }
+        let reg_start = entries.len();
+        entries.extend((0..nvar).map(|v| (v, v)));
+        let p = Pattern::build(nvar, nvar, &entries);
+
+        let mut cones = Vec::new();
+        let mut a_entries = Vec::new();
+        let (mut a_range, mut row_range, mut kinds) = (Vec::new(), Vec::new(), Vec::new());
+        let mut rows = 0;
+        for c in &constraints {
+            let start_cone = cones.len();
+            c.cones(&layout, conic, &mut cones);
+            let m: usize = cones[start_cone..].iter().map(Cone::dim).sum();
+            let mut local = Vec::new();
+            c.jacobian_pattern(&layout, conic, &mut local);
+            let start = a_entries.len();
+            a_entries.extend(local.iter().map(|&(r, v)| (rows + r, v)));
+            a_range.push((start, a_entries.len()));
+            row_range.push((rows, rows + m));
+            kinds.push(c.kind());
+            rows += m;
+        }
+        // The planner's own row: σ + δσ ≥ 0.
+        cones.push(Cone::Nonnegative(1));
+        a_entries.push((rows, layout.slack()));
+        rows += 1;
+        let a = Pattern::build(rows, nvar, &a_entries);
+        let traj_len = layout.traj_len();
+        let window = Window {
+            dt: 1.0,
+            q_prev: vec![0.0; n],
+            q_current: vec![0.0; n],
+            targets: vec![Vector3::zeros(); horizon + 1],
+            terminal_tolerance: 0.0,
+        };
+        let ncost = costs.len();
+        let violations = constraints
+            .iter()
+            .map(|c| TermViolation {
+                name: c.name().to_string(),
+                kind: c.kind(),
+                max: 0.0,
+            })
+            .collect();
+        Ok(Planner {
+            model,
+            solver,
+            settings,
+            layout,
+            conic,
+            hess: vec![0.0; entries.len()],
+            p_slot: p.slot,
+            hess_range,
+            con_hess_range,
+            reg_start,
+            costs,
+            constraints,
+            a_vals: vec![0.0; a_entries.len()],
+            a_slot: a.slot,
+            a_range,
+            row_range,
+            nu: vec![0.0; kinds.len()],
+            mu: 0.0,
+            hscale: 1.0,
+            hd: vec![0.0; nvar],
+            kinds,
+            qp: QpProblem {
+                p: p.matrix,
+                q: vec![0.0; nvar],
+                a: a.matrix,
+                b: vec![0.0; rows],
+                cones,
+                stages: Some(crate::qp::StageStructure {
+                    stages: horizon,
+                    nx: n,
+                    globals: 1,
+                    reach: 2,
+                }),
+            },
+            set_up: false,
+            window,
+            traj: vec![0.0; traj_len],
+            trial: vec![0.0; traj_len],
+            best: vec![0.0; traj_len],
+            prev: vec![0.0; traj_len],
+            has_prev: false,
+            slack: 0.0,
+            x: vec![0.0; nvar],
+            z: vec![0.0; rows],
+            z_prev: vec![0.0; rows],
+            x_zero: vec![0.0; nvar],
+            grad: vec![0.0; nvar],
+            tips: vec![Vector3::zeros(); horizon + 1],
+            jacs: vec![Jacobian6::zeros(n); horizon + 1],
+            report: PlanReport {
+                status: PlanStatus::Converged,
+                iterations: 0,
+                qp_iterations: 0,
+                objective: 0.0,
+                objective_terms: Vec::with_capacity(ncost),
+                terminal_error: 0.0,
+                terminal_slack: 0.0,
+                max_violation: MaxViolation::default(),
+                violations,
+                kkt: Kkt::default(),
+                solve_time: Duration::ZERO,
+                kept_previous: false,
+            },
+        })
+    }
+
+    /// The robot model.
+    pub fn model(&self) -> &M {
+        &self.model
+    }
+
+    /// The horizon T_w.
+    pub fn horizon(&self) -> usize {
+        self.layout.horizon
+    }
+
+    /// The settings.
+    pub fn settings(&self) -> &PlannerSettings {
+        &self.settings
+    }
+
+    /// The QP backend's name.
+    pub fn solver_name(&self) -> &'static str {
+        self.solver.name()
+    }
+
+    /// The QP of the last iteration (pattern fixed; values of the last
+    /// linearization). Useful for KKT checks and debugging.
+    pub fn qp(&self) -> &QpProblem {
+        &self.qp
+    }
+
+    /// Multipliers of the last QP (`z ∈ K*`, `Px + q + Aᵀz = 0`).
+    pub fn multipliers(&self) -> &[f64] {
+        &self.z
+    }
+
+    /// The last plan's nodes `0 … T` (node 0 = `q_current`), `n` values each.
+    pub fn trajectory(&self) -> &[f64] {
+        &self.traj[self.layout.n..]
+    }
+
+    /// Configuration of node `i` (0 … T) of the last plan.
+    pub fn node(&self, i: usize) -> &[f64] {
+        let s = self.layout.store(i as isize);
+        &self.traj[s..s + self.layout.n]
+    }
+
+    /// The last report.
+    pub fn report(&self) -> &PlanReport {
+        &self.report
+    }
+
+    /// Forget the previous plan (the next step starts cold).
+    pub fn reset(&mut self) {
+        self.has_prev = false;
+    }
+
+    /// Evaluate the objective terms of Eq. 16 for a given trajectory of nodes
+    /// `0 … T` (`n` values each) and window, without optimizing. Writes
+    /// `(name, value)` pairs into `out` and returns the total.
+    pub fn evaluate_objective(
+        &mut self,
+        window: &Window,
+        nodes: &[f64],
+        out: &mut Vec<(&'static str, f64)>,
+    ) -> Result<f64, WindowError> {
+        self.load_window(window)?;
+        let n = self.layout.n;
+        if nodes.len() != (self.layout.horizon + 1) * n {
+            return Err(WindowError {
+                field: "nodes".into(),
+                reason: format!("needs {} values", (self.layout.horizon + 1) * n),
+            });
+        }
+        self.trial[n..].copy_from_slice(nodes);
+        self.trial[..n].copy_from_slice(&self.window.q_prev);
+        kinematics(
+            &self.model,
+            self.layout,
+            &self.trial,
+            &mut self.tips,
+            &mut self.jacs,
+            false,
+        )
+        .map_err(|(node, e)| WindowError {
+            field: format!("nodes[{node}]"),
+            reason: format!("the model cannot be evaluated: {e}"),
+        })?;
+        let e = eval!(self, &self.trial, 0.0);
+        out.clear();
+        let mut total = 0.0;
+        for c in self.costs.iter_mut() {
+            let v = c.value(&e);
+            total += v;
+            out.push((c.name(), v));
+        }
+        Ok(total)
+    }
+
+    fn load_window(&mut self, window: &Window) -> Result<(), WindowError> {
+        window.validate(self.layout.n)?;
+        if window.horizon() != self.layout.horizon {
+            return Err(WindowError {
+                field: "targets".into(),
+                reason: format!(
+                    "the planner was built for T_w = {} ({} targets), got {}",
+                    self.layout.horizon,
+                    self.layout.horizon + 1,
+                    window.targets.len()
+                ),
+            });
+        }
+        copy_window(&mut self.window, window);
+        Ok(())
+    }
+
+    /// Objective (Eq. 16) and penalty-weighted violation `Σ ν_t·viol_t` at
+    /// `traj`/`slack`; tips must be evaluated.
+    fn objective_and_violation(&mut self, use_trial: bool, slack: f64) -> (f64, f64) {
+        let traj = if use_trial { &self.trial } else { &self.traj };
+        let e = eval!(self, traj, slack);
+        let j: f64 = self.costs.iter_mut().map(|c| c.value(&e)).sum();
+        let tol = self.settings.tol_feasibility;
+        let v: f64 = self
+            .constraints
+            .iter_mut()
+            .zip(&self.nu)
+            .map(|(c, nu)| {
+                let mut v = Violation::with_dead_zone(tol);
+                c.violation(&e, &mut v);
+                nu * v.sum
+            })
+            .sum();
+        (j, v)
+    }
+
+    /// The elastic terminal slack `σ = max(0, ‖f_FK(q_T) − p_T‖ − ε)` of the
+    /// trajectory whose tips are evaluated (0 without a terminal term). Using
+    /// it after every step keeps the merit exact even when the QP's terminal
+    /// row is met only to its tolerance.
+    fn elastic_slack(&self) -> f64 {
+        if !self.kinds.contains(&ConstraintKind::Terminal) {
+            return 0.0;
+        }
+        let t = self.layout.horizon;
+        ((self.tips[t] - self.window.targets[t]).norm() - self.window.terminal_tolerance).max(0.0)
+    }
+}

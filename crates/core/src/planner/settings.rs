@@ -1,0 +1,178 @@
+//! Planner settings, their validation, and setup errors.
+
+use crate::qp::{QpError, QpSettings};
+use crate::window::WindowError;
+use std::time::Duration;
+use thiserror::Error;
+
+/// How the first iterate of a step is chosen.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum WarmStart {
+    /// Every free node starts at `q_current`.
+    Cold,
+    /// The previous plan shifted by one node (receding horizon); the last
+    /// node is repeated. Falls back to `Cold` on the first step.
+    Shift,
+}
+
+/// Settings of the planner. Build with [`PlannerSettings::default`] and the
+/// `with_*` methods; [`validate`](PlannerSettings::validate) checks them.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlannerSettings {
+    /// Cap on SQP iterations (QP solves) per step.
+    pub max_iter: usize,
+    /// Real-time-iteration mode: at most this many SQP iterations per step,
+    /// used instead of `max_iter` when set (a fixed small number, e.g. 1–3).
+    pub rti_iterations: Option<usize>,
+    /// Stationarity tolerance, relative to `max(1, ‖∇J‖∞)`.
+    pub tol_stationarity: f64,
+    /// Feasibility tolerance on constraint rows (their units: rad, m, 1/m…).
+    pub tol_feasibility: f64,
+    /// Complementarity tolerance, relative like stationarity.
+    pub tol_complementarity: f64,
+    /// Wall-clock budget of one step (`None`: unlimited).
+    pub time_budget: Option<Duration>,
+    /// Smallest Levenberg damping μ added to the Gauss-Newton Hessian
+    /// diagonal; μ grows ×10 after a shortened line-search step and shrinks ÷4
+    /// after a full one (never below this value).
+    pub regularization: f64,
+    /// L1 penalty ρ on the terminal slack [objective units per m].
+    pub terminal_penalty: f64,
+    /// Step acceptance on the exact-penalty merit function with
+    /// Levenberg-Marquardt damping (a trust region); off: every full step is
+    /// taken.
+    pub globalization: bool,
+    /// First iterate of each step.
+    pub warm_start: WarmStart,
+    /// Settings passed to the QP backend.
+    pub qp: QpSettings,
+}
+
+impl Default for PlannerSettings {
+    fn default() -> Self {
+        PlannerSettings {
+            max_iter: 30,
+            rti_iterations: None,
+            tol_stationarity: 1e-6,
+            tol_feasibility: 1e-7,
+            tol_complementarity: 1e-6,
+            time_budget: None,
+            regularization: 1e-9,
+            terminal_penalty: 1e4,
+            globalization: true,
+            warm_start: WarmStart::Shift,
+            qp: QpSettings::default(),
+        }
+    }
+}
+
+/// Invalid settings or horizon.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum PlannerError {
+    /// A setting is out of range.
+    #[error("planner setting `{field}`: {reason}")]
+    Settings {
+        /// The setting.
+        field: &'static str,
+        /// Why.
+        reason: String,
+    },
+    /// The horizon must be ≥ 1.
+    #[error("the horizon T_w must be at least 1")]
+    Horizon,
+    /// The QP backend could not be set up.
+    #[error(transparent)]
+    Qp(#[from] QpError),
+    /// The cost weights do not fit the model.
+    #[error("weights: {0}")]
+    Weights(#[from] WindowError),
+    /// More than one terminal constraint term.
+    #[error("at most one terminal constraint term may be given, got {0}")]
+    Terminals(usize),
+}
+
+impl PlannerSettings {
+    /// Set the SQP iteration cap.
+    pub fn with_max_iter(mut self, n: usize) -> Self {
+        self.max_iter = n;
+        self
+    }
+    /// Real-time-iteration mode with `n` SQP iterations per step.
+    pub fn with_rti(mut self, n: usize) -> Self {
+        self.rti_iterations = Some(n);
+        self
+    }
+    /// Set the per-step wall-clock budget.
+    pub fn with_time_budget(mut self, d: Duration) -> Self {
+        self.time_budget = Some(d);
+        self
+    }
+    /// Set the KKT tolerances (stationarity, feasibility, complementarity).
+    pub fn with_tolerances(
+        mut self,
+        stationarity: f64,
+        feasibility: f64,
+        complementarity: f64,
+    ) -> Self {
+        self.tol_stationarity = stationarity;
+        self.tol_feasibility = feasibility;
+        self.tol_complementarity = complementarity;
+        self
+    }
+    /// Set the terminal slack penalty ρ.
+    pub fn with_terminal_penalty(mut self, rho: f64) -> Self {
+        self.terminal_penalty = rho;
+        self
+    }
+    /// Set the warm-start mode.
+    pub fn with_warm_start(mut self, w: WarmStart) -> Self {
+        self.warm_start = w;
+        self
+    }
+    /// Set the QP backend settings.
+    pub fn with_qp(mut self, qp: QpSettings) -> Self {
+        self.qp = qp;
+        self
+    }
+
+    /// Check every field.
+    pub fn validate(&self) -> Result<(), PlannerError> {
+        let bad = |field, reason: &str| {
+            Err(PlannerError::Settings {
+                field,
+                reason: reason.into(),
+            })
+        };
+        if self.max_iter == 0 {
+            return bad("max_iter", "must be ≥ 1");
+        }
+        if self.rti_iterations == Some(0) {
+            return bad("rti_iterations", "must be ≥ 1");
+        }
+        for (f, v) in [
+            ("tol_stationarity", self.tol_stationarity),
+            ("tol_feasibility", self.tol_feasibility),
+            ("tol_complementarity", self.tol_complementarity),
+            ("terminal_penalty", self.terminal_penalty),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return bad(f, "must be a finite number > 0");
+            }
+        }
+        if !(self.regularization.is_finite() && self.regularization >= 0.0) {
+            return bad("regularization", "must be a finite number ≥ 0");
+        }
+        if let Some(t) = self.qp.tolerance {
+            if !(t.is_finite() && t > 0.0) {
+                return bad("qp.tolerance", "must be a finite number > 0");
+            }
+        }
+        if self.qp.max_iter == Some(0) {
+            return bad("qp.max_iter", "must be ≥ 1");
+        }
+        if self.time_budget == Some(Duration::ZERO) {
+            return bad("time_budget", "must be > 0");
+        }
+        Ok(())
+    }
+}

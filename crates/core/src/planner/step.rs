@@ -1,0 +1,335 @@
+//! One planning step: the SQP loop, step acceptance, and the report.
+
+use super::*;
+use crate::terms::ConstraintKind;
+use std::time::Instant;
+
+impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
+    /// Plan one step. Returns an error only for an invalid window; numerical
+    /// outcomes are in the report's status.
+    pub fn plan(&mut self, window: &Window) -> Result<&PlanReport, WindowError> {
+        let start = Instant::now();
+        self.load_window(window)?;
+        let l = self.layout;
+        let n = l.n;
+        // First iterate.
+        self.traj[..n].copy_from_slice(&self.window.q_prev);
+        self.traj[n..2 * n].copy_from_slice(&self.window.q_current);
+        if self.settings.warm_start == WarmStart::Shift && self.has_prev {
+            let t = l.horizon;
+            // new node j ← previous node j + 1 (j = 1 … T−1); node T ← previous node T.
+            self.traj[l.store(1)..l.store(t as isize)]
+                .copy_from_slice(&self.prev[l.store(2)..l.store(t as isize + 1)]);
+            let last = l.store(t as isize);
+            self.traj[last..last + n].copy_from_slice(&self.prev[last..last + n]);
+        } else {
+            for j in 1..=l.horizon as isize {
+                let s = l.store(j);
+                self.traj[s..s + n].copy_from_slice(&self.window.q_current);
+            }
+            self.z_prev.fill(0.0);
+        }
+        self.slack = 0.0;
+        self.best.copy_from_slice(&self.traj);
+        let mut best_slack = 0.0;
+        let mut best_feasible = false;
+        let max_iter = self
+            .settings
+            .rti_iterations
+            .unwrap_or(self.settings.max_iter);
+        let rho = self.settings.terminal_penalty;
+        self.nu.fill(0.0);
+        self.mu = self.settings.regularization;
+        let mut have_z = false;
+        let status;
+        let mut iterations = 0;
+        let mut qp_iterations = 0;
+        let mut kkt = Kkt::default();
+        loop {
+            // 1. Linearize at the present iterate.
+            if let Err((node, error)) = kinematics(
+                &self.model,
+                l,
+                &self.traj,
+                &mut self.tips,
+                &mut self.jacs,
+                true,
+            ) {
+                status = PlanStatus::ModelFailure { node, error };
+                break;
+            }
+            if iterations == 0 {
+                self.slack = self.elastic_slack();
+            }
+            self.linearize(rho, have_z);
+            let feasible = self.feasible_rows();
+            if feasible {
+                self.best.copy_from_slice(&self.traj);
+                best_slack = self.slack;
+                best_feasible = true;
+            }
+            // 2. KKT test with the last multipliers.
+            if have_z {
+                kkt = self.kkt();
+                let s = &self.settings;
+                if kkt.stationarity <= s.tol_stationarity * kkt.scale
+                    && kkt.feasibility <= s.tol_feasibility
+                    && kkt.complementarity <= s.tol_complementarity * kkt.scale
+                {
+                    status = if self.slack > s.tol_feasibility {
+                        PlanStatus::TerminalRelaxed
+                    } else {
+                        PlanStatus::Converged
+                    };
+                    break;
+                }
+            }
+            if iterations >= max_iter {
+                status = PlanStatus::IterationLimit;
+                break;
+            }
+            if let Some(budget) = self.settings.time_budget {
+                if start.elapsed() >= budget {
+                    status = PlanStatus::TimeLimit;
+                    break;
+                }
+            }
+            // 3. QP.
+            self.assemble_hessian();
+            if !self.set_up {
+                if self.solver.setup(&self.qp, &self.settings.qp).is_err() {
+                    status = PlanStatus::QpFailure {
+                        cause: QpFailureCause::Setup,
+                    };
+                    break;
+                }
+                self.set_up = true;
+            }
+            let warm = if self.solver.capabilities().warm_start && (have_z || self.has_prev) {
+                if have_z {
+                    self.z_prev.copy_from_slice(&self.z);
+                }
+                Some((&self.x_zero[..], &self.z_prev[..]))
+            } else {
+                None
+            };
+            let info = match self.solver.solve(&self.qp, warm, &mut self.x, &mut self.z) {
+                Ok(info) => info,
+                Err(_) => {
+                    status = PlanStatus::QpFailure {
+                        cause: QpFailureCause::Solve,
+                    };
+                    break;
+                }
+            };
+            iterations += 1;
+            qp_iterations += info.iterations;
+            if !info.status.is_usable() {
+                status = PlanStatus::QpFailure {
+                    cause: QpFailureCause::Status(info.status),
+                };
+                break;
+            }
+            if self.x.iter().any(|v| !v.is_finite()) {
+                status = PlanStatus::QpFailure {
+                    cause: QpFailureCause::NonFinite,
+                };
+                break;
+            }
+            have_z = true;
+            // 4. Step acceptance (Levenberg-Marquardt trust region) on the
+            //    exact-penalty merit φ = J + ρσ + Σ_t ν_t·viol_t.
+            for (t, &(r0, r1)) in self.row_range.iter().enumerate() {
+                let zmax = self.z[r0..r1].iter().fold(0.0_f64, |m, v| m.max(v.abs()));
+                self.nu[t] = self.nu[t].max(1.1 * zmax + 1e-6);
+            }
+            let (j0, v0) = self.objective_and_violation(false, self.slack);
+            let phi0 = j0 + rho * self.slack + v0;
+            let dslack = self.x[l.slack()];
+            // Predicted reduction of the QP model (its constraints hold, so
+            // the linearized violation is zero after the step).
+            self.hd.fill(0.0);
+            self.qp.p.sym_upper_mul_add(&self.x, &mut self.hd);
+            let dd: f64 = self.x.iter().map(|v| v * v).sum();
+            let dhd: f64 =
+                self.x.iter().zip(&self.hd).map(|(a, b)| a * b).sum::<f64>() - self.mu * dd;
+            let gd: f64 = self.grad.iter().zip(&self.x).map(|(g, d)| g * d).sum();
+            let predicted = -(gd + 0.5 * dhd) + v0;
+            for j in 1..=l.horizon as isize {
+                let s = l.store(j);
+                let v = l.var(j, 0).unwrap();
+                for c in 0..n {
+                    self.trial[s + c] = self.traj[s + c] + self.x[v + c];
+                }
+            }
+            self.trial[..2 * n].copy_from_slice(&self.traj[..2 * n]);
+            let ok = kinematics(
+                &self.model,
+                l,
+                &self.trial,
+                &mut self.tips,
+                &mut self.jacs,
+                false,
+            )
+            .is_ok();
+            let slack = if ok {
+                self.elastic_slack()
+            } else {
+                (self.slack + dslack).max(0.0)
+            };
+            let accept = if self.settings.globalization {
+                let (j1, v1) = if ok {
+                    self.objective_and_violation(true, slack)
+                } else {
+                    (f64::INFINITY, 0.0)
+                };
+                let actual = phi0 - (j1 + rho * slack + v1);
+                // Below the rounding noise of φ the ratio means nothing:
+                // accept a step that does not increase φ beyond it.
+                let noise = 1e-10 * (1.0 + phi0.abs());
+                let ratio = if predicted > noise {
+                    actual / predicted
+                } else if actual >= -noise {
+                    1.0
+                } else {
+                    -1.0
+                };
+                if ratio >= 0.1 {
+                    if ratio > 0.75 {
+                        self.mu = (self.mu / 3.0).max(self.settings.regularization);
+                    } else if ratio < 0.25 {
+                        self.mu *= 3.0;
+                    }
+                    true
+                } else {
+                    self.mu = (self.mu * 10.0)
+                        .max(1e-4 * self.hscale)
+                        .min(1e12 * self.hscale);
+                    false
+                }
+            } else {
+                true
+            };
+            if accept {
+                std::mem::swap(&mut self.traj, &mut self.trial);
+                self.slack = slack;
+            }
+        }
+        let mut kept_previous = false;
+        if matches!(
+            status,
+            PlanStatus::QpFailure { .. } | PlanStatus::ModelFailure { .. } | PlanStatus::TimeLimit
+        ) && !self.feasible_now()
+            && best_feasible
+        {
+            self.traj.copy_from_slice(&self.best);
+            self.slack = best_slack;
+            kept_previous = true;
+        }
+        self.finish(status, iterations, qp_iterations, kkt, kept_previous, start);
+        Ok(&self.report)
+    }
+
+    /// Exact feasibility of the present iterate (curvature, travel, rate).
+    pub(super) fn feasible_now(&mut self) -> bool {
+        if kinematics(
+            &self.model,
+            self.layout,
+            &self.traj,
+            &mut self.tips,
+            &mut self.jacs,
+            false,
+        )
+        .is_err()
+        {
+            return false;
+        }
+        let e = eval!(self, &self.traj, self.slack);
+        let tol = self.settings.tol_feasibility;
+        self.constraints.iter_mut().all(|c| {
+            let mut v = Violation::default();
+            c.violation(&e, &mut v);
+            c.kind() == ConstraintKind::Terminal || v.max <= tol
+        })
+    }
+
+    /// Whether the linearized rows (except the terminal's) hold at δ = 0.
+    pub(super) fn feasible_rows(&self) -> bool {
+        let tol = self.settings.tol_feasibility;
+        let mut row = 0;
+        let mut term = 0;
+        for cone in &self.qp.cones {
+            while term < self.row_range.len() && row >= self.row_range[term].1 {
+                term += 1;
+            }
+            if term == self.row_range.len() {
+                break;
+            }
+            let d = cone.dim();
+            if self.kinds[term] != ConstraintKind::Terminal
+                && cone.violation(&self.qp.b[row..row + d]) > tol
+            {
+                return false;
+            }
+            row += d;
+        }
+        true
+    }
+
+    pub(super) fn finish(
+        &mut self,
+        status: PlanStatus,
+        iterations: usize,
+        qp_iterations: u32,
+        kkt: Kkt,
+        kept_previous: bool,
+        start: Instant,
+    ) {
+        let l = self.layout;
+        // (A failure here leaves the last evaluated tips; the status already
+        // says what went wrong.)
+        let _ = kinematics(
+            &self.model,
+            l,
+            &self.traj,
+            &mut self.tips,
+            &mut self.jacs,
+            false,
+        );
+        let e = eval!(self, &self.traj, self.slack);
+        let r = &mut self.report;
+        r.objective_terms.clear();
+        r.objective = 0.0;
+        for c in self.costs.iter_mut() {
+            let v = c.value(&e);
+            r.objective += v;
+            r.objective_terms.push((c.name(), v));
+        }
+        let mut mv = MaxViolation::default();
+        for (c, tv) in self.constraints.iter_mut().zip(r.violations.iter_mut()) {
+            let mut v = Violation::default();
+            c.violation(&e, &mut v);
+            let v = v.max;
+            tv.max = v;
+            match c.kind() {
+                ConstraintKind::Curvature => mv.curvature = mv.curvature.max(v),
+                ConstraintKind::Travel => mv.travel = mv.travel.max(v),
+                ConstraintKind::Rate => mv.rate = mv.rate.max(v),
+                ConstraintKind::Terminal => mv.terminal = mv.terminal.max(v),
+                ConstraintKind::Other => {}
+            }
+        }
+        r.status = status;
+        r.iterations = iterations;
+        r.qp_iterations = qp_iterations;
+        r.terminal_error = e.tip_error(l.horizon).norm();
+        r.terminal_slack = self.slack;
+        r.max_violation = mv;
+        r.kkt = kkt;
+        r.kept_previous = kept_previous;
+        self.prev.copy_from_slice(&self.traj);
+        self.has_prev = true;
+        self.z_prev.copy_from_slice(&self.z);
+        r.solve_time = start.elapsed();
+    }
+}

@@ -1,0 +1,215 @@
+//! Curvature limits (Eq. 17).
+
+use super::{ConstraintKind, ConstraintTerm, Violation};
+use crate::model::{CurvatureStructure, KinematicModel};
+use crate::qp::Cone;
+use crate::window::{Eval, Layout};
+
+/// Sides of the polygon that bounds a linearized curvature disk (QP-only
+/// backends): the circumscribed square, so it never cuts off feasible points.
+const POLYGON: usize = 4;
+
+/// Curvature limits `κ_s(q_j) ≤ κmax_s` at every free node and segment.
+///
+/// With a conic backend and the bending-vector structure this is the exact
+/// cone `‖θ_s‖ ≤ κmax_s·L_s`. Otherwise the norm is linearized at the present
+/// point (`θ̂ᵀ(θ + δ) ≤ κmax L`, exact at a converged point) and the
+/// circumscribed square bounds the step.
+#[derive(Debug, Clone)]
+pub struct CurvatureLimit {
+    segments: Vec<(CurvatureStructure, f64)>,
+    grad: Vec<f64>,
+}
+
+impl CurvatureLimit {
+    /// From the model's segments.
+    pub fn new<M: KinematicModel + ?Sized>(model: &M) -> Self {
+        CurvatureLimit {
+            segments: (0..model.segment_count())
+                .map(|s| (model.curvature_structure(s), model.curvature_limit(s)))
+                .collect(),
+            grad: vec![0.0; model.dof()],
+        }
+    }
+
+    fn rows(structure: &CurvatureStructure, conic: bool) -> usize {
+        match *structure {
+            CurvatureStructure::ScaledNorm { len, .. } if conic => 1 + len,
+            CurvatureStructure::ScaledNorm { len: 2, .. } => 1 + POLYGON,
+            CurvatureStructure::ScaledNorm { len, .. } => 1 + 2 * len,
+            CurvatureStructure::General => 1,
+        }
+    }
+}
+
+impl<M: KinematicModel + ?Sized> ConstraintTerm<M> for CurvatureLimit {
+    fn name(&self) -> &'static str {
+        "curvature"
+    }
+    fn kind(&self) -> ConstraintKind {
+        ConstraintKind::Curvature
+    }
+    fn cones(&self, l: &Layout, conic: bool, out: &mut Vec<Cone>) {
+        for _ in 0..l.horizon {
+            for (s, _) in &self.segments {
+                let rows = Self::rows(s, conic);
+                out.push(match s {
+                    CurvatureStructure::ScaledNorm { .. } if conic => Cone::SecondOrder(rows),
+                    _ => Cone::Nonnegative(rows),
+                });
+            }
+        }
+    }
+    fn jacobian_pattern(&self, l: &Layout, conic: bool, out: &mut Vec<(usize, usize)>) {
+        let mut row = 0;
+        for j in 1..=l.horizon as isize {
+            for (s, _) in &self.segments {
+                match *s {
+                    CurvatureStructure::ScaledNorm { offset, len, .. } if conic => {
+                        out.extend((0..len).map(|k| (row + 1 + k, l.var(j, offset + k).unwrap())));
+                    }
+                    CurvatureStructure::ScaledNorm { offset, len, .. } => {
+                        let rows = Self::rows(s, conic);
+                        for r in 0..rows {
+                            out.extend((0..len).map(|k| (row + r, l.var(j, offset + k).unwrap())));
+                        }
+                    }
+                    CurvatureStructure::General => {
+                        out.extend((0..l.n).map(|c| (row, l.var(j, c).unwrap())))
+                    }
+                }
+                row += Self::rows(s, conic);
+            }
+        }
+    }
+    fn linearize(&mut self, e: &Eval<M>, conic: bool, a: &mut [f64], b: &mut [f64]) {
+        let (mut k, mut row) = (0, 0);
+        for j in 1..=e.layout.horizon as isize {
+            let q = e.node(j);
+            for (seg, &(s, kmax)) in self.segments.iter().enumerate() {
+                match s {
+                    CurvatureStructure::ScaledNorm { offset, len, scale } => {
+                        let radius = kmax / scale;
+                        let blk = &q[offset..offset + len];
+                        if conic {
+                            // s = (R, θ + δ) ∈ SOC:  A = [0; −I], b = (R, θ).
+                            b[row] = radius;
+                            for (i, t) in blk.iter().enumerate() {
+                                a[k] = -1.0;
+                                k += 1;
+                                b[row + 1 + i] = *t;
+                            }
+                        } else {
+                            // Tangent row: θ̂ᵀ δ ≤ R − ‖θ‖ (an empty row at θ = 0,
+                            // where the polygon alone bounds the step).
+                            let norm = blk.iter().map(|t| t * t).sum::<f64>().sqrt();
+                            for i in 0..len {
+                                a[k] = if norm > 0.0 { blk[i] / norm } else { 0.0 };
+                                k += 1;
+                            }
+                            b[row] = radius - norm;
+                            // Outer polygon (len 2) or box: uᵀδ ≤ R − uᵀθ.
+                            let mut r = row + 1;
+                            if len == 2 {
+                                for p in 0..POLYGON {
+                                    let (sn, cs) = (std::f64::consts::TAU * p as f64
+                                        / POLYGON as f64)
+                                        .sin_cos();
+                                    a[k] = cs;
+                                    a[k + 1] = sn;
+                                    k += 2;
+                                    b[r] = radius - (cs * blk[0] + sn * blk[1]);
+                                    r += 1;
+                                }
+                            } else {
+                                for i in 0..len {
+                                    for sign in [1.0, -1.0] {
+                                        for m in 0..len {
+                                            a[k] = if m == i { sign } else { 0.0 };
+                                            k += 1;
+                                        }
+                                        b[r] = radius - sign * blk[i];
+                                        r += 1;
+                                    }
+                                }
+                            }
+                        }
+                    }
+                    CurvatureStructure::General => {
+                        let kappa = e.model.curvature(q, seg).unwrap_or(f64::NAN);
+                        if e.model.curvature_gradient(q, seg, &mut self.grad).is_err() {
+                            self.grad.fill(0.0);
+                        }
+                        for c in 0..e.layout.n {
+                            a[k] = self.grad[c];
+                            k += 1;
+                        }
+                        b[row] = kmax - kappa;
+                    }
+                }
+                row += Self::rows(&s, conic);
+            }
+        }
+    }
+    fn hessian_pattern(&self, l: &Layout, conic: bool, out: &mut Vec<(usize, usize)>) {
+        if conic {
+            return;
+        }
+        for j in 1..=l.horizon as isize {
+            for (s, _) in &self.segments {
+                if let CurvatureStructure::ScaledNorm { offset, len, .. } = *s {
+                    for b in 0..len {
+                        for a in 0..=b {
+                            out.push((
+                                l.var(j, offset + a).unwrap(),
+                                l.var(j, offset + b).unwrap(),
+                            ));
+                        }
+                    }
+                }
+            }
+        }
+    }
+    /// QP-only backends: `λ ∇²‖θ‖ = (λ/‖θ‖)(I − θ̂θ̂ᵀ)` for the linearized
+    /// norm (λ the tangent row's multiplier), so the SQP converges as fast as
+    /// with the exact cone.
+    fn add_hessian(&mut self, e: &Eval<M>, conic: bool, z: &[f64], hess: &mut [f64]) {
+        if conic {
+            return;
+        }
+        let (mut k, mut row) = (0, 0);
+        for j in 1..=e.layout.horizon as isize {
+            let q = e.node(j);
+            for (s, _) in &self.segments {
+                if let CurvatureStructure::ScaledNorm { offset, len, .. } = *s {
+                    let blk = &q[offset..offset + len];
+                    let norm = blk.iter().map(|t| t * t).sum::<f64>().sqrt();
+                    let w = if norm > 1e-9 {
+                        z[row].max(0.0) / norm
+                    } else {
+                        0.0
+                    };
+                    for b in 0..len {
+                        for a in 0..=b {
+                            let delta = if a == b { 1.0 } else { 0.0 };
+                            hess[k] = if norm > 1e-9 {
+                                w * (delta - blk[a] * blk[b] / (norm * norm))
+                            } else {
+                                0.0
+                            };
+                            k += 1;
+                        }
+                    }
+                }
+                row += Self::rows(s, conic);
+            }
+        }
+    }
+    fn violation(&mut self, e: &Eval<M>, v: &mut Violation) {
+        for j in 1..=e.layout.horizon as isize {
+            for (seg, &(_, kmax)) in self.segments.iter().enumerate() {
+                v.add(e.model.curvature(e.node(j), seg).unwrap_or(f64::INFINITY) - kmax);
+            }
+        }
+    }
+}

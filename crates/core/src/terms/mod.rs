@@ -1,0 +1,168 @@
+//! Cost and constraint terms of the sliding-window problem.
+//!
+//! A cost term is a sum of squares `J_t(Q) = ‖r(Q)‖²`; for the Gauss-Newton
+//! QP it supplies its value, gradient and `2 JᵣᵀJᵣ` on a Hessian pattern fixed
+//! at setup. A constraint term supplies rows `A δ + s = b, s ∈ K` that
+//! linearize it at the present trajectory, on a pattern fixed at setup, and
+//! the violation of the exact constraint. Terms may keep scratch buffers
+//! (allocated when built), so their methods take `&mut self`.
+
+use crate::model::KinematicModel;
+use crate::qp::Cone;
+use crate::window::{Eval, Layout, Weights};
+
+mod alignment;
+mod curvature;
+mod halfspace;
+mod rate;
+mod stencil;
+mod terminal;
+mod travel;
+
+pub use alignment::Alignment;
+pub use curvature::CurvatureLimit;
+pub use halfspace::TipHalfSpace;
+pub use rate::RateLimit;
+pub use stencil::Stencil;
+pub use terminal::Terminal;
+pub use travel::TravelLimit;
+
+/// A least-squares cost term.
+pub trait CostTerm<M: KinematicModel + ?Sized> {
+    /// Name used in reports (`smooth`, `align`, `cont`, …).
+    fn name(&self) -> &'static str;
+    /// Hessian entries `(row, col)` with `row ≤ col` (upper triangle), in the
+    /// order [`linearize`](Self::linearize) writes them. Called once.
+    fn hessian_pattern(&self, layout: &Layout, out: &mut Vec<(usize, usize)>);
+    /// The term's value at `e`.
+    fn value(&mut self, e: &Eval<M>) -> f64;
+    /// Add the gradient to `grad` and write the Gauss-Newton Hessian entries
+    /// (pattern order) into `hess`.
+    fn linearize(&mut self, e: &Eval<M>, grad: &mut [f64], hess: &mut [f64]);
+}
+
+/// What a constraint limits (for reports).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ConstraintKind {
+    /// Segment curvature `κ ≤ κmax` [1/m].
+    Curvature,
+    /// Actuator (tendon) travel [m].
+    Travel,
+    /// Configuration rate [rad/s].
+    Rate,
+    /// Terminal reach `‖f_FK(q_T) − p_T‖ ≤ ε + slack` [m].
+    Terminal,
+    /// Anything else.
+    Other,
+}
+
+/// Violation of an exact constraint: the largest, and the sum of the parts
+/// beyond a dead zone (for the exact-penalty merit function, so that rows met
+/// only to the QP's tolerance add no noise to it).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Violation {
+    /// Largest violation, in the constraint's units.
+    pub max: f64,
+    /// Sum of `max(0, v − dead_zone)` over rows.
+    pub sum: f64,
+    /// Violations up to this size are left out of `sum`.
+    pub dead_zone: f64,
+}
+
+impl Violation {
+    /// An empty accumulator with the given dead zone.
+    pub fn with_dead_zone(dead_zone: f64) -> Self {
+        Violation {
+            max: 0.0,
+            sum: 0.0,
+            dead_zone,
+        }
+    }
+
+    /// Record the violation `v` of one row (`v ≤ 0`: satisfied).
+    pub fn add(&mut self, v: f64) {
+        let v = v.max(0.0);
+        self.max = self.max.max(v);
+        self.sum += (v - self.dead_zone).max(0.0);
+    }
+}
+
+/// A constraint term.
+pub trait ConstraintTerm<M: KinematicModel + ?Sized> {
+    /// Name used in reports (unique among a planner's constraint terms).
+    fn name(&self) -> &str;
+    /// What it limits.
+    fn kind(&self) -> ConstraintKind;
+    /// Its cones in row order; `conic` says whether second-order cones may be
+    /// used (otherwise only `Zero`/`Nonnegative`).
+    fn cones(&self, layout: &Layout, conic: bool, out: &mut Vec<Cone>);
+    /// Jacobian entries `(row within this term, variable)` in the order
+    /// [`linearize`](Self::linearize) writes them.
+    fn jacobian_pattern(&self, layout: &Layout, conic: bool, out: &mut Vec<(usize, usize)>);
+    /// Write the linearization at `e`: `a` (pattern order) and `b` (rows).
+    fn linearize(&mut self, e: &Eval<M>, conic: bool, a: &mut [f64], b: &mut [f64]);
+    /// Record the violation of the exact constraint at `e` in `out`.
+    fn violation(&mut self, e: &Eval<M>, out: &mut Violation);
+    /// Entries `(row, col)`, `row ≤ col`, of this term's contribution to the
+    /// Hessian of the Lagrangian (its curvature weighted by its multipliers),
+    /// in the order [`add_hessian`](Self::add_hessian) writes them. Default:
+    /// none (a linear constraint, or one exact in its cone).
+    fn hessian_pattern(&self, layout: &Layout, conic: bool, out: &mut Vec<(usize, usize)>) {
+        let _ = (layout, conic, out);
+    }
+    /// Write a positive-semidefinite approximation of `Σ z_r ∇²c_r` at `e`
+    /// (pattern order) given this term's multipliers `z` (its rows of the
+    /// last QP).
+    fn add_hessian(&mut self, e: &Eval<M>, conic: bool, z: &[f64], hess: &mut [f64]) {
+        let _ = (e, conic, z, hess);
+    }
+}
+
+/// A problem: cost and constraint terms, handed to the planner builder.
+pub struct TermSet<M: ?Sized> {
+    /// Cost terms.
+    pub costs: Vec<Box<dyn CostTerm<M>>>,
+    /// Constraint terms.
+    pub constraints: Vec<Box<dyn ConstraintTerm<M>>>,
+}
+
+/// The paper's problem (Eq. 16–17) with the limits of a real robot:
+/// smoothness, alignment and continuity costs with `weights`; curvature,
+/// terminal (slack-relaxed), tendon-travel and rate constraints from the
+/// model's limits. Errors if the weights do not fit the model.
+pub fn paper<M: KinematicModel + 'static>(
+    model: &M,
+    weights: &Weights,
+) -> Result<TermSet<M>, crate::window::WindowError> {
+    weights.validate(model.dof())?;
+    Ok(TermSet {
+        costs: vec![
+            Box::new(Stencil::Smooth {
+                accel: weights.accel.clone(),
+            }),
+            Box::new(Alignment {
+                align: weights.align,
+                lambda_align: weights.lambda_align,
+            }),
+            Box::new(Stencil::Continuity {
+                lambda_vel: weights.lambda_vel,
+                vel: weights.vel.clone(),
+            }),
+        ],
+        constraints: vec![
+            Box::new(CurvatureLimit::new(model)),
+            Box::new(Terminal),
+            Box::new(TravelLimit::new(model)),
+            Box::new(RateLimit::new(model)),
+        ],
+    })
+}
+
+/// Upper-triangle pattern of the dense `n × n` block of node `j`.
+pub(crate) fn node_block(l: &Layout, j: isize, out: &mut Vec<(usize, usize)>) {
+    for b in 0..l.n {
+        for a in 0..=b {
+            out.push((l.var(j, a).unwrap(), l.var(j, b).unwrap()));
+        }
+    }
+}

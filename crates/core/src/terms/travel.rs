@@ -1,0 +1,159 @@
+//! Actuator (tendon) travel limits.
+
+use super::{ConstraintKind, ConstraintTerm, Violation};
+use crate::model::{CurvatureStructure, KinematicModel};
+use crate::qp::Cone;
+use crate::window::{Eval, Layout};
+
+/// Actuator travel limits `lo ≤ a(q_j) ≤ hi` at the free nodes, linearized
+/// with the model's actuator Jacobian (exact for tendon-driven PCC, where the
+/// map is linear).
+#[derive(Debug, Clone)]
+pub struct TravelLimit {
+    /// Actuators with at least one finite limit: (index, lo, hi).
+    rows: Vec<(usize, f64, f64)>,
+    /// Structural nonzeros of the Jacobian: per kept actuator, coordinates.
+    cols: Vec<Vec<usize>>,
+    disp: Vec<f64>,
+    jac: Vec<f64>,
+}
+
+impl TravelLimit {
+    /// From the model's actuators (pattern taken from the Jacobian at a
+    /// generic configuration, so structural zeros are dropped).
+    pub fn new<M: KinematicModel + ?Sized>(model: &M) -> Self {
+        let (m, n) = (model.actuator_count(), model.dof());
+        let mut lim = vec![(f64::NEG_INFINITY, f64::INFINITY); m];
+        model.actuator_limits(&mut lim);
+        let mut jac = vec![0.0; m * n];
+        let q: Vec<f64> = (0..n).map(|i| 0.1 + 0.037 * i as f64).collect();
+        let _ = model.actuator_jacobian(&q, &mut jac);
+        let linear = model.actuators_linear();
+        let row = |i: usize| &jac[i * n..(i + 1) * n];
+        let same = |a: &[f64], b: &[f64], sign: f64| {
+            a.iter()
+                .zip(b)
+                .all(|(x, y)| (x - sign * y).abs() <= 1e-12 * (1.0 + x.abs()))
+        };
+        let mut rows: Vec<(usize, f64, f64)> = Vec::new();
+        for (i, &(lo, hi)) in lim.iter().enumerate() {
+            if !(lo.is_finite() || hi.is_finite()) {
+                continue;
+            }
+            // With a linear map, a row equal to a kept one (or its negative
+            // with mirrored limits) is the same constraint: keep one, so QP
+            // backends see no duplicate rows.
+            let duplicate = linear
+                && rows.iter().any(|&(k, lk, hk)| {
+                    (same(row(i), row(k), 1.0) && lo == lk && hi == hk)
+                        || (same(row(i), row(k), -1.0) && lo == -hk && hi == -lk)
+                });
+            // With a linear map, a row the curvature limits already imply is
+            // dropped: |a_i(q)| ≤ Σ_s ‖G_i,s‖·κmax_s/scale_s over the cone
+            // blocks (when every coordinate it touches lies in one).
+            let implied = linear
+                && implied_by_curvature(model, row(i)).is_some_and(|bound| bound <= hi.min(-lo));
+            if !duplicate && !implied {
+                rows.push((i, lo, hi));
+            }
+        }
+        let cols = rows
+            .iter()
+            .map(|&(i, _, _)| (0..n).filter(|&c| jac[i * n + c] != 0.0).collect())
+            .collect();
+        TravelLimit {
+            rows,
+            cols,
+            disp: vec![0.0; m],
+            jac,
+        }
+    }
+}
+
+/// Largest `|g·q|` over the curvature-feasible set, when `g` only touches
+/// coordinates inside norm-structured curvature blocks.
+fn implied_by_curvature<M: KinematicModel + ?Sized>(model: &M, g: &[f64]) -> Option<f64> {
+    let mut covered = vec![false; g.len()];
+    let mut bound = 0.0;
+    for s in 0..model.segment_count() {
+        if let CurvatureStructure::ScaledNorm { offset, len, scale } = model.curvature_structure(s)
+        {
+            let norm = g[offset..offset + len]
+                .iter()
+                .map(|v| v * v)
+                .sum::<f64>()
+                .sqrt();
+            bound += norm * model.curvature_limit(s) / scale;
+            covered[offset..offset + len]
+                .iter_mut()
+                .for_each(|c| *c = true);
+        }
+    }
+    g.iter()
+        .zip(&covered)
+        .all(|(v, c)| *v == 0.0 || *c)
+        .then_some(bound)
+}
+
+impl<M: KinematicModel + ?Sized> ConstraintTerm<M> for TravelLimit {
+    fn name(&self) -> &'static str {
+        "travel"
+    }
+    fn kind(&self) -> ConstraintKind {
+        ConstraintKind::Travel
+    }
+    fn cones(&self, l: &Layout, _: bool, out: &mut Vec<Cone>) {
+        out.push(Cone::Nonnegative(2 * l.horizon * self.rows.len()));
+    }
+    fn jacobian_pattern(&self, l: &Layout, _: bool, out: &mut Vec<(usize, usize)>) {
+        let mut row = 0;
+        for j in 1..=l.horizon as isize {
+            for cols in &self.cols {
+                for _ in 0..2 {
+                    out.extend(cols.iter().map(|&c| (row, l.var(j, c).unwrap())));
+                    row += 1;
+                }
+            }
+        }
+    }
+    fn linearize(&mut self, e: &Eval<M>, _: bool, a: &mut [f64], b: &mut [f64]) {
+        let n = e.layout.n;
+        let (mut k, mut row) = (0, 0);
+        for j in 1..=e.layout.horizon as isize {
+            let q = e.node(j);
+            let ok = e.model.actuator_displacements(q, &mut self.disp).is_ok()
+                && e.model.actuator_jacobian(q, &mut self.jac).is_ok();
+            for (r, &(i, lo, hi)) in self.rows.iter().enumerate() {
+                let d = if ok { self.disp[i] } else { f64::NAN };
+                for (sign, bound) in [(1.0, hi), (-1.0, -lo)] {
+                    // sign·G δ ≤ bound − sign·a(q); an infinite bound becomes a large one.
+                    for &c in &self.cols[r] {
+                        a[k] = sign * self.jac[i * n + c];
+                        k += 1;
+                    }
+                    b[row] = if bound.is_finite() {
+                        bound - sign * d
+                    } else {
+                        1e20
+                    };
+                    row += 1;
+                }
+            }
+        }
+    }
+    fn violation(&mut self, e: &Eval<M>, v: &mut Violation) {
+        for j in 1..=e.layout.horizon as isize {
+            if e.model
+                .actuator_displacements(e.node(j), &mut self.disp)
+                .is_err()
+            {
+                v.add(f64::INFINITY);
+                continue;
+            }
+            for &(i, lo, hi) in &self.rows {
+                v.add(self.disp[i] - hi);
+                v.add(lo - self.disp[i]);
+            }
+        }
+    }
+}
