@@ -12,7 +12,7 @@
 //! none (`f64::INFINITY`, zero actuators), so no limit can be dropped silently. All methods write into caller-owned buffers so that a
 //! planner can evaluate a model in its hot loop without allocating.
 
-use nalgebra::{Dyn, Isometry3, OMatrix, U6};
+use nalgebra::{Dyn, Isometry3, OMatrix, Vector3, U6};
 use thiserror::Error;
 
 /// A rigid transform (rotation + translation, metres).
@@ -83,6 +83,14 @@ pub trait KinematicModel {
     /// Tip pose and its 6×n world-frame geometric Jacobian, written into `jac`
     /// (which must have `dof()` columns).
     fn tip_pose_jacobian(&self, q: &[f64], jac: &mut Jacobian6) -> Result<Pose, ModelError>;
+
+    /// Second derivatives of the tip position [m per unit of q²]: writes
+    /// `hess[(d·n + a)·n + b] = ∂²p_d/∂q_a∂q_b` (length `3·n·n`, full and
+    /// symmetric, world axis `d`), returns the tip position [m, world]. The
+    /// Newton-type planner uses it for the curvature of the tip-dependent
+    /// terms; a model that cannot give it exactly may difference its
+    /// analytic Jacobian (and says so).
+    fn tip_position_hessian(&self, q: &[f64], hess: &mut [f64]) -> Result<Vector3<f64>, ModelError>;
 
     /// Poses along the backbone, base first, tip last: `samples_per_segment`
     /// (≥ 1) evenly spaced arc-length samples per segment after the base, so
@@ -165,6 +173,9 @@ macro_rules! forward_model {
             fn tip_pose(&self, q: &[f64]) -> Result<Pose, ModelError> { (**self).tip_pose(q) }
             fn tip_pose_jacobian(&self, q: &[f64], jac: &mut Jacobian6) -> Result<Pose, ModelError> {
                 (**self).tip_pose_jacobian(q, jac)
+            }
+            fn tip_position_hessian(&self, q: &[f64], h: &mut [f64]) -> Result<Vector3<f64>, ModelError> {
+                (**self).tip_position_hessian(q, h)
             }
             fn backbone_poses(&self, q: &[f64], k: usize, out: &mut Vec<Pose>) -> Result<(), ModelError> {
                 (**self).backbone_poses(q, k, out)

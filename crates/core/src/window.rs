@@ -230,6 +230,10 @@ pub struct Eval<'a, M: ?Sized> {
     pub tips: &'a [Vector3<f64>],
     /// Tip Jacobians of nodes 0 … T (valid when linearizing).
     pub jacs: &'a [Jacobian6],
+    /// Tip position Hessians of nodes 0 … T, `3·n·n` each (layout of
+    /// [`KinematicModel::tip_position_hessian`]); empty unless the planner
+    /// uses exact second derivatives.
+    pub tip_hessians: &'a [f64],
 }
 
 impl<M: KinematicModel + ?Sized> Eval<'_, M> {
@@ -238,6 +242,14 @@ impl<M: KinematicModel + ?Sized> Eval<'_, M> {
     pub fn node(&self, i: isize) -> &[f64] {
         let s = self.layout.store(i);
         &self.traj[s..s + self.layout.n]
+    }
+
+    /// Hessian of the tip position of node `i` (`3·n·n`, see
+    /// [`tip_hessians`](Self::tip_hessians)), if evaluated.
+    #[inline]
+    pub fn tip_hessian(&self, i: usize) -> Option<&[f64]> {
+        let k = 3 * self.layout.n * self.layout.n;
+        self.tip_hessians.get(i * k..(i + 1) * k)
     }
 
     /// Tip error `f_FK(q_i) − p(t_i)` of node `i` (0 … T) [m].

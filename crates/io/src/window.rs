@@ -4,7 +4,7 @@
 
 use nalgebra::Vector3;
 use serde::Deserialize;
-use sinew_core::planner::{PlannerSettings, WarmStart};
+use sinew_core::planner::{HessianMode, PlannerSettings, WarmStart};
 use sinew_core::terms::TipHalfSpace;
 use sinew_core::window::{Weights, Window};
 use std::path::{Path, PathBuf};
@@ -94,6 +94,8 @@ pub struct SolverOptions {
     pub qp_max_iter: Option<u32>,
     /// QP backend tolerance.
     pub qp_tolerance: Option<f64>,
+    /// QP Hessian: `exact` (default) or `gauss-newton`.
+    pub hessian: Option<String>,
 }
 
 #[derive(Deserialize)]
@@ -159,6 +161,16 @@ impl SolverOptions {
         }
         if let Some(v) = self.terminal_penalty {
             s.terminal_penalty = v;
+        }
+        match self.hessian.as_deref() {
+            None | Some("exact") => s.hessian = HessianMode::Exact,
+            Some("gauss-newton") => s.hessian = HessianMode::GaussNewton,
+            Some(other) => {
+                return Err((
+                    "solver.hessian".into(),
+                    format!("must be \"exact\" or \"gauss-newton\", got {other:?}"),
+                ))
+            }
         }
         s.qp.max_iter = self.qp_max_iter;
         s.qp.tolerance = self.qp_tolerance;

@@ -7,6 +7,7 @@
 
 use crate::robot::{RobotSpec, SegmentSpec, TendonPccRobot};
 use crate::tool::RigidTool;
+use nalgebra::Vector3;
 use sinew_core::model::{CurvatureStructure, Jacobian6, KinematicModel, ModelError, Pose};
 
 /// A robot of one of the registered kinds.
@@ -100,6 +101,9 @@ impl KinematicModel for Robot {
     }
     fn tip_pose_jacobian(&self, q: &[f64], jac: &mut Jacobian6) -> Result<Pose, ModelError> {
         each!(self, r => r.tip_pose_jacobian(q, jac))
+    }
+    fn tip_position_hessian(&self, q: &[f64], h: &mut [f64]) -> Result<Vector3<f64>, ModelError> {
+        each!(self, r => r.tip_position_hessian(q, h))
     }
     fn backbone_poses(&self, q: &[f64], k: usize, out: &mut Vec<Pose>) -> Result<(), ModelError> {
         each!(self, r => r.backbone_poses(q, k, out))

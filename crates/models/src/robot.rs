@@ -320,6 +320,11 @@ impl KinematicModel for TendonPccRobot {
         Ok(pose(&r, &p))
     }
 
+    /// Exact and analytic (see [`crate::second_order`]).
+    fn tip_position_hessian(&self, q: &[f64], hess: &mut [f64]) -> Result<Vector3<f64>, ModelError> {
+        TendonPccRobot::tip_position_hessian(self, q, hess)
+    }
+
     fn tip_pose_jacobian(&self, q: &[f64], jac: &mut Jacobian6) -> Result<Pose, ModelError> {
         check_len(self.dof(), q.len())?;
         check_len(self.dof(), jac.ncols())?;

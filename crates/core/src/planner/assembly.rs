@@ -4,8 +4,17 @@
 use super::*;
 
 impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
-    /// Linearize every term at `traj`; write q (= gradient), A and b.
-    pub(super) fn linearize(&mut self, rho: f64, with_curvature: bool) {
+    /// Linearize every term at `traj`; write q (= gradient), A and b; in
+    /// exact-Hessian mode also the convexified node blocks.
+    pub(super) fn linearize(
+        &mut self,
+        rho: f64,
+        with_curvature: bool,
+    ) -> Result<(), (usize, crate::model::ModelError)> {
+        let exact = self.settings.hessian == HessianMode::Exact;
+        if exact {
+            tip_hessians(&self.model, self.layout, &self.traj, &mut self.tip_hess)?;
+        }
         let e = eval!(self, &self.traj, self.slack);
         self.grad.fill(0.0);
         for (c, &(s, t)) in self.costs.iter_mut().zip(&self.hess_range) {
@@ -49,6 +58,50 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
         for (k, v) in self.a_vals.iter().enumerate() {
             a[self.a_slot[k]] += v;
         }
+        if exact {
+            self.node_blocks(with_curvature);
+        }
+        Ok(())
+    }
+
+    /// The exact node-local Hessian blocks of the terms that give them
+    /// (their pattern entries zeroed), written into the node-block slots.
+    /// (Convexity is restored for the whole Hessian in `assemble_hessian`.)
+    fn node_blocks(&mut self, with_curvature: bool) {
+        let e = eval!(self, &self.traj, self.slack);
+        self.blocks.clear();
+        for (k, (c, &(s, t))) in self.costs.iter_mut().zip(&self.hess_range).enumerate() {
+            self.cost_in_blocks[k] = c.node_hessian(&e, &mut self.blocks);
+            if self.cost_in_blocks[k] {
+                self.hess[s..t].fill(0.0);
+            }
+        }
+        if with_curvature {
+            for (k, ((c, &(s, t)), &(r0, r1))) in self
+                .constraints
+                .iter_mut()
+                .zip(&self.con_hess_range)
+                .zip(&self.row_range)
+                .enumerate()
+            {
+                self.con_in_blocks[k] =
+                    c.node_hessian(&e, self.conic, &self.z[r0..r1], &mut self.blocks);
+                if self.con_in_blocks[k] {
+                    self.hess[s..t].fill(0.0);
+                }
+            }
+        }
+        let n = self.layout.n;
+        let mut k = self.block_start;
+        for j in 1..=self.layout.horizon {
+            let b = self.blocks.block(j);
+            for col in 0..n {
+                for row in 0..=col {
+                    self.hess[k] = b[row * n + col];
+                    k += 1;
+                }
+            }
+        }
     }
 
     pub(super) fn assemble_hessian(&mut self) {
@@ -69,5 +122,42 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
         // not the converged point (δ = 0 there).
         let last = self.p_slot[self.p_slot.len() - 1];
         p[last] += self.settings.terminal_penalty;
+        // Exact Hessian: a localized inertia correction. A banded Cholesky
+        // of P tests positive definiteness; where it fails, the node owning
+        // the failing column gets a shift τ_j (1e-8·scale, then ×10) on its
+        // diagonal, until P factors. Near a solution where the Lagrangian
+        // Hessian is positive definite no shift is added, which keeps the
+        // local convergence quadratic; away from it only the nodes whose
+        // curvature is negative are damped.
+        self.shift = 0.0;
+        if self.settings.hessian == HessianMode::Exact {
+            let n = self.layout.n;
+            self.node_shift.fill(0.0);
+            self.diag_shift.fill(0.0);
+            let cap = 1e8 * self.hscale;
+            for _ in 0..40 * self.layout.horizon {
+                let pm = &self.qp.p;
+                match self.chol.factors(&pm.colptr, &pm.rowval, &pm.nzval, &self.diag_shift) {
+                    Ok(()) => break,
+                    Err(col) => {
+                        let node = (col / n).min(self.layout.horizon - 1);
+                        let t = &mut self.node_shift[node];
+                        *t = if *t == 0.0 { 1e-8 * self.hscale } else { *t * 10.0 };
+                        if *t > cap {
+                            break;
+                        }
+                        let t = *t;
+                        self.diag_shift[node * n..(node + 1) * n].fill(t);
+                    }
+                }
+            }
+            let p = &mut self.qp.p.nzval;
+            for (v, &t) in self.diag_shift.iter().enumerate() {
+                if t > 0.0 {
+                    p[self.p_slot[self.reg_start + v]] += t;
+                }
+            }
+            self.shift = self.node_shift.iter().fold(0.0, |m: f64, v| m.max(*v));
+        }
     }
 }

@@ -3,8 +3,9 @@
 use super::*;
 
 impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
-    /// KKT residuals at the present linearization with multipliers `z`.
-    pub(super) fn kkt(&mut self) -> Kkt {
+    /// KKT residuals at the present linearization with multipliers `z`;
+    /// `objective` is `J` at the present iterate (the complementarity scale).
+    pub(super) fn kkt(&mut self, objective: f64) -> Kkt {
         // stationarity: ∇J + ρe_σ + Aᵀz (grad already holds ρ).
         self.x.copy_from_slice(&self.grad);
         self.qp.a.mul_transpose_add(&self.z, &mut self.x);
@@ -17,25 +18,33 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
             let z = &self.z[row..row + d];
             feasibility = feasibility.max(cone.violation(s));
             match cone {
+                // The duality gap Σ|sᵢzᵢ| (per cone): what an inexact
+                // active set can cost in the objective.
                 Cone::Nonnegative(_) | Cone::Zero(_) => {
                     for (a, b) in s.iter().zip(z) {
-                        complementarity = complementarity.max((a * b).abs());
+                        complementarity += (a * b).abs();
                     }
                 }
                 Cone::SecondOrder(_) => {
                     let dot: f64 = s.iter().zip(z).map(|(a, b)| a * b).sum();
-                    complementarity = complementarity.max(dot.abs());
+                    complementarity += dot.abs();
                 }
             }
             row += d;
         }
         self.x.fill(0.0);
-        let scale = self.grad.iter().fold(1.0_f64, |m, v| m.max(v.abs()));
+        // The scale is the objective's own gradient ∇J (the slack's entry
+        // holds ρ, the penalty, which is not part of J).
+        let slack = self.layout.slack();
+        let scale = self.grad[..slack]
+            .iter()
+            .fold(1.0_f64, |m, v| m.max(v.abs()));
         Kkt {
             stationarity,
             feasibility,
             complementarity,
             scale,
+            gap_scale: objective.abs().max(1e-6),
         }
     }
 }

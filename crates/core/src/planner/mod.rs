@@ -32,6 +32,7 @@ macro_rules! eval {
             slack: $slack,
             tips: &$s.tips,
             jacs: &$s.jacs,
+            tip_hessians: &$s.tip_hess,
         }
     };
 }
@@ -47,7 +48,10 @@ mod tests;
 
 pub use builder::PlannerBuilder;
 pub use report::{Kkt, MaxViolation, PlanReport, PlanStatus, QpFailureCause, TermViolation};
-pub use settings::{PlannerError, PlannerSettings, WarmStart};
+pub use settings::{HessianMode, PlannerError, PlannerSettings, WarmStart};
+
+mod convexify;
+pub(crate) use convexify::clip_eigenvalues;
 
 use crate::model::KinematicModel;
 use crate::qp::{Cone, Pattern, QpProblem, QpSolver};
@@ -106,6 +110,22 @@ pub struct Planner<M: KinematicModel, S: QpSolver> {
     grad: Vec<f64>,
     tips: Vec<Vector3<f64>>,
     jacs: Vec<Jacobian6>,
+    /// Tip position Hessians (exact-Hessian mode; empty otherwise).
+    tip_hess: Vec<f64>,
+    /// Node-local Hessian blocks of the terms that give them (exact mode).
+    blocks: crate::terms::NodeBlocks,
+    /// Per cost / constraint term: whether its Hessian went into `blocks`.
+    cost_in_blocks: Vec<bool>,
+    con_in_blocks: Vec<bool>,
+    /// First slot of the node blocks' pattern (upper triangles, nodes 1 … T).
+    block_start: usize,
+    /// Inertia test of the exact Hessian.
+    chol: convexify::BandCholesky,
+    /// Largest shift added by the inertia correction at the last assembly.
+    shift: f64,
+    /// Inertia-correction shift per free node, and per variable.
+    node_shift: Vec<f64>,
+    diag_shift: Vec<f64>,
     report: PlanReport,
 }
 
@@ -130,6 +150,24 @@ pub(super) fn kinematics<M: KinematicModel>(
             Ok(p) => tips[i] = p.translation.vector,
             Err(e) => return Err((i, e)),
         }
+    }
+    Ok(())
+}
+
+/// Tip position Hessians of nodes 1 … T into `out` (`3·n·n` per node 0 … T;
+/// node 0 is fixed and left as it is).
+pub(super) fn tip_hessians<M: KinematicModel>(
+    model: &M,
+    l: Layout,
+    traj: &[f64],
+    out: &mut [f64],
+) -> Result<(), (usize, crate::model::ModelError)> {
+    let k = 3 * l.n * l.n;
+    for i in 1..=l.horizon {
+        let s = l.store(i as isize);
+        model
+            .tip_position_hessian(&traj[s..s + l.n], &mut out[i * k..(i + 1) * k])
+            .map_err(|e| (i, e))?;
     }
     Ok(())
 }
@@ -189,6 +227,14 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
             c.hessian_pattern(&layout, conic, &mut entries);
             con_hess_range.push((start, entries.len()));
         }
+        // Node blocks of the exact Hessian (nodes 1 … T, upper triangles).
+        let block_start = entries.len();
+        let exact = settings.hessian == HessianMode::Exact;
+        if exact {
+            for j in 1..=horizon as isize {
+                crate::terms::node_block(&layout, j, &mut entries);
+            }
+        }
         let reg_start = entries.len();
         entries.extend((0..nvar).map(|v| (v, v)));
         let p = Pattern::build(nvar, nvar, &entries);
@@ -223,7 +269,9 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
             targets: vec![Vector3::zeros(); horizon + 1],
             terminal_tolerance: 0.0,
         };
+        let chol = convexify::BandCholesky::new(nvar, &p.matrix.colptr, &p.matrix.rowval);
         let ncost = costs.len();
+        let nconstraints = constraints.len();
         let violations = constraints
             .iter()
             .map(|c| TermViolation {
@@ -282,6 +330,19 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
             grad: vec![0.0; nvar],
             tips: vec![Vector3::zeros(); horizon + 1],
             jacs: vec![Jacobian6::zeros(n); horizon + 1],
+            tip_hess: if exact {
+                vec![0.0; (horizon + 1) * 3 * n * n]
+            } else {
+                Vec::new()
+            },
+            blocks: crate::terms::NodeBlocks::new(n, horizon),
+            cost_in_blocks: vec![false; ncost],
+            con_in_blocks: vec![false; nconstraints],
+            block_start,
+            chol,
+            shift: 0.0,
+            node_shift: vec![0.0; horizon],
+            diag_shift: vec![0.0; nvar],
             report: PlanReport {
                 status: PlanStatus::Converged,
                 iterations: 0,

@@ -72,8 +72,12 @@ pub struct Kkt {
     pub feasibility: f64,
     /// Largest `|z_Kᵀ s_K|` over cones.
     pub complementarity: f64,
-    /// `max(1, ‖∇J‖∞)`, the scale of the relative tolerances.
+    /// `max(1, ‖∇J‖∞)` (without the slack's ρ), the scale of the
+    /// stationarity tolerance.
     pub scale: f64,
+    /// `max(|J|, 1e-6)`, the scale of the complementarity tolerance (the
+    /// duality gap bounds the objective's error).
+    pub gap_scale: f64,
 }
 
 /// Largest violation of each constraint kind at the returned plan.

@@ -15,20 +15,39 @@ pub enum WarmStart {
     Shift,
 }
 
+/// Which Hessian the SQP's QPs use.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum HessianMode {
+    /// Gauss-Newton: `2JᵣᵀJᵣ` of the least-squares terms plus the PSD
+    /// curvature of linearized norms (the paper's choice); converges
+    /// linearly when residuals do not vanish at the optimum.
+    GaussNewton,
+    /// The Hessian of the Lagrangian with the model's exact second
+    /// derivatives (residual- and multiplier-weighted tip curvature), each
+    /// node's block convexified by eigenvalue clipping so every QP stays
+    /// convex: quadratic local convergence where the clipping is inactive.
+    Exact,
+}
+
 /// Settings of the planner. Build with [`PlannerSettings::default`] and the
 /// `with_*` methods; [`validate`](PlannerSettings::validate) checks them.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PlannerSettings {
     /// Cap on SQP iterations (QP solves) per step.
     pub max_iter: usize,
+    /// The QP Hessian (default [`HessianMode::Exact`]).
+    pub hessian: HessianMode,
     /// Real-time-iteration mode: at most this many SQP iterations per step,
     /// used instead of `max_iter` when set (a fixed small number, e.g. 1–3).
     pub rti_iterations: Option<usize>,
-    /// Stationarity tolerance, relative to `max(1, ‖∇J‖∞)`.
+    /// Stationarity tolerance on `‖∇_{q,σ} L‖∞`, relative to
+    /// `max(1, ‖∇J‖∞)` — the objective's own gradient (the slack's penalty
+    /// ρ is not part of the scale).
     pub tol_stationarity: f64,
     /// Feasibility tolerance on constraint rows (their units: rad, m, 1/m…).
     pub tol_feasibility: f64,
-    /// Complementarity tolerance, relative like stationarity.
+    /// Complementarity tolerance on the duality gap `Σ|sᵢzᵢ|`, relative to
+    /// `max(|J|, 1e-6)` (it bounds the objective's error).
     pub tol_complementarity: f64,
     /// Wall-clock budget of one step (`None`: unlimited).
     pub time_budget: Option<Duration>,
@@ -52,10 +71,11 @@ impl Default for PlannerSettings {
     fn default() -> Self {
         PlannerSettings {
             max_iter: 30,
+            hessian: HessianMode::Exact,
             rti_iterations: None,
-            tol_stationarity: 1e-6,
-            tol_feasibility: 1e-7,
-            tol_complementarity: 1e-6,
+            tol_stationarity: 1e-8,
+            tol_feasibility: 1e-9,
+            tol_complementarity: 1e-8,
             time_budget: None,
             regularization: 1e-9,
             terminal_penalty: 1e4,
@@ -92,6 +112,11 @@ pub enum PlannerError {
 }
 
 impl PlannerSettings {
+    /// Set the Hessian mode.
+    pub fn with_hessian(mut self, h: HessianMode) -> Self {
+        self.hessian = h;
+        self
+    }
     /// Set the SQP iteration cap.
     pub fn with_max_iter(mut self, n: usize) -> Self {
         self.max_iter = n;

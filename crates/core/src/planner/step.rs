@@ -61,7 +61,10 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
             if iterations == 0 {
                 self.slack = self.elastic_slack();
             }
-            self.linearize(rho, have_z);
+            if let Err((node, error)) = self.linearize(rho, have_z) {
+                status = PlanStatus::ModelFailure { node, error };
+                break;
+            }
             let feasible = self.feasible_rows();
             if feasible {
                 self.best.copy_from_slice(&self.traj);
@@ -69,12 +72,13 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
                 best_feasible = true;
             }
             // 2. KKT test with the last multipliers.
+            let (j0, v0) = self.objective_and_violation(false, self.slack);
             if have_z {
-                kkt = self.kkt();
+                kkt = self.kkt(j0);
                 let s = &self.settings;
                 if kkt.stationarity <= s.tol_stationarity * kkt.scale
                     && kkt.feasibility <= s.tol_feasibility
-                    && kkt.complementarity <= s.tol_complementarity * kkt.scale
+                    && kkt.complementarity <= s.tol_complementarity * kkt.gap_scale
                 {
                     status = if self.slack > s.tol_feasibility {
                         PlanStatus::TerminalRelaxed
@@ -143,76 +147,119 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
                 let zmax = self.z[r0..r1].iter().fold(0.0_f64, |m, v| m.max(v.abs()));
                 self.nu[t] = self.nu[t].max(1.1 * zmax + 1e-6);
             }
-            let (j0, v0) = self.objective_and_violation(false, self.slack);
-            let phi0 = j0 + rho * self.slack + v0;
             let dslack = self.x[l.slack()];
+            // (ν grew: the violation part of φ at the iterate again.)
+            let v0 = if v0 > 0.0 {
+                self.objective_and_violation(false, self.slack).1
+            } else {
+                v0
+            };
+            let phi0 = j0 + rho * self.slack + v0;
             // Predicted reduction of the QP model (its constraints hold, so
             // the linearized violation is zero after the step).
             self.hd.fill(0.0);
             self.qp.p.sym_upper_mul_add(&self.x, &mut self.hd);
             let dd: f64 = self.x.iter().map(|v| v * v).sum();
-            let dhd: f64 =
-                self.x.iter().zip(&self.hd).map(|(a, b)| a * b).sum::<f64>() - self.mu * dd;
+            // The model's own curvature: P less the LM damping μ, the
+            // inertia shift τ and the slack's damping.
+            let dsd: f64 = self
+                .x
+                .iter()
+                .zip(&self.diag_shift)
+                .map(|(d, t)| t * d * d)
+                .sum();
+            let dhd: f64 = self.x.iter().zip(&self.hd).map(|(a, b)| a * b).sum::<f64>()
+                - self.mu * dd
+                - dsd
+                - (self.settings.terminal_penalty - self.mu) * dslack * dslack;
             let gd: f64 = self.grad.iter().zip(&self.x).map(|(g, d)| g * d).sum();
             let predicted = -(gd + 0.5 * dhd) + v0;
-            for j in 1..=l.horizon as isize {
-                let s = l.store(j);
-                let v = l.var(j, 0).unwrap();
-                for c in 0..n {
-                    self.trial[s + c] = self.traj[s + c] + self.x[v + c];
+            // Backtracking line search on φ along the QP step (Armijo on the
+            // model's predicted reduction), then the damping update: μ falls
+            // ten-fold after a full step the model predicted well, rises
+            // after a shortened one, and a step no length of which lowers φ
+            // is rejected (μ raised, the QP solved again).
+            let mut alpha = 1.0;
+            let mut accepted = None;
+            for _ in 0..if self.settings.globalization { 12 } else { 1 } {
+                for jn in 1..=l.horizon as isize {
+                    let s = l.store(jn);
+                    let v = l.var(jn, 0).unwrap();
+                    for c in 0..n {
+                        self.trial[s + c] = self.traj[s + c] + alpha * self.x[v + c];
+                    }
                 }
-            }
-            self.trial[..2 * n].copy_from_slice(&self.traj[..2 * n]);
-            let ok = kinematics(
-                &self.model,
-                l,
-                &self.trial,
-                &mut self.tips,
-                &mut self.jacs,
-                false,
-            )
-            .is_ok();
-            let slack = if ok {
-                self.elastic_slack()
-            } else {
-                (self.slack + dslack).max(0.0)
-            };
-            let accept = if self.settings.globalization {
+                self.trial[..2 * n].copy_from_slice(&self.traj[..2 * n]);
+                // A second-order correction for the curvature limits: the
+                // trial point moves (by a second-order amount) back onto
+                // the model's curvature limits, so the linearized norms'
+                // own curvature is not charged by the merit (which would
+                // stall Newton steps at an active limit).
+                for jn in 1..=l.horizon as isize {
+                    let s = l.store(jn);
+                    self.model.project_to_curvature_limits(&mut self.trial[s..s + n]);
+                }
+                let ok = kinematics(
+                    &self.model,
+                    l,
+                    &self.trial,
+                    &mut self.tips,
+                    &mut self.jacs,
+                    false,
+                )
+                .is_ok();
+                // The trial slack is the QP's (σ + α·δσ), not the elastic
+                // one: a terminal violation of the trial point is priced in
+                // the merit at ν ≈ 1.1·|z_terminal| like any constraint's,
+                // not at ρ — pricing it at ρ = 1e4 rejects good Newton steps
+                // whose second-order error leaves the ball (Maratos effect).
+                let slack = (self.slack + alpha * dslack).max(0.0);
+                if !self.settings.globalization {
+                    accepted = Some(slack);
+                    break;
+                }
                 let (j1, v1) = if ok {
                     self.objective_and_violation(true, slack)
                 } else {
                     (f64::INFINITY, 0.0)
                 };
                 let actual = phi0 - (j1 + rho * slack + v1);
-                // Below the rounding noise of φ the ratio means nothing:
+                // Below the rounding noise of φ the test means nothing:
                 // accept a step that does not increase φ beyond it.
                 let noise = 1e-10 * (1.0 + phi0.abs());
-                let ratio = if predicted > noise {
-                    actual / predicted
-                } else if actual >= -noise {
-                    1.0
+                let good = if predicted > noise {
+                    actual >= 1e-4 * alpha * predicted
                 } else {
-                    -1.0
+                    actual >= -noise
                 };
-                if ratio >= 0.1 {
-                    if ratio > 0.75 {
-                        self.mu = (self.mu / 3.0).max(self.settings.regularization);
-                    } else if ratio < 0.25 {
-                        self.mu *= 3.0;
+                if std::env::var_os("SINEW_SQP_TRACE").is_some() {
+                    eprintln!(
+                        "it {iterations} a {alpha:.3} phi {phi0:.12e} pred {predicted:.3e} act {actual:.3e} mu {:.2e} shift {:.2e} |d| {:.2e} st {:.2e}",
+                        self.mu, self.shift, dd.sqrt(), kkt.stationarity
+                    );
+                }
+                if good {
+                    let ratio = if predicted > noise { actual / predicted } else { 1.0 };
+                    if alpha == 1.0 && ratio > 0.5 {
+                        self.mu = (self.mu / 10.0).max(self.settings.regularization);
+                    } else if alpha < 1.0 {
+                        self.mu = (self.mu * 2.0).max(self.settings.regularization);
                     }
-                    true
-                } else {
+                    accepted = Some(slack);
+                    break;
+                }
+                alpha *= 0.5;
+            }
+            match accepted {
+                Some(slack) => {
+                    std::mem::swap(&mut self.traj, &mut self.trial);
+                    self.slack = slack;
+                }
+                None => {
                     self.mu = (self.mu * 10.0)
                         .max(1e-4 * self.hscale)
                         .min(1e12 * self.hscale);
-                    false
                 }
-            } else {
-                true
-            };
-            if accept {
-                std::mem::swap(&mut self.traj, &mut self.trial);
-                self.slack = slack;
             }
         }
         let mut kept_previous = false;

@@ -37,6 +37,22 @@ impl KinematicModel for Arm {
         jac[(2, 1)] = -b.sin() * 0.5;
         self.tip_pose(q)
     }
+    fn tip_position_hessian(&self, q: &[f64], h: &mut [f64]) -> Result<Vector3<f64>, ModelError> {
+        let (a, b) = (q[0], q[1]);
+        let (sa, ca, sb, cb) = (a.sin(), a.cos(), b.sin(), b.cos());
+        // Per axis: [∂aa, ∂ab, ∂ba, ∂bb] of p = 0.5 (ca sb, sa sb, cb).
+        let blocks = [
+            [-ca * sb, -sa * cb, -sa * cb, -ca * sb],
+            [-sa * sb, ca * cb, ca * cb, -sa * sb],
+            [0.0, 0.0, 0.0, -cb],
+        ];
+        for (d, blk) in blocks.iter().enumerate() {
+            for (k, v) in blk.iter().enumerate() {
+                h[d * 4 + k] = 0.5 * v;
+            }
+        }
+        Ok(self.tip_pose(q)?.translation.vector)
+    }
     fn backbone_poses(&self, q: &[f64], _: usize, out: &mut Vec<Pose>) -> Result<(), ModelError> {
         out.clear();
         out.push(self.tip_pose(q)?);
@@ -152,7 +168,7 @@ fn gradient_hessian_and_constraint_rows_match_finite_differences() {
     };
     p.traj.copy_from_slice(&x0);
     kinematics(&p.model, p.layout, &p.traj, &mut p.tips, &mut p.jacs, true).unwrap();
-    p.linearize(0.0, false);
+    p.linearize(0.0, false).unwrap();
     p.assemble_hessian();
     let grad = p.grad.clone();
     let b0 = p.qp.b.clone();
@@ -175,11 +191,11 @@ fn gradient_hessian_and_constraint_rows_match_finite_differences() {
             // Constraint rows: b(x) − b(x + h e_v) ≈ A e_v h (s = b − Aδ).
             p.traj.copy_from_slice(&xp);
             kinematics(&p.model, p.layout, &p.traj, &mut p.tips, &mut p.jacs, true).unwrap();
-            p.linearize(0.0, false);
+            p.linearize(0.0, false).unwrap();
             let bp = p.qp.b.clone();
             p.traj.copy_from_slice(&xm);
             kinematics(&p.model, p.layout, &p.traj, &mut p.tips, &mut p.jacs, true).unwrap();
-            p.linearize(0.0, false);
+            p.linearize(0.0, false).unwrap();
             let bm = p.qp.b.clone();
             let mut col = vec![0.0; a.nrows];
             let mut e = vec![0.0; a.ncols];

@@ -1,6 +1,6 @@
 //! Tip alignment (Eq. 16).
 
-use super::{node_block, CostTerm};
+use super::{node_block, CostTerm, NodeBlocks};
 use crate::model::KinematicModel;
 use crate::window::{Eval, Layout};
 
@@ -62,5 +62,35 @@ impl<M: KinematicModel + ?Sized> CostTerm<M> for Alignment {
                 }
             }
         }
+    }
+
+    /// `2 Σ_d w_d (J_dᵀJ_d + e_d ∇²p_d)` at every free node.
+    fn node_hessian(&mut self, e: &Eval<M>, blocks: &mut NodeBlocks) -> bool {
+        let l = e.layout;
+        let w = *self;
+        let wd = [
+            w.lambda_align * w.align[0],
+            w.lambda_align * w.align[1],
+            w.lambda_align * w.align[2],
+        ];
+        for j in 1..=l.horizon {
+            let Some(h) = e.tip_hessian(j) else {
+                return false;
+            };
+            let d = e.tip_error(j);
+            blocks.add_tip_curvature(j, [2.0 * wd[0] * d.x, 2.0 * wd[1] * d.y, 2.0 * wd[2] * d.z], h);
+            let jac = &e.jacs[j];
+            let n = l.n;
+            let b = blocks.block_mut(j);
+            for r in 0..n {
+                for c in 0..n {
+                    b[r * n + c] += 2.0
+                        * (wd[0] * jac[(0, r)] * jac[(0, c)]
+                            + wd[1] * jac[(1, r)] * jac[(1, c)]
+                            + wd[2] * jac[(2, r)] * jac[(2, c)]);
+                }
+            }
+        }
+        true
     }
 }

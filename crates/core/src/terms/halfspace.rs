@@ -1,6 +1,6 @@
 //! A half-space the tip must stay in (a user-style constraint).
 
-use super::{ConstraintKind, ConstraintTerm, Violation};
+use super::{ConstraintKind, ConstraintTerm, NodeBlocks, Violation};
 use crate::model::KinematicModel;
 use crate::qp::Cone;
 use crate::window::{Eval, Layout};
@@ -67,5 +67,20 @@ impl<M: KinematicModel + ?Sized> ConstraintTerm<M> for TipHalfSpace {
         for j in 1..=e.layout.horizon {
             v.add(-self.distance(&e.tips[j]));
         }
+    }
+    /// `−z_j n̂·∇²p(q_j)` at every free node.
+    fn node_hessian(&mut self, e: &Eval<M>, _: bool, z: &[f64], blocks: &mut NodeBlocks) -> bool {
+        for j in 1..=e.layout.horizon {
+            let Some(h) = e.tip_hessian(j) else {
+                return false;
+            };
+            let zj = z[j - 1];
+            blocks.add_tip_curvature(
+                j,
+                [-zj * self.normal.x, -zj * self.normal.y, -zj * self.normal.z],
+                h,
+            );
+        }
+        true
     }
 }

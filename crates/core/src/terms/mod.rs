@@ -39,6 +39,103 @@ pub trait CostTerm<M: KinematicModel + ?Sized> {
     /// Add the gradient to `grad` and write the Gauss-Newton Hessian entries
     /// (pattern order) into `hess`.
     fn linearize(&mut self, e: &Eval<M>, grad: &mut [f64], hess: &mut [f64]);
+    /// For the exact-Hessian planner: if this term's Hessian is separable by
+    /// node, add its exact Hessian (Gauss-Newton part and the
+    /// residual-weighted curvature `Σ 2w·r ∇²r`) per free node into `blocks`
+    /// and return `true`; the planner then uses these blocks (convexified)
+    /// instead of the entries [`linearize`](Self::linearize) wrote. The
+    /// default returns `false`: `linearize`'s Hessian is used, exact for
+    /// residuals linear in `q`.
+    fn node_hessian(&mut self, e: &Eval<M>, blocks: &mut NodeBlocks) -> bool {
+        let _ = (e, blocks);
+        false
+    }
+}
+
+/// Dense symmetric `n × n` Hessian blocks, one per free node `1 … T`
+/// (row-major, full storage), for the node-local curvature of the terms.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NodeBlocks {
+    n: usize,
+    data: Vec<f64>,
+    /// One contribution (`n²`) and the eigen-solver's work (`2n²`).
+    scratch: Vec<f64>,
+}
+
+impl NodeBlocks {
+    /// Zero blocks for `horizon` nodes of `n` coordinates.
+    pub fn new(n: usize, horizon: usize) -> Self {
+        NodeBlocks {
+            n,
+            data: vec![0.0; n * n * horizon],
+            scratch: vec![0.0; 3 * n * n],
+        }
+    }
+    /// Coordinates per node.
+    pub fn n(&self) -> usize {
+        self.n
+    }
+    /// Set every block to zero.
+    pub fn clear(&mut self) {
+        self.data.fill(0.0);
+    }
+    /// The block of free node `j` (1 … T), row-major `n × n`.
+    pub fn block_mut(&mut self, j: usize) -> &mut [f64] {
+        let k = self.n * self.n;
+        &mut self.data[(j - 1) * k..j * k]
+    }
+    /// The block of free node `j` (1 … T).
+    pub fn block(&self, j: usize) -> &[f64] {
+        let k = self.n * self.n;
+        &self.data[(j - 1) * k..j * k]
+    }
+    /// Add one term's contribution to the block of node `j`: `fill` writes
+    /// it (row-major `n × n`, starting from zero, with
+    /// [`add_tip_curvature_to`](Self::add_tip_curvature_to) at hand); with
+    /// `convexify` its negative eigenvalues are clipped to zero first (a
+    /// term may ask for this where its exact curvature only slows the
+    /// iteration, e.g. a penalty-bound multiplier).
+    pub fn add_contribution(&mut self, j: usize, convexify: bool, fill: impl FnOnce(&mut [f64])) {
+        let k = self.n * self.n;
+        let (c, work) = self.scratch.split_at_mut(k);
+        c.fill(0.0);
+        fill(c);
+        if convexify {
+            crate::planner::clip_eigenvalues(c, self.n, 0.0, work);
+        }
+        let n = self.n;
+        let b = &mut self.data[(j - 1) * n * n..j * n * n];
+        for (o, v) in b.iter_mut().zip(self.scratch[..k].iter()) {
+            *o += v;
+        }
+    }
+
+    /// Add `Σ_d w_d ∇²p_d` of a tip Hessian (`3·n·n`) to the `n × n` matrix
+    /// `out`.
+    pub fn add_tip_curvature_to(out: &mut [f64], w: [f64; 3], tip_hessian: &[f64]) {
+        let k = out.len();
+        for (d, wd) in w.iter().enumerate() {
+            if *wd != 0.0 {
+                for (o, h) in out.iter_mut().zip(&tip_hessian[d * k..(d + 1) * k]) {
+                    *o += wd * h;
+                }
+            }
+        }
+    }
+
+    /// Add `Σ_d w_d ∇²p_d` of a tip Hessian (`3·n·n`, layout of
+    /// `tip_position_hessian`) to the block of node `j`.
+    pub fn add_tip_curvature(&mut self, j: usize, w: [f64; 3], tip_hessian: &[f64]) {
+        let k = self.n * self.n;
+        let b = self.block_mut(j);
+        for (d, wd) in w.iter().enumerate() {
+            if *wd != 0.0 {
+                for (o, h) in b.iter_mut().zip(&tip_hessian[d * k..(d + 1) * k]) {
+                    *o += wd * h;
+                }
+            }
+        }
+    }
 }
 
 /// What a constraint limits (for reports).
@@ -115,6 +212,16 @@ pub trait ConstraintTerm<M: KinematicModel + ?Sized> {
     /// last QP).
     fn add_hessian(&mut self, e: &Eval<M>, conic: bool, z: &[f64], hess: &mut [f64]) {
         let _ = (e, conic, z, hess);
+    }
+    /// For the exact-Hessian planner: if this term's rows depend on the
+    /// configuration node by node, add the exact multiplier-weighted
+    /// curvature `−Σ_r z_r ∇²s_r(q)` (rows `s(q) ∈ K`, Lagrangian
+    /// `L = J − zᵀs`) per free node into `blocks` and return `true`; the
+    /// planner then ignores [`add_hessian`](Self::add_hessian)'s entries. The
+    /// default returns `false` (`add_hessian` is used).
+    fn node_hessian(&mut self, e: &Eval<M>, conic: bool, z: &[f64], blocks: &mut NodeBlocks) -> bool {
+        let _ = (e, conic, z, blocks);
+        false
     }
 }
 

@@ -1,6 +1,6 @@
 //! The slack-relaxed terminal constraint (Eq. 17).
 
-use super::{node_block, ConstraintKind, ConstraintTerm, Violation};
+use super::{node_block, ConstraintKind, ConstraintTerm, NodeBlocks, Violation};
 use crate::model::KinematicModel;
 use crate::qp::Cone;
 use crate::window::{Eval, Layout};
@@ -126,5 +126,56 @@ impl<M: KinematicModel + ?Sized> ConstraintTerm<M> for Terminal {
                 k += 1;
             }
         }
+    }
+    /// Exact curvature at node T. Conic rows `s = (ε + σ, e(q_T))`: the
+    /// cone is exact in the QP, so only `−Σ_d z_{1+d} ∇²p_d`. QP-only rows
+    /// `ε + σ − uᵀe(q_T)` (the tangent row stands for `ε + σ − ‖e‖`):
+    /// `z₀ ∇²‖e‖ + Σ_{r≥1} z_r u_rᵀ∇²p`, with
+    /// `∇²‖e‖ = Jᵀ(I − êêᵀ)J/‖e‖ + Σ_d ê_d ∇²p_d`.
+    fn node_hessian(&mut self, e: &Eval<M>, conic: bool, z: &[f64], blocks: &mut NodeBlocks) -> bool {
+        let l = e.layout;
+        let t = l.horizon;
+        let Some(h) = e.tip_hessian(t) else {
+            return false;
+        };
+        if conic {
+            blocks.add_contribution(t, e.slack > 0.0, |b| {
+                NodeBlocks::add_tip_curvature_to(b, [-z[1], -z[2], -z[3]], h);
+            });
+            return true;
+        }
+        let err = e.tip_error(t);
+        let norm = err.norm().max(1e-9);
+        let hat = err / norm;
+        let dirs = [
+            Vector3::x(),
+            -Vector3::x(),
+            Vector3::y(),
+            -Vector3::y(),
+            Vector3::z(),
+            -Vector3::z(),
+        ];
+        let mut w = hat * z[0];
+        for (u, zr) in dirs.iter().zip(&z[1..]) {
+            w += u * *zr;
+        }
+        let lambda = z[0] / norm;
+        let jac = &e.jacs[t];
+        let n = l.n;
+        // While the slack is positive the multiplier sits at the penalty ρ
+        // and the exact curvature ρ·ê·∇²p only slows the iteration: then
+        // its positive part is used (exact again once σ = 0).
+        blocks.add_contribution(t, e.slack > 0.0, |b| {
+            NodeBlocks::add_tip_curvature_to(b, [w.x, w.y, w.z], h);
+            for r in 0..n {
+                let jr = Vector3::new(jac[(0, r)], jac[(1, r)], jac[(2, r)]);
+                let pr = jr - hat * hat.dot(&jr);
+                for c in 0..n {
+                    let jc = Vector3::new(jac[(0, c)], jac[(1, c)], jac[(2, c)]);
+                    b[r * n + c] += lambda * jc.dot(&pr);
+                }
+            }
+        });
+        true
     }
 }
