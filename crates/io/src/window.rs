@@ -139,7 +139,10 @@ impl SolverOptions {
     /// Apply the options to default planner settings; `field` errors name
     /// the offending option.
     pub fn settings(&self) -> Result<PlannerSettings, (String, String)> {
-        let mut s = PlannerSettings::default().with_warm_start(WarmStart::Cold);
+        // One window, offline: a cold start may need many SQP iterations.
+        let mut s = PlannerSettings::default()
+            .with_warm_start(WarmStart::Cold)
+            .with_max_iter(200);
         if let Some(v) = self.max_iter {
             s.max_iter = v;
         }

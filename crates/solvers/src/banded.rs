@@ -315,7 +315,7 @@ impl QpSolver for BandedIpm {
             rhs: vec![0.0; n],
             tmp_m: vec![0.0; m],
             max_iter: s.max_iter.unwrap_or(60),
-            tol: s.tolerance.unwrap_or(1e-9),
+            tol: s.tolerance.unwrap_or(1e-11),
             time_limit: s.time_limit,
             ready: true,
         };

@@ -131,6 +131,52 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
         // curvature is negative are damped.
         self.shift = 0.0;
         if self.settings.hessian == HessianMode::Exact {
+            // Active linear rows (positive multiplier) add c·aᵣaᵣᵀ, c = the
+            // mean diagonal: an augmented-Lagrangian term that leaves the
+            // QP's step unchanged while the row stays active (its gradient
+            // lies along aᵣ, which the multiplier absorbs) but makes P
+            // positive definite where only the reduced Hessian is.
+            let zmax = self.z.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
+            let c = self.hscale;
+            let p = &mut self.qp.p.nzval;
+            let av = &self.qp.a.nzval;
+            // Active: a positive multiplier and (at this linearization) a
+            // slack within 1e-6 of the bound.
+            for (r, w) in self.aug_ptr.windows(2).enumerate() {
+                if self.z[r] > 1e-9 * zmax.max(1e-300) && self.qp.b[r] <= 1e-6 {
+                    for &(slot, ki, kj) in &self.aug[w[0]..w[1]] {
+                        let v = c * av[ki] * av[kj];
+                        p[slot] += v;
+                    }
+                }
+            }
+            // Active second-order cones (on the boundary ‖u‖ = t with a
+            // positive multiplier): c·nnᵀ with n = Aᵀ(1, −û), the normal of
+            // the cone's boundary in the step's space.
+            let mut row = 0;
+            for (k, cone) in self.qp.cones.iter().enumerate() {
+                let d = cone.dim();
+                if let Cone::SecondOrder(_) = cone {
+                    let sb = &self.qp.b[row..row + d];
+                    let un = sb[1..].iter().map(|v| v * v).sum::<f64>().sqrt();
+                    if self.z[row] > 1e-9 * zmax.max(1e-300) && un - sb[0] >= -1e-6 && un > 0.0 {
+                        let w = |r: u32| {
+                            if r == 0 {
+                                1.0
+                            } else {
+                                -sb[r as usize] / un
+                            }
+                        };
+                        for &(slot, ki, kj, ri, rj, twice) in
+                            &self.soc_aug[self.soc_ptr[k]..self.soc_ptr[k + 1]]
+                        {
+                            let v = c * w(ri) * w(rj) * av[ki] * av[kj];
+                            p[slot] += if twice { 2.0 * v } else { v };
+                        }
+                    }
+                }
+                row += d;
+            }
             let n = self.layout.n;
             self.node_shift.fill(0.0);
             self.diag_shift.fill(0.0);

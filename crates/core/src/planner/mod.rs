@@ -119,6 +119,14 @@ pub struct Planner<M: KinematicModel, S: QpSolver> {
     con_in_blocks: Vec<bool>,
     /// First slot of the node blocks' pattern (upper triangles, nodes 1 … T).
     block_start: usize,
+    /// Per row, the range in `aug` of (P slot, A entry, A entry) products
+    /// that add `c·aᵣaᵣᵀ` for an active linear row (exact mode).
+    aug_ptr: Vec<usize>,
+    aug: Vec<(usize, usize, usize)>,
+    /// Per cone, the range in `soc_aug` of (P slot, A entry, A entry, row
+    /// in cone, row in cone, counted twice) for second-order cones.
+    soc_ptr: Vec<usize>,
+    soc_aug: Vec<(usize, usize, usize, u32, u32, bool)>,
     /// Inertia test of the exact Hessian.
     chol: convexify::BandCholesky,
     /// Largest shift added by the inertia correction at the last assembly.
@@ -261,6 +269,70 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
         a_entries.push((rows, layout.slack()));
         rows += 1;
         let a = Pattern::build(rows, nvar, &a_entries);
+        // Augmentation of active rows (exact mode): per linear row, the P
+        // slots of the pairs of its entries (upper triangle) that the P
+        // pattern has.
+        let mut aug_ptr = vec![0usize];
+        let mut aug = Vec::new();
+        let mut soc_ptr = vec![0usize];
+        let mut soc_aug = Vec::new();
+        if exact {
+            use std::collections::HashMap;
+            let mut pslot = HashMap::new();
+            for c in 0..nvar {
+                for k in p.matrix.colptr[c]..p.matrix.colptr[c + 1] {
+                    pslot.insert((p.matrix.rowval[k], c), k);
+                }
+            }
+            let mut by_row: Vec<Vec<(usize, usize)>> = vec![Vec::new(); rows];
+            for c in 0..nvar {
+                for k in a.matrix.colptr[c]..a.matrix.colptr[c + 1] {
+                    by_row[a.matrix.rowval[k]].push((c, k));
+                }
+            }
+            let mut row = 0;
+            for cone in &cones {
+                for _ in 0..cone.dim() {
+                    if matches!(cone, Cone::Nonnegative(_) | Cone::Zero(_)) {
+                        let e = &by_row[row];
+                        for (i, &(ci, ki)) in e.iter().enumerate() {
+                            for &(cj, kj) in &e[i..] {
+                                let key = (ci.min(cj), ci.max(cj));
+                                if let Some(&slot) = pslot.get(&key) {
+                                    aug.push((slot, ki, kj));
+                                }
+                            }
+                        }
+                    }
+                    aug_ptr.push(aug.len());
+                    row += 1;
+                }
+            }
+            // Second-order cones: all pairs of entries across the cone's rows
+            // (weighted per iteration by the boundary normal).
+            let mut row = 0;
+            for cone in &cones {
+                let d = cone.dim();
+                if let Cone::SecondOrder(_) = cone {
+                    let entries: Vec<(usize, usize, usize)> = (row..row + d)
+                        .flat_map(|r| by_row[r].iter().map(move |&(c, k)| (r - row, c, k)))
+                        .collect();
+                    for (i, &(ri, ci, ki)) in entries.iter().enumerate() {
+                        for &(rj, cj, kj) in &entries[i..] {
+                            let key = (ci.min(cj), ci.max(cj));
+                            if let Some(&slot) = pslot.get(&key) {
+                                // Off-diagonal pairs of one column appear twice
+                                // in nnᵀ: count both orders there.
+                                let twice = ci == cj && (ri != rj || ki != kj);
+                                soc_aug.push((slot, ki, kj, ri as u32, rj as u32, twice));
+                            }
+                        }
+                    }
+                }
+                soc_ptr.push(soc_aug.len());
+                row += d;
+            }
+        }
         let traj_len = layout.traj_len();
         let window = Window {
             dt: 1.0,
@@ -295,6 +367,10 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
             constraints,
             a_vals: vec![0.0; a_entries.len()],
             a_slot: a.slot,
+            aug_ptr,
+            aug,
+            soc_ptr,
+            soc_aug,
             a_range,
             row_range,
             nu: vec![0.0; kinds.len()],

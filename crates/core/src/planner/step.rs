@@ -234,8 +234,9 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
                 };
                 if std::env::var_os("SINEW_SQP_TRACE").is_some() {
                     eprintln!(
-                        "it {iterations} a {alpha:.3} phi {phi0:.12e} pred {predicted:.3e} act {actual:.3e} mu {:.2e} shift {:.2e} |d| {:.2e} st {:.2e}",
-                        self.mu, self.shift, dd.sqrt(), kkt.stationarity
+                        "it {iterations} a {alpha:.3} phi {phi0:.12e} pred {predicted:.3e} act {actual:.3e} mu {:.2e} shift {:.2e} |d| {:.2e} st {:.2e} nodes {:?}",
+                        self.mu, self.shift, dd.sqrt(), kkt.stationarity,
+                        self.node_shift.iter().enumerate().filter(|(_, v)| **v > 0.0).map(|(i, _)| i + 1).collect::<Vec<_>>()
                     );
                 }
                 if good {

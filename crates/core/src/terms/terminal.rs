@@ -167,12 +167,17 @@ impl<M: KinematicModel + ?Sized> ConstraintTerm<M> for Terminal {
         // its positive part is used (exact again once σ = 0).
         blocks.add_contribution(t, e.slack > 0.0, |b| {
             NodeBlocks::add_tip_curvature_to(b, [w.x, w.y, w.z], h);
+            // λ·Jᵀ(I − êêᵀ)J/‖e‖ is the norm's curvature; the active
+            // constraint pins the step along Jᵀê, where we add λ·JᵀêêᵀJ/‖e‖
+            // too (an augmented-Lagrangian term: it changes the step only
+            // at second order while the ball is active, and keeps the QP
+            // convex where the reduced Hessian is). So: λ·JᵀJ/‖e‖.
+            let _ = hat;
             for r in 0..n {
                 let jr = Vector3::new(jac[(0, r)], jac[(1, r)], jac[(2, r)]);
-                let pr = jr - hat * hat.dot(&jr);
                 for c in 0..n {
                     let jc = Vector3::new(jac[(0, c)], jac[(1, c)], jac[(2, c)]);
-                    b[r * n + c] += lambda * jc.dot(&pr);
+                    b[r * n + c] += lambda * jc.dot(&jr);
                 }
             }
         });
