@@ -11,6 +11,8 @@
 //! slacks at the start point), floored away from the boundary. Every buffer
 //! is allocated in `setup`; `solve` allocates nothing.
 
+#![allow(clippy::needless_range_loop)]
+
 use sinew_core::qp::{
     Cone, QpCapabilities, QpError, QpInfo, QpProblem, QpSettings, QpSolver, QpStatus,
 };

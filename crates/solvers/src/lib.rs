@@ -7,6 +7,7 @@
 //! | --- | --- | --- | --- |
 //! | [`ClarabelQp`] (default) | zero, nonnegative, second-order (exact curvature) | no | pure Rust interior point |
 //! | [`BandedIpm`] | nonnegative (norms linearized) | no | sinew's own banded interior point, for node-ordered problems |
+//! | [`StageIpm`] | zero, nonnegative (norms linearized) | yes | stage-structured interior point: needs [`QpProblem::stages`](sinew_core::qp::QpProblem::stages) |
 //! | `OsqpQp` (feature `osqp`) | zero, nonnegative | yes | ADMM (C library), polished |
 #![warn(missing_docs)]
 
@@ -14,26 +15,29 @@ pub mod banded;
 pub mod clarabel;
 #[cfg(feature = "osqp")]
 pub mod osqp;
+pub mod stage;
 
 pub use crate::banded::BandedIpm;
 pub use crate::clarabel::ClarabelQp;
 #[cfg(feature = "osqp")]
 pub use crate::osqp::OsqpQp;
+pub use crate::stage::StageIpm;
 
 /// The backends compiled into this build, by name.
 pub fn available() -> &'static [&'static str] {
     if cfg!(feature = "osqp") {
-        &["clarabel", "banded", "osqp"]
+        &["clarabel", "banded", "stage", "osqp"]
     } else {
-        &["clarabel", "banded"]
+        &["clarabel", "banded", "stage"]
     }
 }
 
-/// A backend by name (`clarabel`, `osqp`), boxed.
+/// A backend by name (`clarabel`, `banded`, `stage`, `osqp`), boxed.
 pub fn by_name(name: &str) -> Option<Box<dyn sinew_core::qp::QpSolver>> {
     match name {
         "clarabel" => Some(Box::new(ClarabelQp::new())),
         "banded" => Some(Box::new(BandedIpm::new())),
+        "stage" => Some(Box::new(StageIpm::new())),
         #[cfg(feature = "osqp")]
         "osqp" => Some(Box::new(OsqpQp::new())),
         _ => None,
