@@ -46,9 +46,14 @@
 //!   as [`QpStatus::NumericalError`]; it is never replaced.
 //! * **Start**: cold — `x` from `(P + AᵀA + δI)x = −q + Aᵀb`, `s = b − Ax`
 //!   and `z = −s` shifted into the interior (CVXOPT's rule, scaled by
-//!   `‖q‖/‖b‖`). Warm — `x` and `z` given, `s = b − Ax`, then `s` and `z`
-//!   floored at `θ = max(1e-4·(1 + ‖b‖∞)…)` (see [`StageIpm::solve`]) so the
-//!   path can re-centre without throwing the active set away.
+//!   `‖q‖/‖b‖`). Warm — `x` and `z` given, `s = b − Ax`; used only when
+//!   the warm point's relative primal infeasibility and dual residual are
+//!   both ≤ 0.05 (otherwise the solve starts cold). Then each pair is
+//!   raised to `s·z ≥ μ₀` with `μ₀ = max(θ_s·θ_z, Σ|s₀|·z_w / m)`,
+//!   `θ_s = 1e-6·(1 + ‖b‖∞)`, `θ_z = 1e-6·(1 + ‖q‖∞)/(1 + ‖b‖∞)`, by raising
+//!   the relatively smaller of the two: active rows keep their multiplier
+//!   and get a small slack, inactive rows keep their slack and get a small
+//!   multiplier, so the path re-centres without losing the active set.
 //! * **Termination** (`ε = tolerance`, default 1e-9):
 //!   `‖Ax + s − b‖∞ ≤ ε(1 + max(‖b‖∞, ‖Ax‖∞, ‖s‖∞))`,
 //!   `‖Px + q + Aᵀz‖∞ ≤ ε(1 + max(‖q‖∞, ‖Px‖∞, ‖Aᵀz‖∞))`,
@@ -79,6 +84,12 @@ use std::time::{Duration, Instant};
 const INEQ: u8 = 0;
 /// Row-kind tag: an equality (`Zero`) row.
 const EQ: u8 = 1;
+/// A warm start whose relative primal infeasibility or dual residual exceeds
+/// this is not used (the solve starts cold): a start far from the path
+/// costs more iterations than the cold start.
+const WARM_MAX_RESIDUAL: f64 = 0.05;
+/// Relative floor of warm-started slacks and multipliers (see the module docs).
+const WARM_FLOOR: f64 = 1e-6;
 
 /// A stage-structured primal-dual interior-point backend (see the module
 /// documentation).
@@ -684,25 +695,68 @@ impl QpSolver for StageIpm {
         let warm = warm.filter(|(wx, wz)| fin(wx) && fin(wz));
 
         // ---- Starting point.
-        match warm {
-            Some((wx, wz)) => {
-                self.x.copy_from_slice(wx);
-                let mut ax = std::mem::take(&mut self.ax);
-                self.a_mul(&self.x, &mut ax);
-                let theta_s = 1e-4 * (1.0 + bnorm);
-                let theta_z = 1e-4 * (1.0 + qnorm) / (1.0 + bnorm);
+        let mut cold = true;
+        if let Some((wx, wz)) = warm {
+            // Quality of the warm point: relative primal infeasibility of
+            // x_w and relative dual residual of (x_w, z_w).
+            self.x.copy_from_slice(wx);
+            let mut ax = std::mem::take(&mut self.ax);
+            self.a_mul(&self.x, &mut ax);
+            self.ax = ax;
+            let mut pinf = 0.0_f64;
+            let mut comp = 0.0;
+            for r in 0..m {
+                let s0 = p.b[r] - self.ax[r];
+                if self.kind[r] == INEQ {
+                    pinf = pinf.max(-s0);
+                    comp += s0.abs() * wz[r].max(0.0);
+                } else {
+                    pinf = pinf.max(s0.abs());
+                }
+            }
+            self.px.fill(0.0);
+            p.p.sym_upper_mul_add(&self.x, &mut self.px);
+            let mut atz = std::mem::take(&mut self.atz);
+            self.at_mul(wz, &mut atz);
+            self.atz = atz;
+            let mut dres = 0.0_f64;
+            for i in 0..n {
+                dres = dres.max((self.px[i] + p.q[i] + self.atz[i]).abs());
+            }
+            let dscale = 1.0 + qnorm.max(norm_inf(&self.px)).max(norm_inf(&self.atz));
+            let quality = (pinf / (1.0 + bnorm)).max(dres / dscale);
+            if quality <= WARM_MAX_RESIDUAL {
+                cold = false;
+                // Floors θ_s, θ_z and a target complementarity μ₀: every
+                // pair (s, z) is raised so that s·z ≥ μ₀, raising the
+                // relatively smaller of the two (active rows keep their
+                // multiplier, inactive rows their slack).
+                let theta_s = WARM_FLOOR * (1.0 + bnorm);
+                let theta_z = WARM_FLOOR * (1.0 + qnorm) / (1.0 + bnorm);
+                let mu0 = (theta_s * theta_z).max(comp / self.m_ineq.max(1) as f64);
                 for r in 0..m {
                     if self.kind[r] == INEQ {
-                        self.s[r] = (p.b[r] - ax[r]).max(theta_s);
-                        self.z[r] = wz[r].max(theta_z);
+                        let s1 = (p.b[r] - self.ax[r]).max(1e-3 * theta_s);
+                        let z1 = wz[r].max(1e-3 * theta_z);
+                        if s1 * z1 >= mu0 {
+                            self.s[r] = s1;
+                            self.z[r] = z1;
+                        } else if s1 / theta_s >= z1 / theta_z {
+                            self.s[r] = s1;
+                            self.z[r] = mu0 / s1;
+                        } else {
+                            self.z[r] = z1;
+                            self.s[r] = mu0 / z1;
+                        }
                     } else {
                         self.s[r] = 0.0;
                         self.z[r] = wz[r];
                     }
                 }
-                self.ax = ax;
             }
-            None => {
+        }
+        if cold {
+            {
                 for r in 0..m {
                     self.w[r] = if self.kind[r] == INEQ { 1.0 } else { w_eq };
                 }

@@ -555,5 +555,15 @@ proptest! {
         let iw = s.solve(&p, Some((&xs, &zs)), &mut x, &mut z).unwrap();
         prop_assert_eq!(iw.status, QpStatus::Solved);
         prop_assert!((objective(&p, &x) - fc).abs() <= 1e-8 * (1.0 + fc.abs()));
+        // A poor warm start (the solution of another QP of the same
+        // structure) still converges.
+        let other = random_qp(t, nx, globals, reach, eq_rows, seed.wrapping_add(1));
+        let (io, xo, zo) = solve_tol(StageIpm::new(), &other, None, tol);
+        if io.status == QpStatus::Solved {
+            let ib = s.solve(&p, Some((&xo, &zo)), &mut x, &mut z).unwrap();
+            eprintln!("poor warm start: {} iterations (cold {})", ib.iterations, is.iterations);
+            prop_assert_eq!(ib.status, QpStatus::Solved);
+            prop_assert!((objective(&p, &x) - fc).abs() <= 1e-8 * (1.0 + fc.abs()));
+        }
     }
 }
