@@ -91,6 +91,118 @@ const WARM_MAX_RESIDUAL: f64 = 0.05;
 /// Relative floor of warm-started slacks and multipliers (see the module docs).
 const WARM_FLOOR: f64 = 1e-6;
 
+/// Rows of `A` grouped by their number of nonzeros, in the solver's internal
+/// row order (equality rows first, then inequality rows). Row indices are
+/// internal; `src` indexes `A.nzval`; `tgt` are normal-matrix storage indices.
+#[derive(Default, Debug, Clone)]
+struct Rows {
+    /// Rows without entries.
+    empty: Vec<u32>,
+    /// One nonzero (bounds): row, column, value, source, diagonal target.
+    one_row: Vec<u32>,
+    one_col: Vec<u32>,
+    one_val: Vec<f64>,
+    one_src: Vec<u32>,
+    one_tgt: Vec<u32>,
+    /// Two nonzeros (rate limits, linearized norms): targets are the two
+    /// diagonals and the off-diagonal.
+    two_row: Vec<u32>,
+    two_col: Vec<[u32; 2]>,
+    two_val: Vec<[f64; 2]>,
+    two_src: Vec<[u32; 2]>,
+    two_tgt: Vec<[u32; 3]>,
+    /// More nonzeros: CSR, and `½k(k+1)` targets per row.
+    gen_row: Vec<u32>,
+    gen_ptr: Vec<u32>,
+    gen_col: Vec<u32>,
+    gen_val: Vec<f64>,
+    gen_src: Vec<u32>,
+    gen_tptr: Vec<u32>,
+    gen_tgt: Vec<u32>,
+}
+
+impl Rows {
+    fn load(&mut self, nz: &[f64]) {
+        for (v, &k) in self.one_val.iter_mut().zip(&self.one_src) {
+            *v = nz[k as usize];
+        }
+        for (v, k) in self.two_val.iter_mut().zip(&self.two_src) {
+            *v = [nz[k[0] as usize], nz[k[1] as usize]];
+        }
+        for (v, &k) in self.gen_val.iter_mut().zip(&self.gen_src) {
+            *v = nz[k as usize];
+        }
+    }
+
+    /// `out = A x`.
+    fn mul(&self, x: &[f64], out: &mut [f64]) {
+        for &r in &self.empty {
+            out[r as usize] = 0.0;
+        }
+        for ((&r, &c), &v) in self.one_row.iter().zip(&self.one_col).zip(&self.one_val) {
+            out[r as usize] = v * x[c as usize];
+        }
+        for ((&r, c), v) in self.two_row.iter().zip(&self.two_col).zip(&self.two_val) {
+            out[r as usize] = v[0] * x[c[0] as usize] + v[1] * x[c[1] as usize];
+        }
+        for (g, &r) in self.gen_row.iter().enumerate() {
+            let (a, b) = (self.gen_ptr[g] as usize, self.gen_ptr[g + 1] as usize);
+            let mut acc = 0.0;
+            for (&c, &v) in self.gen_col[a..b].iter().zip(&self.gen_val[a..b]) {
+                acc += v * x[c as usize];
+            }
+            out[r as usize] = acc;
+        }
+    }
+
+    /// `out = Aᵀ y`.
+    fn mul_t(&self, y: &[f64], out: &mut [f64]) {
+        out.fill(0.0);
+        for ((&r, &c), &v) in self.one_row.iter().zip(&self.one_col).zip(&self.one_val) {
+            out[c as usize] += v * y[r as usize];
+        }
+        for ((&r, c), v) in self.two_row.iter().zip(&self.two_col).zip(&self.two_val) {
+            let yr = y[r as usize];
+            out[c[0] as usize] += v[0] * yr;
+            out[c[1] as usize] += v[1] * yr;
+        }
+        for (g, &r) in self.gen_row.iter().enumerate() {
+            let yr = y[r as usize];
+            let (a, b) = (self.gen_ptr[g] as usize, self.gen_ptr[g + 1] as usize);
+            for (&c, &v) in self.gen_col[a..b].iter().zip(&self.gen_val[a..b]) {
+                out[c as usize] += v * yr;
+            }
+        }
+    }
+
+    /// `h += Aᵀ diag(w) A` at the precomputed storage positions.
+    fn add_normal(&self, w: &[f64], h: &mut [f64]) {
+        for ((&r, &t), &v) in self.one_row.iter().zip(&self.one_tgt).zip(&self.one_val) {
+            h[t as usize] += w[r as usize] * v * v;
+        }
+        for ((&r, t), v) in self.two_row.iter().zip(&self.two_tgt).zip(&self.two_val) {
+            let w0 = w[r as usize] * v[0];
+            h[t[0] as usize] += w0 * v[0];
+            h[t[1] as usize] += w[r as usize] * v[1] * v[1];
+            h[t[2] as usize] += w0 * v[1];
+        }
+        for (g, &r) in self.gen_row.iter().enumerate() {
+            let (a, b) = (self.gen_ptr[g] as usize, self.gen_ptr[g + 1] as usize);
+            let vals = &self.gen_val[a..b];
+            let tg = &self.gen_tgt[self.gen_tptr[g] as usize..self.gen_tptr[g + 1] as usize];
+            let wr = w[r as usize];
+            let mut t = 0;
+            for (k, &vk) in vals.iter().enumerate() {
+                let wk = wr * vk;
+                for &vl in &vals[..=k] {
+                    h[tg[t] as usize] += wk * vl;
+                    t += 1;
+                }
+            }
+        }
+    }
+}
+
 /// A stage-structured primal-dual interior-point backend (see the module
 /// documentation).
 #[derive(Default, Debug, Clone)]
@@ -98,33 +210,29 @@ pub struct StageIpm {
     ready: bool,
     n: usize,
     m: usize,
+    /// Equality rows come first internally: rows `0..me` are equalities.
+    me: usize,
     nnz_p: usize,
     nnz_a: usize,
-    /// Per row of A: kind (`INEQ`/`EQ`).
-    kind: Vec<u8>,
-    /// CSR copy of A: row pointers, columns, source index into A's `nzval`.
-    rptr: Vec<u32>,
-    rcol: Vec<u32>,
-    rsrc: Vec<u32>,
-    rval: Vec<f64>,
-    /// Rows with one nonzero: (row, storage index of its diagonal).
-    bounds: Vec<(u32, u32)>,
-    /// Other rows, and for each its `½k(k+1)` storage targets (`gptr` into `gtgt`).
-    general: Vec<u32>,
-    gptr: Vec<u32>,
-    gtgt: Vec<u32>,
+    /// Internal row → problem row.
+    perm: Vec<u32>,
+    rows: Rows,
     /// Storage index of each P entry.
     ptgt: Vec<u32>,
-    /// Envelope: first column of each matrix row, and its row start in `h`.
+    /// Envelope: first column of each matrix row, and `hptr(i) − first(i)`
+    /// (so that entry `(i, j)` is at `base(i) + j`).
     first: Vec<u32>,
-    hptr: Vec<u32>,
+    base: Vec<usize>,
+    /// Storage index of each diagonal.
+    diag: Vec<u32>,
     /// `P` scattered into the envelope storage (once per solve).
     hp: Vec<f64>,
     /// Normal matrix, then its Cholesky factor.
     h: Vec<f64>,
     /// Reciprocal diagonal of the factor.
     inv_diag: Vec<f64>,
-    // Iterates and work vectors.
+    // Iterates and work vectors (rows in internal order).
+    b: Vec<f64>,
     x: Vec<f64>,
     s: Vec<f64>,
     z: Vec<f64>,
@@ -133,10 +241,12 @@ pub struct StageIpm {
     dz: Vec<f64>,
     ds_aff: Vec<f64>,
     dz_aff: Vec<f64>,
+    adx: Vec<f64>,
     rd: Vec<f64>,
     rp: Vec<f64>,
-    rc: Vec<f64>,
     w: Vec<f64>,
+    inv_s: Vec<f64>,
+    e: Vec<f64>,
     rhs: Vec<f64>,
     tmp_m: Vec<f64>,
     px: Vec<f64>,
@@ -148,10 +258,10 @@ pub struct StageIpm {
     tol: f64,
     tol_inf: f64,
     time_limit: Option<Duration>,
-    /// Number of inequality rows.
-    m_ineq: usize,
     /// Static regularization of the normal matrix (this solve).
     delta: f64,
+    /// Weight of equality rows (this solve).
+    w_eq: f64,
 }
 
 fn setup_err(msg: String) -> QpError {
@@ -165,7 +275,6 @@ fn norm_inf(v: &[f64]) -> f64 {
 
 #[inline]
 fn dot(a: &[f64], b: &[f64]) -> f64 {
-    // Four partial sums: independent chains the compiler can pipeline.
     let mut acc = [0.0; 4];
     let (ca, ra) = a.split_at(a.len() & !3);
     let (cb, rb) = b.split_at(ca.len());
@@ -182,16 +291,14 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
     s
 }
 
-/// Largest `α ≤ 1` with `v + α·dv ≥ 0` over inequality rows.
+/// Largest `α ≤ 1` with `v + α·dv ≥ 0`.
 #[inline]
-fn max_step(kind: &[u8], v: &[f64], dv: &[f64]) -> f64 {
-    let mut a = 1.0_f64;
-    for ((k, x), d) in kind.iter().zip(v).zip(dv) {
-        if *k == INEQ && *d < 0.0 {
-            a = a.min(-x / d);
-        }
+fn max_step(v: &[f64], dv: &[f64]) -> f64 {
+    let mut worst = 1.0_f64; // max of −dv/v, at least 1 (α ≤ 1)
+    for (x, d) in v.iter().zip(dv) {
+        worst = worst.max(-d / x);
     }
-    a
+    1.0 / worst
 }
 
 impl StageIpm {
@@ -205,75 +312,24 @@ impl StageIpm {
         self.h.len()
     }
 
-    /// Half-bandwidth of the stage part of the normal matrix, in variables
-    /// (largest `i − first(i)` over stage rows), found at setup.
+    /// Half-bandwidth of the normal matrix' envelope over the stage rows,
+    /// in variables (largest `i − first(i)`), found at setup.
     pub fn stage_bandwidth(&self) -> usize {
         self.first
             .iter()
             .enumerate()
+            .take(self.n)
             .map(|(i, &f)| i - f as usize)
             .max()
             .unwrap_or(0)
     }
 
-    #[inline]
-    fn at(&self, i: usize, j: usize) -> usize {
-        // j ≤ i, j ≥ first(i)
-        self.hptr[i] as usize + (j - self.first[i] as usize)
-    }
-
-    /// `out = A x` (row copy).
-    fn a_mul(&self, x: &[f64], out: &mut [f64]) {
-        for (r, o) in out.iter_mut().enumerate() {
-            let (a, b) = (self.rptr[r] as usize, self.rptr[r + 1] as usize);
-            let mut v = 0.0;
-            for k in a..b {
-                v += self.rval[k] * x[self.rcol[k] as usize];
-            }
-            *o = v;
-        }
-    }
-
-    /// `out = Aᵀ y`.
-    fn at_mul(&self, y: &[f64], out: &mut [f64]) {
-        out.fill(0.0);
-        for (r, &yr) in y.iter().enumerate() {
-            if yr != 0.0 {
-                let (a, b) = (self.rptr[r] as usize, self.rptr[r + 1] as usize);
-                for k in a..b {
-                    out[self.rcol[k] as usize] += self.rval[k] * yr;
-                }
-            }
-        }
-    }
-
     /// `h = P + Aᵀ diag(w) A + δI`.
     fn assemble(&mut self) {
         self.h.copy_from_slice(&self.hp);
-        for &(r, d) in &self.bounds {
-            let r = r as usize;
-            let a = self.rval[self.rptr[r] as usize];
-            let wr = self.w[r];
-            self.h[d as usize] += wr * a * a;
-        }
-        for (gi, &r) in self.general.iter().enumerate() {
-            let r = r as usize;
-            let (a, b) = (self.rptr[r] as usize, self.rptr[r + 1] as usize);
-            let vals = &self.rval[a..b];
-            let wr = self.w[r];
-            let tg = &self.gtgt[self.gptr[gi] as usize..self.gptr[gi + 1] as usize];
-            let mut t = 0;
-            for (k, &vk) in vals.iter().enumerate() {
-                let wk = wr * vk;
-                for &vl in &vals[..=k] {
-                    self.h[tg[t] as usize] += wk * vl;
-                    t += 1;
-                }
-            }
-        }
-        for i in 0..self.n {
-            let k = self.at(i, i);
-            self.h[k] += self.delta;
+        self.rows.add_normal(&self.w, &mut self.h);
+        for &d in &self.diag {
+            self.h[d as usize] += self.delta;
         }
     }
 
@@ -281,22 +337,48 @@ impl StageIpm {
     /// and finite.
     fn factor(&mut self) -> bool {
         let n = self.n;
+        let h = &mut self.h[..];
         for i in 0..n {
             let fi = self.first[i] as usize;
-            let pi = self.hptr[i] as usize;
+            let bi = self.base[i];
             for j in fi..i {
                 let fj = self.first[j] as usize;
+                let bj = self.base[j];
                 let c0 = fi.max(fj);
-                let pj = self.hptr[j] as usize;
-                let (before, row_i) = self.h.split_at_mut(pi);
-                let lj = &before[pj + (c0 - fj)..pj + (j - fj)];
-                let li = &row_i[(c0 - fi)..(j - fi)];
-                let v = row_i[j - fi] - dot(li, lj);
-                row_i[j - fi] = v * self.inv_diag[j];
+                // L[i][j] = (H[i][j] − Σ_c L[i][c] L[j][c]) / L[j][j]; row j
+                // ends before row i starts, so the two slices do not overlap.
+                let (lo, hi) = h.split_at_mut(bi + c0);
+                let lj = &lo[bj + c0..bj + j];
+                let li = &mut hi[..=j - c0];
+                let (li, hij) = li.split_at_mut(j - c0);
+                let mut a0 = hij[0];
+                let mut a1 = 0.0;
+                let mut k = 0;
+                let len = li.len();
+                while k + 1 < len {
+                    a0 -= li[k] * lj[k];
+                    a1 -= li[k + 1] * lj[k + 1];
+                    k += 2;
+                }
+                if k < len {
+                    a0 -= li[k] * lj[k];
+                }
+                hij[0] = (a0 + a1) * self.inv_diag[j];
             }
-            let row = &mut self.h[pi..pi + (i - fi) + 1];
+            let row = &mut h[bi + fi..=bi + i];
             let (off, d) = row.split_at_mut(i - fi);
-            let piv = d[0] - dot(off, off);
+            let mut a0 = d[0];
+            let mut a1 = 0.0;
+            let mut k = 0;
+            while k + 1 < off.len() {
+                a0 -= off[k] * off[k];
+                a1 -= off[k + 1] * off[k + 1];
+                k += 2;
+            }
+            if k < off.len() {
+                a0 -= off[k] * off[k];
+            }
+            let piv = a0 + a1;
             if !(piv > 0.0 && piv.is_finite()) {
                 return false;
             }
@@ -310,105 +392,109 @@ impl StageIpm {
     /// Solve `L Lᵀ y = rhs` in place.
     fn back_solve(&self, y: &mut [f64]) {
         let n = self.n;
+        let h = &self.h[..];
         for i in 0..n {
             let fi = self.first[i] as usize;
-            let pi = self.hptr[i] as usize;
-            let v = y[i] - dot(&self.h[pi..pi + (i - fi)], &y[fi..i]);
+            let bi = self.base[i];
+            let v = y[i] - dot(&h[bi + fi..bi + i], &y[fi..i]);
             y[i] = v * self.inv_diag[i];
         }
         for i in (0..n).rev() {
             let fi = self.first[i] as usize;
-            let pi = self.hptr[i] as usize;
+            let bi = self.base[i];
             let yi = y[i] * self.inv_diag[i];
             y[i] = yi;
-            if yi != 0.0 {
-                for (yc, l) in y[fi..i].iter_mut().zip(&self.h[pi..pi + (i - fi)]) {
-                    *yc -= l * yi;
-                }
+            for (yc, l) in y[fi..i].iter_mut().zip(&h[bi + fi..bi + i]) {
+                *yc -= l * yi;
             }
         }
     }
 
-    /// Newton direction for the complementarity right-hand side in `rc`
-    /// (residuals in `rd`, `rp`, weights in `w`): writes dx, ds, dz.
-    fn direction(&mut self) {
-        // rhs = −rd + Aᵀ t with t = S⁻¹(rc − Z rp) (inequality rows),
-        // t = −w·rp (equality rows).
-        for r in 0..self.m {
-            self.tmp_m[r] = if self.kind[r] == INEQ {
-                (self.rc[r] - self.z[r] * self.rp[r]) / self.s[r]
-            } else {
-                -self.w[r] * self.rp[r]
-            };
+    /// Newton direction. Residuals in `rd`, `rp`; weights `w = z/s` and
+    /// `inv_s`; with `corrector`, the second-order/centring term
+    /// `e = (ds_aff∘dz_aff − σμ)/s` in `e`. Writes dx, ds, dz and `adx = A dx`.
+    fn direction(&mut self, corrector: bool) {
+        let me = self.me;
+        // rhs = −rd + Aᵀ t,  t = z + e − w∘rp (inequality), −w_eq·rp (equality).
+        for r in 0..me {
+            self.tmp_m[r] = -self.w_eq * self.rp[r];
+        }
+        if corrector {
+            for r in me..self.m {
+                self.tmp_m[r] = self.z[r] + self.e[r] - self.w[r] * self.rp[r];
+            }
+        } else {
+            for r in me..self.m {
+                self.tmp_m[r] = self.z[r] - self.w[r] * self.rp[r];
+            }
         }
         let mut rhs = std::mem::take(&mut self.rhs);
-        self.at_mul(&self.tmp_m, &mut rhs);
+        self.rows.mul_t(&self.tmp_m, &mut rhs);
         for (r, d) in rhs.iter_mut().zip(&self.rd) {
             *r -= d;
         }
         self.back_solve(&mut rhs);
         self.dx.copy_from_slice(&rhs);
         self.rhs = rhs;
-        // ds = −rp − A dx; dz = S⁻¹(−rc − Z ds) (inequality), w(A dx + rp) (equality).
-        let mut adx = std::mem::take(&mut self.ds);
-        self.a_mul(&self.dx, &mut adx);
-        for r in 0..self.m {
-            if self.kind[r] == INEQ {
-                let ds = -self.rp[r] - adx[r];
-                adx[r] = ds;
-                self.dz[r] = (-self.rc[r] - self.z[r] * ds) / self.s[r];
-            } else {
-                self.dz[r] = self.w[r] * (adx[r] + self.rp[r]);
-                adx[r] = 0.0;
-            }
+        // ds = −rp − A dx, dz = −z − e − w∘ds (inequality); ds = 0,
+        // dz = w_eq(A dx + rp) (equality).
+        let mut adx = std::mem::take(&mut self.adx);
+        self.rows.mul(&self.dx, &mut adx);
+        for r in 0..me {
+            self.ds[r] = 0.0;
+            self.dz[r] = self.w_eq * (adx[r] + self.rp[r]);
         }
-        self.ds = adx;
+        for r in me..self.m {
+            let ds = -self.rp[r] - adx[r];
+            self.ds[r] = ds;
+            let e = if corrector { self.e[r] } else { 0.0 };
+            self.dz[r] = -self.z[r] - e - self.w[r] * ds;
+        }
+        self.adx = adx;
     }
 
-    /// Whether `y` certifies primal infeasibility (see the module docs).
-    fn primal_certificate(&mut self, p: &QpProblem, y: &[f64]) -> bool {
-        for (k, v) in self.kind.iter().zip(y) {
-            if *k == INEQ && *v < 0.0 {
-                return false;
-            }
+    /// Whether `y` (internal row order) certifies primal infeasibility, given
+    /// `aty = Aᵀy` (see the module docs).
+    fn primal_certificate(&self, y: &[f64], aty: &[f64]) -> bool {
+        if y[self.me..].iter().any(|v| *v < 0.0) {
+            return false;
         }
-        let by = dot(&p.b, y);
+        let by = dot(&self.b, y);
         if by.is_nan() || by >= 0.0 {
             return false;
         }
-        let mut aty = std::mem::take(&mut self.tmp_n);
-        self.at_mul(y, &mut aty);
-        let ok = norm_inf(&aty) <= self.tol_inf * (-by);
-        self.tmp_n = aty;
-        ok
+        norm_inf(aty) <= self.tol_inf * (-by)
     }
 
-    /// Whether `v` certifies dual infeasibility (see the module docs).
-    fn dual_certificate(&mut self, p: &QpProblem, v: &[f64]) -> bool {
+    /// Whether `v` certifies dual infeasibility, given `av = A v` and
+    /// `pv = P v` (`None`: computed here, only if the other tests pass).
+    fn dual_certificate(
+        &mut self,
+        p: &QpProblem,
+        v: &[f64],
+        av: &[f64],
+        pv: Option<&[f64]>,
+    ) -> bool {
         let qv = dot(&p.q, v);
         if qv.is_nan() || qv >= 0.0 {
             return false;
         }
         let bound = self.tol_inf * (-qv);
-        let mut av = std::mem::take(&mut self.tmp_m);
-        self.a_mul(v, &mut av);
-        let ok_a = av.iter().zip(&self.kind).all(|(a, k)| {
-            if *k == INEQ {
-                *a <= bound
-            } else {
-                a.abs() <= bound
-            }
-        });
-        self.tmp_m = av;
-        if !ok_a {
+        if av[..self.me].iter().any(|a| a.abs() > bound) || av[self.me..].iter().any(|a| *a > bound)
+        {
             return false;
         }
-        let mut pv = std::mem::take(&mut self.tmp_n);
-        pv.fill(0.0);
-        p.p.sym_upper_mul_add(v, &mut pv);
-        let ok = norm_inf(&pv) <= bound;
-        self.tmp_n = pv;
-        ok
+        match pv {
+            Some(pv) => norm_inf(pv) <= bound,
+            None => {
+                let mut pv = std::mem::take(&mut self.tmp_n);
+                pv.fill(0.0);
+                p.p.sym_upper_mul_add(v, &mut pv);
+                let ok = norm_inf(&pv) <= bound;
+                self.tmp_n = pv;
+                ok
+            }
+        }
     }
 }
 
@@ -506,34 +592,44 @@ impl QpSolver for StageIpm {
                 }
             }
         }
-        // Row copy of A.
+        // Internal row order: equality rows first.
+        let perm: Vec<u32> = (0..m as u32)
+            .filter(|&r| kind[r as usize] == EQ)
+            .chain((0..m as u32).filter(|&r| kind[r as usize] == INEQ))
+            .collect();
+        let me = kind.iter().filter(|&&k| k == EQ).count();
+        let mut inv_perm = vec![0u32; m];
+        for (i, &r) in perm.iter().enumerate() {
+            inv_perm[r as usize] = i as u32;
+        }
+        // Row-wise pattern of A (internal rows): columns and source indices.
         let a = &p.a;
-        let mut count = vec![0u32; m + 1];
+        let nnz = a.rowval.len();
+        if nnz >= u32::MAX as usize || n >= u32::MAX as usize || m >= u32::MAX as usize {
+            return Err(setup_err("problem too large for 32-bit indices".into()));
+        }
+        let mut count = vec![0usize; m + 1];
         for &r in &a.rowval {
-            count[r + 1] += 1;
+            count[inv_perm[r] as usize + 1] += 1;
         }
         for r in 0..m {
             count[r + 1] += count[r];
         }
-        let mut fill: Vec<usize> = count.iter().map(|&c| c as usize).collect();
-        let nnz = a.rowval.len();
-        if nnz > u32::MAX as usize / 2 {
-            return Err(setup_err("A has too many entries".into()));
-        }
+        let mut fill = count.clone();
         let (mut rcol, mut rsrc) = (vec![0u32; nnz], vec![0u32; nnz]);
         for c in 0..n {
             for k in a.colptr[c]..a.colptr[c + 1] {
-                let r = a.rowval[k];
+                let r = inv_perm[a.rowval[k]] as usize;
                 rcol[fill[r]] = c as u32;
                 rsrc[fill[r]] = k as u32;
                 fill[r] += 1;
             }
         }
+        let row_cols = |r: usize| &rcol[count[r]..count[r + 1]];
         for r in 0..m {
-            let cols = &rcol[count[r] as usize..count[r + 1] as usize];
             let mut lo = usize::MAX;
             let mut hi = 0;
-            for &c in cols {
+            for &c in row_cols(r) {
                 if let Some(sc) = stage_of(c as usize) {
                     lo = lo.min(sc);
                     hi = hi.max(sc);
@@ -541,8 +637,8 @@ impl QpSolver for StageIpm {
             }
             if lo != usize::MAX && hi - lo > st.reach {
                 return Err(setup_err(format!(
-                    "row {r} of A touches stages {lo} and {hi}, more than reach {} apart",
-                    st.reach
+                    "row {} of A touches stages {lo} and {hi}, more than reach {} apart",
+                    perm[r], st.reach
                 )));
             }
         }
@@ -555,70 +651,98 @@ impl QpSolver for StageIpm {
             }
         }
         for r in 0..m {
-            let cols = &rcol[count[r] as usize..count[r + 1] as usize];
+            let cols = row_cols(r);
             if let Some(&lo) = cols.iter().min() {
                 for &c in cols {
                     first[c as usize] = first[c as usize].min(lo);
                 }
             }
         }
-        let mut hptr = vec![0u32; n + 1];
+        let mut hptr = vec![0usize; n + 1];
         for i in 0..n {
-            hptr[i + 1] = hptr[i] + (i as u32 - first[i]) + 1;
+            hptr[i + 1] = hptr[i] + (i - first[i] as usize) + 1;
         }
-        let hlen = hptr[n] as usize;
-        let at = |i: usize, j: usize| -> u32 {
+        let hlen = hptr[n];
+        if hlen >= u32::MAX as usize {
+            return Err(setup_err(
+                "normal matrix too large for 32-bit indices".into(),
+            ));
+        }
+        let base: Vec<usize> = (0..n).map(|i| hptr[i] - first[i] as usize).collect();
+        let at = |i: u32, j: u32| -> u32 {
             let (i, j) = if j > i { (j, i) } else { (i, j) };
-            hptr[i] + (j as u32 - first[i])
+            (base[i as usize] + j as usize) as u32
         };
+        let diag: Vec<u32> = (0..n as u32).map(|i| at(i, i)).collect();
         let ptgt: Vec<u32> = (0..n)
             .flat_map(|c| (p.p.colptr[c]..p.p.colptr[c + 1]).map(move |k| (k, c)))
-            .map(|(k, c)| at(c, p.p.rowval[k]))
+            .map(|(k, c)| at(c as u32, p.p.rowval[k] as u32))
             .collect();
-        let (mut bounds, mut general, mut gptr, mut gtgt) =
-            (Vec::new(), Vec::new(), vec![0u32], Vec::new());
+        let mut rows = Rows {
+            gen_ptr: vec![0],
+            gen_tptr: vec![0],
+            ..Rows::default()
+        };
         for r in 0..m {
-            let cols = &rcol[count[r] as usize..count[r + 1] as usize];
+            let cols = row_cols(r);
+            let src = &rsrc[count[r]..count[r + 1]];
+            let ri = r as u32;
             match cols.len() {
-                0 => {}
-                1 => bounds.push((r as u32, at(cols[0] as usize, cols[0] as usize))),
+                0 => rows.empty.push(ri),
+                1 => {
+                    rows.one_row.push(ri);
+                    rows.one_col.push(cols[0]);
+                    rows.one_src.push(src[0]);
+                    rows.one_tgt.push(at(cols[0], cols[0]));
+                }
+                2 => {
+                    rows.two_row.push(ri);
+                    rows.two_col.push([cols[0], cols[1]]);
+                    rows.two_src.push([src[0], src[1]]);
+                    rows.two_tgt.push([
+                        at(cols[0], cols[0]),
+                        at(cols[1], cols[1]),
+                        at(cols[1], cols[0]),
+                    ]);
+                }
                 _ => {
-                    general.push(r as u32);
+                    rows.gen_row.push(ri);
+                    rows.gen_col.extend_from_slice(cols);
+                    rows.gen_src.extend_from_slice(src);
+                    rows.gen_ptr.push(rows.gen_col.len() as u32);
                     for (k, &ck) in cols.iter().enumerate() {
                         for &cl in &cols[..=k] {
-                            gtgt.push(at(ck as usize, cl as usize));
+                            rows.gen_tgt.push(at(ck, cl));
                         }
                     }
-                    gptr.push(gtgt.len() as u32);
+                    rows.gen_tptr.push(rows.gen_tgt.len() as u32);
                 }
             }
         }
+        rows.one_val = vec![0.0; rows.one_row.len()];
+        rows.two_val = vec![[0.0; 2]; rows.two_row.len()];
+        rows.gen_val = vec![0.0; rows.gen_col.len()];
         let tol = settings.tolerance.unwrap_or(1e-9);
         if !(tol > 0.0 && tol.is_finite()) {
             return Err(setup_err(format!("tolerance {tol} is not positive")));
         }
-        let m_ineq = kind.iter().filter(|&&k| k == INEQ).count();
         *self = StageIpm {
             ready: true,
             n,
             m,
+            me,
             nnz_p: p.p.nzval.len(),
             nnz_a: nnz,
-            kind,
-            rptr: count,
-            rcol,
-            rsrc,
-            rval: vec![0.0; nnz],
-            bounds,
-            general,
-            gptr,
-            gtgt,
+            perm,
+            rows,
             ptgt,
             first,
-            hptr,
+            base,
+            diag,
             hp: vec![0.0; hlen],
             h: vec![0.0; hlen],
             inv_diag: vec![0.0; n],
+            b: vec![0.0; m],
             x: vec![0.0; n],
             s: vec![0.0; m],
             z: vec![0.0; m],
@@ -627,10 +751,12 @@ impl QpSolver for StageIpm {
             dz: vec![0.0; m],
             ds_aff: vec![0.0; m],
             dz_aff: vec![0.0; m],
+            adx: vec![0.0; m],
             rd: vec![0.0; n],
             rp: vec![0.0; m],
-            rc: vec![0.0; m],
             w: vec![0.0; m],
+            inv_s: vec![0.0; m],
+            e: vec![0.0; m],
             rhs: vec![0.0; n],
             tmp_m: vec![0.0; m],
             px: vec![0.0; n],
@@ -641,8 +767,8 @@ impl QpSolver for StageIpm {
             tol,
             tol_inf: tol.max(1e-8),
             time_limit: settings.time_limit,
-            m_ineq,
             delta: 0.0,
+            w_eq: 0.0,
         };
         Ok(())
     }
@@ -670,19 +796,7 @@ impl QpSolver for StageIpm {
             }
         }
         let start = Instant::now();
-        let (n, m) = (self.n, self.m);
-        for (v, &k) in self.rval.iter_mut().zip(&self.rsrc) {
-            *v = p.a.nzval[k as usize];
-        }
-        self.hp.fill(0.0);
-        for (&t, &v) in self.ptgt.iter().zip(&p.p.nzval) {
-            self.hp[t as usize] += v;
-        }
-        let pnorm = norm_inf(&p.p.nzval);
-        let bnorm = norm_inf(&p.b);
-        let qnorm = norm_inf(&p.q);
-        let w_eq = 1.0 / (1e-10 * (1.0 + pnorm));
-        self.delta = 1e-12 * (1.0 + pnorm);
+        let (n, m, me) = (self.n, self.m, self.me);
         let fin = |v: &[f64]| v.iter().all(|x| x.is_finite());
         if !(fin(&p.q) && fin(&p.b) && fin(&p.p.nzval) && fin(&p.a.nzval)) {
             x.fill(0.0);
@@ -692,7 +806,28 @@ impl QpSolver for StageIpm {
                 iterations: 0,
             });
         }
+        self.rows.load(&p.a.nzval);
+        for (bi, &r) in self.b.iter_mut().zip(&self.perm) {
+            *bi = p.b[r as usize];
+        }
+        self.hp.fill(0.0);
+        for (&t, &v) in self.ptgt.iter().zip(&p.p.nzval) {
+            self.hp[t as usize] += v;
+        }
+        let pnorm = norm_inf(&p.p.nzval);
+        let bnorm = norm_inf(&p.b);
+        let qnorm = norm_inf(&p.q);
+        self.w_eq = 1.0 / (1e-10 * (1.0 + pnorm));
+        self.delta = 1e-12 * (1.0 + pnorm);
         let warm = warm.filter(|(wx, wz)| fin(wx) && fin(wz));
+        let numerical_error = |x: &mut [f64], z: &mut [f64]| {
+            x.fill(0.0);
+            z.fill(0.0);
+            Ok(QpInfo {
+                status: QpStatus::NumericalError,
+                iterations: 0,
+            })
+        };
 
         // ---- Starting point.
         let mut cold = true;
@@ -700,25 +835,23 @@ impl QpSolver for StageIpm {
             // Quality of the warm point: relative primal infeasibility of
             // x_w and relative dual residual of (x_w, z_w).
             self.x.copy_from_slice(wx);
-            let mut ax = std::mem::take(&mut self.ax);
-            self.a_mul(&self.x, &mut ax);
-            self.ax = ax;
+            for (zi, &r) in self.z.iter_mut().zip(&self.perm) {
+                *zi = wz[r as usize];
+            }
+            self.rows.mul(&self.x, &mut self.ax);
             let mut pinf = 0.0_f64;
             let mut comp = 0.0;
-            for r in 0..m {
-                let s0 = p.b[r] - self.ax[r];
-                if self.kind[r] == INEQ {
-                    pinf = pinf.max(-s0);
-                    comp += s0.abs() * wz[r].max(0.0);
-                } else {
-                    pinf = pinf.max(s0.abs());
-                }
+            for r in 0..me {
+                pinf = pinf.max((self.b[r] - self.ax[r]).abs());
+            }
+            for r in me..m {
+                let s0 = self.b[r] - self.ax[r];
+                pinf = pinf.max(-s0);
+                comp += s0.abs() * self.z[r].max(0.0);
             }
             self.px.fill(0.0);
             p.p.sym_upper_mul_add(&self.x, &mut self.px);
-            let mut atz = std::mem::take(&mut self.atz);
-            self.at_mul(wz, &mut atz);
-            self.atz = atz;
+            self.rows.mul_t(&self.z, &mut self.atz);
             let mut dres = 0.0_f64;
             for i in 0..n {
                 dres = dres.max((self.px[i] + p.q[i] + self.atz[i]).abs());
@@ -733,120 +866,110 @@ impl QpSolver for StageIpm {
                 // multiplier, inactive rows their slack).
                 let theta_s = WARM_FLOOR * (1.0 + bnorm);
                 let theta_z = WARM_FLOOR * (1.0 + qnorm) / (1.0 + bnorm);
-                let mu0 = (theta_s * theta_z).max(comp / self.m_ineq.max(1) as f64);
-                for r in 0..m {
-                    if self.kind[r] == INEQ {
-                        let s1 = (p.b[r] - self.ax[r]).max(1e-3 * theta_s);
-                        let z1 = wz[r].max(1e-3 * theta_z);
-                        if s1 * z1 >= mu0 {
-                            self.s[r] = s1;
-                            self.z[r] = z1;
-                        } else if s1 / theta_s >= z1 / theta_z {
-                            self.s[r] = s1;
-                            self.z[r] = mu0 / s1;
-                        } else {
-                            self.z[r] = z1;
-                            self.s[r] = mu0 / z1;
-                        }
+                let mu0 = (theta_s * theta_z).max(comp / (m - me).max(1) as f64);
+                for r in 0..me {
+                    self.s[r] = 0.0;
+                }
+                for r in me..m {
+                    let s1 = (self.b[r] - self.ax[r]).max(1e-3 * theta_s);
+                    let z1 = self.z[r].max(1e-3 * theta_z);
+                    if s1 * z1 >= mu0 {
+                        self.s[r] = s1;
+                        self.z[r] = z1;
+                    } else if s1 / theta_s >= z1 / theta_z {
+                        self.s[r] = s1;
+                        self.z[r] = mu0 / s1;
                     } else {
-                        self.s[r] = 0.0;
-                        self.z[r] = wz[r];
+                        self.z[r] = z1;
+                        self.s[r] = mu0 / z1;
                     }
                 }
             }
         }
         if cold {
-            {
-                for r in 0..m {
-                    self.w[r] = if self.kind[r] == INEQ { 1.0 } else { w_eq };
-                }
-                self.assemble();
-                if !self.factor() {
-                    x.fill(0.0);
-                    z.fill(0.0);
-                    return Ok(QpInfo {
-                        status: QpStatus::NumericalError,
-                        iterations: 0,
-                    });
-                }
-                for r in 0..m {
-                    self.tmp_m[r] = self.w[r] * p.b[r];
-                }
-                let mut rhs = std::mem::take(&mut self.rhs);
-                self.at_mul(&self.tmp_m, &mut rhs);
-                for (r, q) in rhs.iter_mut().zip(&p.q) {
-                    *r -= q;
-                }
-                self.back_solve(&mut rhs);
-                self.x.copy_from_slice(&rhs);
-                self.rhs = rhs;
-                let mut ax = std::mem::take(&mut self.ax);
-                self.a_mul(&self.x, &mut ax);
-                let (mut smin, mut smax) = (f64::INFINITY, f64::NEG_INFINITY);
-                for r in 0..m {
-                    if self.kind[r] == INEQ {
-                        let v = p.b[r] - ax[r];
-                        self.s[r] = v;
-                        smin = smin.min(v);
-                        smax = smax.max(v);
-                    }
-                }
-                self.ax = ax;
-                let shift_s = if smin < 0.0 {
-                    1.0 - smin
-                } else if smin < 1e-8 {
-                    1.0
-                } else {
-                    0.0
-                };
-                let shift_z = if smax > 0.0 { 1.0 + smax } else { 1.0 };
-                let zscale = (1.0 + qnorm) / (1.0 + bnorm);
-                for r in 0..m {
-                    if self.kind[r] == INEQ {
-                        let sh = self.s[r];
-                        self.s[r] = sh + shift_s;
-                        self.z[r] = (zscale * (-sh + shift_z)).max(1e-8);
-                    } else {
-                        self.s[r] = 0.0;
-                        self.z[r] = 0.0;
-                    }
-                }
+            // x from (P + AᵀWA + δI) x = −q + AᵀWb, W = 1 (inequality) or
+            // w_eq (equality); s = b − Ax and z = −s shifted into the interior.
+            self.w[..me].fill(self.w_eq);
+            self.w[me..].fill(1.0);
+            self.assemble();
+            if !self.factor() {
+                return numerical_error(x, z);
+            }
+            for r in 0..m {
+                self.tmp_m[r] = self.w[r] * self.b[r];
+            }
+            let mut rhs = std::mem::take(&mut self.rhs);
+            self.rows.mul_t(&self.tmp_m, &mut rhs);
+            for (r, q) in rhs.iter_mut().zip(&p.q) {
+                *r -= q;
+            }
+            self.back_solve(&mut rhs);
+            self.x.copy_from_slice(&rhs);
+            self.rhs = rhs;
+            self.rows.mul(&self.x, &mut self.ax);
+            let (mut smin, mut smax) = (f64::INFINITY, f64::NEG_INFINITY);
+            for r in me..m {
+                let v = self.b[r] - self.ax[r];
+                self.s[r] = v;
+                smin = smin.min(v);
+                smax = smax.max(v);
+            }
+            let shift_s = if smin < 0.0 {
+                1.0 - smin
+            } else if smin < 1e-8 {
+                1.0
+            } else {
+                0.0
+            };
+            let shift_z = if smax > 0.0 { 1.0 + smax } else { 1.0 };
+            let zscale = (1.0 + qnorm) / (1.0 + bnorm);
+            self.s[..me].fill(0.0);
+            self.z[..me].fill(0.0);
+            for r in me..m {
+                let sh = self.s[r];
+                self.s[r] = sh + shift_s;
+                self.z[r] = (zscale * (-sh + shift_z)).max(1e-8);
             }
         }
 
         let mut status = QpStatus::MaxIterations;
         let mut it = 0;
         let mut have_step = false;
-        let m_ineq = self.m_ineq.max(1) as f64;
+        let m_ineq = (m - me).max(1) as f64;
+        // A x is carried along (updated with the step), P x and Aᵀz recomputed.
         loop {
             // ---- Residuals.
             self.px.fill(0.0);
             p.p.sym_upper_mul_add(&self.x, &mut self.px);
-            let mut atz = std::mem::take(&mut self.atz);
-            self.at_mul(&self.z, &mut atz);
-            self.atz = atz;
-            let mut ax = std::mem::take(&mut self.ax);
-            self.a_mul(&self.x, &mut ax);
-            self.ax = ax;
+            self.rows.mul_t(&self.z, &mut self.atz);
             let xpx = dot(&self.px, &self.x);
             let qx = dot(&p.q, &self.x);
-            let bz = dot(&p.b, &self.z);
+            let bz = dot(&self.b, &self.z);
             let f_p = 0.5 * xpx + qx;
             let f_d = -0.5 * xpx - bz;
+            let mut dres = 0.0_f64;
             for i in 0..n {
-                self.rd[i] = self.px[i] + p.q[i] + self.atz[i];
+                let r = self.px[i] + p.q[i] + self.atz[i];
+                self.rd[i] = r;
+                dres = dres.max(r.abs());
             }
-            let mut gap = 0.0;
-            for r in 0..m {
-                self.rp[r] = self.ax[r] + self.s[r] - p.b[r];
-                if self.kind[r] == INEQ {
-                    gap += self.s[r] * self.z[r];
-                }
+            let (mut pres, mut axn, mut sn, mut gap) = (0.0_f64, 0.0_f64, 0.0_f64, 0.0);
+            for r in 0..me {
+                let v = self.ax[r] - self.b[r];
+                self.rp[r] = v;
+                pres = pres.max(v.abs());
+                axn = axn.max(self.ax[r].abs());
+            }
+            for r in me..m {
+                let v = self.ax[r] + self.s[r] - self.b[r];
+                self.rp[r] = v;
+                pres = pres.max(v.abs());
+                axn = axn.max(self.ax[r].abs());
+                sn = sn.max(self.s[r]);
+                gap += self.s[r] * self.z[r];
             }
             let mu = gap / m_ineq;
-            let pres = norm_inf(&self.rp);
-            let dres = norm_inf(&self.rd);
-            let pscale = 1.0 + bnorm.max(norm_inf(&self.ax)).max(norm_inf(&self.s));
+            let pscale = 1.0 + bnorm.max(axn).max(sn);
             let dscale = 1.0 + qnorm.max(norm_inf(&self.px)).max(norm_inf(&self.atz));
             let oscale = 1.0 + f_p.abs().min(f_d.abs());
             if !(pres.is_finite() && dres.is_finite() && gap.is_finite() && f_p.is_finite()) {
@@ -861,38 +984,42 @@ impl QpSolver for StageIpm {
                 status = QpStatus::Solved;
                 break;
             }
-            // ---- Infeasibility certificates: iterates and last step.
-            let zc = std::mem::take(&mut self.z);
-            let pinf = self.primal_certificate(p, &zc);
-            self.z = zc;
-            if pinf {
+            // ---- Infeasibility certificates: the iterates, and the last step.
+            if self.primal_certificate(&self.z, &self.atz) {
                 status = QpStatus::PrimalInfeasible;
                 break;
             }
+            let (xv, axv, pxv) = (
+                std::mem::take(&mut self.x),
+                std::mem::take(&mut self.ax),
+                std::mem::take(&mut self.px),
+            );
+            let dinf = self.dual_certificate(p, &xv, &axv, Some(&pxv));
+            (self.x, self.ax, self.px) = (xv, axv, pxv);
+            if dinf {
+                status = QpStatus::DualInfeasible;
+                break;
+            }
             if have_step {
-                let dz = std::mem::take(&mut self.dz);
-                let pinf = self.primal_certificate(p, &dz);
-                self.dz = dz;
-                if pinf {
-                    self.z.copy_from_slice(&self.dz);
-                    status = QpStatus::PrimalInfeasible;
-                    break;
+                if self.dz[me..].iter().all(|v| *v >= 0.0) && dot(&self.b, &self.dz) < 0.0 {
+                    let mut atdz = std::mem::take(&mut self.tmp_n);
+                    self.rows.mul_t(&self.dz, &mut atdz);
+                    let pinf = self.primal_certificate(&self.dz, &atdz);
+                    self.tmp_n = atdz;
+                    if pinf {
+                        self.z.copy_from_slice(&self.dz);
+                        status = QpStatus::PrimalInfeasible;
+                        break;
+                    }
                 }
-                let dx = std::mem::take(&mut self.dx);
-                let dinf = self.dual_certificate(p, &dx);
-                self.dx = dx;
+                let (dxv, adxv) = (std::mem::take(&mut self.dx), std::mem::take(&mut self.adx));
+                let dinf = self.dual_certificate(p, &dxv, &adxv, None);
+                (self.dx, self.adx) = (dxv, adxv);
                 if dinf {
                     self.x.copy_from_slice(&self.dx);
                     status = QpStatus::DualInfeasible;
                     break;
                 }
-            }
-            let xc = std::mem::take(&mut self.x);
-            let dinf = self.dual_certificate(p, &xc);
-            self.x = xc;
-            if dinf {
-                status = QpStatus::DualInfeasible;
-                break;
             }
             if it >= self.max_iter {
                 break;
@@ -904,29 +1031,23 @@ impl QpSolver for StageIpm {
                 }
             }
             // ---- Predictor.
-            for r in 0..m {
-                self.w[r] = if self.kind[r] == INEQ {
-                    self.z[r] / self.s[r]
-                } else {
-                    w_eq
-                };
+            self.w[..me].fill(self.w_eq);
+            for r in me..m {
+                let is = 1.0 / self.s[r];
+                self.inv_s[r] = is;
+                self.w[r] = self.z[r] * is;
             }
             self.assemble();
             if !self.factor() {
                 status = QpStatus::NumericalError;
                 break;
             }
-            for r in 0..m {
-                self.rc[r] = self.s[r] * self.z[r];
-            }
-            self.direction();
-            let a_aff = max_step(&self.kind, &self.s, &self.ds)
-                .min(max_step(&self.kind, &self.z, &self.dz));
+            self.direction(false);
+            let a_aff = max_step(&self.s[me..], &self.ds[me..])
+                .min(max_step(&self.z[me..], &self.dz[me..]));
             let mut mu_aff = 0.0;
-            for r in 0..m {
-                if self.kind[r] == INEQ {
-                    mu_aff += (self.s[r] + a_aff * self.ds[r]) * (self.z[r] + a_aff * self.dz[r]);
-                }
+            for r in me..m {
+                mu_aff += (self.s[r] + a_aff * self.ds[r]) * (self.z[r] + a_aff * self.dz[r]);
             }
             mu_aff /= m_ineq;
             let sigma = if mu > 0.0 {
@@ -937,28 +1058,25 @@ impl QpSolver for StageIpm {
             std::mem::swap(&mut self.ds_aff, &mut self.ds);
             std::mem::swap(&mut self.dz_aff, &mut self.dz);
             // ---- Corrector.
-            for r in 0..m {
-                self.rc[r] = if self.kind[r] == INEQ {
-                    self.s[r] * self.z[r] + self.ds_aff[r] * self.dz_aff[r] - sigma * mu
-                } else {
-                    0.0
-                };
+            let smu = sigma * mu;
+            for r in me..m {
+                self.e[r] = (self.ds_aff[r] * self.dz_aff[r] - smu) * self.inv_s[r];
             }
-            self.direction();
+            self.direction(true);
             let alpha = (0.99
-                * max_step(&self.kind, &self.s, &self.ds)
-                    .min(max_step(&self.kind, &self.z, &self.dz)))
+                * max_step(&self.s[me..], &self.ds[me..])
+                    .min(max_step(&self.z[me..], &self.dz[me..])))
             .min(1.0);
             for i in 0..n {
                 self.x[i] += alpha * self.dx[i];
             }
             for r in 0..m {
-                self.s[r] += alpha * self.ds[r];
+                self.ax[r] += alpha * self.adx[r];
                 self.z[r] += alpha * self.dz[r];
-                if self.kind[r] == INEQ {
-                    self.s[r] = self.s[r].max(1e-300);
-                    self.z[r] = self.z[r].max(1e-300);
-                }
+            }
+            for r in me..m {
+                self.s[r] = (self.s[r] + alpha * self.ds[r]).max(1e-300);
+                self.z[r] = self.z[r].max(1e-300);
             }
             have_step = true;
             it += 1;
@@ -979,7 +1097,9 @@ impl QpSolver for StageIpm {
             _ => {}
         }
         x.copy_from_slice(&self.x);
-        z.copy_from_slice(&self.z);
+        for (zi, &r) in self.z.iter().zip(&self.perm) {
+            z[r as usize] = *zi;
+        }
         Ok(QpInfo {
             status,
             iterations: it,
