@@ -36,13 +36,16 @@
 //! # Documented choices
 //!
 //! * **Equality rows** (`Zero` cones) are a regularized block: `s = 0`, `z`
-//!   free, weight `D = 1/δ_eq` with `δ_eq = 1e-10·(1 + ‖P‖∞)`. The primal
+//!   free, weight `D = 1/(δ_eq‖a_r‖²)` with `δ_eq = 1e-10·(1 + ‖P‖∞)`
+//!   (relative to the row's norm, so badly scaled rows are held as firmly). The primal
 //!   residual of these rows is recomputed exactly every iteration, so the
 //!   regularization only perturbs the Newton step (an inexact Newton method),
 //!   not the solution.
 //! * **Regularization**: a static `δ = 1e-12·(1 + ‖P‖∞)` on every diagonal
 //!   of the normal matrix before factoring (fixed for the solve, relative to
-//!   the cost scale). A pivot that is not positive and finite after it is reported
+//!   the cost scale; a regularization relative to each diagonal entry was
+//!   tried and rejected: on rows with huge weights `z/s` it perturbs the
+//!   step in the free directions of the same variables). A pivot that is not positive and finite after it is reported
 //!   as [`QpStatus::NumericalError`]; it is never replaced.
 //! * **Start**: cold — `x` from `(P + AᵀA + δI)x = −q + Aᵀb`, `s = b − Ax`
 //!   and `z = −s` shifted into the interior (CVXOPT's rule, scaled by
@@ -58,6 +61,8 @@
 //!   `‖Ax + s − b‖∞ ≤ ε(1 + max(‖b‖∞, ‖Ax‖∞, ‖s‖∞))`,
 //!   `‖Px + q + Aᵀz‖∞ ≤ ε(1 + max(‖q‖∞, ‖Px‖∞, ‖Aᵀz‖∞))`,
 //!   `sᵀz ≤ ε(1 + min(|f_p|, |f_d|))` and `|f_p − f_d| ≤ ε(1 + min(|f_p|, |f_d|))`.
+//!   A non-positive pivot ends the solve with `NumericalError`, or with
+//!   `AlmostSolved` when the present iterate meets the tolerances ×1e3.
 //! * **Infeasibility** (certificates checked on the iterates and on the
 //!   last step, `ε_inf = 1e-8` unless the tolerance is looser):
 //!   primal infeasible when `y` (= `z` or `dz`) has `y ∈ K*`, `bᵀy < 0` and
@@ -88,6 +93,9 @@ const EQ: u8 = 1;
 /// this is not used (the solve starts cold): a start far from the path
 /// costs more iterations than the cold start.
 const WARM_MAX_RESIDUAL: f64 = 0.05;
+/// Reduced tolerances (a multiple of the tolerance) for
+/// [`QpStatus::AlmostSolved`] when the factorization breaks down late.
+const REDUCED: f64 = 1e3;
 /// Relative floor of warm-started slacks and multipliers (see the module docs).
 const WARM_FLOOR: f64 = 1e-6;
 
@@ -152,6 +160,23 @@ impl Rows {
                 acc += v * x[c as usize];
             }
             out[r as usize] = acc;
+        }
+    }
+
+    /// `out[r] = ‖a_r‖²` for every row.
+    fn row_norms2(&self, out: &mut [f64]) {
+        for &r in &self.empty {
+            out[r as usize] = 0.0;
+        }
+        for (&r, &v) in self.one_row.iter().zip(&self.one_val) {
+            out[r as usize] = v * v;
+        }
+        for (&r, v) in self.two_row.iter().zip(&self.two_val) {
+            out[r as usize] = v[0] * v[0] + v[1] * v[1];
+        }
+        for (g, &r) in self.gen_row.iter().enumerate() {
+            let (a, b) = (self.gen_ptr[g] as usize, self.gen_ptr[g + 1] as usize);
+            out[r as usize] = self.gen_val[a..b].iter().map(|v| v * v).sum();
         }
     }
 
@@ -260,8 +285,8 @@ pub struct StageIpm {
     time_limit: Option<Duration>,
     /// Static regularization of the normal matrix (this solve).
     delta: f64,
-    /// Weight of equality rows (this solve).
-    w_eq: f64,
+    /// Weight of each equality row (this solve): `1/(δ_eq‖a_r‖²)`.
+    w_eq: Vec<f64>,
 }
 
 fn setup_err(msg: String) -> QpError {
@@ -335,50 +360,38 @@ impl StageIpm {
 
     /// Row-envelope Cholesky in place. False when a pivot is not positive
     /// and finite.
+    ///
+    /// Row by row: `L[i][j] = (H[i][j] − Σ_c L[i][c]·L[j][c]) / L[j][j]` over
+    /// `c ∈ [max(first i, first j), j)`, a dot product of two contiguous
+    /// row segments. The entry computed last, `L[i][j−1]`, is kept in a
+    /// register and its term added separately: reading it back inside the
+    /// (vectorized) dot right after the store would stall on store
+    /// forwarding.
     fn factor(&mut self) -> bool {
         let n = self.n;
         let h = &mut self.h[..];
         for i in 0..n {
             let fi = self.first[i] as usize;
             let bi = self.base[i];
+            let mut prev = 0.0; // L[i][j − 1]
             for j in fi..i {
                 let fj = self.first[j] as usize;
                 let bj = self.base[j];
                 let c0 = fi.max(fj);
-                // L[i][j] = (H[i][j] − Σ_c L[i][c] L[j][c]) / L[j][j]; row j
-                // ends before row i starts, so the two slices do not overlap.
                 let (lo, hi) = h.split_at_mut(bi + c0);
                 let lj = &lo[bj + c0..bj + j];
-                let li = &mut hi[..=j - c0];
-                let (li, hij) = li.split_at_mut(j - c0);
-                let mut a0 = hij[0];
-                let mut a1 = 0.0;
-                let mut k = 0;
-                let len = li.len();
-                while k + 1 < len {
-                    a0 -= li[k] * lj[k];
-                    a1 -= li[k + 1] * lj[k + 1];
-                    k += 2;
+                let (li, hij) = hi[..=j - c0].split_at_mut(j - c0);
+                let mut v = hij[0];
+                if let Some((&last_j, lj_head)) = lj.split_last() {
+                    v -= prev * last_j + dot(&li[..lj_head.len()], lj_head);
                 }
-                if k < len {
-                    a0 -= li[k] * lj[k];
-                }
-                hij[0] = (a0 + a1) * self.inv_diag[j];
+                let l = v * self.inv_diag[j];
+                hij[0] = l;
+                prev = l;
             }
             let row = &mut h[bi + fi..=bi + i];
             let (off, d) = row.split_at_mut(i - fi);
-            let mut a0 = d[0];
-            let mut a1 = 0.0;
-            let mut k = 0;
-            while k + 1 < off.len() {
-                a0 -= off[k] * off[k];
-                a1 -= off[k + 1] * off[k + 1];
-                k += 2;
-            }
-            if k < off.len() {
-                a0 -= off[k] * off[k];
-            }
-            let piv = a0 + a1;
+            let piv = d[0] - dot(off, off);
             if !(piv > 0.0 && piv.is_finite()) {
                 return false;
             }
@@ -393,11 +406,17 @@ impl StageIpm {
     fn back_solve(&self, y: &mut [f64]) {
         let n = self.n;
         let h = &self.h[..];
+        let mut prev = 0.0; // y[i − 1], kept in a register (see `factor`)
         for i in 0..n {
             let fi = self.first[i] as usize;
             let bi = self.base[i];
-            let v = y[i] - dot(&h[bi + fi..bi + i], &y[fi..i]);
-            y[i] = v * self.inv_diag[i];
+            let mut v = y[i];
+            if fi < i {
+                v -= prev * h[bi + i - 1] + dot(&h[bi + fi..bi + i - 1], &y[fi..i - 1]);
+            }
+            let yi = v * self.inv_diag[i];
+            y[i] = yi;
+            prev = yi;
         }
         for i in (0..n).rev() {
             let fi = self.first[i] as usize;
@@ -417,7 +436,7 @@ impl StageIpm {
         let me = self.me;
         // rhs = −rd + Aᵀ t,  t = z + e − w∘rp (inequality), −w_eq·rp (equality).
         for r in 0..me {
-            self.tmp_m[r] = -self.w_eq * self.rp[r];
+            self.tmp_m[r] = -self.w[r] * self.rp[r];
         }
         if corrector {
             for r in me..self.m {
@@ -442,7 +461,7 @@ impl StageIpm {
         self.rows.mul(&self.dx, &mut adx);
         for r in 0..me {
             self.ds[r] = 0.0;
-            self.dz[r] = self.w_eq * (adx[r] + self.rp[r]);
+            self.dz[r] = self.w[r] * (adx[r] + self.rp[r]);
         }
         for r in me..self.m {
             let ds = -self.rp[r] - adx[r];
@@ -768,7 +787,7 @@ impl QpSolver for StageIpm {
             tol_inf: tol.max(1e-8),
             time_limit: settings.time_limit,
             delta: 0.0,
-            w_eq: 0.0,
+            w_eq: vec![0.0; me],
         };
         Ok(())
     }
@@ -817,7 +836,19 @@ impl QpSolver for StageIpm {
         let pnorm = norm_inf(&p.p.nzval);
         let bnorm = norm_inf(&p.b);
         let qnorm = norm_inf(&p.q);
-        self.w_eq = 1.0 / (1e-10 * (1.0 + pnorm));
+        // Equality weights relative to each row's norm, so that badly scaled
+        // rows are enforced as strongly as the others.
+        let mut norm2 = std::mem::take(&mut self.tmp_m);
+        self.rows.row_norms2(&mut norm2);
+        let w_eq = 1.0 / (1e-10 * (1.0 + pnorm));
+        for r in 0..me {
+            self.w_eq[r] = if norm2[r] > 0.0 {
+                w_eq / norm2[r]
+            } else {
+                w_eq
+            };
+        }
+        self.tmp_m = norm2;
         self.delta = 1e-12 * (1.0 + pnorm);
         let warm = warm.filter(|(wx, wz)| fin(wx) && fin(wz));
         let numerical_error = |x: &mut [f64], z: &mut [f64]| {
@@ -889,7 +920,7 @@ impl QpSolver for StageIpm {
         if cold {
             // x from (P + AᵀWA + δI) x = −q + AᵀWb, W = 1 (inequality) or
             // w_eq (equality); s = b − Ax and z = −s shifted into the interior.
-            self.w[..me].fill(self.w_eq);
+            self.w[..me].copy_from_slice(&self.w_eq);
             self.w[me..].fill(1.0);
             self.assemble();
             if !self.factor() {
@@ -1031,7 +1062,7 @@ impl QpSolver for StageIpm {
                 }
             }
             // ---- Predictor.
-            self.w[..me].fill(self.w_eq);
+            self.w[..me].copy_from_slice(&self.w_eq);
             for r in me..m {
                 let is = 1.0 / self.s[r];
                 self.inv_s[r] = is;
@@ -1039,7 +1070,13 @@ impl QpSolver for StageIpm {
             }
             self.assemble();
             if !self.factor() {
-                status = QpStatus::NumericalError;
+                // The present iterate may still meet reduced tolerances.
+                let red = REDUCED * self.tol;
+                status = if pres <= red * pscale && dres <= red * dscale && gap <= red * oscale {
+                    QpStatus::AlmostSolved
+                } else {
+                    QpStatus::NumericalError
+                };
                 break;
             }
             self.direction(false);
@@ -1050,8 +1087,13 @@ impl QpSolver for StageIpm {
                 mu_aff += (self.s[r] + a_aff * self.ds[r]) * (self.z[r] + a_aff * self.dz[r]);
             }
             mu_aff /= m_ineq;
+            // Mehrotra's centring σ = (μ_aff/μ)³, but the target σμ is kept
+            // above a tenth of the complementarity the tolerance asks for:
+            // driving s∘z further only inflates the weights z/s (and the
+            // rounding error of the step) without helping termination.
+            let mu_floor = 0.1 * self.tol * oscale / m_ineq;
             let sigma = if mu > 0.0 {
-                (mu_aff / mu).powi(3).clamp(0.0, 1.0)
+                (mu_aff / mu).powi(3).max(mu_floor / mu).clamp(0.0, 1.0)
             } else {
                 0.0
             };
