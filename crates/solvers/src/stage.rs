@@ -104,6 +104,10 @@ const WARM_FLOOR: f64 = 1e-6;
 /// internal; `src` indexes `A.nzval`; `tgt` are normal-matrix storage indices.
 #[derive(Default, Debug, Clone)]
 struct Rows {
+    /// Dimensions the indices are bounded by: rows, columns, storage.
+    nrows: usize,
+    ncols: usize,
+    hlen: usize,
     /// Rows without entries.
     empty: Vec<u32>,
     /// One nonzero (bounds): row, column, value, source, diagonal target.
@@ -144,22 +148,29 @@ impl Rows {
 
     /// `out = A x`.
     fn mul(&self, x: &[f64], out: &mut [f64]) {
-        for &r in &self.empty {
-            out[r as usize] = 0.0;
-        }
-        for ((&r, &c), &v) in self.one_row.iter().zip(&self.one_col).zip(&self.one_val) {
-            out[r as usize] = v * x[c as usize];
-        }
-        for ((&r, c), v) in self.two_row.iter().zip(&self.two_col).zip(&self.two_val) {
-            out[r as usize] = v[0] * x[c[0] as usize] + v[1] * x[c[1] as usize];
-        }
-        for (g, &r) in self.gen_row.iter().enumerate() {
-            let (a, b) = (self.gen_ptr[g] as usize, self.gen_ptr[g + 1] as usize);
-            let mut acc = 0.0;
-            for (&c, &v) in self.gen_col[a..b].iter().zip(&self.gen_val[a..b]) {
-                acc += v * x[c as usize];
+        assert!(x.len() >= self.ncols && out.len() >= self.nrows);
+        // SAFETY (all unchecked accesses of `Rows`): every row index is
+        // < `nrows`, every column index < `ncols` and every storage target
+        // < `hlen` by construction in `setup`; the asserts check the slices.
+        unsafe {
+            for &r in &self.empty {
+                *out.get_unchecked_mut(r as usize) = 0.0;
             }
-            out[r as usize] = acc;
+            for ((&r, &c), &v) in self.one_row.iter().zip(&self.one_col).zip(&self.one_val) {
+                *out.get_unchecked_mut(r as usize) = v * *x.get_unchecked(c as usize);
+            }
+            for ((&r, c), v) in self.two_row.iter().zip(&self.two_col).zip(&self.two_val) {
+                *out.get_unchecked_mut(r as usize) =
+                    v[0] * *x.get_unchecked(c[0] as usize) + v[1] * *x.get_unchecked(c[1] as usize);
+            }
+            for (g, &r) in self.gen_row.iter().enumerate() {
+                let (a, b) = (self.gen_ptr[g] as usize, self.gen_ptr[g + 1] as usize);
+                let mut acc = 0.0;
+                for (&c, &v) in self.gen_col[a..b].iter().zip(&self.gen_val[a..b]) {
+                    acc += v * *x.get_unchecked(c as usize);
+                }
+                *out.get_unchecked_mut(r as usize) = acc;
+            }
         }
     }
 
@@ -182,46 +193,55 @@ impl Rows {
 
     /// `out = Aᵀ y`.
     fn mul_t(&self, y: &[f64], out: &mut [f64]) {
+        assert!(y.len() >= self.nrows && out.len() >= self.ncols);
         out.fill(0.0);
-        for ((&r, &c), &v) in self.one_row.iter().zip(&self.one_col).zip(&self.one_val) {
-            out[c as usize] += v * y[r as usize];
-        }
-        for ((&r, c), v) in self.two_row.iter().zip(&self.two_col).zip(&self.two_val) {
-            let yr = y[r as usize];
-            out[c[0] as usize] += v[0] * yr;
-            out[c[1] as usize] += v[1] * yr;
-        }
-        for (g, &r) in self.gen_row.iter().enumerate() {
-            let yr = y[r as usize];
-            let (a, b) = (self.gen_ptr[g] as usize, self.gen_ptr[g + 1] as usize);
-            for (&c, &v) in self.gen_col[a..b].iter().zip(&self.gen_val[a..b]) {
-                out[c as usize] += v * yr;
+        // SAFETY: see `mul`.
+        unsafe {
+            for ((&r, &c), &v) in self.one_row.iter().zip(&self.one_col).zip(&self.one_val) {
+                *out.get_unchecked_mut(c as usize) += v * *y.get_unchecked(r as usize);
+            }
+            for ((&r, c), v) in self.two_row.iter().zip(&self.two_col).zip(&self.two_val) {
+                let yr = *y.get_unchecked(r as usize);
+                *out.get_unchecked_mut(c[0] as usize) += v[0] * yr;
+                *out.get_unchecked_mut(c[1] as usize) += v[1] * yr;
+            }
+            for (g, &r) in self.gen_row.iter().enumerate() {
+                let yr = *y.get_unchecked(r as usize);
+                let (a, b) = (self.gen_ptr[g] as usize, self.gen_ptr[g + 1] as usize);
+                for (&c, &v) in self.gen_col[a..b].iter().zip(&self.gen_val[a..b]) {
+                    *out.get_unchecked_mut(c as usize) += v * yr;
+                }
             }
         }
     }
 
     /// `h += Aᵀ diag(w) A` at the precomputed storage positions.
     fn add_normal(&self, w: &[f64], h: &mut [f64]) {
-        for ((&r, &t), &v) in self.one_row.iter().zip(&self.one_tgt).zip(&self.one_val) {
-            h[t as usize] += w[r as usize] * v * v;
-        }
-        for ((&r, t), v) in self.two_row.iter().zip(&self.two_tgt).zip(&self.two_val) {
-            let w0 = w[r as usize] * v[0];
-            h[t[0] as usize] += w0 * v[0];
-            h[t[1] as usize] += w[r as usize] * v[1] * v[1];
-            h[t[2] as usize] += w0 * v[1];
-        }
-        for (g, &r) in self.gen_row.iter().enumerate() {
-            let (a, b) = (self.gen_ptr[g] as usize, self.gen_ptr[g + 1] as usize);
-            let vals = &self.gen_val[a..b];
-            let tg = &self.gen_tgt[self.gen_tptr[g] as usize..self.gen_tptr[g + 1] as usize];
-            let wr = w[r as usize];
-            let mut t = 0;
-            for (k, &vk) in vals.iter().enumerate() {
-                let wk = wr * vk;
-                for &vl in &vals[..=k] {
-                    h[tg[t] as usize] += wk * vl;
-                    t += 1;
+        assert!(w.len() >= self.nrows && h.len() >= self.hlen);
+        // SAFETY: see `mul`.
+        unsafe {
+            for ((&r, &t), &v) in self.one_row.iter().zip(&self.one_tgt).zip(&self.one_val) {
+                *h.get_unchecked_mut(t as usize) += *w.get_unchecked(r as usize) * v * v;
+            }
+            for ((&r, t), v) in self.two_row.iter().zip(&self.two_tgt).zip(&self.two_val) {
+                let wr = *w.get_unchecked(r as usize);
+                let w0 = wr * v[0];
+                *h.get_unchecked_mut(t[0] as usize) += w0 * v[0];
+                *h.get_unchecked_mut(t[1] as usize) += wr * v[1] * v[1];
+                *h.get_unchecked_mut(t[2] as usize) += w0 * v[1];
+            }
+            for (g, &r) in self.gen_row.iter().enumerate() {
+                let (a, b) = (self.gen_ptr[g] as usize, self.gen_ptr[g + 1] as usize);
+                let vals = &self.gen_val[a..b];
+                let tg = &self.gen_tgt[self.gen_tptr[g] as usize..self.gen_tptr[g + 1] as usize];
+                let wr = *w.get_unchecked(r as usize);
+                let mut t = 0;
+                for (k, &vk) in vals.iter().enumerate() {
+                    let wk = wr * vk;
+                    for &vl in &vals[..=k] {
+                        *h.get_unchecked_mut(*tg.get_unchecked(t) as usize) += wk * vl;
+                        t += 1;
+                    }
                 }
             }
         }
@@ -264,13 +284,12 @@ pub struct StageIpm {
     dx: Vec<f64>,
     ds: Vec<f64>,
     dz: Vec<f64>,
-    ds_aff: Vec<f64>,
-    dz_aff: Vec<f64>,
     adx: Vec<f64>,
     rd: Vec<f64>,
     rp: Vec<f64>,
     w: Vec<f64>,
     inv_s: Vec<f64>,
+    inv_z: Vec<f64>,
     e: Vec<f64>,
     rhs: Vec<f64>,
     tmp_m: Vec<f64>,
@@ -291,6 +310,17 @@ pub struct StageIpm {
 
 fn setup_err(msg: String) -> QpError {
     QpError::Setup(format!("StageIpm: {msg}"))
+}
+
+/// `max(a, b)` as one instruction (a NaN `b` is dropped; callers test NaN
+/// separately).
+#[inline]
+fn fmax(a: f64, b: f64) -> f64 {
+    if b > a {
+        b
+    } else {
+        a
+    }
 }
 
 #[inline]
@@ -314,16 +344,6 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
         s += x * y;
     }
     s
-}
-
-/// Largest `α ≤ 1` with `v + α·dv ≥ 0`.
-#[inline]
-fn max_step(v: &[f64], dv: &[f64]) -> f64 {
-    let mut worst = 1.0_f64; // max of −dv/v, at least 1 (α ≤ 1)
-    for (x, d) in v.iter().zip(dv) {
-        worst = worst.max(-d / x);
-    }
-    1.0 / worst
 }
 
 impl StageIpm {
@@ -369,35 +389,58 @@ impl StageIpm {
     /// forwarding.
     fn factor(&mut self) -> bool {
         let n = self.n;
-        let h = &mut self.h[..];
-        for i in 0..n {
-            let fi = self.first[i] as usize;
-            let bi = self.base[i];
-            let mut prev = 0.0; // L[i][j − 1]
-            for j in fi..i {
-                let fj = self.first[j] as usize;
-                let bj = self.base[j];
-                let c0 = fi.max(fj);
-                let (lo, hi) = h.split_at_mut(bi + c0);
-                let lj = &lo[bj + c0..bj + j];
-                let (li, hij) = hi[..=j - c0].split_at_mut(j - c0);
-                let mut v = hij[0];
-                if let Some((&last_j, lj_head)) = lj.split_last() {
-                    v -= prev * last_j + dot(&li[..lj_head.len()], lj_head);
+        assert!(self.first.len() == n && self.base.len() == n && self.inv_diag.len() == n);
+        let h = self.h.as_mut_ptr();
+        let inv = self.inv_diag.as_mut_ptr();
+        // SAFETY: row i occupies h[base(i) + first(i) ..= base(i) + i], all
+        // within `h` (its length is the envelope size computed at setup), and
+        // rows are stored in order, so every index below is in bounds.
+        unsafe {
+            for i in 0..n {
+                let fi = *self.first.get_unchecked(i) as usize;
+                let ri = h.add(*self.base.get_unchecked(i)); // ri[c] = L[i][c]
+                let mut prev = 0.0; // L[i][j − 1]
+                for j in fi..i {
+                    let fj = *self.first.get_unchecked(j) as usize;
+                    let rj = h.add(*self.base.get_unchecked(j)) as *const f64;
+                    let c0 = fi.max(fj);
+                    let mut v = *ri.add(j);
+                    if c0 < j {
+                        // Σ_{c0 ≤ c < j−1} L[i][c] L[j][c], two chains.
+                        let (mut a0, mut a1) = (0.0, 0.0);
+                        let mut c = c0;
+                        while c + 2 < j {
+                            a0 += *ri.add(c) * *rj.add(c);
+                            a1 += *ri.add(c + 1) * *rj.add(c + 1);
+                            c += 2;
+                        }
+                        if c + 1 < j {
+                            a0 += *ri.add(c) * *rj.add(c);
+                        }
+                        v -= prev * *rj.add(j - 1) + (a0 + a1);
+                    }
+                    let l = v * *inv.add(j);
+                    *ri.add(j) = l;
+                    prev = l;
                 }
-                let l = v * self.inv_diag[j];
-                hij[0] = l;
-                prev = l;
+                let (mut a0, mut a1) = (*ri.add(i), 0.0);
+                let mut c = fi;
+                while c + 1 < i {
+                    a0 -= *ri.add(c) * *ri.add(c);
+                    a1 -= *ri.add(c + 1) * *ri.add(c + 1);
+                    c += 2;
+                }
+                if c < i {
+                    a0 -= *ri.add(c) * *ri.add(c);
+                }
+                let piv = a0 + a1;
+                if !(piv > 0.0 && piv.is_finite()) {
+                    return false;
+                }
+                let l = piv.sqrt();
+                *ri.add(i) = l;
+                *inv.add(i) = 1.0 / l;
             }
-            let row = &mut h[bi + fi..=bi + i];
-            let (off, d) = row.split_at_mut(i - fi);
-            let piv = d[0] - dot(off, off);
-            if !(piv > 0.0 && piv.is_finite()) {
-                return false;
-            }
-            let l = piv.sqrt();
-            d[0] = l;
-            self.inv_diag[i] = 1.0 / l;
         }
         true
     }
@@ -405,26 +448,41 @@ impl StageIpm {
     /// Solve `L Lᵀ y = rhs` in place.
     fn back_solve(&self, y: &mut [f64]) {
         let n = self.n;
-        let h = &self.h[..];
-        let mut prev = 0.0; // y[i − 1], kept in a register (see `factor`)
-        for i in 0..n {
-            let fi = self.first[i] as usize;
-            let bi = self.base[i];
-            let mut v = y[i];
-            if fi < i {
-                v -= prev * h[bi + i - 1] + dot(&h[bi + fi..bi + i - 1], &y[fi..i - 1]);
+        assert!(y.len() == n && self.first.len() == n && self.base.len() == n);
+        let h = self.h.as_ptr();
+        let yp = y.as_mut_ptr();
+        // SAFETY: as in `factor`; y has length n and first(i) ≤ i < n.
+        unsafe {
+            let mut prev = 0.0; // y[i − 1], kept in a register (see `factor`)
+            for i in 0..n {
+                let fi = *self.first.get_unchecked(i) as usize;
+                let ri = h.add(*self.base.get_unchecked(i));
+                let mut v = *yp.add(i);
+                if fi < i {
+                    let (mut a0, mut a1) = (0.0, 0.0);
+                    let mut c = fi;
+                    while c + 2 < i {
+                        a0 += *ri.add(c) * *yp.add(c);
+                        a1 += *ri.add(c + 1) * *yp.add(c + 1);
+                        c += 2;
+                    }
+                    if c + 1 < i {
+                        a0 += *ri.add(c) * *yp.add(c);
+                    }
+                    v -= prev * *ri.add(i - 1) + (a0 + a1);
+                }
+                let yi = v * *self.inv_diag.get_unchecked(i);
+                *yp.add(i) = yi;
+                prev = yi;
             }
-            let yi = v * self.inv_diag[i];
-            y[i] = yi;
-            prev = yi;
-        }
-        for i in (0..n).rev() {
-            let fi = self.first[i] as usize;
-            let bi = self.base[i];
-            let yi = y[i] * self.inv_diag[i];
-            y[i] = yi;
-            for (yc, l) in y[fi..i].iter_mut().zip(&h[bi + fi..bi + i]) {
-                *yc -= l * yi;
+            for i in (0..n).rev() {
+                let fi = *self.first.get_unchecked(i) as usize;
+                let ri = h.add(*self.base.get_unchecked(i));
+                let yi = *yp.add(i) * *self.inv_diag.get_unchecked(i);
+                *yp.add(i) = yi;
+                for c in fi..i {
+                    *yp.add(c) -= *ri.add(c) * yi;
+                }
             }
         }
     }
@@ -434,42 +492,97 @@ impl StageIpm {
     /// `e = (ds_aff∘dz_aff − σμ)/s` in `e`. Writes dx, ds, dz and `adx = A dx`.
     fn direction(&mut self, corrector: bool) {
         let me = self.me;
-        // rhs = −rd + Aᵀ t,  t = z + e − w∘rp (inequality), −w_eq·rp (equality).
-        for r in 0..me {
-            self.tmp_m[r] = -self.w[r] * self.rp[r];
-        }
-        if corrector {
-            for r in me..self.m {
-                self.tmp_m[r] = self.z[r] + self.e[r] - self.w[r] * self.rp[r];
+        // rhs = −rd + Aᵀ t,  t = z + e − w∘rp (inequality), −w·rp (equality).
+        {
+            let (t_eq, t_in) = self.tmp_m.split_at_mut(me);
+            for ((t, w), rp) in t_eq.iter_mut().zip(&self.w).zip(&self.rp) {
+                *t = -w * rp;
             }
-        } else {
-            for r in me..self.m {
-                self.tmp_m[r] = self.z[r] - self.w[r] * self.rp[r];
+            let it = t_in
+                .iter_mut()
+                .zip(&self.z[me..])
+                .zip(&self.w[me..])
+                .zip(&self.rp[me..]);
+            if corrector {
+                for ((((t, z), w), rp), e) in it.zip(&self.e[me..]) {
+                    *t = z + e - w * rp;
+                }
+            } else {
+                for (((t, z), w), rp) in it {
+                    *t = z - w * rp;
+                }
             }
         }
-        let mut rhs = std::mem::take(&mut self.rhs);
-        self.rows.mul_t(&self.tmp_m, &mut rhs);
-        for (r, d) in rhs.iter_mut().zip(&self.rd) {
+        self.rows.mul_t(&self.tmp_m, &mut self.dx);
+        for (r, d) in self.dx.iter_mut().zip(&self.rd) {
             *r -= d;
         }
-        self.back_solve(&mut rhs);
-        self.dx.copy_from_slice(&rhs);
-        self.rhs = rhs;
+        let mut dx = std::mem::take(&mut self.dx);
+        self.back_solve(&mut dx);
+        self.dx = dx;
         // ds = −rp − A dx, dz = −z − e − w∘ds (inequality); ds = 0,
-        // dz = w_eq(A dx + rp) (equality).
-        let mut adx = std::mem::take(&mut self.adx);
-        self.rows.mul(&self.dx, &mut adx);
-        for r in 0..me {
-            self.ds[r] = 0.0;
-            self.dz[r] = self.w[r] * (adx[r] + self.rp[r]);
+        // dz = w(A dx + rp) (equality).
+        self.rows.mul(&self.dx, &mut self.adx);
+        let (ds_eq, ds_in) = self.ds.split_at_mut(me);
+        let (dz_eq, dz_in) = self.dz.split_at_mut(me);
+        ds_eq.fill(0.0);
+        for (((dz, w), adx), rp) in dz_eq.iter_mut().zip(&self.w).zip(&self.adx).zip(&self.rp) {
+            *dz = w * (adx + rp);
         }
-        for r in me..self.m {
-            let ds = -self.rp[r] - adx[r];
-            self.ds[r] = ds;
-            let e = if corrector { self.e[r] } else { 0.0 };
-            self.dz[r] = -self.z[r] - e - self.w[r] * ds;
+        let it = ds_in
+            .iter_mut()
+            .zip(dz_in.iter_mut())
+            .zip(&self.z[me..])
+            .zip(&self.w[me..])
+            .zip(&self.adx[me..])
+            .zip(&self.rp[me..]);
+        if corrector {
+            for ((((((ds, dz), z), w), adx), rp), e) in it.zip(&self.e[me..]) {
+                let d = -rp - adx;
+                *ds = d;
+                *dz = -z - e - w * d;
+            }
+        } else {
+            for (((((ds, dz), z), w), adx), rp) in it {
+                let d = -rp - adx;
+                *ds = d;
+                *dz = -z - w * d;
+            }
         }
-        self.adx = adx;
+    }
+
+    /// Largest `α ≤ 1` with `s + α·ds ≥ 0` and `z + α·dz ≥ 0` on the
+    /// inequality rows (from `inv_s`, `inv_z` of this iteration).
+    fn max_step(&self) -> f64 {
+        let me = self.me;
+        let mut worst = 1.0_f64; // max of −ds/s, −dz/z; at least 1 (α ≤ 1)
+        for (((ds, is), dz), iz) in self.ds[me..]
+            .iter()
+            .zip(&self.inv_s[me..])
+            .zip(&self.dz[me..])
+            .zip(&self.inv_z[me..])
+        {
+            worst = fmax(worst, fmax(-ds * is, -dz * iz));
+        }
+        1.0 / worst
+    }
+
+    /// `out = P x` from the envelope copy of `P`.
+    fn p_mul(&self, x: &[f64], out: &mut [f64]) {
+        let n = self.n;
+        assert!(x.len() == n && out.len() == n);
+        out.fill(0.0);
+        for i in 0..n {
+            let fi = self.first[i] as usize;
+            let bi = self.base[i];
+            let row = &self.hp[bi + fi..=bi + i];
+            let (off, d) = row.split_at(i - fi);
+            let xi = x[i];
+            out[i] += d[0] * xi + dot(off, &x[fi..i]);
+            for (o, v) in out[fi..i].iter_mut().zip(off) {
+                *o += v * xi;
+            }
+        }
     }
 
     /// Whether `y` (internal row order) certifies primal infeasibility, given
@@ -698,6 +811,9 @@ impl QpSolver for StageIpm {
             .map(|(k, c)| at(c as u32, p.p.rowval[k] as u32))
             .collect();
         let mut rows = Rows {
+            nrows: m,
+            ncols: n,
+            hlen,
             gen_ptr: vec![0],
             gen_tptr: vec![0],
             ..Rows::default()
@@ -768,13 +884,12 @@ impl QpSolver for StageIpm {
             dx: vec![0.0; n],
             ds: vec![0.0; m],
             dz: vec![0.0; m],
-            ds_aff: vec![0.0; m],
-            dz_aff: vec![0.0; m],
             adx: vec![0.0; m],
             rd: vec![0.0; n],
             rp: vec![0.0; m],
             w: vec![0.0; m],
             inv_s: vec![0.0; m],
+            inv_z: vec![0.0; m],
             e: vec![0.0; m],
             rhs: vec![0.0; n],
             tmp_m: vec![0.0; m],
@@ -880,8 +995,9 @@ impl QpSolver for StageIpm {
                 pinf = pinf.max(-s0);
                 comp += s0.abs() * self.z[r].max(0.0);
             }
-            self.px.fill(0.0);
-            p.p.sym_upper_mul_add(&self.x, &mut self.px);
+            let mut px = std::mem::take(&mut self.px);
+            self.p_mul(&self.x, &mut px);
+            self.px = px;
             self.rows.mul_t(&self.z, &mut self.atz);
             let mut dres = 0.0_f64;
             for i in 0..n {
@@ -970,38 +1086,49 @@ impl QpSolver for StageIpm {
         // A x is carried along (updated with the step), P x and Aᵀz recomputed.
         loop {
             // ---- Residuals.
-            self.px.fill(0.0);
-            p.p.sym_upper_mul_add(&self.x, &mut self.px);
+            let mut px = std::mem::take(&mut self.px);
+            self.p_mul(&self.x, &mut px);
+            self.px = px;
             self.rows.mul_t(&self.z, &mut self.atz);
             let xpx = dot(&self.px, &self.x);
             let qx = dot(&p.q, &self.x);
             let bz = dot(&self.b, &self.z);
             let f_p = 0.5 * xpx + qx;
             let f_d = -0.5 * xpx - bz;
-            let mut dres = 0.0_f64;
-            for i in 0..n {
-                let r = self.px[i] + p.q[i] + self.atz[i];
-                self.rd[i] = r;
-                dres = dres.max(r.abs());
+            // (NaN in any of these shows in f_p or the gap, tested below.)
+            let (mut dres, mut pxn, mut atzn) = (0.0_f64, 0.0_f64, 0.0_f64);
+            for (((rd, px), q), atz) in self.rd.iter_mut().zip(&self.px).zip(&p.q).zip(&self.atz) {
+                let r = px + q + atz;
+                *rd = r;
+                dres = fmax(dres, r.abs());
+                pxn = fmax(pxn, px.abs());
+                atzn = fmax(atzn, atz.abs());
             }
             let (mut pres, mut axn, mut sn, mut gap) = (0.0_f64, 0.0_f64, 0.0_f64, 0.0);
-            for r in 0..me {
-                let v = self.ax[r] - self.b[r];
-                self.rp[r] = v;
-                pres = pres.max(v.abs());
-                axn = axn.max(self.ax[r].abs());
+            let (rp_eq, rp_in) = self.rp.split_at_mut(me);
+            for ((rp, ax), b) in rp_eq.iter_mut().zip(&self.ax).zip(&self.b) {
+                let v = ax - b;
+                *rp = v;
+                pres = fmax(pres, v.abs());
+                axn = fmax(axn, ax.abs());
             }
-            for r in me..m {
-                let v = self.ax[r] + self.s[r] - self.b[r];
-                self.rp[r] = v;
-                pres = pres.max(v.abs());
-                axn = axn.max(self.ax[r].abs());
-                sn = sn.max(self.s[r]);
-                gap += self.s[r] * self.z[r];
+            for ((((rp, ax), b), s), z) in rp_in
+                .iter_mut()
+                .zip(&self.ax[me..])
+                .zip(&self.b[me..])
+                .zip(&self.s[me..])
+                .zip(&self.z[me..])
+            {
+                let v = ax + s - b;
+                *rp = v;
+                pres = fmax(pres, v.abs());
+                axn = fmax(axn, ax.abs());
+                sn = fmax(sn, *s);
+                gap += s * z;
             }
             let mu = gap / m_ineq;
             let pscale = 1.0 + bnorm.max(axn).max(sn);
-            let dscale = 1.0 + qnorm.max(norm_inf(&self.px)).max(norm_inf(&self.atz));
+            let dscale = 1.0 + qnorm.max(pxn).max(atzn);
             let oscale = 1.0 + f_p.abs().min(f_d.abs());
             if !(pres.is_finite() && dres.is_finite() && gap.is_finite() && f_p.is_finite()) {
                 status = QpStatus::NumericalError;
@@ -1063,10 +1190,25 @@ impl QpSolver for StageIpm {
             }
             // ---- Predictor.
             self.w[..me].copy_from_slice(&self.w_eq);
-            for r in me..m {
-                let is = 1.0 / self.s[r];
-                self.inv_s[r] = is;
-                self.w[r] = self.z[r] * is;
+            // 1/s and 1/z from one division: 1/(s·z).
+            for ((((w, is), iz), s), z) in self.w[me..]
+                .iter_mut()
+                .zip(&mut self.inv_s[me..])
+                .zip(&mut self.inv_z[me..])
+                .zip(&self.s[me..])
+                .zip(&self.z[me..])
+            {
+                let isz = 1.0 / (s * z);
+                if isz.is_finite() {
+                    *is = z * isz;
+                    *iz = s * isz;
+                    *w = z * z * isz;
+                } else {
+                    // s·z underflowed.
+                    *is = 1.0 / s;
+                    *iz = 1.0 / z;
+                    *w = z / s;
+                }
             }
             self.assemble();
             if !self.factor() {
@@ -1080,11 +1222,15 @@ impl QpSolver for StageIpm {
                 break;
             }
             self.direction(false);
-            let a_aff = max_step(&self.s[me..], &self.ds[me..])
-                .min(max_step(&self.z[me..], &self.dz[me..]));
+            let a_aff = self.max_step();
             let mut mu_aff = 0.0;
-            for r in me..m {
-                mu_aff += (self.s[r] + a_aff * self.ds[r]) * (self.z[r] + a_aff * self.dz[r]);
+            for (((s, ds), z), dz) in self.s[me..]
+                .iter()
+                .zip(&self.ds[me..])
+                .zip(&self.z[me..])
+                .zip(&self.dz[me..])
+            {
+                mu_aff += (s + a_aff * ds) * (z + a_aff * dz);
             }
             mu_aff /= m_ineq;
             // Mehrotra's centring σ = (μ_aff/μ)³, but the target σμ is kept
@@ -1097,28 +1243,35 @@ impl QpSolver for StageIpm {
             } else {
                 0.0
             };
-            std::mem::swap(&mut self.ds_aff, &mut self.ds);
-            std::mem::swap(&mut self.dz_aff, &mut self.dz);
-            // ---- Corrector.
+            // ---- Corrector: e = (ds_aff∘dz_aff − σμ)/s.
             let smu = sigma * mu;
-            for r in me..m {
-                self.e[r] = (self.ds_aff[r] * self.dz_aff[r] - smu) * self.inv_s[r];
+            for (((e, ds), dz), is) in self.e[me..]
+                .iter_mut()
+                .zip(&self.ds[me..])
+                .zip(&self.dz[me..])
+                .zip(&self.inv_s[me..])
+            {
+                *e = (ds * dz - smu) * is;
             }
             self.direction(true);
-            let alpha = (0.99
-                * max_step(&self.s[me..], &self.ds[me..])
-                    .min(max_step(&self.z[me..], &self.dz[me..])))
-            .min(1.0);
-            for i in 0..n {
-                self.x[i] += alpha * self.dx[i];
+            let alpha = (0.99 * self.max_step()).min(1.0);
+            for (x, dx) in self.x.iter_mut().zip(&self.dx) {
+                *x += alpha * dx;
             }
-            for r in 0..m {
-                self.ax[r] += alpha * self.adx[r];
-                self.z[r] += alpha * self.dz[r];
+            for (ax, adx) in self.ax.iter_mut().zip(&self.adx) {
+                *ax += alpha * adx;
             }
-            for r in me..m {
-                self.s[r] = (self.s[r] + alpha * self.ds[r]).max(1e-300);
-                self.z[r] = self.z[r].max(1e-300);
+            for (z, dz) in self.z[..me].iter_mut().zip(&self.dz) {
+                *z += alpha * dz;
+            }
+            for (((s, ds), z), dz) in self.s[me..]
+                .iter_mut()
+                .zip(&self.ds[me..])
+                .zip(self.z[me..].iter_mut())
+                .zip(&self.dz[me..])
+            {
+                *s = fmax(*s + alpha * ds, 1e-300);
+                *z = fmax(*z + alpha * dz, 1e-300);
             }
             have_step = true;
             it += 1;
