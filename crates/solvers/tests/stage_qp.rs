@@ -331,6 +331,40 @@ fn misuse_is_an_error_not_a_panic() {
 }
 
 #[test]
+fn iteration_cap_and_time_limit_have_their_statuses() {
+    let f = fixtures::load("circle_t20_step0_it0");
+    let p = &f.problem;
+    let (mut x, mut z) = (vec![0.0; p.n()], vec![0.0; p.m()]);
+    let mut s = StageIpm::new();
+    let capped = QpSettings {
+        max_iter: Some(3),
+        ..QpSettings::default()
+    };
+    s.setup(p, &capped).unwrap();
+    let info = s.solve(p, None, &mut x, &mut z).unwrap();
+    assert_eq!(info.status, QpStatus::MaxIterations);
+    assert_eq!(info.iterations, 3);
+    let timed = QpSettings {
+        time_limit: Some(std::time::Duration::ZERO),
+        ..QpSettings::default()
+    };
+    s.setup(p, &timed).unwrap();
+    let info = s.solve(p, None, &mut x, &mut z).unwrap();
+    assert_eq!(info.status, QpStatus::TimeLimit);
+    // A loose tolerance stops earlier than the default.
+    let loose = QpSettings {
+        tolerance: Some(1e-5),
+        ..QpSettings::default()
+    };
+    s.setup(p, &loose).unwrap();
+    let quick = s.solve(p, None, &mut x, &mut z).unwrap();
+    s.setup(p, &QpSettings::default()).unwrap();
+    let full = s.solve(p, None, &mut x, &mut z).unwrap();
+    assert_eq!(quick.status, QpStatus::Solved);
+    assert!(quick.iterations < full.iterations, "{quick:?} {full:?}");
+}
+
+#[test]
 fn setup_rejects_what_it_cannot_handle() {
     let good = small(&[1.0; 6], &[0.1; 6], &[(&[(0, 1.0), (2, 1.0)], 1.0)]);
     let setup = |p: &QpProblem| StageIpm::new().setup(p, &QpSettings::default());
