@@ -47,7 +47,7 @@ pub struct PlannerSettings {
     /// Feasibility tolerance on constraint rows (their units: rad, m, 1/m…).
     pub tol_feasibility: f64,
     /// Complementarity tolerance on the duality gap `Σ|sᵢzᵢ|`, relative to
-    /// `max(|J|, 1e-6)` (it bounds the objective's error).
+    /// `max(|J|, 1e-3)` (it bounds the objective's error).
     pub tol_complementarity: f64,
     /// Wall-clock budget of one step (`None`: unlimited).
     pub time_budget: Option<Duration>,

@@ -1,0 +1,1375 @@
+//! `StageIpm`: a primal-dual interior-point QP backend that exploits the
+//! stage (optimal-control) structure the planner declares in
+//! [`QpProblem::stages`].
+//!
+//! # Problem and structure
+//!
+//! `min ½xᵀPx + qᵀx  s.t.  Ax + s = b,  s ∈ K`, `K` a product of `Zero` and
+//! `Nonnegative` cones; multipliers satisfy `Px + q + Aᵀz = 0`. The variables
+//! are `N` stages of `nx` (node-major) followed by `g` globals. [`setup`]
+//! checks that every entry of `P` (upper triangle) and every row of `A`
+//! couples stages at most `reach` apart (globals anywhere) and returns a
+//! [`QpError::Setup`] naming the offending entry or row otherwise; a
+//! second-order cone is [`QpError::UnsupportedCone`].
+//!
+//! # Algorithm
+//!
+//! Mehrotra predictor-corrector on the normal equations: `s` and `z` are
+//! eliminated, leaving `(P + AᵀDA + δI) dx = r` with `D = Z S⁻¹` on
+//! inequality rows; one factorization per iteration serves the predictor
+//! and the corrector.
+//!
+//! **Storage and factorization.** The normal matrix is assembled directly
+//! into stage-banded row storage with a global border: row `i` stores
+//! columns `first(i) … i` contiguously, `first(i)` the first structural
+//! nonzero of row `i` of `P + AᵀA` (computed at setup from the patterns).
+//! For a stage row `first(i)` lies at most `reach` stages back, so the stage
+//! part lies inside the block band of half-bandwidth `reach` (blocks
+//! `nx × nx`); structurally zero leading columns inside the band are not
+//! stored. A global row is a border row reaching back to the first stage it
+//! couples to (an arrowhead). A row-envelope (profile) Cholesky has no fill
+//! outside this envelope, so the same storage holds the factor: the stage
+//! band is factored as a banded Cholesky and the border rows become the rows
+//! of the globals' Schur complement — the "factor the band, then a small
+//! Schur complement" scheme, in one loop.
+//!
+//! Why the envelope rather than dense `nx × nx` blocks: the acceleration
+//! stencil's off-diagonal blocks are diagonal, so the paper problem
+//! (`T = 20`, `nx = 6`, reach 2) has element bandwidth `2·nx = 12`, not
+//! `3·nx − 1 = 17`: the envelope factor costs about 9.4k multiply-adds per
+//! iteration against about 15k for the dense block band, and its forward and
+//! backward solves 1.6k each against 2.2k. (Measured, the factor is about
+//! 72k instructions: the overhead per entry, not the flops, dominates;
+//! dense fixed-size block kernels would be the way to cut it further.)
+//!
+//! **Assembly** exploits the row types found at setup: a row with one
+//! nonzero (a bound) adds `d·a²` to one diagonal entry; a row with two
+//! (rate limits, the linearized curvature polygon) adds three products at
+//! precomputed storage positions; other rows add their `½k(k+1)` products
+//! at precomputed positions. `P` is scattered into the storage once per
+//! solve and copied each iteration. The products with `A` use the same row
+//! classes; equality rows are ordered first internally so that every loop
+//! over inequality rows runs over one contiguous slice.
+//!
+//! # Documented choices
+//!
+//! * **Equality rows** (`Zero` cones) are a regularized block: `s = 0`, `z`
+//!   free, weight `D = 1/(δ_eq‖a_r‖²)` with `δ_eq = 1e-10·(1 + ‖P‖∞)`
+//!   (relative to the row's norm, so badly scaled rows are held as firmly).
+//!   The primal residual of these rows is recomputed exactly every
+//!   iteration, so the regularization only perturbs the Newton step (an
+//!   inexact Newton method), not the solution.
+//! * **Regularization**: a static `δ = 1e-12·(1 + ‖P‖∞)` on every diagonal
+//!   of the normal matrix before factoring (fixed for the solve, relative to
+//!   the cost scale; a regularization relative to each diagonal entry was
+//!   tried and rejected: on rows with huge weights `z/s` it perturbs the
+//!   step in the free directions of the same variables). A pivot that is
+//!   not positive and finite after it ends the solve with
+//!   [`QpStatus::NumericalError`] — or [`QpStatus::AlmostSolved`] when the
+//!   present iterate meets the tolerances ×1e3; it is never replaced.
+//! * **Centring**: Mehrotra's `σ = (μ_aff/μ)³`, with the target `σμ` kept
+//!   above a tenth of the complementarity the tolerance asks for: driving
+//!   `s∘z` further only inflates `z/s` and the rounding error of the step.
+//!   Step `0.99·α_max` for primal and dual together.
+//! * **Start**: cold — `x` from `(P + AᵀWA + δI)x = −q + AᵀWb` (`W = 1` on
+//!   inequality rows), `s = b − Ax` and `z = −s` shifted into the interior
+//!   (CVXOPT's rule, scaled by `‖q‖/‖b‖`). Warm — `x` and `z` given,
+//!   `s = b − Ax`; used only when the warm point's relative primal
+//!   infeasibility and dual residual are both ≤ 0.05 (otherwise the solve
+//!   starts cold: a point far from the path costs more iterations than the
+//!   cold start). Then each pair is raised to `s·z ≥ μ₀` with
+//!   `μ₀ = max(θ_s·θ_z, Σ|s₀|·z_w / m)`, `θ_s = 1e-6·(1 + ‖b‖∞)`,
+//!   `θ_z = 1e-6·(1 + ‖q‖∞)/(1 + ‖b‖∞)`, by raising the relatively smaller
+//!   of the two: active rows keep their multiplier and get a small slack,
+//!   inactive rows keep their slack and get a small multiplier, so the path
+//!   re-centres without losing the active set.
+//! * **Termination** (`ε = tolerance`, default 1e-9; `max_iter` default 50;
+//!   `time_limit` checked once per iteration):
+//!   `‖Ax + s − b‖∞ ≤ ε(1 + max(‖b‖∞, ‖Ax‖∞, ‖s‖∞))`,
+//!   `‖Px + q + Aᵀz‖∞ ≤ ε(1 + max(‖q‖∞, ‖Px‖∞, ‖Aᵀz‖∞))`,
+//!   `sᵀz ≤ ε(1 + min(|f_p|, |f_d|))` and `|f_p − f_d| ≤ ε(1 + min(|f_p|, |f_d|))`
+//!   — `Solved` only then.
+//! * **Infeasibility** (certificates checked on the iterates and on the
+//!   last step, `ε_inf = max(ε, 1e-8)`): primal infeasible when `y`
+//!   (= `z` or `dz`) has `y ∈ K*`, `bᵀy < 0` and `‖Aᵀy‖∞ ≤ ε_inf·(−bᵀy)` —
+//!   this proves no feasible point has `‖x‖₁ < 1/ε_inf`; dual infeasible
+//!   (unbounded) when `v` (= `dx` or `x`) has `qᵀv < 0`,
+//!   `‖Pv‖∞ ≤ ε_inf(−qᵀv)`, `(Av)ᵢ ≤ ε_inf(−qᵀv)` on inequality rows and
+//!   `|(Av)ᵢ| ≤ ε_inf(−qᵀv)` on equality rows — this proves no optimal pair
+//!   with `‖x‖₁ + ‖z‖₁ < 1/ε_inf` exists. The certificate is returned
+//!   normalized to unit ∞-norm in `z` (primal) or `x` (dual).
+//!
+//! Every buffer is allocated in `setup`; `solve` allocates nothing (a
+//! counting-allocator test checks it). The hot loops index through `u32`
+//! index lists validated at setup without bounds checks (`unsafe`, with the
+//! invariants stated at each block).
+//!
+//! [`setup`]: QpSolver::setup
+
+// Index loops follow the maths (several arrays indexed by one row or column).
+#![allow(clippy::needless_range_loop)]
+
+use sinew_core::qp::{
+    Cone, QpCapabilities, QpError, QpInfo, QpProblem, QpSettings, QpSolver, QpStatus,
+};
+use std::time::{Duration, Instant};
+
+/// Row-kind tag: an inequality (`Nonnegative`) row.
+const INEQ: u8 = 0;
+/// Row-kind tag: an equality (`Zero`) row.
+const EQ: u8 = 1;
+/// A warm start whose relative primal infeasibility or dual residual exceeds
+/// this is not used (the solve starts cold): a start far from the path
+/// costs more iterations than the cold start.
+const WARM_MAX_RESIDUAL: f64 = 0.05;
+/// Reduced tolerances (a multiple of the tolerance) for
+/// [`QpStatus::AlmostSolved`] when the factorization breaks down late.
+const REDUCED: f64 = 1e3;
+/// Relative floor of warm-started slacks and multipliers (see the module docs).
+const WARM_FLOOR: f64 = 1e-6;
+
+/// Rows of `A` grouped by their number of nonzeros, in the solver's internal
+/// row order (equality rows first, then inequality rows). Row indices are
+/// internal; `src` indexes `A.nzval`; `tgt` are normal-matrix storage indices.
+#[derive(Default, Debug, Clone)]
+struct Rows {
+    /// Dimensions the indices are bounded by: rows, columns, storage.
+    nrows: usize,
+    ncols: usize,
+    hlen: usize,
+    /// Rows without entries.
+    empty: Vec<u32>,
+    /// One nonzero (bounds): row, column, value, source, diagonal target.
+    one_row: Vec<u32>,
+    one_col: Vec<u32>,
+    one_val: Vec<f64>,
+    one_src: Vec<u32>,
+    one_tgt: Vec<u32>,
+    /// Two nonzeros (rate limits, linearized norms): targets are the two
+    /// diagonals and the off-diagonal.
+    two_row: Vec<u32>,
+    two_col: Vec<[u32; 2]>,
+    two_val: Vec<[f64; 2]>,
+    two_src: Vec<[u32; 2]>,
+    two_tgt: Vec<[u32; 3]>,
+    /// More nonzeros: CSR, and `½k(k+1)` targets per row.
+    gen_row: Vec<u32>,
+    gen_ptr: Vec<u32>,
+    gen_col: Vec<u32>,
+    gen_val: Vec<f64>,
+    gen_src: Vec<u32>,
+    gen_tptr: Vec<u32>,
+    gen_tgt: Vec<u32>,
+}
+
+impl Rows {
+    fn load(&mut self, nz: &[f64]) {
+        for (v, &k) in self.one_val.iter_mut().zip(&self.one_src) {
+            *v = nz[k as usize];
+        }
+        for (v, k) in self.two_val.iter_mut().zip(&self.two_src) {
+            *v = [nz[k[0] as usize], nz[k[1] as usize]];
+        }
+        for (v, &k) in self.gen_val.iter_mut().zip(&self.gen_src) {
+            *v = nz[k as usize];
+        }
+    }
+
+    /// `out = A x`.
+    fn mul(&self, x: &[f64], out: &mut [f64]) {
+        assert!(x.len() >= self.ncols && out.len() >= self.nrows);
+        // SAFETY (all unchecked accesses of `Rows`): every row index is
+        // < `nrows`, every column index < `ncols` and every storage target
+        // < `hlen` by construction in `setup`; the asserts check the slices.
+        unsafe {
+            for &r in &self.empty {
+                *out.get_unchecked_mut(r as usize) = 0.0;
+            }
+            for ((&r, &c), &v) in self.one_row.iter().zip(&self.one_col).zip(&self.one_val) {
+                *out.get_unchecked_mut(r as usize) = v * *x.get_unchecked(c as usize);
+            }
+            for ((&r, c), v) in self.two_row.iter().zip(&self.two_col).zip(&self.two_val) {
+                *out.get_unchecked_mut(r as usize) =
+                    v[0] * *x.get_unchecked(c[0] as usize) + v[1] * *x.get_unchecked(c[1] as usize);
+            }
+            for (g, &r) in self.gen_row.iter().enumerate() {
+                let (a, b) = (self.gen_ptr[g] as usize, self.gen_ptr[g + 1] as usize);
+                let mut acc = 0.0;
+                for (&c, &v) in self.gen_col[a..b].iter().zip(&self.gen_val[a..b]) {
+                    acc += v * *x.get_unchecked(c as usize);
+                }
+                *out.get_unchecked_mut(r as usize) = acc;
+            }
+        }
+    }
+
+    /// `out[r] = ‖a_r‖²` for every row.
+    fn row_norms2(&self, out: &mut [f64]) {
+        for &r in &self.empty {
+            out[r as usize] = 0.0;
+        }
+        for (&r, &v) in self.one_row.iter().zip(&self.one_val) {
+            out[r as usize] = v * v;
+        }
+        for (&r, v) in self.two_row.iter().zip(&self.two_val) {
+            out[r as usize] = v[0] * v[0] + v[1] * v[1];
+        }
+        for (g, &r) in self.gen_row.iter().enumerate() {
+            let (a, b) = (self.gen_ptr[g] as usize, self.gen_ptr[g + 1] as usize);
+            out[r as usize] = self.gen_val[a..b].iter().map(|v| v * v).sum();
+        }
+    }
+
+    /// `out = Aᵀ y`.
+    fn mul_t(&self, y: &[f64], out: &mut [f64]) {
+        assert!(y.len() >= self.nrows && out.len() >= self.ncols);
+        out.fill(0.0);
+        // SAFETY: see `mul`.
+        unsafe {
+            for ((&r, &c), &v) in self.one_row.iter().zip(&self.one_col).zip(&self.one_val) {
+                *out.get_unchecked_mut(c as usize) += v * *y.get_unchecked(r as usize);
+            }
+            for ((&r, c), v) in self.two_row.iter().zip(&self.two_col).zip(&self.two_val) {
+                let yr = *y.get_unchecked(r as usize);
+                *out.get_unchecked_mut(c[0] as usize) += v[0] * yr;
+                *out.get_unchecked_mut(c[1] as usize) += v[1] * yr;
+            }
+            for (g, &r) in self.gen_row.iter().enumerate() {
+                let yr = *y.get_unchecked(r as usize);
+                let (a, b) = (self.gen_ptr[g] as usize, self.gen_ptr[g + 1] as usize);
+                for (&c, &v) in self.gen_col[a..b].iter().zip(&self.gen_val[a..b]) {
+                    *out.get_unchecked_mut(c as usize) += v * yr;
+                }
+            }
+        }
+    }
+
+    /// `h += Aᵀ diag(w) A` at the precomputed storage positions.
+    fn add_normal(&self, w: &[f64], h: &mut [f64]) {
+        assert!(w.len() >= self.nrows && h.len() >= self.hlen);
+        // SAFETY: see `mul`.
+        unsafe {
+            for ((&r, &t), &v) in self.one_row.iter().zip(&self.one_tgt).zip(&self.one_val) {
+                *h.get_unchecked_mut(t as usize) += *w.get_unchecked(r as usize) * v * v;
+            }
+            for ((&r, t), v) in self.two_row.iter().zip(&self.two_tgt).zip(&self.two_val) {
+                let wr = *w.get_unchecked(r as usize);
+                let w0 = wr * v[0];
+                *h.get_unchecked_mut(t[0] as usize) += w0 * v[0];
+                *h.get_unchecked_mut(t[1] as usize) += wr * v[1] * v[1];
+                *h.get_unchecked_mut(t[2] as usize) += w0 * v[1];
+            }
+            for (g, &r) in self.gen_row.iter().enumerate() {
+                let (a, b) = (self.gen_ptr[g] as usize, self.gen_ptr[g + 1] as usize);
+                let vals = &self.gen_val[a..b];
+                let tg = &self.gen_tgt[self.gen_tptr[g] as usize..self.gen_tptr[g + 1] as usize];
+                let wr = *w.get_unchecked(r as usize);
+                let mut t = 0;
+                for (k, &vk) in vals.iter().enumerate() {
+                    let wk = wr * vk;
+                    for &vl in &vals[..=k] {
+                        *h.get_unchecked_mut(*tg.get_unchecked(t) as usize) += wk * vl;
+                        t += 1;
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// A stage-structured primal-dual interior-point backend (see the module
+/// documentation).
+#[derive(Default, Debug, Clone)]
+pub struct StageIpm {
+    ready: bool,
+    n: usize,
+    m: usize,
+    /// Equality rows come first internally: rows `0..me` are equalities.
+    me: usize,
+    nnz_p: usize,
+    nnz_a: usize,
+    /// Internal row → problem row.
+    perm: Vec<u32>,
+    rows: Rows,
+    /// Storage index of each P entry.
+    ptgt: Vec<u32>,
+    /// `P` with both triangles, row-wise: pointers, columns, source entry
+    /// in `P.nzval`, values (loaded per solve).
+    psym_ptr: Vec<u32>,
+    psym_col: Vec<u32>,
+    psym_src: Vec<u32>,
+    psym_val: Vec<f64>,
+    /// Envelope: first column of each matrix row, and `hptr(i) − first(i)`
+    /// (so that entry `(i, j)` is at `base(i) + j`).
+    first: Vec<u32>,
+    base: Vec<usize>,
+    /// Storage index of each diagonal.
+    diag: Vec<u32>,
+    /// `P` scattered into the envelope storage (once per solve).
+    hp: Vec<f64>,
+    /// Normal matrix, then its Cholesky factor.
+    h: Vec<f64>,
+    /// Reciprocal diagonal of the factor.
+    inv_diag: Vec<f64>,
+    // Iterates and work vectors (rows in internal order).
+    b: Vec<f64>,
+    x: Vec<f64>,
+    s: Vec<f64>,
+    z: Vec<f64>,
+    dx: Vec<f64>,
+    ds: Vec<f64>,
+    dz: Vec<f64>,
+    adx: Vec<f64>,
+    rd: Vec<f64>,
+    rp: Vec<f64>,
+    w: Vec<f64>,
+    inv_s: Vec<f64>,
+    inv_z: Vec<f64>,
+    e: Vec<f64>,
+    rhs: Vec<f64>,
+    tmp_m: Vec<f64>,
+    px: Vec<f64>,
+    atz: Vec<f64>,
+    ax: Vec<f64>,
+    tmp_n: Vec<f64>,
+    // Settings.
+    max_iter: u32,
+    tol: f64,
+    tol_inf: f64,
+    time_limit: Option<Duration>,
+    /// Static regularization of the normal matrix (this solve).
+    delta: f64,
+    /// Weight of each equality row (this solve): `1/(δ_eq‖a_r‖²)`.
+    w_eq: Vec<f64>,
+}
+
+fn setup_err(msg: String) -> QpError {
+    QpError::Setup(format!("StageIpm: {msg}"))
+}
+
+/// `max(a, b)` as one instruction (a NaN `b` is dropped; callers test NaN
+/// separately).
+#[inline]
+fn fmax(a: f64, b: f64) -> f64 {
+    if b > a {
+        b
+    } else {
+        a
+    }
+}
+
+#[inline]
+fn norm_inf(v: &[f64]) -> f64 {
+    v.iter().fold(0.0_f64, |a, x| a.max(x.abs()))
+}
+
+#[inline]
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let mut acc = [0.0; 4];
+    let (ca, ra) = a.split_at(a.len() & !3);
+    let (cb, rb) = b.split_at(ca.len());
+    for (x, y) in ca.chunks_exact(4).zip(cb.chunks_exact(4)) {
+        acc[0] += x[0] * y[0];
+        acc[1] += x[1] * y[1];
+        acc[2] += x[2] * y[2];
+        acc[3] += x[3] * y[3];
+    }
+    let mut s = (acc[0] + acc[1]) + (acc[2] + acc[3]);
+    for (x, y) in ra.iter().zip(rb) {
+        s += x * y;
+    }
+    s
+}
+
+impl StageIpm {
+    /// A backend; [`QpSolver::setup`] sizes it.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Number of stored entries of the normal matrix (and of its factor).
+    pub fn factor_entries(&self) -> usize {
+        self.h.len()
+    }
+
+    /// Half-bandwidth of the normal matrix' envelope over the stage rows,
+    /// in variables (largest `i − first(i)`), found at setup.
+    pub fn stage_bandwidth(&self) -> usize {
+        self.first
+            .iter()
+            .enumerate()
+            .take(self.n)
+            .map(|(i, &f)| i - f as usize)
+            .max()
+            .unwrap_or(0)
+    }
+
+    /// `h = P + Aᵀ diag(w) A + δI`.
+    fn assemble(&mut self) {
+        self.h.copy_from_slice(&self.hp);
+        self.rows.add_normal(&self.w, &mut self.h);
+        for &d in &self.diag {
+            self.h[d as usize] += self.delta;
+        }
+    }
+
+    /// Row-envelope Cholesky in place. False when a pivot is not positive
+    /// and finite.
+    ///
+    /// Row by row: `L[i][j] = (H[i][j] − Σ_c L[i][c]·L[j][c]) / L[j][j]` over
+    /// `c ∈ [max(first i, first j), j)`, a dot product of two contiguous
+    /// row segments. The entry computed last, `L[i][j−1]`, is kept in a
+    /// register and its term added separately: reading it back inside the
+    /// (vectorized) dot right after the store would stall on store
+    /// forwarding.
+    fn factor(&mut self) -> bool {
+        let n = self.n;
+        assert!(self.first.len() == n && self.base.len() == n && self.inv_diag.len() == n);
+        let h = self.h.as_mut_ptr();
+        let inv = self.inv_diag.as_mut_ptr();
+        // SAFETY: row i occupies h[base(i) + first(i) ..= base(i) + i], all
+        // within `h` (its length is the envelope size computed at setup), and
+        // rows are stored in order, so every index below is in bounds.
+        unsafe {
+            for i in 0..n {
+                let fi = *self.first.get_unchecked(i) as usize;
+                let ri = h.add(*self.base.get_unchecked(i)); // ri[c] = L[i][c]
+                let mut prev = 0.0; // L[i][j − 1]
+                for j in fi..i {
+                    let fj = *self.first.get_unchecked(j) as usize;
+                    let rj = h.add(*self.base.get_unchecked(j)) as *const f64;
+                    let c0 = fi.max(fj);
+                    let mut v = *ri.add(j);
+                    if c0 < j {
+                        // Σ_{c0 ≤ c < j−1} L[i][c] L[j][c], two chains.
+                        let (mut a0, mut a1) = (0.0, 0.0);
+                        let mut c = c0;
+                        while c + 2 < j {
+                            a0 += *ri.add(c) * *rj.add(c);
+                            a1 += *ri.add(c + 1) * *rj.add(c + 1);
+                            c += 2;
+                        }
+                        if c + 1 < j {
+                            a0 += *ri.add(c) * *rj.add(c);
+                        }
+                        v -= prev * *rj.add(j - 1) + (a0 + a1);
+                    }
+                    let l = v * *inv.add(j);
+                    *ri.add(j) = l;
+                    prev = l;
+                }
+                let (mut a0, mut a1) = (*ri.add(i), 0.0);
+                let mut c = fi;
+                while c + 1 < i {
+                    a0 -= *ri.add(c) * *ri.add(c);
+                    a1 -= *ri.add(c + 1) * *ri.add(c + 1);
+                    c += 2;
+                }
+                if c < i {
+                    a0 -= *ri.add(c) * *ri.add(c);
+                }
+                let piv = a0 + a1;
+                if !(piv > 0.0 && piv.is_finite()) {
+                    return false;
+                }
+                let l = piv.sqrt();
+                *ri.add(i) = l;
+                *inv.add(i) = 1.0 / l;
+            }
+        }
+        true
+    }
+
+    /// Solve `L Lᵀ y = rhs` in place.
+    fn back_solve(&self, y: &mut [f64]) {
+        let n = self.n;
+        assert!(y.len() == n && self.first.len() == n && self.base.len() == n);
+        let h = self.h.as_ptr();
+        let yp = y.as_mut_ptr();
+        // SAFETY: as in `factor`; y has length n and first(i) ≤ i < n.
+        unsafe {
+            let mut prev = 0.0; // y[i − 1], kept in a register (see `factor`)
+            for i in 0..n {
+                let fi = *self.first.get_unchecked(i) as usize;
+                let ri = h.add(*self.base.get_unchecked(i));
+                let mut v = *yp.add(i);
+                if fi < i {
+                    let (mut a0, mut a1) = (0.0, 0.0);
+                    let mut c = fi;
+                    while c + 2 < i {
+                        a0 += *ri.add(c) * *yp.add(c);
+                        a1 += *ri.add(c + 1) * *yp.add(c + 1);
+                        c += 2;
+                    }
+                    if c + 1 < i {
+                        a0 += *ri.add(c) * *yp.add(c);
+                    }
+                    v -= prev * *ri.add(i - 1) + (a0 + a1);
+                }
+                let yi = v * *self.inv_diag.get_unchecked(i);
+                *yp.add(i) = yi;
+                prev = yi;
+            }
+            for i in (0..n).rev() {
+                let fi = *self.first.get_unchecked(i) as usize;
+                let ri = h.add(*self.base.get_unchecked(i));
+                let yi = *yp.add(i) * *self.inv_diag.get_unchecked(i);
+                *yp.add(i) = yi;
+                for c in fi..i {
+                    *yp.add(c) -= *ri.add(c) * yi;
+                }
+            }
+        }
+    }
+
+    /// Newton direction. Residuals in `rd`, `rp`; weights `w = z/s` and
+    /// `inv_s`; with `corrector`, the second-order/centring term
+    /// `e = (ds_aff∘dz_aff − σμ)/s` in `e`. Writes dx, ds, dz and `adx = A dx`.
+    fn direction(&mut self, corrector: bool) {
+        let me = self.me;
+        // rhs = −rd + Aᵀ t,  t = z + e − w∘rp (inequality), −w·rp (equality).
+        {
+            let (t_eq, t_in) = self.tmp_m.split_at_mut(me);
+            for ((t, w), rp) in t_eq.iter_mut().zip(&self.w).zip(&self.rp) {
+                *t = -w * rp;
+            }
+            let it = t_in
+                .iter_mut()
+                .zip(&self.z[me..])
+                .zip(&self.w[me..])
+                .zip(&self.rp[me..]);
+            if corrector {
+                for ((((t, z), w), rp), e) in it.zip(&self.e[me..]) {
+                    *t = z + e - w * rp;
+                }
+            } else {
+                for (((t, z), w), rp) in it {
+                    *t = z - w * rp;
+                }
+            }
+        }
+        self.rows.mul_t(&self.tmp_m, &mut self.dx);
+        for (r, d) in self.dx.iter_mut().zip(&self.rd) {
+            *r -= d;
+        }
+        let mut dx = std::mem::take(&mut self.dx);
+        self.back_solve(&mut dx);
+        self.dx = dx;
+        // ds = −rp − A dx, dz = −z − e − w∘ds (inequality); ds = 0,
+        // dz = w(A dx + rp) (equality).
+        self.rows.mul(&self.dx, &mut self.adx);
+        let (ds_eq, ds_in) = self.ds.split_at_mut(me);
+        let (dz_eq, dz_in) = self.dz.split_at_mut(me);
+        ds_eq.fill(0.0);
+        for (((dz, w), adx), rp) in dz_eq.iter_mut().zip(&self.w).zip(&self.adx).zip(&self.rp) {
+            *dz = w * (adx + rp);
+        }
+        let it = ds_in
+            .iter_mut()
+            .zip(dz_in.iter_mut())
+            .zip(&self.z[me..])
+            .zip(&self.w[me..])
+            .zip(&self.adx[me..])
+            .zip(&self.rp[me..]);
+        if corrector {
+            for ((((((ds, dz), z), w), adx), rp), e) in it.zip(&self.e[me..]) {
+                let d = -rp - adx;
+                *ds = d;
+                *dz = -z - e - w * d;
+            }
+        } else {
+            for (((((ds, dz), z), w), adx), rp) in it {
+                let d = -rp - adx;
+                *ds = d;
+                *dz = -z - w * d;
+            }
+        }
+    }
+
+    /// Largest `α ≤ 1` with `s + α·ds ≥ 0` and `z + α·dz ≥ 0` on the
+    /// inequality rows (from `inv_s`, `inv_z` of this iteration).
+    fn max_step(&self) -> f64 {
+        let me = self.me;
+        let mut worst = 1.0_f64; // max of −ds/s, −dz/z; at least 1 (α ≤ 1)
+        for (((ds, is), dz), iz) in self.ds[me..]
+            .iter()
+            .zip(&self.inv_s[me..])
+            .zip(&self.dz[me..])
+            .zip(&self.inv_z[me..])
+        {
+            worst = fmax(worst, fmax(-ds * is, -dz * iz));
+        }
+        1.0 / worst
+    }
+
+    /// `out = P x`, row by row from the full symmetric copy of `P`.
+    fn p_mul(&self, x: &[f64], out: &mut [f64]) {
+        let n = self.n;
+        assert!(x.len() == n && out.len() == n);
+        for (i, o) in out.iter_mut().enumerate() {
+            let (a, b) = (self.psym_ptr[i] as usize, self.psym_ptr[i + 1] as usize);
+            let mut acc = 0.0;
+            for (&c, &v) in self.psym_col[a..b].iter().zip(&self.psym_val[a..b]) {
+                // SAFETY: columns < n by construction in `setup`.
+                acc += v * unsafe { *x.get_unchecked(c as usize) };
+            }
+            *o = acc;
+        }
+    }
+
+    /// Whether `y` (internal row order) certifies primal infeasibility, given
+    /// `aty = Aᵀy` (see the module docs).
+    fn primal_certificate(&self, y: &[f64], aty: &[f64]) -> bool {
+        if y[self.me..].iter().any(|v| *v < 0.0) {
+            return false;
+        }
+        let by = dot(&self.b, y);
+        if by.is_nan() || by >= 0.0 {
+            return false;
+        }
+        norm_inf(aty) <= self.tol_inf * (-by)
+    }
+
+    /// Whether `v` certifies dual infeasibility, given `av = A v` and
+    /// `pv = P v` (`None`: computed here, only if the other tests pass).
+    fn dual_certificate(
+        &mut self,
+        p: &QpProblem,
+        v: &[f64],
+        av: &[f64],
+        pv: Option<&[f64]>,
+    ) -> bool {
+        let qv = dot(&p.q, v);
+        if qv.is_nan() || qv >= 0.0 {
+            return false;
+        }
+        let bound = self.tol_inf * (-qv);
+        if av[..self.me].iter().any(|a| a.abs() > bound) || av[self.me..].iter().any(|a| *a > bound)
+        {
+            return false;
+        }
+        match pv {
+            Some(pv) => norm_inf(pv) <= bound,
+            None => {
+                let mut pv = std::mem::take(&mut self.tmp_n);
+                pv.fill(0.0);
+                p.p.sym_upper_mul_add(v, &mut pv);
+                let ok = norm_inf(&pv) <= bound;
+                self.tmp_n = pv;
+                ok
+            }
+        }
+    }
+}
+
+impl QpSolver for StageIpm {
+    fn capabilities(&self) -> QpCapabilities {
+        QpCapabilities {
+            second_order_cones: false,
+            warm_start: true,
+        }
+    }
+
+    fn name(&self) -> &'static str {
+        "stage"
+    }
+
+    fn setup(&mut self, p: &QpProblem, settings: &QpSettings) -> Result<(), QpError> {
+        self.ready = false;
+        let st = p
+            .stages
+            .ok_or_else(|| setup_err("the problem declares no stage structure".into()))?;
+        let (n, m) = (p.n(), p.m());
+        if st.nx == 0 || st.stages == 0 {
+            return Err(setup_err(format!(
+                "stage structure {st:?} has no stage variables"
+            )));
+        }
+        let ns = st.stages * st.nx;
+        if ns + st.globals != n {
+            return Err(setup_err(format!(
+                "stage structure {st:?} describes {} variables, q has {n}",
+                ns + st.globals
+            )));
+        }
+        let stage_of = |v: usize| (v < ns).then(|| v / st.nx);
+        // Cones.
+        let mut kind = Vec::with_capacity(m);
+        for c in &p.cones {
+            let k = match c {
+                Cone::Zero(_) => EQ,
+                Cone::Nonnegative(_) => INEQ,
+                Cone::SecondOrder(_) => return Err(QpError::UnsupportedCone(*c)),
+            };
+            kind.extend(std::iter::repeat_n(k, c.dim()));
+        }
+        if kind.len() != m {
+            return Err(setup_err(format!(
+                "cone dimensions add up to {}, b has {m} rows",
+                kind.len()
+            )));
+        }
+        // Matrix shapes.
+        let check_csc = |name: &str, a: &sinew_core::qp::CscMatrix, rows: usize| {
+            if a.nrows != rows || a.ncols != n {
+                return Err(setup_err(format!(
+                    "{name} is {}×{}, expected {rows}×{n}",
+                    a.nrows, a.ncols
+                )));
+            }
+            if a.colptr.len() != n + 1
+                || a.colptr[0] != 0
+                || a.colptr.windows(2).any(|w| w[0] > w[1])
+                || a.colptr[n] != a.rowval.len()
+                || a.rowval.len() != a.nzval.len()
+            {
+                return Err(setup_err(format!("{name} has inconsistent CSC arrays")));
+            }
+            for c in 0..n {
+                let col = &a.rowval[a.colptr[c]..a.colptr[c + 1]];
+                if col.iter().any(|&r| r >= rows) || col.windows(2).any(|w| w[0] >= w[1]) {
+                    return Err(setup_err(format!(
+                        "{name} column {c} has row indices out of range or unsorted"
+                    )));
+                }
+            }
+            Ok(())
+        };
+        check_csc("P", &p.p, n)?;
+        check_csc("A", &p.a, m)?;
+        // P: upper triangle, within reach.
+        for c in 0..n {
+            for k in p.p.colptr[c]..p.p.colptr[c + 1] {
+                let r = p.p.rowval[k];
+                if r > c {
+                    return Err(setup_err(format!(
+                        "P entry ({r}, {c}) is below the diagonal (P must be its upper triangle)"
+                    )));
+                }
+                if let (Some(sr), Some(sc)) = (stage_of(r), stage_of(c)) {
+                    if sr.abs_diff(sc) > st.reach {
+                        return Err(setup_err(format!(
+                            "P entry ({r}, {c}) couples stages {sr} and {sc}, more than reach {} apart",
+                            st.reach
+                        )));
+                    }
+                }
+            }
+        }
+        // Internal row order: equality rows first.
+        let perm: Vec<u32> = (0..m as u32)
+            .filter(|&r| kind[r as usize] == EQ)
+            .chain((0..m as u32).filter(|&r| kind[r as usize] == INEQ))
+            .collect();
+        let me = kind.iter().filter(|&&k| k == EQ).count();
+        let mut inv_perm = vec![0u32; m];
+        for (i, &r) in perm.iter().enumerate() {
+            inv_perm[r as usize] = i as u32;
+        }
+        // Row-wise pattern of A (internal rows): columns and source indices.
+        let a = &p.a;
+        let nnz = a.rowval.len();
+        if nnz >= u32::MAX as usize || n >= u32::MAX as usize || m >= u32::MAX as usize {
+            return Err(setup_err("problem too large for 32-bit indices".into()));
+        }
+        let mut count = vec![0usize; m + 1];
+        for &r in &a.rowval {
+            count[inv_perm[r] as usize + 1] += 1;
+        }
+        for r in 0..m {
+            count[r + 1] += count[r];
+        }
+        let mut fill = count.clone();
+        let (mut rcol, mut rsrc) = (vec![0u32; nnz], vec![0u32; nnz]);
+        for c in 0..n {
+            for k in a.colptr[c]..a.colptr[c + 1] {
+                let r = inv_perm[a.rowval[k]] as usize;
+                rcol[fill[r]] = c as u32;
+                rsrc[fill[r]] = k as u32;
+                fill[r] += 1;
+            }
+        }
+        let row_cols = |r: usize| &rcol[count[r]..count[r + 1]];
+        for r in 0..m {
+            let mut lo = usize::MAX;
+            let mut hi = 0;
+            for &c in row_cols(r) {
+                if let Some(sc) = stage_of(c as usize) {
+                    lo = lo.min(sc);
+                    hi = hi.max(sc);
+                }
+            }
+            if lo != usize::MAX && hi - lo > st.reach {
+                return Err(setup_err(format!(
+                    "row {} of A touches stages {lo} and {hi}, more than reach {} apart",
+                    perm[r], st.reach
+                )));
+            }
+        }
+        // Envelope of P + AᵀA: first column of each row.
+        let mut first: Vec<u32> = (0..n as u32).collect();
+        for c in 0..n {
+            for k in p.p.colptr[c]..p.p.colptr[c + 1] {
+                let r = p.p.rowval[k]; // r ≤ c: entry (c, r) of the lower triangle
+                first[c] = first[c].min(r as u32);
+            }
+        }
+        for r in 0..m {
+            let cols = row_cols(r);
+            if let Some(&lo) = cols.iter().min() {
+                for &c in cols {
+                    first[c as usize] = first[c as usize].min(lo);
+                }
+            }
+        }
+        let mut hptr = vec![0usize; n + 1];
+        for i in 0..n {
+            hptr[i + 1] = hptr[i] + (i - first[i] as usize) + 1;
+        }
+        let hlen = hptr[n];
+        if hlen >= u32::MAX as usize {
+            return Err(setup_err(
+                "normal matrix too large for 32-bit indices".into(),
+            ));
+        }
+        let base: Vec<usize> = (0..n).map(|i| hptr[i] - first[i] as usize).collect();
+        let at = |i: u32, j: u32| -> u32 {
+            let (i, j) = if j > i { (j, i) } else { (i, j) };
+            (base[i as usize] + j as usize) as u32
+        };
+        let diag: Vec<u32> = (0..n as u32).map(|i| at(i, i)).collect();
+        let ptgt: Vec<u32> = (0..n)
+            .flat_map(|c| (p.p.colptr[c]..p.p.colptr[c + 1]).map(move |k| (k, c)))
+            .map(|(k, c)| at(c as u32, p.p.rowval[k] as u32))
+            .collect();
+        // Full symmetric row-wise copy of P for products.
+        let (psym_ptr, psym_col, psym_src) = {
+            let mut cnt = vec![0usize; n + 1];
+            for c in 0..n {
+                for k in p.p.colptr[c]..p.p.colptr[c + 1] {
+                    let r = p.p.rowval[k];
+                    cnt[r + 1] += 1;
+                    if r != c {
+                        cnt[c + 1] += 1;
+                    }
+                }
+            }
+            for i in 0..n {
+                cnt[i + 1] += cnt[i];
+            }
+            let mut fill = cnt.clone();
+            let (mut col, mut src) = (vec![0u32; cnt[n]], vec![0u32; cnt[n]]);
+            for c in 0..n {
+                for k in p.p.colptr[c]..p.p.colptr[c + 1] {
+                    let r = p.p.rowval[k];
+                    col[fill[r]] = c as u32;
+                    src[fill[r]] = k as u32;
+                    fill[r] += 1;
+                    if r != c {
+                        col[fill[c]] = r as u32;
+                        src[fill[c]] = k as u32;
+                        fill[c] += 1;
+                    }
+                }
+            }
+            let ptr: Vec<u32> = cnt.iter().map(|&v| v as u32).collect();
+            (ptr, col, src)
+        };
+        let mut rows = Rows {
+            nrows: m,
+            ncols: n,
+            hlen,
+            gen_ptr: vec![0],
+            gen_tptr: vec![0],
+            ..Rows::default()
+        };
+        for r in 0..m {
+            let cols = row_cols(r);
+            let src = &rsrc[count[r]..count[r + 1]];
+            let ri = r as u32;
+            match cols.len() {
+                0 => rows.empty.push(ri),
+                1 => {
+                    rows.one_row.push(ri);
+                    rows.one_col.push(cols[0]);
+                    rows.one_src.push(src[0]);
+                    rows.one_tgt.push(at(cols[0], cols[0]));
+                }
+                2 => {
+                    rows.two_row.push(ri);
+                    rows.two_col.push([cols[0], cols[1]]);
+                    rows.two_src.push([src[0], src[1]]);
+                    rows.two_tgt.push([
+                        at(cols[0], cols[0]),
+                        at(cols[1], cols[1]),
+                        at(cols[1], cols[0]),
+                    ]);
+                }
+                _ => {
+                    rows.gen_row.push(ri);
+                    rows.gen_col.extend_from_slice(cols);
+                    rows.gen_src.extend_from_slice(src);
+                    rows.gen_ptr.push(rows.gen_col.len() as u32);
+                    for (k, &ck) in cols.iter().enumerate() {
+                        for &cl in &cols[..=k] {
+                            rows.gen_tgt.push(at(ck, cl));
+                        }
+                    }
+                    rows.gen_tptr.push(rows.gen_tgt.len() as u32);
+                }
+            }
+        }
+        rows.one_val = vec![0.0; rows.one_row.len()];
+        rows.two_val = vec![[0.0; 2]; rows.two_row.len()];
+        rows.gen_val = vec![0.0; rows.gen_col.len()];
+        let tol = settings.tolerance.unwrap_or(1e-9);
+        if !(tol > 0.0 && tol.is_finite()) {
+            return Err(setup_err(format!("tolerance {tol} is not positive")));
+        }
+        *self = StageIpm {
+            ready: true,
+            n,
+            m,
+            me,
+            nnz_p: p.p.nzval.len(),
+            nnz_a: nnz,
+            perm,
+            rows,
+            ptgt,
+            psym_val: vec![0.0; psym_col.len()],
+            psym_ptr,
+            psym_col,
+            psym_src,
+            first,
+            base,
+            diag,
+            hp: vec![0.0; hlen],
+            h: vec![0.0; hlen],
+            inv_diag: vec![0.0; n],
+            b: vec![0.0; m],
+            x: vec![0.0; n],
+            s: vec![0.0; m],
+            z: vec![0.0; m],
+            dx: vec![0.0; n],
+            ds: vec![0.0; m],
+            dz: vec![0.0; m],
+            adx: vec![0.0; m],
+            rd: vec![0.0; n],
+            rp: vec![0.0; m],
+            w: vec![0.0; m],
+            inv_s: vec![0.0; m],
+            inv_z: vec![0.0; m],
+            e: vec![0.0; m],
+            rhs: vec![0.0; n],
+            tmp_m: vec![0.0; m],
+            px: vec![0.0; n],
+            atz: vec![0.0; n],
+            ax: vec![0.0; m],
+            tmp_n: vec![0.0; n],
+            max_iter: settings.max_iter.unwrap_or(50),
+            tol,
+            tol_inf: tol.max(1e-8),
+            time_limit: settings.time_limit,
+            delta: 0.0,
+            w_eq: vec![0.0; me],
+        };
+        Ok(())
+    }
+
+    fn solve(
+        &mut self,
+        p: &QpProblem,
+        warm: Option<(&[f64], &[f64])>,
+        x: &mut [f64],
+        z: &mut [f64],
+    ) -> Result<QpInfo, QpError> {
+        if !self.ready
+            || p.n() != self.n
+            || p.m() != self.m
+            || x.len() != self.n
+            || z.len() != self.m
+            || p.p.nzval.len() != self.nnz_p
+            || p.a.nzval.len() != self.nnz_a
+        {
+            return Err(QpError::NotSetUp);
+        }
+        if let Some((wx, wz)) = warm {
+            if wx.len() != self.n || wz.len() != self.m {
+                return Err(QpError::NotSetUp);
+            }
+        }
+        let start = Instant::now();
+        let (n, m, me) = (self.n, self.m, self.me);
+        let fin = |v: &[f64]| v.iter().all(|x| x.is_finite());
+        if !(fin(&p.q) && fin(&p.b) && fin(&p.p.nzval) && fin(&p.a.nzval)) {
+            x.fill(0.0);
+            z.fill(0.0);
+            return Ok(QpInfo {
+                status: QpStatus::NumericalError,
+                iterations: 0,
+            });
+        }
+        self.rows.load(&p.a.nzval);
+        for (bi, &r) in self.b.iter_mut().zip(&self.perm) {
+            *bi = p.b[r as usize];
+        }
+        for (v, &k) in self.psym_val.iter_mut().zip(&self.psym_src) {
+            *v = p.p.nzval[k as usize];
+        }
+        self.hp.fill(0.0);
+        for (&t, &v) in self.ptgt.iter().zip(&p.p.nzval) {
+            self.hp[t as usize] += v;
+        }
+        let pnorm = norm_inf(&p.p.nzval);
+        let bnorm = norm_inf(&p.b);
+        let qnorm = norm_inf(&p.q);
+        // Equality weights relative to each row's norm, so that badly scaled
+        // rows are enforced as strongly as the others.
+        let mut norm2 = std::mem::take(&mut self.tmp_m);
+        self.rows.row_norms2(&mut norm2);
+        let w_eq = 1.0 / (1e-10 * (1.0 + pnorm));
+        for r in 0..me {
+            self.w_eq[r] = if norm2[r] > 0.0 {
+                w_eq / norm2[r]
+            } else {
+                w_eq
+            };
+        }
+        self.tmp_m = norm2;
+        self.delta = 1e-12 * (1.0 + pnorm);
+        let warm = warm.filter(|(wx, wz)| fin(wx) && fin(wz));
+        let numerical_error = |x: &mut [f64], z: &mut [f64]| {
+            x.fill(0.0);
+            z.fill(0.0);
+            Ok(QpInfo {
+                status: QpStatus::NumericalError,
+                iterations: 0,
+            })
+        };
+
+        // ---- Starting point.
+        let mut cold = true;
+        if let Some((wx, wz)) = warm {
+            // Quality of the warm point: relative primal infeasibility of
+            // x_w and relative dual residual of (x_w, z_w).
+            self.x.copy_from_slice(wx);
+            for (zi, &r) in self.z.iter_mut().zip(&self.perm) {
+                *zi = wz[r as usize];
+            }
+            self.rows.mul(&self.x, &mut self.ax);
+            let mut pinf = 0.0_f64;
+            let mut comp = 0.0;
+            for r in 0..me {
+                pinf = pinf.max((self.b[r] - self.ax[r]).abs());
+            }
+            for r in me..m {
+                let s0 = self.b[r] - self.ax[r];
+                pinf = pinf.max(-s0);
+                comp += s0.abs() * self.z[r].max(0.0);
+            }
+            let mut px = std::mem::take(&mut self.px);
+            self.p_mul(&self.x, &mut px);
+            self.px = px;
+            self.rows.mul_t(&self.z, &mut self.atz);
+            let mut dres = 0.0_f64;
+            for i in 0..n {
+                dres = dres.max((self.px[i] + p.q[i] + self.atz[i]).abs());
+            }
+            let dscale = 1.0 + qnorm.max(norm_inf(&self.px)).max(norm_inf(&self.atz));
+            let quality = (pinf / (1.0 + bnorm)).max(dres / dscale);
+            if quality <= WARM_MAX_RESIDUAL {
+                cold = false;
+                // Floors θ_s, θ_z and a target complementarity μ₀: every
+                // pair (s, z) is raised so that s·z ≥ μ₀, raising the
+                // relatively smaller of the two (active rows keep their
+                // multiplier, inactive rows their slack).
+                let theta_s = WARM_FLOOR * (1.0 + bnorm);
+                let theta_z = WARM_FLOOR * (1.0 + qnorm) / (1.0 + bnorm);
+                let mu0 = (theta_s * theta_z).max(comp / (m - me).max(1) as f64);
+                for r in 0..me {
+                    self.s[r] = 0.0;
+                }
+                for r in me..m {
+                    let s1 = (self.b[r] - self.ax[r]).max(1e-3 * theta_s);
+                    let z1 = self.z[r].max(1e-3 * theta_z);
+                    if s1 * z1 >= mu0 {
+                        self.s[r] = s1;
+                        self.z[r] = z1;
+                    } else if s1 / theta_s >= z1 / theta_z {
+                        self.s[r] = s1;
+                        self.z[r] = mu0 / s1;
+                    } else {
+                        self.z[r] = z1;
+                        self.s[r] = mu0 / z1;
+                    }
+                }
+            }
+        }
+        if cold {
+            // x from (P + AᵀWA + δI) x = −q + AᵀWb, W = 1 (inequality) or
+            // w_eq (equality); s = b − Ax and z = −s shifted into the interior.
+            self.w[..me].copy_from_slice(&self.w_eq);
+            self.w[me..].fill(1.0);
+            self.assemble();
+            if !self.factor() {
+                return numerical_error(x, z);
+            }
+            for r in 0..m {
+                self.tmp_m[r] = self.w[r] * self.b[r];
+            }
+            let mut rhs = std::mem::take(&mut self.rhs);
+            self.rows.mul_t(&self.tmp_m, &mut rhs);
+            for (r, q) in rhs.iter_mut().zip(&p.q) {
+                *r -= q;
+            }
+            self.back_solve(&mut rhs);
+            self.x.copy_from_slice(&rhs);
+            self.rhs = rhs;
+            self.rows.mul(&self.x, &mut self.ax);
+            let (mut smin, mut smax) = (f64::INFINITY, f64::NEG_INFINITY);
+            for r in me..m {
+                let v = self.b[r] - self.ax[r];
+                self.s[r] = v;
+                smin = smin.min(v);
+                smax = smax.max(v);
+            }
+            let shift_s = if smin < 0.0 {
+                1.0 - smin
+            } else if smin < 1e-8 {
+                1.0
+            } else {
+                0.0
+            };
+            let shift_z = if smax > 0.0 { 1.0 + smax } else { 1.0 };
+            let zscale = (1.0 + qnorm) / (1.0 + bnorm);
+            self.s[..me].fill(0.0);
+            self.z[..me].fill(0.0);
+            for r in me..m {
+                let sh = self.s[r];
+                self.s[r] = sh + shift_s;
+                self.z[r] = (zscale * (-sh + shift_z)).max(1e-8);
+            }
+        }
+
+        let mut status = QpStatus::MaxIterations;
+        let mut it = 0;
+        let mut have_step = false;
+        let m_ineq = (m - me).max(1) as f64;
+        // A x is carried along (updated with the step), P x and Aᵀz recomputed.
+        loop {
+            // ---- Residuals.
+            let mut px = std::mem::take(&mut self.px);
+            self.p_mul(&self.x, &mut px);
+            self.px = px;
+            self.rows.mul_t(&self.z, &mut self.atz);
+            let xpx = dot(&self.px, &self.x);
+            let qx = dot(&p.q, &self.x);
+            let bz = dot(&self.b, &self.z);
+            let f_p = 0.5 * xpx + qx;
+            let f_d = -0.5 * xpx - bz;
+            // (NaN in any of these shows in f_p or the gap, tested below.)
+            let (mut dres, mut pxn, mut atzn) = (0.0_f64, 0.0_f64, 0.0_f64);
+            for (((rd, px), q), atz) in self.rd.iter_mut().zip(&self.px).zip(&p.q).zip(&self.atz) {
+                let r = px + q + atz;
+                *rd = r;
+                dres = fmax(dres, r.abs());
+                pxn = fmax(pxn, px.abs());
+                atzn = fmax(atzn, atz.abs());
+            }
+            let (mut pres, mut axn, mut sn, mut gap) = (0.0_f64, 0.0_f64, 0.0_f64, 0.0);
+            let (rp_eq, rp_in) = self.rp.split_at_mut(me);
+            for ((rp, ax), b) in rp_eq.iter_mut().zip(&self.ax).zip(&self.b) {
+                let v = ax - b;
+                *rp = v;
+                pres = fmax(pres, v.abs());
+                axn = fmax(axn, ax.abs());
+            }
+            for ((((rp, ax), b), s), z) in rp_in
+                .iter_mut()
+                .zip(&self.ax[me..])
+                .zip(&self.b[me..])
+                .zip(&self.s[me..])
+                .zip(&self.z[me..])
+            {
+                let v = ax + s - b;
+                *rp = v;
+                pres = fmax(pres, v.abs());
+                axn = fmax(axn, ax.abs());
+                sn = fmax(sn, *s);
+                gap += s * z;
+            }
+            let mu = gap / m_ineq;
+            let pscale = 1.0 + bnorm.max(axn).max(sn);
+            let dscale = 1.0 + qnorm.max(pxn).max(atzn);
+            let oscale = 1.0 + f_p.abs().min(f_d.abs());
+            if !(pres.is_finite() && dres.is_finite() && gap.is_finite() && f_p.is_finite()) {
+                status = QpStatus::NumericalError;
+                break;
+            }
+            if pres <= self.tol * pscale
+                && dres <= self.tol * dscale
+                && gap <= self.tol * oscale
+                && (f_p - f_d).abs() <= self.tol * oscale
+            {
+                status = QpStatus::Solved;
+                break;
+            }
+            // ---- Infeasibility certificates: the iterates, and the last step.
+            if self.primal_certificate(&self.z, &self.atz) {
+                status = QpStatus::PrimalInfeasible;
+                break;
+            }
+            let (xv, axv, pxv) = (
+                std::mem::take(&mut self.x),
+                std::mem::take(&mut self.ax),
+                std::mem::take(&mut self.px),
+            );
+            let dinf = self.dual_certificate(p, &xv, &axv, Some(&pxv));
+            (self.x, self.ax, self.px) = (xv, axv, pxv);
+            if dinf {
+                status = QpStatus::DualInfeasible;
+                break;
+            }
+            if have_step {
+                if self.dz[me..].iter().all(|v| *v >= 0.0) && dot(&self.b, &self.dz) < 0.0 {
+                    let mut atdz = std::mem::take(&mut self.tmp_n);
+                    self.rows.mul_t(&self.dz, &mut atdz);
+                    let pinf = self.primal_certificate(&self.dz, &atdz);
+                    self.tmp_n = atdz;
+                    if pinf {
+                        self.z.copy_from_slice(&self.dz);
+                        status = QpStatus::PrimalInfeasible;
+                        break;
+                    }
+                }
+                let (dxv, adxv) = (std::mem::take(&mut self.dx), std::mem::take(&mut self.adx));
+                let dinf = self.dual_certificate(p, &dxv, &adxv, None);
+                (self.dx, self.adx) = (dxv, adxv);
+                if dinf {
+                    self.x.copy_from_slice(&self.dx);
+                    status = QpStatus::DualInfeasible;
+                    break;
+                }
+            }
+            if it >= self.max_iter {
+                break;
+            }
+            if let Some(limit) = self.time_limit {
+                if start.elapsed() >= limit {
+                    status = QpStatus::TimeLimit;
+                    break;
+                }
+            }
+            // ---- Predictor.
+            self.w[..me].copy_from_slice(&self.w_eq);
+            // 1/s and 1/z from one division: 1/(s·z).
+            for ((((w, is), iz), s), z) in self.w[me..]
+                .iter_mut()
+                .zip(&mut self.inv_s[me..])
+                .zip(&mut self.inv_z[me..])
+                .zip(&self.s[me..])
+                .zip(&self.z[me..])
+            {
+                let isz = 1.0 / (s * z);
+                if isz.is_finite() {
+                    *is = z * isz;
+                    *iz = s * isz;
+                    *w = z * z * isz;
+                } else {
+                    // s·z underflowed.
+                    *is = 1.0 / s;
+                    *iz = 1.0 / z;
+                    *w = z / s;
+                }
+            }
+            self.assemble();
+            if !self.factor() {
+                // The present iterate may still meet reduced tolerances.
+                let red = REDUCED * self.tol;
+                status = if pres <= red * pscale && dres <= red * dscale && gap <= red * oscale {
+                    QpStatus::AlmostSolved
+                } else {
+                    QpStatus::NumericalError
+                };
+                break;
+            }
+            self.direction(false);
+            let a_aff = self.max_step();
+            let mut mu_aff = 0.0;
+            for (((s, ds), z), dz) in self.s[me..]
+                .iter()
+                .zip(&self.ds[me..])
+                .zip(&self.z[me..])
+                .zip(&self.dz[me..])
+            {
+                mu_aff += (s + a_aff * ds) * (z + a_aff * dz);
+            }
+            mu_aff /= m_ineq;
+            // Mehrotra's centring σ = (μ_aff/μ)³, but the target σμ is kept
+            // above a tenth of the complementarity the tolerance asks for:
+            // driving s∘z further only inflates the weights z/s (and the
+            // rounding error of the step) without helping termination.
+            let mu_floor = 0.1 * self.tol * oscale / m_ineq;
+            let sigma = if mu > 0.0 {
+                (mu_aff / mu).powi(3).max(mu_floor / mu).clamp(0.0, 1.0)
+            } else {
+                0.0
+            };
+            // ---- Corrector: e = (ds_aff∘dz_aff − σμ)/s.
+            let smu = sigma * mu;
+            for (((e, ds), dz), is) in self.e[me..]
+                .iter_mut()
+                .zip(&self.ds[me..])
+                .zip(&self.dz[me..])
+                .zip(&self.inv_s[me..])
+            {
+                *e = (ds * dz - smu) * is;
+            }
+            self.direction(true);
+            let alpha = (0.99 * self.max_step()).min(1.0);
+            for (x, dx) in self.x.iter_mut().zip(&self.dx) {
+                *x += alpha * dx;
+            }
+            for (ax, adx) in self.ax.iter_mut().zip(&self.adx) {
+                *ax += alpha * adx;
+            }
+            for (z, dz) in self.z[..me].iter_mut().zip(&self.dz) {
+                *z += alpha * dz;
+            }
+            for (((s, ds), z), dz) in self.s[me..]
+                .iter_mut()
+                .zip(&self.ds[me..])
+                .zip(self.z[me..].iter_mut())
+                .zip(&self.dz[me..])
+            {
+                *s = fmax(*s + alpha * ds, 1e-300);
+                *z = fmax(*z + alpha * dz, 1e-300);
+            }
+            have_step = true;
+            it += 1;
+        }
+        match status {
+            QpStatus::PrimalInfeasible => {
+                let s = norm_inf(&self.z);
+                if s > 0.0 {
+                    self.z.iter_mut().for_each(|v| *v /= s);
+                }
+            }
+            QpStatus::DualInfeasible => {
+                let s = norm_inf(&self.x);
+                if s > 0.0 {
+                    self.x.iter_mut().for_each(|v| *v /= s);
+                }
+            }
+            _ => {}
+        }
+        x.copy_from_slice(&self.x);
+        for (zi, &r) in self.z.iter().zip(&self.perm) {
+            z[r as usize] = *zi;
+        }
+        Ok(QpInfo {
+            status,
+            iterations: it,
+        })
+    }
+}
