@@ -175,8 +175,12 @@ impl SolverOptions {
                 ))
             }
         }
-        s.qp.max_iter = self.qp_max_iter;
-        s.qp.tolerance = self.qp_tolerance;
+        if self.qp_max_iter.is_some() {
+            s.qp.max_iter = self.qp_max_iter;
+        }
+        if self.qp_tolerance.is_some() {
+            s.qp.tolerance = self.qp_tolerance;
+        }
         s.validate().map_err(|e| match e {
             sinew_core::planner::PlannerError::Settings { field, reason } => {
                 (format!("solver.{field}"), reason)

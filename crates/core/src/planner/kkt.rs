@@ -44,7 +44,7 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
             feasibility,
             complementarity,
             scale,
-            gap_scale: objective.abs().max(1e-3),
+            gap_scale: objective.abs().max(1e-2),
         }
     }
 }

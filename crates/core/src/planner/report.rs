@@ -75,7 +75,7 @@ pub struct Kkt {
     /// `max(1, ‖∇J‖∞)` (without the slack's ρ), the scale of the
     /// stationarity tolerance.
     pub scale: f64,
-    /// `max(|J|, 1e-3)`, the scale of the complementarity tolerance (the
+    /// `max(|J|, 1e-2)`, the scale of the complementarity tolerance (the
     /// duality gap bounds the objective's error).
     pub gap_scale: f64,
 }

@@ -47,7 +47,7 @@ pub struct PlannerSettings {
     /// Feasibility tolerance on constraint rows (their units: rad, m, 1/m…).
     pub tol_feasibility: f64,
     /// Complementarity tolerance on the duality gap `Σ|sᵢzᵢ|`, relative to
-    /// `max(|J|, 1e-3)` (it bounds the objective's error).
+    /// `max(|J|, 1e-2)` (it bounds the objective's error).
     pub tol_complementarity: f64,
     /// Wall-clock budget of one step (`None`: unlimited).
     pub time_budget: Option<Duration>,
@@ -81,7 +81,12 @@ impl Default for PlannerSettings {
             terminal_penalty: 1e4,
             globalization: true,
             warm_start: WarmStart::Shift,
-            qp: QpSettings::default(),
+            // Tight QP solves: the SQP's duality gap (and so its objective)
+            // is only as accurate as the QP's.
+            qp: QpSettings {
+                tolerance: Some(1e-10),
+                ..QpSettings::default()
+            },
         }
     }
 }
