@@ -29,11 +29,8 @@
 //! rows become the Schur-complement rows of the globals.
 //!
 //! Assembly exploits the row types found at setup: a row with a single
-//! nonzero (a bound) adds `d·a²` to one diagonal entry; a row with two adds
-//! three products at precomputed positions; a row whose nonzeros are
-//! contiguous columns (a node's tendon-travel rows, the terminal rows) adds
-//! dense row segments (contiguous in the envelope storage, no index lists);
-//! any other row adds its `½k(k+1)` products at precomputed positions. `P` is scattered into
+//! nonzero (a bound) adds `d·a²` to one diagonal entry; any other row adds its
+//! `½k(k+1)` products to precomputed storage positions. `P` is scattered into
 //! the storage once per solve and copied each iteration.
 //!
 //! # Documented choices
@@ -126,17 +123,7 @@ struct Rows {
     two_val: Vec<[f64; 2]>,
     two_src: Vec<[u32; 2]>,
     two_tgt: Vec<[u32; 3]>,
-    /// More nonzeros in contiguous columns `c0 … c0 + len − 1` (a node's
-    /// tendon-travel rows, the terminal rows): values in `run_val` from
-    /// `run_ptr`; products and assembly are dense loops, no index lists.
-    run_row: Vec<u32>,
-    run_c0: Vec<u32>,
-    run_ptr: Vec<u32>,
-    run_val: Vec<f64>,
-    run_src: Vec<u32>,
-    /// `base(i)` of the envelope storage (entry `(i, j)` at `base(i) + j`).
-    base: Vec<usize>,
-    /// More nonzeros, other patterns: CSR, and `½k(k+1)` targets per row.
+    /// More nonzeros: CSR, and `½k(k+1)` targets per row.
     gen_row: Vec<u32>,
     gen_ptr: Vec<u32>,
     gen_col: Vec<u32>,
@@ -153,9 +140,6 @@ impl Rows {
         }
         for (v, k) in self.two_val.iter_mut().zip(&self.two_src) {
             *v = [nz[k[0] as usize], nz[k[1] as usize]];
-        }
-        for (v, &k) in self.run_val.iter_mut().zip(&self.run_src) {
-            *v = nz[k as usize];
         }
         for (v, &k) in self.gen_val.iter_mut().zip(&self.gen_src) {
             *v = nz[k as usize];
@@ -179,11 +163,6 @@ impl Rows {
                 *out.get_unchecked_mut(r as usize) =
                     v[0] * *x.get_unchecked(c[0] as usize) + v[1] * *x.get_unchecked(c[1] as usize);
             }
-            for (g, (&r, &c0)) in self.run_row.iter().zip(&self.run_c0).enumerate() {
-                let (a, b) = (self.run_ptr[g] as usize, self.run_ptr[g + 1] as usize);
-                let c0 = c0 as usize;
-                *out.get_unchecked_mut(r as usize) = dot(&self.run_val[a..b], &x[c0..c0 + (b - a)]);
-            }
             for (g, &r) in self.gen_row.iter().enumerate() {
                 let (a, b) = (self.gen_ptr[g] as usize, self.gen_ptr[g + 1] as usize);
                 let mut acc = 0.0;
@@ -206,10 +185,6 @@ impl Rows {
         for (&r, v) in self.two_row.iter().zip(&self.two_val) {
             out[r as usize] = v[0] * v[0] + v[1] * v[1];
         }
-        for (g, &r) in self.run_row.iter().enumerate() {
-            let (a, b) = (self.run_ptr[g] as usize, self.run_ptr[g + 1] as usize);
-            out[r as usize] = self.run_val[a..b].iter().map(|v| v * v).sum();
-        }
         for (g, &r) in self.gen_row.iter().enumerate() {
             let (a, b) = (self.gen_ptr[g] as usize, self.gen_ptr[g + 1] as usize);
             out[r as usize] = self.gen_val[a..b].iter().map(|v| v * v).sum();
@@ -229,14 +204,6 @@ impl Rows {
                 let yr = *y.get_unchecked(r as usize);
                 *out.get_unchecked_mut(c[0] as usize) += v[0] * yr;
                 *out.get_unchecked_mut(c[1] as usize) += v[1] * yr;
-            }
-            for (g, (&r, &c0)) in self.run_row.iter().zip(&self.run_c0).enumerate() {
-                let yr = *y.get_unchecked(r as usize);
-                let (a, b) = (self.run_ptr[g] as usize, self.run_ptr[g + 1] as usize);
-                let c0 = c0 as usize;
-                for (o, v) in out[c0..c0 + (b - a)].iter_mut().zip(&self.run_val[a..b]) {
-                    *o += v * yr;
-                }
             }
             for (g, &r) in self.gen_row.iter().enumerate() {
                 let yr = *y.get_unchecked(r as usize);
@@ -262,21 +229,6 @@ impl Rows {
                 *h.get_unchecked_mut(t[0] as usize) += w0 * v[0];
                 *h.get_unchecked_mut(t[1] as usize) += wr * v[1] * v[1];
                 *h.get_unchecked_mut(t[2] as usize) += w0 * v[1];
-            }
-            for (g, (&r, &c0)) in self.run_row.iter().zip(&self.run_c0).enumerate() {
-                // Row c0 + k of the matrix gains w·v_k·v[0..=k] in columns
-                // c0 … c0 + k, which are contiguous in its storage.
-                let (a, b) = (self.run_ptr[g] as usize, self.run_ptr[g + 1] as usize);
-                let vals = &self.run_val[a..b];
-                let wr = *w.get_unchecked(r as usize);
-                let c0 = c0 as usize;
-                for (k, &vk) in vals.iter().enumerate() {
-                    let wk = wr * vk;
-                    let start = *self.base.get_unchecked(c0 + k) + c0;
-                    for (hv, &vl) in h[start..=start + k].iter_mut().zip(&vals[..=k]) {
-                        *hv += wk * vl;
-                    }
-                }
             }
             for (g, &r) in self.gen_row.iter().enumerate() {
                 let (a, b) = (self.gen_ptr[g] as usize, self.gen_ptr[g + 1] as usize);
@@ -312,6 +264,12 @@ pub struct StageIpm {
     rows: Rows,
     /// Storage index of each P entry.
     ptgt: Vec<u32>,
+    /// `P` with both triangles, row-wise: pointers, columns, source entry
+    /// in `P.nzval`, values (loaded per solve).
+    psym_ptr: Vec<u32>,
+    psym_col: Vec<u32>,
+    psym_src: Vec<u32>,
+    psym_val: Vec<f64>,
     /// Envelope: first column of each matrix row, and `hptr(i) − first(i)`
     /// (so that entry `(i, j)` is at `base(i) + j`).
     first: Vec<u32>,
@@ -615,21 +573,18 @@ impl StageIpm {
         1.0 / worst
     }
 
-    /// `out = P x` from the envelope copy of `P`.
+    /// `out = P x`, row by row from the full symmetric copy of `P`.
     fn p_mul(&self, x: &[f64], out: &mut [f64]) {
         let n = self.n;
         assert!(x.len() == n && out.len() == n);
-        out.fill(0.0);
-        for i in 0..n {
-            let fi = self.first[i] as usize;
-            let bi = self.base[i];
-            let row = &self.hp[bi + fi..=bi + i];
-            let (off, d) = row.split_at(i - fi);
-            let xi = x[i];
-            out[i] += d[0] * xi + dot(off, &x[fi..i]);
-            for (o, v) in out[fi..i].iter_mut().zip(off) {
-                *o += v * xi;
+        for (i, o) in out.iter_mut().enumerate() {
+            let (a, b) = (self.psym_ptr[i] as usize, self.psym_ptr[i + 1] as usize);
+            let mut acc = 0.0;
+            for (&c, &v) in self.psym_col[a..b].iter().zip(&self.psym_val[a..b]) {
+                // SAFETY: columns < n by construction in `setup`.
+                acc += v * unsafe { *x.get_unchecked(c as usize) };
             }
+            *o = acc;
         }
     }
 
@@ -858,12 +813,43 @@ impl QpSolver for StageIpm {
             .flat_map(|c| (p.p.colptr[c]..p.p.colptr[c + 1]).map(move |k| (k, c)))
             .map(|(k, c)| at(c as u32, p.p.rowval[k] as u32))
             .collect();
+        // Full symmetric row-wise copy of P for products.
+        let (psym_ptr, psym_col, psym_src) = {
+            let mut cnt = vec![0usize; n + 1];
+            for c in 0..n {
+                for k in p.p.colptr[c]..p.p.colptr[c + 1] {
+                    let r = p.p.rowval[k];
+                    cnt[r + 1] += 1;
+                    if r != c {
+                        cnt[c + 1] += 1;
+                    }
+                }
+            }
+            for i in 0..n {
+                cnt[i + 1] += cnt[i];
+            }
+            let mut fill = cnt.clone();
+            let (mut col, mut src) = (vec![0u32; cnt[n]], vec![0u32; cnt[n]]);
+            for c in 0..n {
+                for k in p.p.colptr[c]..p.p.colptr[c + 1] {
+                    let r = p.p.rowval[k];
+                    col[fill[r]] = c as u32;
+                    src[fill[r]] = k as u32;
+                    fill[r] += 1;
+                    if r != c {
+                        col[fill[c]] = r as u32;
+                        src[fill[c]] = k as u32;
+                        fill[c] += 1;
+                    }
+                }
+            }
+            let ptr: Vec<u32> = cnt.iter().map(|&v| v as u32).collect();
+            (ptr, col, src)
+        };
         let mut rows = Rows {
             nrows: m,
             ncols: n,
             hlen,
-            base: base.clone(),
-            run_ptr: vec![0],
             gen_ptr: vec![0],
             gen_tptr: vec![0],
             ..Rows::default()
@@ -890,12 +876,6 @@ impl QpSolver for StageIpm {
                         at(cols[1], cols[0]),
                     ]);
                 }
-                len if cols[len - 1] - cols[0] == len as u32 - 1 => {
-                    rows.run_row.push(ri);
-                    rows.run_c0.push(cols[0]);
-                    rows.run_src.extend_from_slice(src);
-                    rows.run_ptr.push(rows.run_src.len() as u32);
-                }
                 _ => {
                     rows.gen_row.push(ri);
                     rows.gen_col.extend_from_slice(cols);
@@ -913,7 +893,6 @@ impl QpSolver for StageIpm {
         rows.one_val = vec![0.0; rows.one_row.len()];
         rows.two_val = vec![[0.0; 2]; rows.two_row.len()];
         rows.gen_val = vec![0.0; rows.gen_col.len()];
-        rows.run_val = vec![0.0; rows.run_src.len()];
         let tol = settings.tolerance.unwrap_or(1e-9);
         if !(tol > 0.0 && tol.is_finite()) {
             return Err(setup_err(format!("tolerance {tol} is not positive")));
@@ -928,6 +907,10 @@ impl QpSolver for StageIpm {
             perm,
             rows,
             ptgt,
+            psym_val: vec![0.0; psym_col.len()],
+            psym_ptr,
+            psym_col,
+            psym_src,
             first,
             base,
             diag,
@@ -1000,6 +983,9 @@ impl QpSolver for StageIpm {
         self.rows.load(&p.a.nzval);
         for (bi, &r) in self.b.iter_mut().zip(&self.perm) {
             *bi = p.b[r as usize];
+        }
+        for (v, &k) in self.psym_val.iter_mut().zip(&self.psym_src) {
+            *v = p.p.nzval[k as usize];
         }
         self.hp.fill(0.0);
         for (&t, &v) in self.ptgt.iter().zip(&p.p.nzval) {
