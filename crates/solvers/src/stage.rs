@@ -7,73 +7,102 @@
 //! `min ½xᵀPx + qᵀx  s.t.  Ax + s = b,  s ∈ K`, `K` a product of `Zero` and
 //! `Nonnegative` cones; multipliers satisfy `Px + q + Aᵀz = 0`. The variables
 //! are `N` stages of `nx` (node-major) followed by `g` globals. [`setup`]
-//! checks that every entry of `P` and every row of `A` couples stages at most
-//! `reach` apart (globals anywhere) and rejects the problem otherwise.
+//! checks that every entry of `P` (upper triangle) and every row of `A`
+//! couples stages at most `reach` apart (globals anywhere) and returns a
+//! [`QpError::Setup`] naming the offending entry or row otherwise; a
+//! second-order cone is [`QpError::UnsupportedCone`].
 //!
 //! # Algorithm
 //!
 //! Mehrotra predictor-corrector on the normal equations: `s` and `z` are
 //! eliminated, leaving `(P + AᵀDA + δI) dx = r` with `D = Z S⁻¹` on
-//! inequality rows. The normal matrix is assembled directly into
-//! **stage-banded row storage with a global border**: row `i` of the matrix
-//! stores columns `first(i) … i` contiguously, where `first(i)` is the first
-//! structural nonzero of row `i` of `P + AᵀA`. For a stage row this lies at
-//! most `reach` stages back (so the stage part is a block band of half
-//! bandwidth `reach`, with the structurally zero leading columns of each row
-//! inside the band skipped: the acceleration stencil's off-diagonal blocks
-//! are diagonal, so the paper problem has element bandwidth `2·nx`, not
-//! `3·nx − 1`); a global row is a border row spanning back to its first
-//! coupled stage (an arrowhead). A row-envelope (profile) Cholesky
-//! factorization has no fill outside this envelope, so the same storage holds
-//! the factor: the stage band is factored as a banded Cholesky and the border
-//! rows become the Schur-complement rows of the globals.
+//! inequality rows; one factorization per iteration serves the predictor
+//! and the corrector.
 //!
-//! Assembly exploits the row types found at setup: a row with a single
-//! nonzero (a bound) adds `d·a²` to one diagonal entry; any other row adds its
-//! `½k(k+1)` products to precomputed storage positions. `P` is scattered into
-//! the storage once per solve and copied each iteration.
+//! **Storage and factorization.** The normal matrix is assembled directly
+//! into stage-banded row storage with a global border: row `i` stores
+//! columns `first(i) … i` contiguously, `first(i)` the first structural
+//! nonzero of row `i` of `P + AᵀA` (computed at setup from the patterns).
+//! For a stage row `first(i)` lies at most `reach` stages back, so the stage
+//! part lies inside the block band of half-bandwidth `reach` (blocks
+//! `nx × nx`); structurally zero leading columns inside the band are not
+//! stored. A global row is a border row reaching back to the first stage it
+//! couples to (an arrowhead). A row-envelope (profile) Cholesky has no fill
+//! outside this envelope, so the same storage holds the factor: the stage
+//! band is factored as a banded Cholesky and the border rows become the rows
+//! of the globals' Schur complement — the "factor the band, then a small
+//! Schur complement" scheme, in one loop.
+//!
+//! Why the envelope rather than dense `nx × nx` blocks: the acceleration
+//! stencil's off-diagonal blocks are diagonal, so the paper problem
+//! (`T = 20`, `nx = 6`, reach 2) has element bandwidth `2·nx = 12`, not
+//! `3·nx − 1 = 17`: the envelope factor costs about 9.4k multiply-adds per
+//! iteration against about 15k for the dense block band, and its forward and
+//! backward solves 1.6k each against 2.2k. (Measured, the factor is about
+//! 72k instructions: the overhead per entry, not the flops, dominates;
+//! dense fixed-size block kernels would be the way to cut it further.)
+//!
+//! **Assembly** exploits the row types found at setup: a row with one
+//! nonzero (a bound) adds `d·a²` to one diagonal entry; a row with two
+//! (rate limits, the linearized curvature polygon) adds three products at
+//! precomputed storage positions; other rows add their `½k(k+1)` products
+//! at precomputed positions. `P` is scattered into the storage once per
+//! solve and copied each iteration. The products with `A` use the same row
+//! classes; equality rows are ordered first internally so that every loop
+//! over inequality rows runs over one contiguous slice.
 //!
 //! # Documented choices
 //!
 //! * **Equality rows** (`Zero` cones) are a regularized block: `s = 0`, `z`
 //!   free, weight `D = 1/(δ_eq‖a_r‖²)` with `δ_eq = 1e-10·(1 + ‖P‖∞)`
-//!   (relative to the row's norm, so badly scaled rows are held as firmly). The primal
-//!   residual of these rows is recomputed exactly every iteration, so the
-//!   regularization only perturbs the Newton step (an inexact Newton method),
-//!   not the solution.
+//!   (relative to the row's norm, so badly scaled rows are held as firmly).
+//!   The primal residual of these rows is recomputed exactly every
+//!   iteration, so the regularization only perturbs the Newton step (an
+//!   inexact Newton method), not the solution.
 //! * **Regularization**: a static `δ = 1e-12·(1 + ‖P‖∞)` on every diagonal
 //!   of the normal matrix before factoring (fixed for the solve, relative to
 //!   the cost scale; a regularization relative to each diagonal entry was
 //!   tried and rejected: on rows with huge weights `z/s` it perturbs the
-//!   step in the free directions of the same variables). A pivot that is not positive and finite after it is reported
-//!   as [`QpStatus::NumericalError`]; it is never replaced.
-//! * **Start**: cold — `x` from `(P + AᵀA + δI)x = −q + Aᵀb`, `s = b − Ax`
-//!   and `z = −s` shifted into the interior (CVXOPT's rule, scaled by
-//!   `‖q‖/‖b‖`). Warm — `x` and `z` given, `s = b − Ax`; used only when
-//!   the warm point's relative primal infeasibility and dual residual are
-//!   both ≤ 0.05 (otherwise the solve starts cold). Then each pair is
-//!   raised to `s·z ≥ μ₀` with `μ₀ = max(θ_s·θ_z, Σ|s₀|·z_w / m)`,
-//!   `θ_s = 1e-6·(1 + ‖b‖∞)`, `θ_z = 1e-6·(1 + ‖q‖∞)/(1 + ‖b‖∞)`, by raising
-//!   the relatively smaller of the two: active rows keep their multiplier
-//!   and get a small slack, inactive rows keep their slack and get a small
-//!   multiplier, so the path re-centres without losing the active set.
-//! * **Termination** (`ε = tolerance`, default 1e-9):
+//!   step in the free directions of the same variables). A pivot that is
+//!   not positive and finite after it ends the solve with
+//!   [`QpStatus::NumericalError`] — or [`QpStatus::AlmostSolved`] when the
+//!   present iterate meets the tolerances ×1e3; it is never replaced.
+//! * **Centring**: Mehrotra's `σ = (μ_aff/μ)³`, with the target `σμ` kept
+//!   above a tenth of the complementarity the tolerance asks for: driving
+//!   `s∘z` further only inflates `z/s` and the rounding error of the step.
+//!   Step `0.99·α_max` for primal and dual together.
+//! * **Start**: cold — `x` from `(P + AᵀWA + δI)x = −q + AᵀWb` (`W = 1` on
+//!   inequality rows), `s = b − Ax` and `z = −s` shifted into the interior
+//!   (CVXOPT's rule, scaled by `‖q‖/‖b‖`). Warm — `x` and `z` given,
+//!   `s = b − Ax`; used only when the warm point's relative primal
+//!   infeasibility and dual residual are both ≤ 0.05 (otherwise the solve
+//!   starts cold: a point far from the path costs more iterations than the
+//!   cold start). Then each pair is raised to `s·z ≥ μ₀` with
+//!   `μ₀ = max(θ_s·θ_z, Σ|s₀|·z_w / m)`, `θ_s = 1e-6·(1 + ‖b‖∞)`,
+//!   `θ_z = 1e-6·(1 + ‖q‖∞)/(1 + ‖b‖∞)`, by raising the relatively smaller
+//!   of the two: active rows keep their multiplier and get a small slack,
+//!   inactive rows keep their slack and get a small multiplier, so the path
+//!   re-centres without losing the active set.
+//! * **Termination** (`ε = tolerance`, default 1e-9; `max_iter` default 50;
+//!   `time_limit` checked once per iteration):
 //!   `‖Ax + s − b‖∞ ≤ ε(1 + max(‖b‖∞, ‖Ax‖∞, ‖s‖∞))`,
 //!   `‖Px + q + Aᵀz‖∞ ≤ ε(1 + max(‖q‖∞, ‖Px‖∞, ‖Aᵀz‖∞))`,
-//!   `sᵀz ≤ ε(1 + min(|f_p|, |f_d|))` and `|f_p − f_d| ≤ ε(1 + min(|f_p|, |f_d|))`.
-//!   A non-positive pivot ends the solve with `NumericalError`, or with
-//!   `AlmostSolved` when the present iterate meets the tolerances ×1e3.
+//!   `sᵀz ≤ ε(1 + min(|f_p|, |f_d|))` and `|f_p − f_d| ≤ ε(1 + min(|f_p|, |f_d|))`
+//!   — `Solved` only then.
 //! * **Infeasibility** (certificates checked on the iterates and on the
-//!   last step, `ε_inf = 1e-8` unless the tolerance is looser):
-//!   primal infeasible when `y` (= `z` or `dz`) has `y ∈ K*`, `bᵀy < 0` and
-//!   `‖Aᵀy‖∞ ≤ ε_inf·(−bᵀy)` — this proves no feasible point has
-//!   `‖x‖₁ < 1/ε_inf`; dual infeasible (unbounded) when `v` (= `dx` or `x`)
-//!   has `qᵀv < 0`, `‖Pv‖∞ ≤ ε_inf(−qᵀv)`, `(Av)ᵢ ≤ ε_inf(−qᵀv)` on
-//!   inequality rows and `|(Av)ᵢ| ≤ ε_inf(−qᵀv)` on equality rows. The
-//!   certificate is returned normalized to unit ∞-norm in `z` (primal) or
-//!   `x` (dual).
+//!   last step, `ε_inf = max(ε, 1e-8)`): primal infeasible when `y`
+//!   (= `z` or `dz`) has `y ∈ K*`, `bᵀy < 0` and `‖Aᵀy‖∞ ≤ ε_inf·(−bᵀy)` —
+//!   this proves no feasible point has `‖x‖₁ < 1/ε_inf`; dual infeasible
+//!   (unbounded) when `v` (= `dx` or `x`) has `qᵀv < 0`,
+//!   `‖Pv‖∞ ≤ ε_inf(−qᵀv)`, `(Av)ᵢ ≤ ε_inf(−qᵀv)` on inequality rows and
+//!   `|(Av)ᵢ| ≤ ε_inf(−qᵀv)` on equality rows — this proves no optimal pair
+//!   with `‖x‖₁ + ‖z‖₁ < 1/ε_inf` exists. The certificate is returned
+//!   normalized to unit ∞-norm in `z` (primal) or `x` (dual).
 //!
-//! Every buffer is allocated in `setup`; `solve` allocates nothing.
+//! Every buffer is allocated in `setup`; `solve` allocates nothing (a
+//! counting-allocator test checks it). The hot loops index through `u32`
+//! index lists validated at setup without bounds checks (`unsafe`, with the
+//! invariants stated at each block).
 //!
 //! [`setup`]: QpSolver::setup
 
