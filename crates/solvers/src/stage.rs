@@ -522,10 +522,13 @@ impl StageIpm {
         }
     }
 
-    /// Newton direction. Residuals in `rd`, `rp`; weights `w = z/s` and
-    /// `inv_s`; with `corrector`, the second-order/centring term
-    /// `e = (ds_aff∘dz_aff − σμ)/s` in `e`. Writes dx, ds, dz and `adx = A dx`.
-    fn direction(&mut self, corrector: bool) {
+    /// Newton direction. Residuals in `rd`, `rp`; weights `w = z/s`,
+    /// `inv_s`, `inv_z`. `centring = Some(σμ)` makes it the corrector: its
+    /// second-order/centring term `e = (ds∘dz − σμ)/s` is formed from the
+    /// predictor's `ds`, `dz` (and kept in `e`). Writes dx, ds, dz and
+    /// `adx = A dx`; returns the largest step `α ≤ 1` keeping `s` and `z`
+    /// nonnegative.
+    fn direction(&mut self, centring: Option<f64>) -> f64 {
         let me = self.me;
         // rhs = −rd + Aᵀ t,  t = z + e − w∘rp (inequality), −w·rp (equality).
         {
@@ -538,9 +541,16 @@ impl StageIpm {
                 .zip(&self.z[me..])
                 .zip(&self.w[me..])
                 .zip(&self.rp[me..]);
-            if corrector {
-                for ((((t, z), w), rp), e) in it.zip(&self.e[me..]) {
-                    *t = z + e - w * rp;
+            if let Some(smu) = centring {
+                for (((((t, z), w), rp), e), ((ds, dz), is)) in it.zip(&mut self.e[me..]).zip(
+                    self.ds[me..]
+                        .iter()
+                        .zip(&self.dz[me..])
+                        .zip(&self.inv_s[me..]),
+                ) {
+                    let ev = (ds * dz - smu) * is;
+                    *e = ev;
+                    *t = z + ev - w * rp;
                 }
             } else {
                 for (((t, z), w), rp) in it {
@@ -570,34 +580,26 @@ impl StageIpm {
             .zip(&self.z[me..])
             .zip(&self.w[me..])
             .zip(&self.adx[me..])
-            .zip(&self.rp[me..]);
-        if corrector {
-            for ((((((ds, dz), z), w), adx), rp), e) in it.zip(&self.e[me..]) {
+            .zip(&self.rp[me..])
+            .zip(self.inv_s[me..].iter().zip(&self.inv_z[me..]));
+        // Largest step: max of −ds/s, −dz/z, at least 1 (α ≤ 1).
+        let mut worst = 1.0_f64;
+        if centring.is_some() {
+            for (((((((ds, dz), z), w), adx), rp), (is, iz)), e) in it.zip(&self.e[me..]) {
                 let d = -rp - adx;
+                let dzv = -z - e - w * d;
                 *ds = d;
-                *dz = -z - e - w * d;
+                *dz = dzv;
+                worst = fmax(worst, fmax(-d * is, -dzv * iz));
             }
         } else {
-            for (((((ds, dz), z), w), adx), rp) in it {
+            for ((((((ds, dz), z), w), adx), rp), (is, iz)) in it {
                 let d = -rp - adx;
+                let dzv = -z - w * d;
                 *ds = d;
-                *dz = -z - w * d;
+                *dz = dzv;
+                worst = fmax(worst, fmax(-d * is, -dzv * iz));
             }
-        }
-    }
-
-    /// Largest `α ≤ 1` with `s + α·ds ≥ 0` and `z + α·dz ≥ 0` on the
-    /// inequality rows (from `inv_s`, `inv_z` of this iteration).
-    fn max_step(&self) -> f64 {
-        let me = self.me;
-        let mut worst = 1.0_f64; // max of −ds/s, −dz/z; at least 1 (α ≤ 1)
-        for (((ds, is), dz), iz) in self.ds[me..]
-            .iter()
-            .zip(&self.inv_s[me..])
-            .zip(&self.dz[me..])
-            .zip(&self.inv_z[me..])
-        {
-            worst = fmax(worst, fmax(-ds * is, -dz * iz));
         }
         1.0 / worst
     }
@@ -1215,20 +1217,25 @@ impl QpSolver for StageIpm {
                 break;
             }
             // ---- Infeasibility certificates: the iterates, and the last step.
-            if self.primal_certificate(&self.z, &self.atz) {
+            // The iterate z is in K* (z > 0 on inequality rows) and bᵀz, Aᵀz,
+            // qᵀx, Ax and Px are at hand: these tests cost nothing unless
+            // bᵀz < 0 or qᵀx < 0.
+            if bz < 0.0 && atzn <= self.tol_inf * (-bz) {
                 status = QpStatus::PrimalInfeasible;
                 break;
             }
-            let (xv, axv, pxv) = (
-                std::mem::take(&mut self.x),
-                std::mem::take(&mut self.ax),
-                std::mem::take(&mut self.px),
-            );
-            let dinf = self.dual_certificate(p, &xv, &axv, Some(&pxv));
-            (self.x, self.ax, self.px) = (xv, axv, pxv);
-            if dinf {
-                status = QpStatus::DualInfeasible;
-                break;
+            if qx < 0.0 {
+                let (xv, axv, pxv) = (
+                    std::mem::take(&mut self.x),
+                    std::mem::take(&mut self.ax),
+                    std::mem::take(&mut self.px),
+                );
+                let dinf = self.dual_certificate(p, &xv, &axv, Some(&pxv));
+                (self.x, self.ax, self.px) = (xv, axv, pxv);
+                if dinf {
+                    status = QpStatus::DualInfeasible;
+                    break;
+                }
             }
             if have_step {
                 if self.dz[me..].iter().all(|v| *v >= 0.0) && dot(&self.b, &self.dz) < 0.0 {
@@ -1293,8 +1300,7 @@ impl QpSolver for StageIpm {
                 };
                 break;
             }
-            self.direction(false);
-            let a_aff = self.max_step();
+            let a_aff = self.direction(None);
             let mut mu_aff = 0.0;
             for (((s, ds), z), dz) in self.s[me..]
                 .iter()
@@ -1315,18 +1321,9 @@ impl QpSolver for StageIpm {
             } else {
                 0.0
             };
-            // ---- Corrector: e = (ds_aff∘dz_aff − σμ)/s.
-            let smu = sigma * mu;
-            for (((e, ds), dz), is) in self.e[me..]
-                .iter_mut()
-                .zip(&self.ds[me..])
-                .zip(&self.dz[me..])
-                .zip(&self.inv_s[me..])
-            {
-                *e = (ds * dz - smu) * is;
-            }
-            self.direction(true);
-            let alpha = (0.99 * self.max_step()).min(1.0);
+            // ---- Corrector.
+            let a_max = self.direction(Some(sigma * mu));
+            let alpha = (0.99 * a_max).min(1.0);
             for (x, dx) in self.x.iter_mut().zip(&self.dx) {
                 *x += alpha * dx;
             }
