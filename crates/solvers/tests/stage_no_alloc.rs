@@ -42,7 +42,6 @@ fn solve_does_not_allocate() {
         let before = ALLOCS.load(Ordering::Relaxed);
         let cold = s.solve(p, None, &mut x, &mut z).unwrap();
         let warm = s.solve(p, warm, &mut x, &mut z).unwrap();
-        // Infeasibility checks and a time limit take the same paths.
         let after = ALLOCS.load(Ordering::Relaxed);
         assert_eq!(cold.status, QpStatus::Solved);
         assert_eq!(warm.status, QpStatus::Solved);
