@@ -5,7 +5,7 @@
 #[path = "common/fixtures.rs"]
 mod fixtures;
 
-use sinew_core::qp::{QpSettings, QpSolver, QpStatus};
+use sinew_core::qp::{Cone, CscMatrix, QpProblem, QpSettings, QpSolver, QpStatus, StageStructure};
 use sinew_solvers::StageIpm;
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -53,4 +53,45 @@ fn solve_does_not_allocate() {
             after - before
         );
     }
+    // The infeasibility paths: x₀ ≤ −1 and x₀ ≥ 1 (2 stages of 1, P = I),
+    // and an unbounded one (q pushes x₁, which nothing bounds).
+    let p = QpProblem {
+        p: CscMatrix {
+            nrows: 2,
+            ncols: 2,
+            colptr: vec![0, 1, 2],
+            rowval: vec![0, 1],
+            nzval: vec![1.0, 1.0],
+        },
+        q: vec![0.0, 0.0],
+        a: CscMatrix {
+            nrows: 2,
+            ncols: 2,
+            colptr: vec![0, 2, 2],
+            rowval: vec![0, 1],
+            nzval: vec![1.0, -1.0],
+        },
+        b: vec![-1.0, -1.0],
+        cones: vec![Cone::Nonnegative(2)],
+        stages: Some(StageStructure {
+            stages: 2,
+            nx: 1,
+            globals: 0,
+            reach: 1,
+        }),
+    };
+    let mut s = StageIpm::new();
+    s.setup(&p, &QpSettings::default()).unwrap();
+    let (mut x, mut z) = (vec![0.0; 2], vec![0.0; 2]);
+    let mut unbounded = p.clone();
+    unbounded.p.nzval[1] = 0.0;
+    unbounded.q[1] = 1.0;
+    unbounded.b = vec![1.0, 1.0];
+    let before = ALLOCS.load(Ordering::Relaxed);
+    let pinf = s.solve(&p, None, &mut x, &mut z).unwrap();
+    let dinf = s.solve(&unbounded, None, &mut x, &mut z).unwrap();
+    let after = ALLOCS.load(Ordering::Relaxed);
+    assert_eq!(pinf.status, QpStatus::PrimalInfeasible);
+    assert_eq!(dinf.status, QpStatus::DualInfeasible);
+    assert_eq!(after - before, 0, "infeasible solves allocated");
 }
