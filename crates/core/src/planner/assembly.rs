@@ -137,7 +137,7 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
             // lies along aᵣ, which the multiplier absorbs) but makes P
             // positive definite where only the reduced Hessian is.
             let zmax = self.z.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
-            let c = self.hscale;
+            let c = 1e-3 * self.hscale;
             let p = &mut self.qp.p.nzval;
             let av = &self.qp.a.nzval;
             // Active: a positive multiplier and (at this linearization) a

@@ -145,7 +145,11 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
             //    exact-penalty merit φ = J + ρσ + Σ_t ν_t·viol_t.
             for (t, &(r0, r1)) in self.row_range.iter().enumerate() {
                 let zmax = self.z[r0..r1].iter().fold(0.0_f64, |m, v| m.max(v.abs()));
-                self.nu[t] = self.nu[t].max(1.1 * zmax + 1e-6);
+                // Powell's update: large enough for this QP's multipliers,
+                // and decaying after a spike (a degenerate QP's multipliers
+                // must not price every later step).
+                let need = 1.1 * zmax + 1e-6;
+                self.nu[t] = need.max(0.5 * (self.nu[t] + need));
             }
             let dslack = self.x[l.slack()];
             // (ν grew: the violation part of φ at the iterate again.)
@@ -232,13 +236,6 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
                 } else {
                     actual >= -noise
                 };
-                if std::env::var_os("SINEW_SQP_TRACE").is_some() {
-                    eprintln!(
-                        "it {iterations} a {alpha:.3} phi {phi0:.12e} pred {predicted:.3e} act {actual:.3e} mu {:.2e} shift {:.2e} |d| {:.2e} st {:.2e} nodes {:?}",
-                        self.mu, self.shift, dd.sqrt(), kkt.stationarity,
-                        self.node_shift.iter().enumerate().filter(|(_, v)| **v > 0.0).map(|(i, _)| i + 1).collect::<Vec<_>>()
-                    );
-                }
                 if good {
                     let ratio = if predicted > noise { actual / predicted } else { 1.0 };
                     if alpha == 1.0 && ratio > 0.5 {
