@@ -11,9 +11,7 @@ pub fn run(config: &Path, window: &Path, solver: Option<&str>, as_json: bool) ->
     let robot = cfg.robot;
     let n = robot.dof();
     let file = sinew::io::WindowFile::load(window, n).map_err(|e| e.to_string())?;
-    let name = solver
-        .or(file.solver.backend.as_deref())
-        .unwrap_or("clarabel");
+    let name = solver.or(file.solver.backend.as_deref()).unwrap_or("stage");
     let backend = sinew::solvers::by_name(name).ok_or_else(|| {
         format!(
             "unknown solver {name:?}; this build has {:?}",

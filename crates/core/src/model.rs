@@ -90,7 +90,8 @@ pub trait KinematicModel {
     /// Newton-type planner uses it for the curvature of the tip-dependent
     /// terms; a model that cannot give it exactly may difference its
     /// analytic Jacobian (and says so).
-    fn tip_position_hessian(&self, q: &[f64], hess: &mut [f64]) -> Result<Vector3<f64>, ModelError>;
+    fn tip_position_hessian(&self, q: &[f64], hess: &mut [f64])
+        -> Result<Vector3<f64>, ModelError>;
 
     /// Poses along the backbone, base first, tip last: `samples_per_segment`
     /// (≥ 1) evenly spaced arc-length samples per segment after the base, so

@@ -173,7 +173,7 @@ impl Default for SimulationConfig {
         SimulationConfig {
             control_rate: 30.0,
             horizon: 20,
-            solver: "banded".into(),
+            solver: "stage".into(),
             rti_iterations: None,
             deadline: 1.0 / 30.0,
             actuator_lag: 0.03,

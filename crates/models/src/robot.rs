@@ -321,7 +321,11 @@ impl KinematicModel for TendonPccRobot {
     }
 
     /// Exact and analytic (see [`crate::second_order`]).
-    fn tip_position_hessian(&self, q: &[f64], hess: &mut [f64]) -> Result<Vector3<f64>, ModelError> {
+    fn tip_position_hessian(
+        &self,
+        q: &[f64],
+        hess: &mut [f64],
+    ) -> Result<Vector3<f64>, ModelError> {
         TendonPccRobot::tip_position_hessian(self, q, hess)
     }
 

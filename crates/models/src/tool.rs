@@ -58,7 +58,11 @@ impl<M: KinematicModel> KinematicModel for RigidTool<M> {
     /// `∂²(R t)/∂q_a∂q_b = ∂ω_a/∂q_b × (R t) + ω_a × (ω_b × R t)`, with only
     /// `∂ω_a/∂q_b` differenced (accurate to ~1e-9). Allocates its scratch
     /// Jacobians (this kind is not on a real-time path).
-    fn tip_position_hessian(&self, q: &[f64], hess: &mut [f64]) -> Result<Vector3<f64>, ModelError> {
+    fn tip_position_hessian(
+        &self,
+        q: &[f64],
+        hess: &mut [f64],
+    ) -> Result<Vector3<f64>, ModelError> {
         let n = self.dof();
         sinew_core::model::check_len(3 * n * n, hess.len())?;
         self.robot.tip_position_hessian(q, hess)?;

@@ -88,6 +88,16 @@ fn planning_steps_do_not_allocate() {
         30,
     );
     assert_eq!(rti, 0);
+    // The default backend, exact-Hessian SQP to its KKT tolerances.
+    let stage = allocations_per_steps(
+        sinew_solvers::StageIpm::new(),
+        PlannerSettings::default(),
+        30,
+    );
+    assert_eq!(
+        stage, 0,
+        "sinew's code path with StageIpm allocated {stage} times in 30 steps"
+    );
     let clarabel = allocations_per_steps(
         sinew_solvers::ClarabelQp::new(),
         PlannerSettings::default(),

@@ -178,17 +178,34 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
                 row += d;
             }
             let n = self.layout.n;
-            self.node_shift.fill(0.0);
-            self.diag_shift.fill(0.0);
+            // Remember where shifts were needed (a third of them) as the
+            // first guess, so a step needs few refactorizations.
+            for t in self.node_shift.iter_mut() {
+                *t = if *t > 1e-6 * self.hscale {
+                    *t / 3.0
+                } else {
+                    0.0
+                };
+            }
+            for (j, &t) in self.node_shift.iter().enumerate() {
+                self.diag_shift[j * n..(j + 1) * n].fill(t);
+            }
             let cap = 1e8 * self.hscale;
             for _ in 0..40 * self.layout.horizon {
                 let pm = &self.qp.p;
-                match self.chol.factors(&pm.colptr, &pm.rowval, &pm.nzval, &self.diag_shift) {
+                match self
+                    .chol
+                    .factors(&pm.colptr, &pm.rowval, &pm.nzval, &self.diag_shift)
+                {
                     Ok(()) => break,
                     Err(col) => {
                         let node = (col / n).min(self.layout.horizon - 1);
                         let t = &mut self.node_shift[node];
-                        *t = if *t == 0.0 { 1e-8 * self.hscale } else { *t * 10.0 };
+                        *t = if *t == 0.0 {
+                            1e-4 * self.hscale
+                        } else {
+                            *t * 10.0
+                        };
                         if *t > cap {
                             break;
                         }

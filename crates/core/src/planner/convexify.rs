@@ -19,7 +19,12 @@ pub(crate) fn clip_eigenvalues(a: &mut [f64], n: usize, floor: f64, work: &mut [
     for (i, x) in v[..n * n].iter_mut().enumerate() {
         *x = if i / n == i % n { 1.0 } else { 0.0 };
     }
-    let scale: f64 = m[..n * n].iter().map(|x| x * x).sum::<f64>().sqrt().max(1e-300);
+    let scale: f64 = m[..n * n]
+        .iter()
+        .map(|x| x * x)
+        .sum::<f64>()
+        .sqrt()
+        .max(1e-300);
     for _sweep in 0..30 {
         let off: f64 = (0..n)
             .flat_map(|p| (0..n).filter(move |&q| q != p).map(move |q| (p, q)))
@@ -106,7 +111,9 @@ mod tests {
         // smallest Rayleigh quotient over a few directions
         let mut min = f64::INFINITY;
         for s in 0..50u64 {
-            let x: Vec<f64> = (0..n).map(|i| (((s * 31 + i as u64 * 17) % 23) as f64) - 11.0).collect();
+            let x: Vec<f64> = (0..n)
+                .map(|i| (((s * 31 + i as u64 * 17) % 23) as f64) - 11.0)
+                .collect();
             let mut q = 0.0;
             for r in 0..n {
                 for c in 0..n {
@@ -159,7 +166,12 @@ mod tests {
     fn a_known_indefinite_matrix_is_clipped_to_its_positive_part() {
         // diag(3, −2) rotated by 30°: the result is 3·v1 v1ᵀ.
         let (c, s) = (30f64.to_radians().cos(), 30f64.to_radians().sin());
-        let a0 = [3.0 * c * c - 2.0 * s * s, (3.0 + 2.0) * c * s, (3.0 + 2.0) * c * s, 3.0 * s * s - 2.0 * c * c];
+        let a0 = [
+            3.0 * c * c - 2.0 * s * s,
+            (3.0 + 2.0) * c * s,
+            (3.0 + 2.0) * c * s,
+            3.0 * s * s - 2.0 * c * c,
+        ];
         let mut a = a0;
         let mut work = [0.0; 8];
         assert!(clip_eigenvalues(&mut a, 2, 0.0, &mut work));

@@ -201,7 +201,8 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
                 // stall Newton steps at an active limit).
                 for jn in 1..=l.horizon as isize {
                     let s = l.store(jn);
-                    self.model.project_to_curvature_limits(&mut self.trial[s..s + n]);
+                    self.model
+                        .project_to_curvature_limits(&mut self.trial[s..s + n]);
                 }
                 let ok = kinematics(
                     &self.model,
@@ -237,7 +238,11 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
                     actual >= -noise
                 };
                 if good {
-                    let ratio = if predicted > noise { actual / predicted } else { 1.0 };
+                    let ratio = if predicted > noise {
+                        actual / predicted
+                    } else {
+                        1.0
+                    };
                     if alpha == 1.0 && ratio > 0.5 {
                         self.mu = (self.mu / 10.0).max(self.settings.regularization);
                     } else if alpha < 1.0 {

@@ -78,7 +78,11 @@ impl<M: KinematicModel + ?Sized> CostTerm<M> for Alignment {
                 return false;
             };
             let d = e.tip_error(j);
-            blocks.add_tip_curvature(j, [2.0 * wd[0] * d.x, 2.0 * wd[1] * d.y, 2.0 * wd[2] * d.z], h);
+            blocks.add_tip_curvature(
+                j,
+                [2.0 * wd[0] * d.x, 2.0 * wd[1] * d.y, 2.0 * wd[2] * d.z],
+                h,
+            );
             let jac = &e.jacs[j];
             let n = l.n;
             let b = blocks.block_mut(j);

@@ -77,7 +77,11 @@ impl<M: KinematicModel + ?Sized> ConstraintTerm<M> for TipHalfSpace {
             let zj = z[j - 1];
             blocks.add_tip_curvature(
                 j,
-                [-zj * self.normal.x, -zj * self.normal.y, -zj * self.normal.z],
+                [
+                    -zj * self.normal.x,
+                    -zj * self.normal.y,
+                    -zj * self.normal.z,
+                ],
                 h,
             );
         }

@@ -219,7 +219,13 @@ pub trait ConstraintTerm<M: KinematicModel + ?Sized> {
     /// `L = J − zᵀs`) per free node into `blocks` and return `true`; the
     /// planner then ignores [`add_hessian`](Self::add_hessian)'s entries. The
     /// default returns `false` (`add_hessian` is used).
-    fn node_hessian(&mut self, e: &Eval<M>, conic: bool, z: &[f64], blocks: &mut NodeBlocks) -> bool {
+    fn node_hessian(
+        &mut self,
+        e: &Eval<M>,
+        conic: bool,
+        z: &[f64],
+        blocks: &mut NodeBlocks,
+    ) -> bool {
         let _ = (e, conic, z, blocks);
         false
     }

@@ -132,7 +132,13 @@ impl<M: KinematicModel + ?Sized> ConstraintTerm<M> for Terminal {
     /// `ε + σ − uᵀe(q_T)` (the tangent row stands for `ε + σ − ‖e‖`):
     /// `z₀ ∇²‖e‖ + Σ_{r≥1} z_r u_rᵀ∇²p`, with
     /// `∇²‖e‖ = Jᵀ(I − êêᵀ)J/‖e‖ + Σ_d ê_d ∇²p_d`.
-    fn node_hessian(&mut self, e: &Eval<M>, conic: bool, z: &[f64], blocks: &mut NodeBlocks) -> bool {
+    fn node_hessian(
+        &mut self,
+        e: &Eval<M>,
+        conic: bool,
+        z: &[f64],
+        blocks: &mut NodeBlocks,
+    ) -> bool {
         let l = e.layout;
         let t = l.horizon;
         let Some(h) = e.tip_hessian(t) else {
