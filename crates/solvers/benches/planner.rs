@@ -11,7 +11,7 @@
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use nalgebra::Vector3;
-use sinew_core::planner::{Planner, PlannerSettings, WarmStart};
+use sinew_core::planner::{HessianMode, Planner, PlannerSettings, WarmStart};
 use sinew_core::qp::QpSolver;
 use sinew_core::window::{Weights, Window};
 use sinew_models::TendonPccRobot;
@@ -22,7 +22,7 @@ fn robot() -> TendonPccRobot {
 }
 
 const Q0: [f64; 6] = [0.6, 0.2, 0.5, -0.3, 0.4, 0.5];
-const DT: f64 = 0.05;
+const DT: f64 = 1.0 / 30.0;
 
 struct Loop<S: QpSolver> {
     planner: Planner<TendonPccRobot, S>,
@@ -85,6 +85,7 @@ type Backend = (&'static str, fn() -> Box<dyn QpSolver>);
 fn backends() -> Vec<Backend> {
     #[allow(unused_mut)] // pushed to with the `osqp` feature
     let mut v: Vec<Backend> = vec![
+        ("stage", || Box::new(sinew_solvers::StageIpm::new())),
         ("banded", || Box::new(sinew_solvers::BandedIpm::new())),
         ("clarabel", || Box::new(sinew_solvers::ClarabelQp::new())),
     ];
@@ -95,12 +96,18 @@ fn backends() -> Vec<Backend> {
 
 fn bench(c: &mut Criterion) {
     let mut g = c.benchmark_group("planning_step");
-    g.sample_size(30);
+    g.sample_size(10)
+        .warm_up_time(std::time::Duration::from_secs(1))
+        .measurement_time(std::time::Duration::from_secs(3));
     for (name, make) in backends() {
-        for &t in &[10usize, 20, 40] {
+        for &t in &[20usize, 40] {
             for (mode, settings) in [
                 ("warm", PlannerSettings::default()),
                 ("rti", PlannerSettings::default().with_rti(1)),
+                (
+                    "warm-gauss-newton",
+                    PlannerSettings::default().with_hessian(HessianMode::GaussNewton),
+                ),
             ] {
                 g.bench_with_input(BenchmarkId::new(format!("{mode}/{name}"), t), &t, |b, _| {
                     let mut l = Loop::new(make(), t, settings.clone());

@@ -371,3 +371,52 @@ fn banded_plans_satisfy_kkt_and_limits() {
         );
     }
 }
+
+/// Newton-type convergence: on a reachable window the relative stationarity
+/// falls quadratically over the last SQP iterations (each residual at most
+/// a constant times the square of the one before), while Gauss-Newton
+/// needs more iterations on the same window.
+#[test]
+fn convergence_is_quadratic_with_the_exact_hessian() {
+    use sinew_core::planner::HessianMode;
+    let (_, w) = windows().into_iter().find(|(n, _)| *n == "slow").unwrap();
+    let mut exact = planner(
+        sinew_solvers::StageIpm::new(),
+        20,
+        settings().with_tolerances(1e-11, 1e-9, 1e-8),
+    );
+    let r = exact.plan(&w).unwrap().clone();
+    let h = &r.stationarity_history;
+    eprintln!(
+        "exact: {:?} in {} iterations: {h:?}",
+        r.status, r.iterations
+    );
+    assert_eq!(r.status, PlanStatus::Converged);
+    // The last three residuals above the rounding floor (~2e-12 here).
+    let tail: Vec<f64> = h.iter().copied().filter(|v| *v > 1e-11).collect();
+    assert!(tail.len() >= 3, "{h:?}");
+    let k = tail.len();
+    let (a, b, c) = (tail[k - 3], tail[k - 2], tail[k - 1]);
+    assert!(a < 1e-3, "not yet in the local phase: {h:?}");
+    // Quadratic: r_{i+1} ≤ C·r_i² (measured C ≈ 4e3…8e4 on this window);
+    // a linear rate ρ would need r_{i+1} ≈ ρ·r_i, far above C·r_i² here.
+    assert!(b <= 1e5 * a * a && c <= 1e5 * b * b, "not quadratic: {h:?}");
+    let mut gn = planner(
+        sinew_solvers::StageIpm::new(),
+        20,
+        settings()
+            .with_tolerances(1e-11, 1e-9, 1e-8)
+            .with_hessian(HessianMode::GaussNewton),
+    );
+    let rg = gn.plan(&w).unwrap().clone();
+    eprintln!(
+        "gauss-newton: {:?} in {} iterations: {:?}",
+        rg.status, rg.iterations, rg.stationarity_history
+    );
+    assert!(
+        rg.iterations > r.iterations,
+        "GN {} vs exact {}",
+        rg.iterations,
+        r.iterations
+    );
+}

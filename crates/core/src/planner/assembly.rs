@@ -11,7 +11,7 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
         rho: f64,
         with_curvature: bool,
     ) -> Result<(), (usize, crate::model::ModelError)> {
-        let exact = self.settings.hessian == HessianMode::Exact;
+        let exact = self.exact_now;
         if exact {
             tip_hessians(&self.model, self.layout, &self.traj, &mut self.tip_hess)?;
         }
@@ -60,6 +60,10 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
         }
         if exact {
             self.node_blocks(with_curvature);
+        } else if self.settings.hessian == HessianMode::Exact {
+            // A Gauss-Newton iteration of the exact mode: no node blocks.
+            let (s, t) = (self.block_start, self.reg_start);
+            self.hess[s..t].fill(0.0);
         }
         Ok(())
     }
@@ -130,7 +134,7 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
         // local convergence quadratic; away from it only the nodes whose
         // curvature is negative are damped.
         self.shift = 0.0;
-        if self.settings.hessian == HessianMode::Exact {
+        if self.exact_now {
             // Active linear rows (positive multiplier) add c·aᵣaᵣᵀ, c = the
             // mean diagonal: an augmented-Lagrangian term that leaves the
             // QP's step unchanged while the row stays active (its gradient

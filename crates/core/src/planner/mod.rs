@@ -127,6 +127,9 @@ pub struct Planner<M: KinematicModel, S: QpSolver> {
     /// in cone, row in cone, counted twice) for second-order cones.
     soc_ptr: Vec<usize>,
     soc_aug: Vec<(usize, usize, usize, u32, u32, bool)>,
+    /// Whether this iteration uses the exact Hessian (exact mode, once the
+    /// iterate is in the local phase).
+    exact_now: bool,
     /// Inertia test of the exact Hessian.
     chol: convexify::BandCholesky,
     /// Largest shift added by the inertia correction at the last assembly.
@@ -342,6 +345,7 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
             terminal_tolerance: 0.0,
         };
         let chol = convexify::BandCholesky::new(nvar, &p.matrix.colptr, &p.matrix.rowval);
+        let history = settings.max_iter.max(settings.rti_iterations.unwrap_or(0)) + 2;
         let ncost = costs.len();
         let nconstraints = constraints.len();
         let violations = constraints
@@ -416,6 +420,7 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
             con_in_blocks: vec![false; nconstraints],
             block_start,
             chol,
+            exact_now: false,
             shift: 0.0,
             node_shift: vec![0.0; horizon],
             diag_shift: vec![0.0; nvar],
@@ -432,6 +437,7 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
                 kkt: Kkt::default(),
                 solve_time: Duration::ZERO,
                 kept_previous: false,
+                stationarity_history: Vec::with_capacity(history),
             },
         })
     }

@@ -132,6 +132,10 @@ pub struct PlanReport {
     pub solve_time: Duration,
     /// The returned plan is the last feasible one, not the last iterate.
     pub kept_previous: bool,
+    /// The relative KKT stationarity `‖∇L‖∞ / scale` at the start of every
+    /// SQP iteration after the first (the convergence history; capacity
+    /// reserved at setup, so recording it does not allocate).
+    pub stationarity_history: Vec<f64>,
 }
 
 impl PlanReport {

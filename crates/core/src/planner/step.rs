@@ -9,6 +9,7 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
     /// outcomes are in the report's status.
     pub fn plan(&mut self, window: &Window) -> Result<&PlanReport, WindowError> {
         let start = Instant::now();
+        self.report.stationarity_history.clear();
         self.load_window(window)?;
         let l = self.layout;
         let n = l.n;
@@ -61,6 +62,13 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
             if iterations == 0 {
                 self.slack = self.elastic_slack();
             }
+            // Exact mode: Gauss-Newton steps in the global phase (robust,
+            // cheap, PSD), the exact Hessian once the relative stationarity
+            // is below 1e-3 (the local phase, where it converges
+            // quadratically and Gauss-Newton only linearly).
+            self.exact_now = self.settings.hessian == HessianMode::Exact
+                && have_z
+                && kkt.stationarity <= 1e-3 * kkt.scale;
             if let Err((node, error)) = self.linearize(rho, have_z) {
                 status = PlanStatus::ModelFailure { node, error };
                 break;
@@ -75,6 +83,13 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
             let (j0, v0) = self.objective_and_violation(false, self.slack);
             if have_z {
                 kkt = self.kkt(j0);
+                if self.report.stationarity_history.len()
+                    < self.report.stationarity_history.capacity()
+                {
+                    self.report
+                        .stationarity_history
+                        .push(kkt.stationarity / kkt.scale);
+                }
                 let s = &self.settings;
                 if kkt.stationarity <= s.tol_stationarity * kkt.scale
                     && kkt.feasibility <= s.tol_feasibility
