@@ -392,15 +392,21 @@ fn convergence_is_quadratic_with_the_exact_hessian() {
         r.status, r.iterations
     );
     assert_eq!(r.status, PlanStatus::Converged);
-    // The last three residuals above the rounding floor (~2e-12 here).
-    let tail: Vec<f64> = h.iter().copied().filter(|v| *v > 1e-11).collect();
-    assert!(tail.len() >= 3, "{h:?}");
-    let k = tail.len();
-    let (a, b, c) = (tail[k - 3], tail[k - 2], tail[k - 1]);
-    assert!(a < 1e-3, "not yet in the local phase: {h:?}");
-    // Quadratic: r_{i+1} ≤ C·r_i² (measured C ≈ 4e3…8e4 on this window);
-    // a linear rate ρ would need r_{i+1} ≈ ρ·r_i, far above C·r_i² here.
-    assert!(b <= 1e5 * a * a && c <= 1e5 * b * b, "not quadratic: {h:?}");
+    // Every step taken from the local phase (r ≤ 1e-4) is quadratic:
+    // r_{k+1} ≤ C·r_k² + floor (C = 1e5, rounding floor 1e-11). A linear
+    // rate ρ would give r_{k+1} ≈ ρ·r_k, far above that near the end.
+    let local: Vec<(f64, f64)> = h
+        .windows(2)
+        .filter(|w| w[0] <= 1e-4)
+        .map(|w| (w[0], w[1]))
+        .collect();
+    assert!(local.len() >= 2, "too few local steps: {h:?}");
+    for (a, b) in &local {
+        assert!(
+            *b <= 1e5 * a * a + 1e-11,
+            "not quadratic: {a:e} → {b:e} in {h:?}"
+        );
+    }
     let mut gn = planner(
         sinew_solvers::StageIpm::new(),
         20,

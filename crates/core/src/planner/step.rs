@@ -65,10 +65,12 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
             // Exact mode: Gauss-Newton steps in the global phase (robust,
             // cheap, PSD), the exact Hessian once the relative stationarity
             // is below 1e-3 (the local phase, where it converges
-            // quadratically and Gauss-Newton only linearly).
+            // quadratically and Gauss-Newton only linearly), and from the
+            // fifth iteration on in any case (Gauss-Newton stalls where
+            // residuals stay large).
             self.exact_now = self.settings.hessian == HessianMode::Exact
                 && have_z
-                && kkt.stationarity <= 1e-3 * kkt.scale;
+                && (kkt.stationarity <= 1e-3 * kkt.scale || iterations >= 4);
             if let Err((node, error)) = self.linearize(rho, have_z) {
                 status = PlanStatus::ModelFailure { node, error };
                 break;
