@@ -32,8 +32,7 @@ pub mod safe;
 
 pub use codes::*;
 use safe::{
-    status_code, Error, EstimatorHandle, PlannerHandle, PlannerOptions,
-    RobotHandle, WeightsSpec,
+    status_code, Error, EstimatorHandle, PlannerHandle, PlannerOptions, RobotHandle, WeightsSpec,
 };
 use std::cell::RefCell;
 use std::ffi::{c_char, CStr, CString};
@@ -231,7 +230,13 @@ unsafe fn slice<'a, T>(p: *const T, len: usize, what: &str) -> Result<&'a [T], E
     if p.is_null() {
         return Err(null(what));
     }
-    check_buffer(p as usize, len, std::mem::size_of::<T>(), std::mem::align_of::<T>(), what)?;
+    check_buffer(
+        p as usize,
+        len,
+        std::mem::size_of::<T>(),
+        std::mem::align_of::<T>(),
+        what,
+    )?;
     Ok(unsafe { std::slice::from_raw_parts(p, len) })
 }
 
@@ -242,11 +247,23 @@ unsafe fn slice_mut<'a, T>(p: *mut T, len: usize, what: &str) -> Result<&'a mut 
     if p.is_null() {
         return Err(null(what));
     }
-    check_buffer(p as usize, len, std::mem::size_of::<T>(), std::mem::align_of::<T>(), what)?;
+    check_buffer(
+        p as usize,
+        len,
+        std::mem::size_of::<T>(),
+        std::mem::align_of::<T>(),
+        what,
+    )?;
     Ok(unsafe { std::slice::from_raw_parts_mut(p, len) })
 }
 
-fn check_buffer(addr: usize, len: usize, size: usize, align: usize, what: &str) -> Result<(), Error> {
+fn check_buffer(
+    addr: usize,
+    len: usize,
+    size: usize,
+    align: usize,
+    what: &str,
+) -> Result<(), Error> {
     if addr % align != 0 {
         return Err(Error::new(
             SINEW_ERROR_INVALID_ARGUMENT,
@@ -562,7 +579,10 @@ unsafe fn options_from(o: *const SinewPlannerOptions) -> Result<PlannerOptions, 
         return Ok(PlannerOptions::default());
     }
     if (o as usize) % std::mem::align_of::<SinewPlannerOptions>() != 0 {
-        return Err(Error::new(SINEW_ERROR_INVALID_ARGUMENT, "`options` is misaligned"));
+        return Err(Error::new(
+            SINEW_ERROR_INVALID_ARGUMENT,
+            "`options` is misaligned",
+        ));
     }
     let o = unsafe { &*o };
     let backend = if o.backend.is_null() {
@@ -593,7 +613,10 @@ unsafe fn weights_from<'a>(w: *const SinewWeights) -> Result<WeightsSpec<'a>, Er
         return Err(null("weights"));
     }
     if (w as usize) % std::mem::align_of::<SinewWeights>() != 0 {
-        return Err(Error::new(SINEW_ERROR_INVALID_ARGUMENT, "`weights` is misaligned"));
+        return Err(Error::new(
+            SINEW_ERROR_INVALID_ARGUMENT,
+            "`weights` is misaligned",
+        ));
     }
     let w = unsafe { &*w };
     Ok(WeightsSpec {
@@ -778,8 +801,12 @@ pub unsafe extern "C" fn sinew_planner_plan(
                     ),
                 ));
             }
-            if !report.is_null() && (report as usize) % std::mem::align_of::<SinewPlanReport>() != 0 {
-                return Err(Error::new(SINEW_ERROR_INVALID_ARGUMENT, "`report` is misaligned"));
+            if !report.is_null() && (report as usize) % std::mem::align_of::<SinewPlanReport>() != 0
+            {
+                return Err(Error::new(
+                    SINEW_ERROR_INVALID_ARGUMENT,
+                    "`report` is misaligned",
+                ));
             }
             {
                 let q_prev = slice(q_prev, q_prev_len, "q_prev")?;
@@ -820,7 +847,10 @@ pub unsafe extern "C" fn sinew_planner_report(
 }
 
 fn no_plan() -> Error {
-    Error::new(SINEW_ERROR_NO_PLAN, "no plan yet: call sinew_planner_plan first")
+    Error::new(
+        SINEW_ERROR_NO_PLAN,
+        "no plan yet: call sinew_planner_plan first",
+    )
 }
 
 /// The last plan's nodes 0 … T_w into `trajectory` (n·(T_w + 1) values).
@@ -1111,4 +1141,39 @@ pub unsafe extern "C" fn sinew_estimator_destroy(estimator: *mut SinewEstimator)
         }
         Ok(())
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_panic_is_a_code_and_poisons_the_handle() {
+        let r = RobotHandle::from_file(Path::new(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../examples/paper.toml"
+        )))
+        .unwrap();
+        let w = WeightsSpec {
+            accel: &[1e-3],
+            align: &[1.0],
+            vel: &[1.0],
+            lambda_align: 1e3,
+            lambda_vel: 0.1,
+        };
+        let inner = PlannerHandle::new(&r, 3, &w, PlannerOptions::default()).unwrap();
+        let p = Box::into_raw(Box::new(SinewPlanner {
+            inner,
+            poisoned: false,
+        }));
+        let rc = guard(|| unsafe { with_planner(p, |_| panic!("boom")) });
+        assert_eq!(rc, SINEW_ERROR_PANIC);
+        let msg = unsafe { CStr::from_ptr(sinew_last_error_message()) };
+        assert_eq!(msg.to_str().unwrap(), "internal error (panic): boom");
+        // The planner refuses further calls, and can still be destroyed.
+        assert_eq!(unsafe { sinew_planner_reset(p) }, SINEW_ERROR_PANIC);
+        assert_eq!(unsafe { sinew_planner_destroy(p) }, SINEW_OK);
+        let rc = guard(|| panic!("{}", String::from("formatted")));
+        assert_eq!(rc, SINEW_ERROR_PANIC);
+    }
 }

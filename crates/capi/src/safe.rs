@@ -106,12 +106,7 @@ impl RobotHandle {
     fn check_q(&self, q: &[f64]) -> Result<(), Error> {
         let n = self.dof();
         if q.len() != n {
-            return Err(length(
-                "q",
-                n,
-                q.len(),
-                " (the robot's configuration)",
-            ));
+            return Err(length("q", n, q.len(), " (the robot's configuration)"));
         }
         if let Some(i) = q.iter().position(|v| !v.is_finite()) {
             return Err(Error::new(
@@ -613,9 +608,7 @@ impl EstimatorHandle {
             return Err(no_estimate());
         }
         for (i, o) in out.chunks_exact_mut(3).enumerate() {
-            let (p, _) = self
-                .forecast(t0 + i as f64 * dt)
-                .ok_or_else(no_estimate)?;
+            let (p, _) = self.forecast(t0 + i as f64 * dt).ok_or_else(no_estimate)?;
             o.copy_from_slice(p.as_slice());
         }
         Ok(())

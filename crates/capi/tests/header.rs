@@ -27,7 +27,10 @@ fn header_is_up_to_date() {
             .lines()
             .zip(generated.lines())
             .position(|(a, b)| a != b)
-            .map_or(committed.lines().count().min(generated.lines().count()), |i| i)
+            .map_or(
+                committed.lines().count().min(generated.lines().count()),
+                |i| i,
+            )
             + 1;
         panic!(
             "crates/capi/include/sinew.h is out of date (first difference at line {line}); \
