@@ -10,7 +10,7 @@ use sinew_core::planner::{PlanReport, PlanStatus, Planner, WarmStart};
 use sinew_core::qp::QpSolver;
 use sinew_core::window::{Weights, Window};
 use sinew_core::KinematicModel;
-use sinew_io::{Config, SolverOptions};
+use sinew_io::Config;
 use sinew_models::Robot;
 use sinew_vision::intent::IntentPipeline;
 use std::path::Path;
@@ -631,4 +631,11 @@ fn no_estimate() -> Error {
         SINEW_ERROR_NO_ESTIMATE,
         "no estimate yet: feed a measurement or a frame with a hand first",
     )
+}
+
+pub use sinew_io::SolverOptions;
+
+/// The QP backends compiled into this build.
+pub fn available_solvers() -> &'static [&'static str] {
+    sinew_solvers::available()
 }
