@@ -12,16 +12,66 @@ use sinew_c::safe::{
 use std::path::PathBuf;
 use std::time::Instant;
 
-pyo3::create_exception!(_sinew, SinewError, pyo3::exceptions::PyException, "Base class of every sinew error; `code` is the C API's SINEW_ERROR_* code.");
-pyo3::create_exception!(_sinew, ConfigError, SinewError, "The robot TOML is invalid (`file:line:column: key: reason`) or lacks a section.");
-pyo3::create_exception!(_sinew, WindowError, SinewError, "The planning window is invalid (dt ≤ 0, a non-finite value, …).");
-pyo3::create_exception!(_sinew, LengthError, SinewError, "An array has the wrong number of values.");
-pyo3::create_exception!(_sinew, InvalidArgumentError, SinewError, "A value is unusable (NaN, out of range, …).");
-pyo3::create_exception!(_sinew, SettingsError, SinewError, "A planner setting or the horizon is invalid.");
-pyo3::create_exception!(_sinew, UnknownSolverError, SinewError, "The QP backend named is not in this build.");
-pyo3::create_exception!(_sinew, ModelError, SinewError, "The robot model cannot be evaluated there.");
-pyo3::create_exception!(_sinew, FrameError, SinewError, "A landmark frame (JSON line) is malformed.");
-pyo3::create_exception!(_sinew, NoEstimateError, SinewError, "The estimator has no estimate yet.");
+pyo3::create_exception!(
+    _sinew,
+    SinewError,
+    pyo3::exceptions::PyException,
+    "Base class of every sinew error; `code` is the C API's SINEW_ERROR_* code."
+);
+pyo3::create_exception!(
+    _sinew,
+    ConfigError,
+    SinewError,
+    "The robot TOML is invalid (`file:line:column: key: reason`) or lacks a section."
+);
+pyo3::create_exception!(
+    _sinew,
+    WindowError,
+    SinewError,
+    "The planning window is invalid (dt ≤ 0, a non-finite value, …)."
+);
+pyo3::create_exception!(
+    _sinew,
+    LengthError,
+    SinewError,
+    "An array has the wrong number of values."
+);
+pyo3::create_exception!(
+    _sinew,
+    InvalidArgumentError,
+    SinewError,
+    "A value is unusable (NaN, out of range, …)."
+);
+pyo3::create_exception!(
+    _sinew,
+    SettingsError,
+    SinewError,
+    "A planner setting or the horizon is invalid."
+);
+pyo3::create_exception!(
+    _sinew,
+    UnknownSolverError,
+    SinewError,
+    "The QP backend named is not in this build."
+);
+pyo3::create_exception!(
+    _sinew,
+    ModelError,
+    SinewError,
+    "The robot model cannot be evaluated there."
+);
+pyo3::create_exception!(
+    _sinew,
+    FrameError,
+    SinewError,
+    "A landmark frame (JSON line) is malformed."
+);
+pyo3::create_exception!(
+    _sinew,
+    NoEstimateError,
+    SinewError,
+    "The estimator has no estimate yet."
+);
 
 fn py_err(e: Error) -> PyErr {
     let Error { code, message } = e;
@@ -55,7 +105,9 @@ fn with_values<R>(obj: &Bound<'_, PyAny>, name: &str, f: impl FnOnce(&[f64]) -> 
         return Ok(f(&v));
     }
     if obj.is_instance_of::<PyString>() {
-        return Err(PyTypeError::new_err(format!("`{name}`: expected numbers, got a string")));
+        return Err(PyTypeError::new_err(format!(
+            "`{name}`: expected numbers, got a string"
+        )));
     }
     if let Ok(v) = obj.extract::<Vec<f64>>() {
         return Ok(f(&v));
@@ -143,14 +195,22 @@ impl Robot {
 
     /// Forward kinematics: the 4×4 tip pose world ← tip of `q` (n values
     /// [rad]; translation in m).
-    fn fk<'py>(&self, py: Python<'py>, q: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    fn fk<'py>(
+        &self,
+        py: Python<'py>,
+        q: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
         let mut m = [0.0; 16];
         with_values(q, "q", |q| self.inner.fk(q, &mut m))?.map_err(py_err)?;
         PyArray1::from_slice(py, &m).reshape([4, 4])
     }
 
     /// The tip position [m] of `q`.
-    fn tip_position<'py>(&self, py: Python<'py>, q: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    fn tip_position<'py>(
+        &self,
+        py: Python<'py>,
+        q: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         let mut m = [0.0; 16];
         with_values(q, "q", |q| self.inner.fk(q, &mut m))?.map_err(py_err)?;
         Ok(PyArray1::from_slice(py, &[m[3], m[7], m[11]]))
@@ -158,7 +218,11 @@ impl Robot {
 
     /// Absolute tendon lengths [m] from the base, segment by segment (base
     /// first), as `sinew fk` prints them: one flat array of all tendons.
-    fn tendon_lengths<'py>(&self, py: Python<'py>, q: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    fn tendon_lengths<'py>(
+        &self,
+        py: Python<'py>,
+        q: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         let mut out = vec![0.0; self.inner.tendon_total()];
         with_values(q, "q", |q| self.inner.tendon_lengths(q, &mut out))?.map_err(py_err)?;
         Ok(PyArray1::from_vec(py, out))
@@ -260,7 +324,10 @@ const WEIGHT_KEYS: [&str; 5] = ["accel", "align", "vel", "lambda_align", "lambda
 /// Weights from a mapping like WINDOW.json's `weights` (missing keys take
 /// its example's values: accel 1e-3, align 1, vel 1, lambda_align 1000,
 /// lambda_vel 0.1).
-fn weights_of(w: Option<&Bound<'_, PyDict>>) -> PyResult<(Vec<f64>, Vec<f64>, Vec<f64>, f64, f64)> {
+/// `accel`, `align`, `vel` (1 or all values), λ1, λ2.
+type WeightValues = (Vec<f64>, Vec<f64>, Vec<f64>, f64, f64);
+
+fn weights_of(w: Option<&Bound<'_, PyDict>>) -> PyResult<WeightValues> {
     let mut out = (vec![1e-3], vec![1.0], vec![1.0], 1000.0, 0.1);
     let Some(w) = w else { return Ok(out) };
     for (k, v) in w.iter() {
@@ -537,6 +604,9 @@ impl Target {
     }
 }
 
+/// A forecast position (3,) and covariance (3, 3).
+type Forecast<'py> = (Bound<'py, PyArray1<f64>>, Bound<'py, PyArray2<f64>>);
+
 fn outcome_name(code: i32) -> &'static str {
     match code {
         SINEW_UPDATE_INITIALIZED => "initialized",
@@ -626,13 +696,11 @@ impl Estimator {
 
     /// Position [m] and its 3×3 covariance forecast to time `t` (Eq. 14).
     /// Raises NoEstimateError before the first estimate.
-    fn forecast<'py>(
-        &self,
-        py: Python<'py>,
-        t: f64,
-    ) -> PyResult<(Bound<'py, PyArray1<f64>>, Bound<'py, PyArray2<f64>>)> {
+    fn forecast<'py>(&self, py: Python<'py>, t: f64) -> PyResult<Forecast<'py>> {
         if !t.is_finite() {
-            return Err(InvalidArgumentError::new_err(format!("`t`: must be finite, got {t}")));
+            return Err(InvalidArgumentError::new_err(format!(
+                "`t`: must be finite, got {t}"
+            )));
         }
         let (p, c) = self.inner.forecast(t).ok_or_else(|| {
             py_err(Error::new(
@@ -653,7 +721,9 @@ impl Estimator {
         count: usize,
     ) -> PyResult<Bound<'py, PyArray2<f64>>> {
         let mut out = vec![0.0; 3 * count];
-        self.inner.forecast_window(t0, dt, &mut out).map_err(py_err)?;
+        self.inner
+            .forecast_window(t0, dt, &mut out)
+            .map_err(py_err)?;
         PyArray1::from_vec(py, out).reshape([count, 3])
     }
 
@@ -663,7 +733,10 @@ impl Estimator {
     }
 }
 
-fn cov_array<'py>(py: Python<'py>, c: &nalgebra::Matrix3<f64>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+fn cov_array<'py>(
+    py: Python<'py>,
+    c: &nalgebra::Matrix3<f64>,
+) -> PyResult<Bound<'py, PyArray2<f64>>> {
     let mut v = [0.0; 9];
     for r in 0..3 {
         for k in 0..3 {
@@ -694,7 +767,10 @@ fn _sinew(m: &Bound<'_, PyModule>) -> PyResult<()> {
         ("ConfigError", py.get_type::<ConfigError>()),
         ("WindowError", py.get_type::<WindowError>()),
         ("LengthError", py.get_type::<LengthError>()),
-        ("InvalidArgumentError", py.get_type::<InvalidArgumentError>()),
+        (
+            "InvalidArgumentError",
+            py.get_type::<InvalidArgumentError>(),
+        ),
         ("SettingsError", py.get_type::<SettingsError>()),
         ("UnknownSolverError", py.get_type::<UnknownSolverError>()),
         ("ModelError", py.get_type::<ModelError>()),

@@ -30,9 +30,16 @@ struct Setup {
 }
 
 fn setup() -> Setup {
-    let path = CString::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../../examples/paper.toml")).unwrap();
+    let path = CString::new(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../examples/paper.toml"
+    ))
+    .unwrap();
     let mut robot = null_mut();
-    assert_eq!(unsafe { sinew_robot_from_toml_file(path.as_ptr(), &mut robot) }, SINEW_OK);
+    assert_eq!(
+        unsafe { sinew_robot_from_toml_file(path.as_ptr(), &mut robot) },
+        SINEW_OK
+    );
     let (a, one) = ([1e-3], [1.0]);
     let w = SinewWeights {
         accel: a.as_ptr(),
@@ -50,7 +57,10 @@ fn setup() -> Setup {
     o.backend = c"banded".as_ptr();
     o.rti_iterations = 1;
     let mut planner = null_mut();
-    assert_eq!(unsafe { sinew_planner_create(robot, T, &w, &o, &mut planner) }, SINEW_OK);
+    assert_eq!(
+        unsafe { sinew_planner_create(robot, T, &w, &o, &mut planner) },
+        SINEW_OK
+    );
     let targets: Vec<f64> = (0..=T)
         .flat_map(|i| {
             let s = i as f64 * 0.05;
@@ -156,7 +166,9 @@ fn bench(c: &mut Criterion) {
     });
     g.finish();
     let mut g = c.benchmark_group("total");
-    g.bench_function("rust", |b| b.iter(|| rust.plan(black_box(&window)).map(|r| r.iterations)));
+    g.bench_function("rust", |b| {
+        b.iter(|| rust.plan(black_box(&window)).map(|r| r.iterations))
+    });
     g.bench_function("c_abi", |b| b.iter(|| c_call(&s, &mut traj, &mut report)));
     g.finish();
     unsafe {

@@ -294,7 +294,7 @@ fn random_faults_give_error_codes() {
                         && (x.len == 1 || x.len == n)
                         && x.store[..x.len].iter().all(|v| v.is_finite())
                 };
-                let faulty = !valid(&a, 6) || !valid(&v, 3) || !(l1.is_finite() && l1 >= 0.0);
+                let faulty = !(valid(&a, 6) && valid(&v, 3) && l1.is_finite() && l1 >= 0.0);
                 check(rc, faulty, "set_weights");
                 if rc == SINEW_OK {
                     assert_eq!(unsafe { sinew_planner_set_weights(planner, &w) }, SINEW_OK);
