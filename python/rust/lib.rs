@@ -635,7 +635,7 @@ impl Estimator {
     }
 
     /// Feed one landmark frame (a JSON line); `q`: the robot configuration
-    /// at the frame's time (tip camera). Returns `initialized`, `accepted`,
+    /// at the frame's time (tip camera; a `q` in the frame takes precedence). Returns `initialized`, `accepted`,
     /// `rejected` or `ignored`. Raises FrameError for a malformed line.
     #[pyo3(signature = (line, q = None))]
     fn feed_frame(&mut self, line: &str, q: Option<&Bound<'_, PyAny>>) -> PyResult<&'static str> {

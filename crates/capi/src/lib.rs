@@ -956,8 +956,9 @@ pub unsafe extern "C" fn sinew_estimator_create(
 
 /// Feed one landmark frame: one JSON line of the landmark stream (README,
 /// "Landmark stream"), NUL-terminated. `q` (`q_len` = n; may be NULL with 0)
-/// is the robot configuration at the frame's time, for a tip camera (else
-/// the frame's own `q`, or the straight pose). `outcome` (may be NULL)
+/// is the robot configuration at the frame's time, for a tip camera (a
+/// `q` in the frame itself takes precedence; with neither, the straight
+/// pose). `outcome` (may be NULL)
 /// receives `SINEW_UPDATE_*`. A malformed line is `SINEW_ERROR_FRAME` with
 /// the reason `sinew filter` would print; a file without `[camera]` is
 /// `SINEW_ERROR_CONFIG`.

@@ -484,8 +484,9 @@ impl EstimatorHandle {
     }
 
     /// Feed one landmark frame (one JSON line of the landmark stream). `q`
-    /// is the robot configuration at the frame's time (for a tip camera;
-    /// `None`: the frame's own `q`, or the straight pose). Returns the
+    /// is the robot configuration at the frame's time (for a tip camera; a
+    /// `q` in the frame itself takes precedence; with neither, the straight
+    /// pose). Returns the
     /// outcome (`SINEW_UPDATE_*`; `SINEW_UPDATE_IGNORED` for a frame
     /// without a usable hand).
     pub fn feed_frame(&mut self, line: &str, q: Option<&[f64]>) -> Result<i32, Error> {
@@ -509,12 +510,18 @@ impl EstimatorHandle {
                 "landmark frames need a [camera] section in the robot file",
             ));
         };
+        let had_estimate = p
+            .tracker
+            .followed()
+            .is_some_and(|t| t.filter.state().is_some());
         let straight = vec![0.0; n];
         let before = p.counts.rejected;
         let r = p.process(&frame, &self.robot, q.unwrap_or(&straight));
         self.frames = true;
         Ok(if p.counts.rejected > before || r.rejected {
             SINEW_UPDATE_REJECTED
+        } else if r.raw.is_some() && !had_estimate {
+            SINEW_UPDATE_INITIALIZED
         } else if r.raw.is_some() {
             SINEW_UPDATE_ACCEPTED
         } else {
