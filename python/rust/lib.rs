@@ -399,7 +399,7 @@ fn options(
     }
 }
 
-#[allow(clippy::too_many_arguments)]
+#[allow(clippy::too_many_arguments, clippy::needless_update)]
 fn sinew_io_options(
     backend: Option<String>,
     max_iter: Option<usize>,
@@ -421,6 +421,8 @@ fn sinew_io_options(
         terminal_penalty,
         qp_max_iter,
         qp_tolerance,
+        // Options not exposed here keep WINDOW.json's defaults.
+        ..Default::default()
     }
 }
 

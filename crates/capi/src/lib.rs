@@ -574,6 +574,8 @@ pub unsafe extern "C" fn sinew_planner_options_default(options: *mut SinewPlanne
     })
 }
 
+// `..Default::default()` keeps this compiling when WINDOW.json gains options.
+#[allow(clippy::needless_update)]
 unsafe fn options_from(o: *const SinewPlannerOptions) -> Result<PlannerOptions, Error> {
     if o.is_null() {
         return Ok(PlannerOptions::default());
@@ -602,6 +604,8 @@ unsafe fn options_from(o: *const SinewPlannerOptions) -> Result<PlannerOptions, 
             terminal_penalty: Some(o.terminal_penalty),
             qp_max_iter: (o.qp_max_iter != 0).then_some(o.qp_max_iter),
             qp_tolerance: nonzero(o.qp_tolerance),
+            // Options this struct does not carry keep WINDOW.json's defaults.
+            ..sinew_io::SolverOptions::default()
         },
         cold_start: o.cold_start != 0,
         terminal_tolerance: o.terminal_tolerance,
