@@ -805,6 +805,13 @@ pub unsafe extern "C" fn sinew_planner_plan(
                     ),
                 ));
             }
+            if trajectory_len != 0 {
+                // Check the output before planning: an error leaves the planner as it was.
+                if trajectory.is_null() {
+                    return Err(null("trajectory"));
+                }
+                check_buffer(trajectory as usize, trajectory_len, 8, 8, "trajectory")?;
+            }
             if !report.is_null() && (report as usize) % std::mem::align_of::<SinewPlanReport>() != 0
             {
                 return Err(Error::new(

@@ -176,6 +176,12 @@ fn random_faults_give_error_codes() {
                     rng.random_range(1..traj.len())
                 };
                 let t_bad = tlen != 6 * (horizon + 1);
+                let tptr: *mut f64 = match rng.random_range(0..10) {
+                    0 => null_mut(),
+                    1 => unsafe { traj.as_mut_ptr().cast::<u8>().add(4) }.cast(),
+                    _ => traj.as_mut_ptr(),
+                };
+                let t_bad = t_bad || tptr != traj.as_mut_ptr();
                 let faulty = qp.faulty || qc.faulty || tg.faulty || dt_bad || t_bad;
                 if !faulty {
                     continue;
@@ -194,7 +200,7 @@ fn random_faults_give_error_codes() {
                         tg.ptr,
                         tg.len,
                         dt,
-                        traj.as_mut_ptr(),
+                        tptr,
                         tlen,
                         &mut report,
                     )
