@@ -38,6 +38,8 @@
 #![warn(missing_docs)]
 // Index loops mirror the maths (rows, columns, nodes) in the numeric code.
 #![allow(clippy::needless_range_loop)]
+// `!(x > 0.0)` is how validation and pivot tests reject NaN with the bad range.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
 
 pub mod estimator;
 pub mod model;
