@@ -222,9 +222,8 @@ pub fn run(
     })?;
     let mut settings = PlannerSettings::default().with_warm_start(WarmStart::Shift);
     settings.rti_iterations = sim.rti_iterations;
-    // Real time: a step never plans past its deadline (the best iterate so
-    // far is used, status `time-limit`).
-    settings.time_budget = Some(std::time::Duration::from_secs_f64(sim.deadline));
+    // (No wall-clock budget here: a simulation is deterministic for a seed;
+    // deadline misses are counted instead. A live loop sets one.)
     let mut planner = Planner::paper(
         cfg.robot.clone(),
         backend,
