@@ -77,8 +77,11 @@ impl QpSolver for OsqpQp {
         self.bounds(&p.b);
         let settings = Settings::default()
             .verbose(false)
-            .eps_abs(s.tolerance.unwrap_or(1e-5))
-            .eps_rel(s.tolerance.unwrap_or(1e-5))
+            // ADMM reaches ~1e-6 at best on these problems: a tighter
+            // request (the planner asks its interior-point backends for
+            // 1e-10) is clamped rather than run to the iteration cap.
+            .eps_abs(s.tolerance.unwrap_or(1e-5).max(1e-6))
+            .eps_rel(s.tolerance.unwrap_or(1e-5).max(1e-6))
             .max_iter(s.max_iter.unwrap_or(10_000))
             .polish(true)
             .warm_start(true)
