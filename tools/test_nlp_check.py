@@ -21,7 +21,7 @@ import nlp_check as nc  # noqa: E402
 REPO = HERE.parent
 PAPER = REPO / "examples/paper.toml"
 WINDOW = REPO / "examples/window.json"
-FIXTURE = REPO.parent / "shared/fixtures/windows_ipopt.json"
+FIXTURE = REPO / "tests/data/windows_ipopt.json"  # the project's copy of shared/fixtures/
 SINEW = nc.find_sinew(None)
 
 # a robot that uses every option of the TOML schema the model reads
