@@ -42,6 +42,7 @@
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
 pub mod estimator;
+mod linalg;
 pub mod model;
 
 pub use model::{CurvatureStructure, Jacobian6, KinematicModel, ModelError, Pose};

@@ -320,7 +320,7 @@ impl KinematicModel for TendonPccRobot {
         Ok(pose(&r, &p))
     }
 
-    /// Exact and analytic (see [`crate::second_order`]).
+    /// Exact and analytic (the `second_order` module).
     fn tip_position_hessian(
         &self,
         q: &[f64],

@@ -50,8 +50,7 @@ pub use builder::PlannerBuilder;
 pub use report::{Kkt, MaxViolation, PlanReport, PlanStatus, QpFailureCause, TermViolation};
 pub use settings::{HessianMode, PlannerError, PlannerSettings, WarmStart};
 
-mod convexify;
-pub(crate) use convexify::clip_eigenvalues;
+use crate::linalg as convexify;
 
 use crate::model::KinematicModel;
 use crate::qp::{Cone, Pattern, QpProblem, QpSolver};

@@ -101,7 +101,7 @@ impl NodeBlocks {
         c.fill(0.0);
         fill(c);
         if convexify {
-            crate::planner::clip_eigenvalues(c, self.n, 0.0, work);
+            crate::linalg::clip_eigenvalues(c, self.n, 0.0, work);
         }
         let n = self.n;
         let b = &mut self.data[(j - 1) * n * n..j * n * n];

@@ -1,5 +1,6 @@
-//! Convexification of a node's Hessian block: eigenvalue clipping, without
-//! allocation (cyclic Jacobi on a caller-owned buffer).
+//! Small dense and banded kernels shared by the planner and the terms, none
+//! allocating: eigenvalue clipping of a symmetric block (cyclic Jacobi on a
+//! caller-owned buffer) and a banded Cholesky (the inertia test).
 
 /// Replace the symmetric `n × n` matrix `a` (row-major, full storage) by the
 /// nearest positive-semidefinite one in the Frobenius norm: eigenvalues below
