@@ -51,6 +51,7 @@ impl QpSolver for DenseIpm {
         QpCapabilities {
             second_order_cones: false,
             warm_start: false,
+            accurate_multipliers: true,
         }
     }
     fn name(&self) -> &'static str {

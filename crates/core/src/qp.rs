@@ -216,6 +216,11 @@ pub struct QpCapabilities {
     pub second_order_cones: bool,
     /// Solves can start from a given primal-dual point.
     pub warm_start: bool,
+    /// The returned multipliers are accurate to the solve's tolerance (an
+    /// interior-point method); `false` for first-order methods (ADMM), whose
+    /// multipliers the exact-Hessian planner must not weight curvature with
+    /// (it uses Gauss-Newton steps with such a backend).
+    pub accurate_multipliers: bool,
 }
 
 /// Outcome of one QP solve.

@@ -231,6 +231,7 @@ impl QpSolver for BandedIpm {
         QpCapabilities {
             second_order_cones: false,
             warm_start: true,
+            accurate_multipliers: true,
         }
     }
 

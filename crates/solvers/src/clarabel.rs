@@ -58,6 +58,7 @@ impl QpSolver for ClarabelQp {
         QpCapabilities {
             second_order_cones: true,
             warm_start: false,
+            accurate_multipliers: true,
         }
     }
 

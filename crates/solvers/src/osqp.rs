@@ -55,6 +55,7 @@ impl QpSolver for OsqpQp {
         QpCapabilities {
             second_order_cones: false,
             warm_start: true,
+            accurate_multipliers: false,
         }
     }
 

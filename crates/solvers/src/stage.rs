@@ -669,6 +669,7 @@ impl QpSolver for StageIpm {
         QpCapabilities {
             second_order_cones: false,
             warm_start: true,
+            accurate_multipliers: true,
         }
     }
 

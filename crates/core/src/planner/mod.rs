@@ -129,6 +129,8 @@ pub struct Planner<M: KinematicModel, S: QpSolver> {
     /// Whether this iteration uses the exact Hessian (exact mode, once the
     /// iterate is in the local phase).
     exact_now: bool,
+    /// The backend's multipliers are accurate (the exact Hessian may use them).
+    accurate_multipliers: bool,
     /// Inertia test of the exact Hessian.
     chol: convexify::BandCholesky,
     /// Largest shift added by the inertia correction at the last assembly.
@@ -223,6 +225,7 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
         let layout = Layout { n, horizon };
         let nvar = layout.nvar();
         let conic = solver.capabilities().second_order_cones;
+        let accurate_multipliers = solver.capabilities().accurate_multipliers;
 
         let mut entries = Vec::new();
         let mut hess_range = Vec::new();
@@ -420,6 +423,7 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
             block_start,
             chol,
             exact_now: false,
+            accurate_multipliers,
             shift: 0.0,
             node_shift: vec![0.0; horizon],
             diag_shift: vec![0.0; nvar],

@@ -69,6 +69,7 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
             // fifth iteration on in any case (Gauss-Newton stalls where
             // residuals stay large).
             self.exact_now = self.settings.hessian == HessianMode::Exact
+                && self.accurate_multipliers
                 && have_z
                 && (kkt.stationarity <= 1e-3 * kkt.scale || iterations >= 4);
             if let Err((node, error)) = self.linearize(rho, have_z) {

@@ -108,6 +108,7 @@ impl QpSolver for Never {
         QpCapabilities {
             second_order_cones: true,
             warm_start: false,
+            accurate_multipliers: true,
         }
     }
     fn name(&self) -> &'static str {
