@@ -89,6 +89,10 @@ pub struct TendonPccRobot {
     convention: Convention,
     /// Per actuator (tendon, flattened proximal segment first): (segment, index).
     actuators: Vec<(usize, usize)>,
+    /// Per actuator: `(−r cos α, −r sin α)` [m], so its displacement is
+    /// this row times the sum of the bending vectors of segments `0..=s`
+    /// (Eq. 4; precomputed, the hot path takes no trigonometric function).
+    gains: Vec<[f64; 2]>,
 }
 
 impl TendonPccRobot {
@@ -145,11 +149,20 @@ impl TendonPccRobot {
             actuators.extend((0..s.tendons.len()).map(|j| (i, j)));
             segments.push(Segment { spec: s, inverse });
         }
+        let gains = actuators
+            .iter()
+            .map(|&(s, j)| {
+                let t: &Tendon = &segments[s].spec.tendons[j];
+                let (sin, cos) = t.angle.sin_cos();
+                [-t.radius * cos, -t.radius * sin]
+            })
+            .collect();
         Ok(TendonPccRobot {
             segments,
             base: spec.base,
             convention: spec.convention,
             actuators,
+            gains,
         })
     }
 
@@ -491,8 +504,13 @@ impl KinematicModel for TendonPccRobot {
     fn actuator_displacements(&self, q: &[f64], out: &mut [f64]) -> Result<(), ModelError> {
         check_len(self.dof(), q.len())?;
         check_len(self.actuators.len(), out.len())?;
-        for (o, &(s, j)) in out.iter_mut().zip(&self.actuators) {
-            *o = self.displacement(q, s, j);
+        for ((o, &(s, _)), g) in out.iter_mut().zip(&self.actuators).zip(&self.gains) {
+            let (mut tx, mut ty) = (0.0, 0.0);
+            for m in 0..=s {
+                tx += q[2 * m];
+                ty += q[2 * m + 1];
+            }
+            *o = g[0] * tx + g[1] * ty;
         }
         Ok(())
     }
@@ -502,12 +520,10 @@ impl KinematicModel for TendonPccRobot {
         check_len(n, q.len())?;
         check_len(self.actuators.len() * n, out.len())?;
         out.fill(0.0);
-        for (row, &(s, j)) in self.actuators.iter().enumerate() {
-            let t = &self.segments[s].spec.tendons[j];
-            let (sin, cos) = t.angle.sin_cos();
+        for (row, (&(s, _), g)) in self.actuators.iter().zip(&self.gains).enumerate() {
             for m in 0..=s {
-                out[row * n + 2 * m] = -t.radius * cos;
-                out[row * n + 2 * m + 1] = -t.radius * sin;
+                out[row * n + 2 * m] = g[0];
+                out[row * n + 2 * m + 1] = g[1];
             }
         }
         Ok(())

@@ -112,10 +112,34 @@ fn main() {
                 rep.objective,
                 rep.terminal_slack
             );
+            eprintln!(
+                "   history {:?}",
+                rep.stationarity_history
+                    .iter()
+                    .map(|v| format!("{v:.1e}"))
+                    .collect::<Vec<_>>()
+            );
         }
         let next = planner.trajectory()[6..12].to_vec();
         w.q_prev.copy_from_slice(&w.q_current);
         w.q_current.copy_from_slice(&next);
+    }
+    if std::env::var_os("DIMS").is_some() {
+        let qp = planner.qp();
+        let mut counts = std::collections::BTreeMap::new();
+        for c in &qp.cones {
+            *counts
+                .entry(format!("{:?}", c).split('(').next().unwrap().to_string())
+                .or_insert(0usize) += c.dim();
+        }
+        eprintln!(
+            "n = {} m = {} nnz(A) = {} nnz(P) = {} cones {:?}",
+            qp.q.len(),
+            qp.b.len(),
+            qp.a.nzval.len(),
+            qp.p.nzval.len(),
+            counts
+        );
     }
     drop(planner);
     let per = |d: Duration| d.as_secs_f64() * 1e6 / steps as f64;

@@ -16,6 +16,9 @@ pub struct TravelLimit {
     cols: Vec<Vec<usize>>,
     disp: Vec<f64>,
     jac: Vec<f64>,
+    /// The model's map is linear: `jac` (taken once in `new`) is exact at
+    /// every node and is not re-evaluated.
+    linear: bool,
 }
 
 impl TravelLimit {
@@ -66,6 +69,7 @@ impl TravelLimit {
             cols,
             disp: vec![0.0; m],
             jac,
+            linear,
         }
     }
 }
@@ -122,7 +126,7 @@ impl<M: KinematicModel + ?Sized> ConstraintTerm<M> for TravelLimit {
         for j in 1..=e.layout.horizon as isize {
             let q = e.node(j);
             let ok = e.model.actuator_displacements(q, &mut self.disp).is_ok()
-                && e.model.actuator_jacobian(q, &mut self.jac).is_ok();
+                && (self.linear || e.model.actuator_jacobian(q, &mut self.jac).is_ok());
             for (r, &(i, lo, hi)) in self.rows.iter().enumerate() {
                 let d = if ok { self.disp[i] } else { f64::NAN };
                 for (sign, bound) in [(1.0, hi), (-1.0, -lo)] {
