@@ -1,0 +1,80 @@
+//! Replays a sequence of planning windows (JSON lines: `dt`, `q_prev`,
+//! `q_current`, `targets`, `eps`) through one warm-started planner of the
+//! paper robot and prints each step's status, SQP iterations and
+//! stationarity history: a way to study closed-loop convergence offline.
+//! `cargo run --release -p sinew-solvers --example replay_windows -- FILE [backend] [accel]`.
+
+use nalgebra::Vector3;
+use sinew_core::planner::{Planner, PlannerSettings};
+use sinew_core::window::{Weights, Window};
+use sinew_models::TendonPccRobot;
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let text = std::fs::read_to_string(&args[1]).expect("windows file");
+    let backend = args.get(2).map_or("stage", |s| s.as_str());
+    let accel: f64 = args.get(3).and_then(|s| s.parse().ok()).unwrap_or(1e-7);
+    let solver = sinew_solvers::by_name(backend).expect("backend");
+    let weights = Weights::uniform(6, accel, 1.0, 1.0, 1e3, 1e-1);
+    let mut planner: Option<Planner<TendonPccRobot, _>> = None;
+    let mut solver = Some(solver);
+    let (mut total_it, mut limits) = (0, 0);
+    let verbose = std::env::var_os("VERBOSE").is_some();
+    for (k, line) in text.lines().enumerate() {
+        let v: serde_json::Value = serde_json::from_str(line).expect("json line");
+        let vec = |key: &str| -> Vec<f64> {
+            v[key]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|x| x.as_f64().unwrap())
+                .collect()
+        };
+        let targets: Vec<Vector3<f64>> = v["targets"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|t| {
+                let a = t.as_array().unwrap();
+                Vector3::new(
+                    a[0].as_f64().unwrap(),
+                    a[1].as_f64().unwrap(),
+                    a[2].as_f64().unwrap(),
+                )
+            })
+            .collect();
+        let w = Window {
+            dt: v["dt"].as_f64().unwrap(),
+            q_prev: vec("q_prev"),
+            q_current: vec("q_current"),
+            targets,
+            terminal_tolerance: v["eps"].as_f64().unwrap(),
+        };
+        let p = planner.get_or_insert_with(|| {
+            Planner::paper(
+                TendonPccRobot::paper(),
+                solver.take().unwrap(),
+                w.targets.len() - 1,
+                PlannerSettings::default(),
+                &weights,
+            )
+            .unwrap()
+        });
+        let r = p.plan(&w).unwrap();
+        total_it += r.iterations;
+        let limit = !matches!(r.status, sinew_core::planner::PlanStatus::Converged);
+        limits += limit as usize;
+        if verbose || limit {
+            println!(
+                "{k} {:?} it {} hist {:?}",
+                r.status,
+                r.iterations,
+                r.stationarity_history
+                    .iter()
+                    .map(|v| format!("{v:.0e}"))
+                    .collect::<Vec<_>>()
+            );
+        }
+    }
+    println!("total SQP iterations {total_it}, not converged {limits}");
+}
