@@ -1,0 +1,196 @@
+//! [`TendonDriver`] for a chain of Dynamixel X-series servos over Protocol
+//! 2.0, on the `dynamixel2` crate (packets, byte stuffing, CRC, sync
+//! read/write on a `serial2` port).
+
+use crate::config::HardwareConfig;
+use crate::driver::{angle, table, ticks, BusError, BusFault, MotorInfo, TendonDriver};
+use dynamixel2::instructions::SyncWriteData;
+use dynamixel2::{Bus, InvalidMessage, ReadError, TransferError, WriteError};
+
+/// A Dynamixel chain: the bus and the motors' ids in actuator order.
+pub struct DynamixelDriver {
+    bus: Bus<Vec<u8>, Vec<u8>>,
+    ids: Vec<u8>,
+    mode: u8,
+    profile: (u32, u32),
+    goals: Vec<SyncWriteData<u32>>,
+}
+
+fn read_fault(e: &ReadError) -> BusFault {
+    match e {
+        ReadError::Io(io) if io.kind() == std::io::ErrorKind::TimedOut => BusFault::Timeout,
+        ReadError::Io(io) => BusFault::Io(io.to_string()),
+        ReadError::InvalidMessage(InvalidMessage::InvalidChecksum(_)) => BusFault::Checksum,
+        ReadError::InvalidMessage(m) => BusFault::BadReply(format!("{m:?}")),
+        ReadError::MotorError(m) => BusFault::Instruction(m.error_number()),
+        ReadError::BufferFull(b) => BusFault::BadReply(b.to_string()),
+    }
+}
+
+fn write_fault(e: &WriteError) -> BusFault {
+    BusFault::Io(e.to_string())
+}
+
+fn transfer_fault(e: &TransferError) -> BusFault {
+    match e {
+        TransferError::WriteError(w) => write_fault(w),
+        TransferError::ReadError(r) => read_fault(r),
+    }
+}
+
+impl DynamixelDriver {
+    /// Open `device` at the configured baud rate.
+    pub fn open(device: &str, hw: &HardwareConfig) -> Result<Self, BusError> {
+        let port = dynamixel2::serial2::SerialPort::open(device, hw.baud).map_err(|e| BusError {
+            motor: None,
+            fault: BusFault::Io(format!("{device}: {e}")),
+        })?;
+        Self::new(port, hw)
+    }
+
+    /// A driver on an open serial port (a real adapter or the virtual chain's pty).
+    pub fn new(port: dynamixel2::serial2::SerialPort, hw: &HardwareConfig) -> Result<Self, BusError> {
+        let bus = Bus::with_buffers(port, vec![0; 1024], vec![0; 1024]).map_err(|e| BusError {
+            motor: None,
+            fault: BusFault::Io(e.to_string()),
+        })?;
+        let ids = hw.ids();
+        Ok(DynamixelDriver {
+            bus,
+            goals: ids
+                .iter()
+                .map(|&motor_id| SyncWriteData { motor_id, data: 0 })
+                .collect(),
+            ids,
+            mode: hw.operating_mode.register(),
+            profile: (
+                crate::driver::velocity_units(hw.profile_velocity),
+                crate::driver::acceleration_units(hw.profile_acceleration),
+            ),
+        })
+    }
+
+    /// Read the Hardware Error Status of motor `id` (after an alert bit).
+    fn hardware_error(&mut self, id: u8) -> BusError {
+        match self.bus.read_u8(id, table::HARDWARE_ERROR_STATUS) {
+            Ok(r) => BusError::motor(id, BusFault::HardwareError(r.data)),
+            Err(e) => BusError::motor(id, transfer_fault(&e)),
+        }
+    }
+
+    fn write_each(&mut self, address: u16, bytes: &[u8]) -> Result<(), BusError> {
+        for i in 0..self.ids.len() {
+            let id = self.ids[i];
+            match self.bus.write(id, address, bytes) {
+                Ok(r) if r.alert => return Err(self.hardware_error(id)),
+                Ok(_) => {}
+                Err(e) => return Err(BusError::motor(id, transfer_fault(&e))),
+            }
+        }
+        Ok(())
+    }
+}
+
+impl TendonDriver for DynamixelDriver {
+    fn motor_count(&self) -> usize {
+        self.ids.len()
+    }
+
+    fn ping(&mut self) -> Vec<(u8, Result<MotorInfo, BusError>)> {
+        let ids = self.ids.clone();
+        ids.into_iter()
+            .map(|id| {
+                let r = self
+                    .bus
+                    .ping(id)
+                    .map(|p| MotorInfo {
+                        id,
+                        model: p.data.model,
+                        firmware: p.data.firmware,
+                    })
+                    .map_err(|e| BusError::motor(id, transfer_fault(&e)));
+                (id, r)
+            })
+            .collect()
+    }
+
+    fn configure(&mut self) -> Result<(), BusError> {
+        self.write_each(table::OPERATING_MODE, &[self.mode])?;
+        let (v, a) = self.profile;
+        self.write_each(table::PROFILE_ACCELERATION, &a.to_le_bytes())?;
+        self.write_each(table::PROFILE_VELOCITY, &v.to_le_bytes())
+    }
+
+    fn set_torque(&mut self, on: bool) -> Result<(), BusError> {
+        let mut first = None;
+        for i in 0..self.ids.len() {
+            let id = self.ids[i];
+            let r = self.bus.write_u8(id, table::TORQUE_ENABLE, on as u8);
+            let err = match r {
+                Ok(r) if r.alert && on => Some(self.hardware_error(id)),
+                Ok(_) => None,
+                Err(e) => Some(BusError::motor(id, transfer_fault(&e))),
+            };
+            if let Some(e) = err {
+                if on {
+                    return Err(e);
+                }
+                first.get_or_insert(e);
+            }
+        }
+        first.map_or(Ok(()), Err)
+    }
+
+    fn write_goals(&mut self, angles: &[f64]) -> Result<(), BusError> {
+        for (g, a) in self.goals.iter_mut().zip(angles) {
+            g.data = ticks(*a) as u32;
+        }
+        self.bus
+            .sync_write_u32(table::GOAL_POSITION, &self.goals)
+            .map_err(|e| BusError {
+                motor: None,
+                fault: write_fault(&e),
+            })
+    }
+
+    fn read_positions(&mut self, out: &mut [f64]) -> Result<(), BusError> {
+        let mut first: Option<BusError> = None;
+        let mut alert: Option<u8> = None;
+        let mut i = 0;
+        let ids = &self.ids;
+        let r = self
+            .bus
+            .sync_read_u32_cb(ids, table::PRESENT_POSITION, |res| {
+                let id = ids.get(i).copied().unwrap_or(0);
+                match res {
+                    Ok(resp) => {
+                        if let Some(o) = out.get_mut(i) {
+                            *o = angle(resp.data as i32);
+                        }
+                        if resp.alert && alert.is_none() {
+                            alert = Some(id);
+                        }
+                    }
+                    Err(e) => {
+                        if first.is_none() {
+                            first = Some(BusError::motor(id, read_fault(&e)));
+                        }
+                    }
+                }
+                i += 1;
+            });
+        if let Err(e) = r {
+            return Err(BusError {
+                motor: None,
+                fault: write_fault(&e),
+            });
+        }
+        if let Some(e) = first {
+            return Err(e);
+        }
+        if let Some(id) = alert {
+            return Err(self.hardware_error(id));
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,408 @@
+//! The safety supervisor between the planner and the motors: whatever the
+//! planner returns, the command it passes on stays inside the curvature,
+//! tendon-travel, rate and motor-position limits; a failed or late plan is
+//! replaced by the last feasible plan's next node; a stale target holds and
+//! then eases to rest; the start is a slow move and the stop eases to rest.
+
+use crate::config::{HardwareConfig, SafetyConfig};
+use sinew_core::KinematicModel;
+
+/// What the supervisor is doing.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Mode {
+    /// Slow move from the measured pose to the plan (at `slow_rate`).
+    Start,
+    /// Following the plan (at most `max_rate`).
+    Follow,
+    /// Target stale: holding the pose it had when it went stale.
+    Hold,
+    /// Target stale for long: easing to the rest pose (at `slow_rate`).
+    Rest,
+    /// Stopping: easing to the rest pose (at `slow_rate`), then torque off.
+    Stop,
+}
+
+impl Mode {
+    /// Name in the status line and the log.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Mode::Start => "start",
+            Mode::Follow => "follow",
+            Mode::Hold => "hold",
+            Mode::Rest => "rest",
+            Mode::Stop => "stop",
+        }
+    }
+}
+
+/// What the planner produced this step.
+#[derive(Debug, Clone, Copy)]
+pub struct PlanOutcome<'a> {
+    /// The plan is usable (converged, relaxed or iteration/time-capped
+    /// within the deadline). `false`: a failure or a deadline overrun.
+    pub usable: bool,
+    /// The plan's nodes `0 … T`, `n` values each [rad].
+    pub trajectory: &'a [f64],
+}
+
+/// Counters of what the supervisor changed.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct SafetyCounts {
+    /// Steps commanded from the last feasible plan (planner failed or late).
+    pub fallbacks: usize,
+    /// Steps whose command the rate limit shortened.
+    pub rate_limited: usize,
+    /// Steps whose command a position limit (curvature, travel, motor) shortened.
+    pub limit_clamped: usize,
+    /// Steps with a non-finite planner command (replaced).
+    pub non_finite: usize,
+}
+
+/// The supervisor. All buffers are allocated at construction.
+pub struct Supervisor<M: KinematicModel> {
+    model: M,
+    safety: SafetyConfig,
+    /// Per actuator: allowed tendon displacement range [m] (travel ∩ motor limits).
+    disp_range: Vec<(f64, f64)>,
+    rest: Vec<f64>,
+    dt: f64,
+    mode: Mode,
+    prev: Vec<f64>,
+    hold: Vec<f64>,
+    goal: Vec<f64>,
+    cand: Vec<f64>,
+    disp: Vec<f64>,
+    last_plan: Vec<f64>,
+    last_plan_nodes: usize,
+    next_node: usize,
+    /// Counters.
+    pub counts: SafetyCounts,
+}
+
+impl<M: KinematicModel> Supervisor<M> {
+    /// A supervisor for `model` at period `dt` [s], starting from the
+    /// measured configuration `q0` [rad].
+    pub fn new(model: M, hw: &HardwareConfig, dt: f64, q0: &[f64]) -> Self {
+        let n = model.dof();
+        let na = model.actuator_count();
+        let mut lim = vec![(0.0, 0.0); na];
+        model.actuator_limits(&mut lim);
+        let disp_range = lim
+            .iter()
+            .zip(&hw.motors)
+            .map(|((lo, hi), m)| {
+                let (a, b) = m.displacement_range();
+                (lo.max(a), hi.min(b))
+            })
+            .collect();
+        let rest = hw.safety.rest.clone().unwrap_or_else(|| vec![0.0; n]);
+        Supervisor {
+            model,
+            safety: hw.safety.clone(),
+            disp_range,
+            rest,
+            dt,
+            mode: Mode::Start,
+            prev: q0.to_vec(),
+            hold: q0.to_vec(),
+            goal: vec![0.0; n],
+            cand: vec![0.0; n],
+            disp: vec![0.0; na],
+            last_plan: Vec::new(),
+            last_plan_nodes: 0,
+            next_node: 0,
+            counts: SafetyCounts::default(),
+        }
+    }
+
+    /// The mode now.
+    pub fn mode(&self) -> Mode {
+        self.mode
+    }
+
+    /// The last command passed on [rad].
+    pub fn last_command(&self) -> &[f64] {
+        &self.prev
+    }
+
+    /// The rest configuration [rad].
+    pub fn rest(&self) -> &[f64] {
+        &self.rest
+    }
+
+    /// Whether `q` meets the curvature limits and every tendon stays inside
+    /// its travel and its motor's position limits.
+    pub fn admissible(&mut self, q: &[f64]) -> bool {
+        if q.iter().any(|x| !x.is_finite()) {
+            return false;
+        }
+        for s in 0..self.model.segment_count() {
+            match self.model.curvature(q, s) {
+                Ok(k) if k <= self.model.curvature_limit(s) + 1e-12 => {}
+                _ => return false,
+            }
+        }
+        if self.model.actuator_displacements(q, &mut self.disp).is_err() {
+            return false;
+        }
+        self.disp
+            .iter()
+            .zip(&self.disp_range)
+            .all(|(d, (lo, hi))| *d >= *lo - 1e-12 && *d <= *hi + 1e-12)
+    }
+
+    /// Begin the stop: from now on every step eases to rest.
+    pub fn stop(&mut self) {
+        self.mode = Mode::Stop;
+    }
+
+    /// Whether the last command is the rest pose (within 1e-6 rad).
+    pub fn at_rest(&self) -> bool {
+        self.prev
+            .iter()
+            .zip(&self.rest)
+            .all(|(a, b)| (a - b).abs() <= 1e-6)
+    }
+
+    /// The next command [rad], written into `u` (which holds the planner's
+    /// command on entry). `target_age` [s]: time since the last accepted
+    /// frame (`None`: none yet).
+    pub fn step(&mut self, plan: PlanOutcome<'_>, target_age: Option<f64>, u: &mut [f64]) {
+        let n = self.prev.len();
+        // 1. The planner's command, or the last feasible plan's next node.
+        let finite = u.iter().all(|x| x.is_finite());
+        if !finite {
+            self.counts.non_finite += 1;
+        }
+        if plan.usable && finite && plan.trajectory.len() >= 2 * n {
+            self.last_plan.clear();
+            self.last_plan.extend_from_slice(plan.trajectory);
+            self.last_plan_nodes = plan.trajectory.len() / n;
+            self.next_node = 2;
+            self.goal.copy_from_slice(u);
+        } else {
+            self.counts.fallbacks += 1;
+            if self.next_node > 0 && self.next_node < self.last_plan_nodes {
+                let s = self.next_node * n;
+                self.goal.copy_from_slice(&self.last_plan[s..s + n]);
+                self.next_node += 1;
+            } else if self.last_plan_nodes > 0 {
+                // Past the plan's end: its last node.
+                let s = (self.last_plan_nodes - 1) * n;
+                self.goal.copy_from_slice(&self.last_plan[s..s + n]);
+            } else {
+                self.goal.copy_from_slice(&self.prev);
+            }
+        }
+        // 2. Stale target: hold, then rest.
+        let age = target_age.unwrap_or(f64::INFINITY);
+        match self.mode {
+            Mode::Stop => self.goal.copy_from_slice(&self.rest),
+            _ if age > self.safety.rest_after => {
+                self.mode = Mode::Rest;
+                self.goal.copy_from_slice(&self.rest);
+            }
+            _ if age > self.safety.hold_after => {
+                if self.mode != Mode::Hold && self.mode != Mode::Rest {
+                    self.hold.copy_from_slice(&self.prev);
+                }
+                if self.mode == Mode::Rest {
+                    // Stay where the rest move got to.
+                    self.hold.copy_from_slice(&self.prev);
+                }
+                self.mode = Mode::Hold;
+                self.goal.copy_from_slice(&self.hold);
+            }
+            Mode::Hold | Mode::Rest => self.mode = Mode::Start,
+            _ => {}
+        }
+        // 3. Rate limit (direction kept): slow while starting, resting, stopping.
+        let rate = match self.mode {
+            Mode::Follow | Mode::Hold => self.safety.max_rate,
+            _ => self.safety.slow_rate,
+        };
+        let max_step = rate * self.dt;
+        let largest = self
+            .goal
+            .iter()
+            .zip(&self.prev)
+            .map(|(g, p)| (g - p).abs())
+            .fold(0.0, f64::max);
+        let scale = if largest > max_step {
+            self.counts.rate_limited += 1;
+            max_step / largest
+        } else {
+            1.0
+        };
+        if self.mode == Mode::Start && largest <= max_step {
+            // Caught up with the plan.
+            self.mode = Mode::Follow;
+        }
+        for i in 0..n {
+            self.cand[i] = self.prev[i] + scale * (self.goal[i] - self.prev[i]);
+        }
+        // 4. Position limits: the admissible set is convex (curvature balls,
+        // linear tendon maps), so from an admissible previous command the
+        // largest admissible fraction of the step is found by bisection.
+        let cand = std::mem::take(&mut self.cand);
+        let ok = self.admissible(&cand);
+        self.cand = cand;
+        if !ok {
+            self.counts.limit_clamped += 1;
+            let prev = std::mem::take(&mut self.prev);
+            let prev_ok = self.admissible(&prev);
+            self.prev = prev;
+            if prev_ok {
+                let (mut lo, mut hi) = (0.0, 1.0);
+                for _ in 0..30 {
+                    let mid = 0.5 * (lo + hi);
+                    for i in 0..n {
+                        self.goal[i] = self.prev[i] + mid * (self.cand[i] - self.prev[i]);
+                    }
+                    let g = std::mem::take(&mut self.goal);
+                    let good = self.admissible(&g);
+                    self.goal = g;
+                    if good {
+                        lo = mid;
+                    } else {
+                        hi = mid;
+                    }
+                }
+                for i in 0..n {
+                    self.cand[i] = self.prev[i] + lo * (self.cand[i] - self.prev[i]);
+                }
+            } else {
+                // Started outside the limits: move inside along the rate-limited step.
+                self.model.project_to_curvature_limits(&mut self.cand);
+            }
+        }
+        self.prev.copy_from_slice(&self.cand);
+        u.copy_from_slice(&self.cand);
+    }
+
+    /// One step of the stop (ease to rest at `slow_rate`) into `u`.
+    pub fn stop_step(&mut self, u: &mut [f64]) {
+        self.mode = Mode::Stop;
+        u.copy_from_slice(&self.prev);
+        let traj = self.prev.clone();
+        self.step(
+            PlanOutcome {
+                usable: false,
+                trajectory: &traj,
+            },
+            Some(0.0),
+            u,
+        );
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::{MotorConfig, OperatingMode};
+    use proptest::prelude::*;
+    use sinew_models::TendonPccRobot;
+
+    fn hw(n: usize) -> HardwareConfig {
+        HardwareConfig {
+            device: "sim".into(),
+            baud: 1_000_000,
+            operating_mode: OperatingMode::ExtendedPosition,
+            profile_velocity: 0.0,
+            profile_acceleration: 0.0,
+            motors: (0..n)
+                .map(|i| MotorConfig {
+                    id: i as u8 + 1,
+                    spool_radius: 0.01,
+                    sign: 1.0,
+                    zero_offset: 0.0,
+                    min_position: -10.0,
+                    max_position: 10.0,
+                    span: 0..0,
+                    zero_offset_span: None,
+                })
+                .collect(),
+            safety: SafetyConfig::default(),
+        }
+    }
+
+    proptest! {
+        /// Whatever the planner returns (huge, NaN, failed), the command
+        /// moves at most max_rate·dt per component and stays admissible.
+        #[test]
+        fn commands_stay_limited(
+            cmds in proptest::collection::vec(proptest::collection::vec(-50.0f64..50.0, 6), 1..30),
+            usable in proptest::collection::vec(any::<bool>(), 30),
+            nan_at in 0usize..40,
+        ) {
+            let robot = TendonPccRobot::paper();
+            let n = robot.dof();
+            let h = hw(robot.actuator_count());
+            let dt = 1.0 / 30.0;
+            let mut sup = Supervisor::new(robot, &h, dt, &vec![0.0; n]);
+            let mut prev = vec![0.0; n];
+            for (k, c) in cmds.iter().enumerate() {
+                let mut u = c[..n].to_vec();
+                if k == nan_at { u[0] = f64::NAN; }
+                let traj: Vec<f64> = prev.iter().chain(c[..n].iter()).cloned().collect();
+                sup.step(PlanOutcome { usable: usable[k], trajectory: &traj }, Some(0.0), &mut u);
+                for (a, b) in u.iter().zip(&prev) {
+                    prop_assert!((a - b).abs() <= h.safety.max_rate * dt + 1e-12);
+                }
+                prop_assert!(sup.admissible(&u.clone()));
+                prev = u;
+            }
+        }
+    }
+
+    #[test]
+    fn failed_plan_uses_last_feasible_next_node() {
+        let robot = TendonPccRobot::paper();
+        let n = robot.dof();
+        let h = hw(robot.actuator_count());
+        let mut sup = Supervisor::new(robot, &h, 1.0 / 30.0, &vec![0.0; n]);
+        // A feasible plan whose nodes step by 0.001 rad on q[0].
+        let traj: Vec<f64> = (0..5)
+            .flat_map(|i| {
+                let mut q = vec![0.0; n];
+                q[0] = 0.001 * i as f64;
+                q
+            })
+            .collect();
+        let mut u = traj[n..2 * n].to_vec();
+        sup.step(PlanOutcome { usable: true, trajectory: &traj }, Some(0.0), &mut u);
+        assert!((u[0] - 0.001).abs() < 1e-12);
+        // The planner fails and returns garbage: node 2, then node 3.
+        for want in [0.002, 0.003] {
+            let mut u = vec![5.0; n];
+            sup.step(PlanOutcome { usable: false, trajectory: &[] }, Some(0.0), &mut u);
+            assert!((u[0] - want).abs() < 1e-12, "{} vs {want}", u[0]);
+            assert!(u[1..].iter().all(|x| x.abs() < 1e-12));
+        }
+        assert_eq!(sup.counts.fallbacks, 2);
+    }
+
+    #[test]
+    fn stale_target_holds_then_rests() {
+        let robot = TendonPccRobot::paper();
+        let n = robot.dof();
+        let mut h = hw(robot.actuator_count());
+        h.safety.rest = Some(vec![0.0; n]);
+        let dt = 1.0 / 30.0;
+        let mut q0 = vec![0.0; n];
+        q0[0] = 0.2;
+        let mut sup = Supervisor::new(robot, &h, dt, &q0);
+        let mut u = q0.clone();
+        u[0] = 0.25;
+        let traj: Vec<f64> = q0.iter().chain(u.clone().iter()).cloned().collect();
+        // Hold: the pose stays, whatever the plan says.
+        sup.step(PlanOutcome { usable: true, trajectory: &traj }, Some(1.0), &mut u);
+        assert_eq!(sup.mode(), Mode::Hold);
+        assert!((u[0] - 0.2).abs() < 1e-12);
+        // Rest: moves towards straight at slow_rate.
+        let mut u = vec![0.3; n];
+        sup.step(PlanOutcome { usable: true, trajectory: &traj }, Some(5.0), &mut u);
+        assert_eq!(sup.mode(), Mode::Rest);
+        assert!((u[0] - (0.2 - h.safety.slow_rate * dt)).abs() < 1e-9);
+    }
+}

@@ -1,0 +1,156 @@
+//! [`HardwareSink`]: the closed loop's [`CommandSink`] on tendon motors.
+//! Per step: configuration → tendon displacements (Eq. 2–4) → motor angles
+//! through the spools → one sync-write of goals; one sync-read of present
+//! positions → tendon lengths → the measured configuration (Eq. 5–7).
+//! A bus error latches: nothing more is written, [`fault`](HardwareSink::fault)
+//! reports it.
+
+use crate::config::{HardwareConfig, MotorConfig};
+use crate::driver::{BusError, BusFault, TendonDriver};
+use sinew_core::KinematicModel;
+use sinew_io::ports::CommandSink;
+use sinew_models::Robot;
+
+/// Motor angles [rad] for configuration `q` [rad] (`disp`: scratch, one per
+/// actuator). `None`: the model cannot evaluate `q`.
+pub fn motor_angles(
+    robot: &Robot,
+    motors: &[MotorConfig],
+    q: &[f64],
+    disp: &mut [f64],
+    out: &mut [f64],
+) -> Option<()> {
+    robot.actuator_displacements(q, disp).ok()?;
+    for ((o, d), m) in out.iter_mut().zip(disp.iter()).zip(motors) {
+        *o = m.angle(*d);
+    }
+    Some(())
+}
+
+/// The configuration [rad] measured from motor angles [rad].
+pub fn measured_configuration(robot: &Robot, motors: &[MotorConfig], angles: &[f64]) -> Option<Vec<f64>> {
+    let pcc = robot.pcc();
+    let mut lengths: Vec<Vec<f64>> = Vec::new();
+    let mut k = 0;
+    let mut route = 0.0;
+    for seg in pcc.segment_specs() {
+        route += seg.length;
+        let mut l = Vec::with_capacity(seg.tendons.len());
+        for _ in &seg.tendons {
+            l.push(route + motors.get(k)?.displacement(*angles.get(k)?));
+            k += 1;
+        }
+        lengths.push(l);
+    }
+    pcc.configuration_from_tendon_lengths(&lengths).ok()
+}
+
+/// Tendon motors behind the [`CommandSink`] port.
+pub struct HardwareSink<D: TendonDriver> {
+    driver: D,
+    robot: Robot,
+    motors: Vec<MotorConfig>,
+    goals: Vec<f64>,
+    present: Vec<f64>,
+    disp: Vec<f64>,
+    q: Vec<f64>,
+    fault: Option<BusError>,
+    following_for: Vec<f64>,
+    max_following_error: f64,
+    following_timeout: f64,
+    /// Steps whose goals a motor position limit clipped (the supervisor
+    /// should leave none).
+    pub clipped: usize,
+    /// Goal writes sent.
+    pub writes: usize,
+}
+
+impl<D: TendonDriver> HardwareSink<D> {
+    /// A sink on `driver`; reads the present positions once for the start pose.
+    pub fn new(mut driver: D, robot: Robot, hw: &HardwareConfig) -> Result<Self, BusError> {
+        let n = hw.motors.len();
+        let mut present = vec![0.0; n];
+        driver.read_positions(&mut present)?;
+        let q = measured_configuration(&robot, &hw.motors, &present).ok_or(BusError {
+            motor: None,
+            fault: BusFault::BadReply("present positions give no configuration".into()),
+        })?;
+        Ok(HardwareSink {
+            driver,
+            goals: present.clone(),
+            disp: vec![0.0; n],
+            following_for: vec![0.0; n],
+            present,
+            robot,
+            motors: hw.motors.clone(),
+            q,
+            fault: None,
+            max_following_error: hw.safety.max_following_error,
+            following_timeout: hw.safety.following_timeout,
+            clipped: 0,
+            writes: 0,
+        })
+    }
+
+    /// The first bus error, if any (the sink has stopped writing since).
+    pub fn fault(&self) -> Option<&BusError> {
+        self.fault.as_ref()
+    }
+
+    /// Present motor angles [rad] of the last read.
+    pub fn present(&self) -> &[f64] {
+        &self.present
+    }
+
+    /// The driver (torque off at the end, …).
+    pub fn driver_mut(&mut self) -> &mut D {
+        &mut self.driver
+    }
+
+    fn exchange(&mut self, u: &[f64], dt: f64) -> Result<(), BusError> {
+        if motor_angles(&self.robot, &self.motors, u, &mut self.disp, &mut self.goals).is_none() {
+            // Keep the last goals (never command an unevaluable pose).
+            return Ok(());
+        }
+        let mut clipped = false;
+        for (g, m) in self.goals.iter_mut().zip(&self.motors) {
+            let c = g.clamp(m.min_position, m.max_position);
+            clipped |= c != *g;
+            *g = c;
+        }
+        self.clipped += clipped as usize;
+        self.driver.write_goals(&self.goals)?;
+        self.writes += 1;
+        self.driver.read_positions(&mut self.present)?;
+        for i in 0..self.motors.len() {
+            let e = (self.present[i] - self.goals[i]).abs();
+            if e > self.max_following_error {
+                self.following_for[i] += dt;
+                if self.following_for[i] > self.following_timeout {
+                    return Err(BusError::motor(self.motors[i].id, BusFault::NotFollowing { error: e }));
+                }
+            } else {
+                self.following_for[i] = 0.0;
+            }
+        }
+        if let Some(q) = measured_configuration(&self.robot, &self.motors, &self.present) {
+            self.q.copy_from_slice(&q);
+        }
+        Ok(())
+    }
+}
+
+impl<D: TendonDriver> CommandSink for HardwareSink<D> {
+    fn apply(&mut self, u: &[f64], dt: f64) {
+        if self.fault.is_some() {
+            return;
+        }
+        if let Err(e) = self.exchange(u, dt) {
+            self.fault = Some(e);
+        }
+    }
+
+    fn state(&self) -> &[f64] {
+        &self.q
+    }
+}
