@@ -11,10 +11,13 @@
 //! - [`vision`]: camera geometry, palm target, multi-hand tracking;
 //! - [`io`]: file formats (configuration, windows, landmark streams), the
 //!   closed loop's ports, plots;
-//! - [`sim`]: the closed loop and the simulator.
+//! - [`sim`]: the closed loop and the simulator;
+//! - [`hardware`]: tendon motors (Dynamixel Protocol 2.0, a virtual chain)
+//!   and the safety supervisor of a live run.
 #![warn(missing_docs)]
 
 pub use sinew_core as core;
+pub use sinew_hardware as hardware;
 pub use sinew_io as io;
 pub use sinew_models as models;
 pub use sinew_sim as sim;

@@ -7,11 +7,14 @@ use sinew::io::Config;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
+pub mod calibrate;
 pub mod check;
 pub mod filter;
 pub mod fk;
+pub mod hardware;
 pub mod plan;
 pub mod render;
+pub mod run;
 pub mod simulate;
 pub mod workspace;
 
@@ -110,6 +113,14 @@ pub enum Command {
         #[arg(long)]
         out: PathBuf,
     },
+    /// Drive a robot: the closed loop on a live camera stream and tendon
+    /// motors (Dynamixel Protocol 2.0, or `--hardware sim`), safe by default.
+    Run(run::RunArgs),
+    /// Record the straight-pose zero offsets of the tendon motors.
+    Calibrate(calibrate::CalibrateArgs),
+    /// Tendon hardware utilities.
+    #[command(subcommand)]
+    Hardware(hardware::HardwareCommand),
 }
 
 /// Run a parsed command line; the exit code of the process.
@@ -152,6 +163,9 @@ pub fn main_with(cli: Cli) -> ExitCode {
             json,
             out.as_deref(),
         ),
+        Command::Run(a) => run::run(&a),
+        Command::Calibrate(a) => calibrate::run(&a),
+        Command::Hardware(c) => hardware::run(c),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -21,6 +21,7 @@
 //! [hardware.safety]
 //! max_rate = 1.0                 # rad/s per bending-vector component
 //! slow_rate = 0.3                # rad/s: start move, easing to rest, stop
+//! start_time = 3.0               # s: longest slow start
 //! hold_after = 0.5               # s without an accepted frame → hold
 //! rest_after = 2.0               # s without an accepted frame → ease to rest
 //! rest = [0.0, 0.0, …]           # rad, rest configuration (default straight)
@@ -110,6 +111,9 @@ pub struct SafetyConfig {
     pub max_rate: f64,
     /// Rate of the start move, of easing to rest and of the stop [rad/s].
     pub slow_rate: f64,
+    /// Longest slow start [s]: after it the full rate applies even if the
+    /// command has not caught up with the plan.
+    pub start_time: f64,
     /// No accepted frame for this long → hold the present pose [s].
     pub hold_after: f64,
     /// No accepted frame for this long → ease to the rest pose [s].
@@ -133,6 +137,7 @@ impl Default for SafetyConfig {
         SafetyConfig {
             max_rate: 1.0,
             slow_rate: 0.3,
+            start_time: 3.0,
             hold_after: 0.5,
             rest_after: 2.0,
             rest: None,
@@ -198,6 +203,7 @@ struct RawMotor {
 struct RawSafety {
     max_rate: Option<Spanned<f64>>,
     slow_rate: Option<Spanned<f64>>,
+    start_time: Option<Spanned<f64>>,
     hold_after: Option<Spanned<f64>>,
     rest_after: Option<Spanned<f64>>,
     rest: Option<Spanned<Vec<f64>>>,
@@ -423,6 +429,7 @@ impl HardwareConfig {
                 SafetyConfig {
                     max_rate,
                     slow_rate,
+                    start_time: positive(&loc, &s.start_time, "hardware.safety.start_time", d.start_time)?,
                     hold_after,
                     rest_after,
                     rest,

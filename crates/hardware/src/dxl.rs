@@ -70,6 +70,23 @@ impl DynamixelDriver {
         })
     }
 
+    /// Every motor answering a broadcast ping (expected or not).
+    pub fn scan(&mut self) -> Result<Vec<MotorInfo>, BusError> {
+        let found = self.bus.scan().map_err(|e| BusError {
+            motor: None,
+            fault: write_fault(&e),
+        })?;
+        Ok(found
+            .into_iter()
+            .filter_map(|r| r.ok())
+            .map(|r| MotorInfo {
+                id: r.motor_id,
+                model: r.data.model,
+                firmware: r.data.firmware,
+            })
+            .collect())
+    }
+
     /// Read the Hardware Error Status of motor `id` (after an alert bit).
     fn hardware_error(&mut self, id: u8) -> BusError {
         match self.bus.read_u8(id, table::HARDWARE_ERROR_STATUS) {

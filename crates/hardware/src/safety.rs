@@ -65,8 +65,12 @@ pub struct Supervisor<M: KinematicModel> {
     /// Per actuator: allowed tendon displacement range [m] (travel ∩ motor limits).
     disp_range: Vec<(f64, f64)>,
     rest: Vec<f64>,
+    /// Per component: the full rate limit [rad/s] (config ∩ robot).
+    rate: Vec<f64>,
     dt: f64,
     mode: Mode,
+    /// Time spent in the present start move [s].
+    starting: f64,
     prev: Vec<f64>,
     hold: Vec<f64>,
     goal: Vec<f64>,
@@ -96,7 +100,18 @@ impl<M: KinematicModel> Supervisor<M> {
             })
             .collect();
         let rest = hw.safety.rest.clone().unwrap_or_else(|| vec![0.0; n]);
+        let mut rate = vec![0.0; n];
+        model.rate_limits(&mut rate);
+        for r in rate.iter_mut() {
+            *r = if r.is_finite() && *r > 0.0 {
+                r.min(hw.safety.max_rate)
+            } else {
+                hw.safety.max_rate
+            };
+        }
         Supervisor {
+            rate,
+            starting: 0.0,
             model,
             safety: hw.safety.clone(),
             disp_range,
@@ -213,30 +228,43 @@ impl<M: KinematicModel> Supervisor<M> {
                 self.mode = Mode::Hold;
                 self.goal.copy_from_slice(&self.hold);
             }
-            Mode::Hold | Mode::Rest => self.mode = Mode::Start,
+            Mode::Hold | Mode::Rest => {
+                // The target is back: a slow move to the plan.
+                self.mode = Mode::Start;
+                self.starting = 0.0;
+            }
             _ => {}
         }
-        // 3. Rate limit (direction kept): slow while starting, resting, stopping.
-        let rate = match self.mode {
-            Mode::Follow | Mode::Hold => self.safety.max_rate,
-            _ => self.safety.slow_rate,
-        };
-        let max_step = rate * self.dt;
-        let largest = self
-            .goal
-            .iter()
-            .zip(&self.prev)
-            .map(|(g, p)| (g - p).abs())
-            .fold(0.0, f64::max);
-        let scale = if largest > max_step {
+        // 3. Rate limit (direction kept): slow while starting, resting,
+        // stopping; the robot's and the configured limit otherwise.
+        let slow = !matches!(self.mode, Mode::Follow | Mode::Hold);
+        let mut scale: f64 = 1.0;
+        for i in 0..n {
+            let r = if slow { self.safety.slow_rate.min(self.rate[i]) } else { self.rate[i] };
+            let d = (self.goal[i] - self.prev[i]).abs();
+            if d > r * self.dt {
+                scale = scale.min(r * self.dt / d);
+            }
+        }
+        if scale < 1.0 {
             self.counts.rate_limited += 1;
-            max_step / largest
-        } else {
-            1.0
-        };
-        if self.mode == Mode::Start && largest <= max_step {
-            // Caught up with the plan.
-            self.mode = Mode::Follow;
+        }
+        if self.mode == Mode::Start {
+            // Caught up with where the plan goes (its last node), or slow for long enough.
+            self.starting += self.dt;
+            let dest = if plan.usable && plan.trajectory.len() >= n {
+                &plan.trajectory[plan.trajectory.len() - n..]
+            } else {
+                &self.goal[..]
+            };
+            let caught = dest
+                .iter()
+                .zip(&self.prev)
+                .all(|(a, b)| (a - b).abs() <= self.safety.slow_rate * self.dt);
+            if caught || self.starting >= self.safety.start_time {
+                self.mode = Mode::Follow;
+                self.starting = 0.0;
+            }
         }
         for i in 0..n {
             self.cand[i] = self.prev[i] + scale * (self.goal[i] - self.prev[i]);
@@ -284,15 +312,17 @@ impl<M: KinematicModel> Supervisor<M> {
     pub fn stop_step(&mut self, u: &mut [f64]) {
         self.mode = Mode::Stop;
         u.copy_from_slice(&self.prev);
-        let traj = self.prev.clone();
+        let counts = self.counts;
         self.step(
             PlanOutcome {
                 usable: false,
-                trajectory: &traj,
+                trajectory: &[],
             },
             Some(0.0),
             u,
         );
+        // Not a planner fallback: the stop ignores the planner.
+        self.counts.fallbacks = counts.fallbacks;
     }
 }
 

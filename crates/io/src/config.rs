@@ -47,6 +47,9 @@ struct RawFile {
     simulation: Option<Spanned<crate::scenario::RawSimulation>>,
     #[serde(default)]
     scenario: Vec<Spanned<crate::scenario::RawScenario>>,
+    /// `[hardware]`: read and validated by `sinew-hardware`.
+    #[allow(dead_code)]
+    hardware: Option<toml::Value>,
 }
 
 #[derive(Deserialize)]

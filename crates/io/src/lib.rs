@@ -9,6 +9,8 @@
 //! - [`landmarks`]: MediaPipe landmark streams (JSON lines);
 //! - [`ports`]: the closed loop's [`FrameSource`](ports::FrameSource) and
 //!   [`CommandSink`](ports::CommandSink) with file/stream adapters;
+//! - [`live`]: live camera sources (UDP, stdin, file replay) with
+//!   capture-time latency compensation and a frame-age limit;
 //! - [`plot`]: SVG figures.
 //!
 //! Depends on `sinew-core`, `sinew-models` (robot kinds) and `sinew-vision`
@@ -21,6 +23,7 @@
 
 pub mod config;
 pub mod landmarks;
+pub mod live;
 pub mod locate;
 pub mod plot;
 pub mod ports;

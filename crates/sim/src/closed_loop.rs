@@ -225,6 +225,31 @@ fn window(s: &LoopSettings, q_prev: &[f64], q: &[f64], targets: &[Vector3<f64>])
     }
 }
 
+/// What a live run adds to the loop (pacing, a safety supervisor, a stop):
+/// called at fixed points of every step. The simulation uses none.
+pub trait LoopHooks {
+    /// Before step `k` at loop time `t` [s]; `false` ends the loop here.
+    fn before_step(&mut self, k: usize, t: f64) -> bool;
+    /// The command `u` [rad] about to be sent at loop time `t`, with the
+    /// plan it came from (`status`, planning time [s], nodes `0 … T` of
+    /// `n` values each); the hook may replace `u`.
+    fn command(&mut self, t: f64, status: PlanStatus, plan_time: f64, trajectory: &[f64], u: &mut [f64]);
+    /// After the step's log entry was written.
+    fn after_step(&mut self, log: &StepLog);
+}
+
+struct NoHooks<'a>(&'a mut dyn FnMut());
+
+impl LoopHooks for NoHooks<'_> {
+    fn before_step(&mut self, _: usize, _: f64) -> bool {
+        true
+    }
+    fn command(&mut self, _: f64, _: PlanStatus, _: f64, _: &[f64], _: &mut [f64]) {}
+    fn after_step(&mut self, _: &StepLog) {
+        (self.0)()
+    }
+}
+
 /// Run the loop for `steps` control steps from the sink's present state,
 /// adding every step's figures to `acc`. The planner's model is the nominal
 /// one the software believes (camera transform, command limits); `truth`,
@@ -241,6 +266,30 @@ pub fn run_loop<M, S, E>(
     steps: usize,
     acc: &mut Accumulator,
     progress: &mut dyn FnMut(),
+) where
+    M: KinematicModel,
+    S: QpSolver,
+    E: Estimator + Clone,
+{
+    let mut hooks = NoHooks(progress);
+    run_loop_with(
+        settings, planner, pipeline, source, sink, truth, steps, acc, &mut hooks,
+    )
+}
+
+/// [`run_loop`] with [`LoopHooks`] (a live run: at most `steps` steps, fewer
+/// when `before_step` says stop).
+#[allow(clippy::too_many_arguments)]
+pub fn run_loop_with<M, S, E>(
+    settings: &LoopSettings,
+    planner: &mut Planner<M, S>,
+    pipeline: &mut IntentPipeline<E>,
+    source: &mut dyn FrameSource,
+    sink: &mut dyn CommandSink,
+    truth: Option<&dyn GroundTruth>,
+    steps: usize,
+    acc: &mut Accumulator,
+    hooks: &mut dyn LoopHooks,
 ) where
     M: KinematicModel,
     S: QpSolver,
@@ -266,6 +315,9 @@ pub fn run_loop<M, S, E>(
     let rejected_before = pipeline.counts.rejected;
     for k in 0..steps {
         let t = k as f64 * dt;
+        if !hooks.before_step(k, t) {
+            break;
+        }
         let q = sink.state().to_vec();
         let model = planner.model();
         // Camera: the true pose for the frame source; the pipeline uses the
@@ -327,6 +379,7 @@ pub fn run_loop<M, S, E>(
             u.copy_from_slice(&q1);
         }
         q_prev = q.clone();
+        hooks.command(t, status, plan_time.as_secs_f64(), planner.trajectory(), &mut u);
         sink.apply(&u, dt);
         let qn = sink.state().to_vec();
         // Metrics.
@@ -382,7 +435,9 @@ pub fn run_loop<M, S, E>(
                 .collect(),
         });
         acc.steps += 1;
-        progress();
+        if let Some(l) = acc.log.last() {
+            hooks.after_step(l);
+        }
     }
     let _ = n;
     if let (Some(a), Some(b)) = (

@@ -24,5 +24,8 @@ pub mod plant;
 pub mod scenarios;
 pub mod synth;
 
-pub use closed_loop::{run_loop, Accumulator, GroundTruth, LoopSettings, ScenarioResult, StepLog};
+pub use closed_loop::{
+    run_loop, run_loop_with, Accumulator, GroundTruth, LoopHooks, LoopSettings, ScenarioResult,
+    StepLog,
+};
 pub use scenarios::{run, SimError};

@@ -1,0 +1,529 @@
+//! `sinew run`: the closed loop of `simulate` on a live camera stream and
+//! tendon motors, paced at the control rate, behind the safety supervisor.
+//!
+//! Start: ping every motor, write the operating mode and profile, torque
+//! on, then a slow move from the measured pose to the plan. Stop (Ctrl-C,
+//! SIGTERM, end of input, `--duration`): ease to rest, then torque off. A
+//! bus error stops commanding at once, leaves torque off (unless
+//! `torque_off_on_error = false`), names the motor and exits non-zero.
+
+use super::hardware::{check_motors, load_hw, open};
+use super::CliResult;
+use nalgebra::Vector3;
+use serde_json::json;
+use sinew::core::planner::{PlanStatus, Planner, PlannerSettings, WarmStart};
+use sinew::core::qp::QpSolver;
+use sinew::core::window::Weights;
+use sinew::core::KinematicModel;
+use sinew::hardware::driver::{BusError, TendonDriver};
+use sinew::hardware::dxl::DynamixelDriver;
+use sinew::hardware::safety::{PlanOutcome, Supervisor};
+use sinew::hardware::sink::HardwareSink;
+use sinew::hardware::virtual_chain::{Fault, VirtualChain};
+use sinew::io::live::{CameraSpec, LiveSource, SourceStatus};
+use sinew::io::ports::CommandSink;
+use sinew::models::Robot;
+use sinew::sim::{run_loop_with, Accumulator, LoopHooks, LoopSettings, StepLog};
+use sinew::vision::camera::camera_pose;
+use sinew::vision::intent::IntentPipeline;
+use std::cell::Cell;
+use std::io::Write;
+use std::path::PathBuf;
+use std::rc::Rc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+#[derive(clap::Args)]
+pub struct RunArgs {
+    /// Configuration file (TOML) with [camera], [hardware] and (optionally) [simulation].
+    pub config: PathBuf,
+    /// Frame source: `udp:HOST:PORT`, `-` (standard input) or `file:PATH`.
+    #[arg(long)]
+    pub camera: String,
+    /// `sim` (virtual motor chain), `serial` (the [hardware] device) or a device path.
+    #[arg(long)]
+    pub hardware: String,
+    /// QP backend (overrides [simulation] solver).
+    #[arg(long)]
+    pub solver: Option<String>,
+    /// Stop after this many seconds [s] (ease to rest, torque off).
+    #[arg(long)]
+    pub duration: Option<f64>,
+    /// A UDP stream idle this long [s] has ended (default: never).
+    #[arg(long)]
+    pub end_after: Option<f64>,
+    /// Write one JSON line per control step here.
+    #[arg(long)]
+    pub log: Option<PathBuf>,
+    /// Print the summary as one JSON object.
+    #[arg(long)]
+    pub json: bool,
+    /// Inject a fault (testing; `--hardware sim` for motor faults):
+    /// `silent:ID@T`, `crc:ID@T`, `hwerror:ID@T`, `stuck:ID@T`, or
+    /// `planner@T+D` (the planner fails from T for D seconds).
+    #[arg(long)]
+    pub fault: Vec<String>,
+}
+
+fn weights(n: usize, sim: &sinew::io::scenario::SimulationConfig) -> Weights {
+    let w = &sim.weights;
+    Weights::uniform(n, w.accel, w.align, w.vel, w.lambda_align, w.lambda_vel)
+}
+
+/// A planner-failure window `planner@T+D` [s].
+fn planner_fault(s: &str) -> Option<Result<(f64, f64), String>> {
+    let rest = s.strip_prefix("planner@")?;
+    let (t, d) = rest.split_once('+').unwrap_or((rest, "1"));
+    let parse = |v: &str| v.parse::<f64>().ok().filter(|x| x.is_finite() && *x >= 0.0);
+    Some(match (parse(t), parse(d)) {
+        (Some(t), Some(d)) => Ok((t, t + d)),
+        _ => Err(format!("fault {s:?}: expected planner@SECONDS+SECONDS")),
+    })
+}
+
+/// The hardware sink, with its fault visible to the hooks.
+struct Watched {
+    sink: HardwareSink<DynamixelDriver>,
+    faulted: Rc<Cell<bool>>,
+}
+
+impl CommandSink for Watched {
+    fn apply(&mut self, u: &[f64], dt: f64) {
+        self.sink.apply(u, dt);
+        self.faulted.set(self.sink.fault().is_some());
+    }
+    fn state(&self) -> &[f64] {
+        self.sink.state()
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Reason {
+    Steps,
+    Signal,
+    EndOfStream,
+    Duration,
+    BusError,
+}
+
+impl Reason {
+    fn as_str(self) -> &'static str {
+        match self {
+            Reason::Steps => "step limit",
+            Reason::Signal => "signal",
+            Reason::EndOfStream => "end of stream",
+            Reason::Duration => "duration",
+            Reason::BusError => "bus error",
+        }
+    }
+}
+
+struct Hooks {
+    sup: Supervisor<Robot>,
+    status: Rc<SourceStatus>,
+    faulted: Rc<Cell<bool>>,
+    stop: Arc<AtomicBool>,
+    duration: Option<f64>,
+    planner_faults: Vec<(f64, f64)>,
+    deadline: f64,
+    dt: f64,
+    start: Instant,
+    anchor: Instant,
+    anchor_k: usize,
+    last_start: Option<Instant>,
+    /// |actual − scheduled| start of every step [s].
+    lateness: Vec<f64>,
+    /// |period − dt| between consecutive starts [s].
+    jitter: Vec<f64>,
+    overruns: usize,
+    reason: Option<Reason>,
+    u: Vec<f64>,
+    u_prev: Vec<f64>,
+    /// Command one step earlier (what the measured pose should approach).
+    u_before: Vec<f64>,
+    max_step: f64,
+    tracking: Vec<f64>,
+    log: Option<std::io::BufWriter<std::fs::File>>,
+    last_status: Instant,
+    tty: bool,
+    injected: usize,
+}
+
+impl LoopHooks for Hooks {
+    fn before_step(&mut self, k: usize, t: f64) -> bool {
+        if self.stop.load(Ordering::Relaxed) {
+            self.reason = Some(Reason::Signal);
+        } else if self.faulted.get() {
+            self.reason = Some(Reason::BusError);
+        } else if self.status.ended.get() {
+            self.reason = Some(Reason::EndOfStream);
+        } else if self.duration.is_some_and(|d| t >= d) {
+            self.reason = Some(Reason::Duration);
+        }
+        if self.reason.is_some() {
+            return false;
+        }
+        if k == 0 {
+            self.start = Instant::now();
+            self.anchor = self.start;
+            self.anchor_k = 0;
+        } else {
+            let scheduled = self.anchor + Duration::from_secs_f64((k - self.anchor_k) as f64 * self.dt);
+            let now = Instant::now();
+            if scheduled > now {
+                std::thread::sleep(scheduled - now);
+            }
+            let now = Instant::now();
+            let late = now.saturating_duration_since(scheduled).as_secs_f64();
+            self.lateness.push(late);
+            if late > self.dt {
+                // A whole period missed: count it and restart the grid here.
+                self.overruns += 1;
+                self.anchor = now;
+                self.anchor_k = k;
+            }
+            if let Some(prev) = self.last_start {
+                self.jitter.push(((now - prev).as_secs_f64() - self.dt).abs());
+            }
+            self.last_start = Some(now);
+            return true;
+        }
+        self.last_start = Some(Instant::now());
+        true
+    }
+
+    fn command(&mut self, t: f64, status: PlanStatus, plan_time: f64, trajectory: &[f64], u: &mut [f64]) {
+        let mut usable = !matches!(
+            status,
+            PlanStatus::QpFailure { .. } | PlanStatus::ModelFailure { .. } | PlanStatus::InvalidWindow
+        ) && plan_time <= self.deadline;
+        if self.planner_faults.iter().any(|(a, b)| t >= *a && t < *b) {
+            // Injected failure: the planner "returns" a far-off command.
+            usable = false;
+            self.injected += 1;
+            u.iter_mut().for_each(|x| *x += 1.0);
+        }
+        let age = self.status.target_age(t);
+        self.sup.step(PlanOutcome { usable, trajectory }, age, u);
+        let step = u
+            .iter()
+            .zip(&self.u_prev)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        self.max_step = self.max_step.max(step);
+        self.u_before.copy_from_slice(&self.u_prev);
+        self.u_prev.copy_from_slice(u);
+        self.u.copy_from_slice(u);
+    }
+
+    fn after_step(&mut self, l: &StepLog) {
+        let track = l
+            .q
+            .iter()
+            .zip(&self.u_before)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        self.tracking.push(track);
+        let age = self.status.target_age(l.t);
+        let err = (l.tip - l.target).norm();
+        if let Some(w) = &mut self.log {
+            let line = json!({
+                "t": l.t,
+                "wall": self.start.elapsed().as_secs_f64(),
+                "mode": self.sup.mode().as_str(),
+                "u": self.u,
+                "q": l.q,
+                "plan_time": l.plan_time,
+                "status": l.status.as_str(),
+                "target_age": age,
+                "frame_age": self.status.last_age.get(),
+                "tip_error": err,
+                "late": self.lateness.last(),
+            });
+            let _ = writeln!(w, "{line}");
+        }
+        if self.tty && self.last_status.elapsed() > Duration::from_millis(250) {
+            self.last_status = Instant::now();
+            let rate = l.t / self.start.elapsed().as_secs_f64().max(1e-9) / self.dt;
+            eprint!(
+                "\r{:>7.2} s  rate {:>5.1} Hz  plan {:>6.2} ms  target age {:>6}  tip error {:>6.1} mm  {:<6}   ",
+                l.t,
+                rate,
+                l.plan_time * 1e3,
+                age.map_or("–".into(), |a| format!("{:.2} s", a)),
+                err * 1e3,
+                self.sup.mode().as_str()
+            );
+        }
+    }
+}
+
+fn percentile(v: &[f64], p: f64) -> Option<f64> {
+    if v.is_empty() {
+        return None;
+    }
+    let mut s = v.to_vec();
+    s.sort_by(f64::total_cmp);
+    Some(s[((s.len() - 1) as f64 * p).round() as usize])
+}
+
+fn chain_json(chain: &Option<VirtualChain>) -> serde_json::Value {
+    match chain {
+        None => serde_json::Value::Null,
+        Some(c) => json!(c
+            .report()
+            .iter()
+            .map(|m| json!({
+                "id": m.id,
+                "goal_writes": m.goal_writes,
+                "max_goal_interval": m.max_goal_interval,
+                "torque": m.torque,
+                "torque_was_on": m.torque_was_on,
+                "present": m.present,
+            }))
+            .collect::<Vec<_>>()),
+    }
+}
+
+pub fn run(a: &RunArgs) -> CliResult {
+    let (cfg, hw) = load_hw(&a.config)?;
+    let camera = cfg
+        .camera
+        .clone()
+        .ok_or_else(|| format!("{}: `sinew run` needs a [camera] section", a.config.display()))?;
+    let spec = CameraSpec::parse(&a.camera)?;
+    if let Some(d) = a.duration {
+        if !(d > 0.0 && d.is_finite()) {
+            return Err(format!("--duration must be a positive time [s], got {d}"));
+        }
+    }
+    if let Some(d) = a.end_after {
+        if !(d > 0.0 && d.is_finite()) {
+            return Err(format!("--end-after must be a positive time [s], got {d}"));
+        }
+    }
+    let mut motor_faults = Vec::new();
+    let mut planner_faults = Vec::new();
+    for f in &a.fault {
+        match planner_fault(f) {
+            Some(r) => planner_faults.push(r?),
+            None => motor_faults.push(Fault::parse(f)?),
+        }
+    }
+    let sim = &cfg.simulation;
+    let dt = 1.0 / sim.control_rate;
+    let robot = cfg.robot.clone();
+    let n = robot.dof();
+    let solver = a.solver.clone().unwrap_or_else(|| sim.solver.clone());
+    let backend: Box<dyn QpSolver> = sinew::solvers::by_name(&solver).ok_or_else(|| {
+        format!("unknown solver {solver:?}; this build has {:?}", sinew::solvers::available())
+    })?;
+    let mut settings = PlannerSettings::default()
+        .with_warm_start(WarmStart::Shift)
+        // The budget leaves 40 % of the deadline for the bus exchange and the
+        // rest of the step, so a time-capped plan is still on time.
+        .with_time_budget(Duration::from_secs_f64(0.6 * sim.deadline));
+    settings.rti_iterations = sim.rti_iterations;
+    let mut planner = Planner::paper(robot.clone(), backend, sim.horizon, settings, &weights(n, sim))
+        .map_err(|e| format!("planner: {e}"))?;
+    let straight = vec![0.0; n];
+    let axis = camera_pose(&camera, &robot, &straight)
+        .map(|w| w.rotation * Vector3::z())
+        .ok_or("camera pose at the straight configuration cannot be evaluated")?;
+    let mut source = LiveSource::open(&spec, hw.safety.max_frame_age, a.end_after)?;
+    let status = source.status();
+
+    // Hardware: ping, configure, torque on.
+    let mut opened = open(&a.hardware, &hw, motor_faults)?;
+    check_motors(&mut opened.driver)?;
+    let d = &mut opened.driver;
+    d.set_torque(false).map_err(|e| e.to_string())?;
+    d.configure().map_err(|e| e.to_string())?;
+    d.set_torque(true).map_err(|e| e.to_string())?;
+    let chain = opened.chain.take();
+    let sink = match HardwareSink::new(opened.driver, robot.clone(), &hw) {
+        Ok(s) => s,
+        Err(e) => return Err(format!("{e}; torque may be on: switch the motors off")),
+    };
+    let q0 = sink.state().to_vec();
+    let faulted = Rc::new(Cell::new(false));
+    let mut watched = Watched {
+        sink,
+        faulted: faulted.clone(),
+    };
+    let stop = Arc::new(AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register(sig, stop.clone()).map_err(|e| format!("signal handler: {e}"))?;
+    }
+    let log = match &a.log {
+        Some(p) => Some(std::io::BufWriter::new(
+            std::fs::File::create(p).map_err(|e| format!("{}: {e}", p.display()))?,
+        )),
+        None => None,
+    };
+    use std::io::IsTerminal;
+    let now = Instant::now();
+    let mut hooks = Hooks {
+        sup: Supervisor::new(robot.clone(), &hw, dt, &q0),
+        status: status.clone(),
+        faulted: faulted.clone(),
+        stop: stop.clone(),
+        duration: a.duration,
+        planner_faults,
+        deadline: sim.deadline,
+        dt,
+        start: now,
+        anchor: now,
+        anchor_k: 0,
+        last_start: None,
+        lateness: Vec::with_capacity(1 << 16),
+        jitter: Vec::with_capacity(1 << 16),
+        overruns: 0,
+        reason: None,
+        u: q0.clone(),
+        u_prev: q0.clone(),
+        u_before: q0.clone(),
+        max_step: 0.0,
+        tracking: Vec::with_capacity(1 << 16),
+        log,
+        last_status: now,
+        tty: std::io::stderr().is_terminal() && !a.json,
+        injected: 0,
+    };
+    let loop_settings = LoopSettings {
+        dt,
+        actuator_lag: sim.actuator_lag,
+        warmup: sim.warmup,
+        deadline: sim.deadline,
+        terminal_tolerance: sim.terminal_tolerance,
+        target_offset: axis * hw.safety.standoff,
+        time_offset: 0.0,
+    };
+    let mut pipeline = IntentPipeline::new(camera, cfg.vision, cfg.estimator);
+    let mut acc = Accumulator::default();
+    source.start_clock();
+    run_loop_with(
+        &loop_settings,
+        &mut planner,
+        &mut pipeline,
+        &mut source,
+        &mut watched,
+        None,
+        usize::MAX,
+        &mut acc,
+        &mut hooks,
+    );
+    if hooks.tty {
+        eprintln!();
+    }
+    let loop_time = hooks.start.elapsed().as_secs_f64();
+    let loop_steps = acc.steps;
+    let mut reason = hooks.reason.unwrap_or(Reason::Steps);
+    // Stop: ease to rest (unless the bus failed), then torque off.
+    let mut stop_steps = 0;
+    if watched.sink.fault().is_none() {
+        let mut u = hooks.sup.last_command().to_vec();
+        let limit = Instant::now() + Duration::from_secs(60);
+        let mut next = Instant::now();
+        while !hooks.sup.at_rest() && Instant::now() < limit {
+            hooks.sup.stop_step(&mut u);
+            watched.apply(&u, dt);
+            stop_steps += 1;
+            if watched.sink.fault().is_some() {
+                reason = Reason::BusError;
+                break;
+            }
+            next += Duration::from_secs_f64(dt);
+            if let Some(w) = next.checked_duration_since(Instant::now()) {
+                std::thread::sleep(w);
+            }
+        }
+    }
+    let bus_error: Option<BusError> = watched.sink.fault().cloned();
+    let torque_result = if bus_error.is_none() || hw.safety.torque_off_on_error {
+        watched.sink.driver_mut().set_torque(false).err()
+    } else {
+        None
+    };
+    if let Some(w) = &mut hooks.log {
+        let _ = w.flush();
+    }
+    let c = hooks.sup.counts;
+    let st = &status;
+    let summary = json!({
+        "exit": reason.as_str(),
+        "steps": loop_steps,
+        "stop_steps": stop_steps,
+        "seconds": loop_time,
+        "rate_hz": (loop_steps > 1).then(|| (loop_steps - 1) as f64 / loop_time.max(1e-9)),
+        "control_rate_hz": sim.control_rate,
+        "overruns": hooks.overruns,
+        "jitter_ms": {
+            "p50": percentile(&hooks.jitter, 0.5).map(|x| x * 1e3),
+            "p99": percentile(&hooks.jitter, 0.99).map(|x| x * 1e3),
+            "max": percentile(&hooks.jitter, 1.0).map(|x| x * 1e3),
+        },
+        "lateness_ms_p99": percentile(&hooks.lateness, 0.99).map(|x| x * 1e3),
+        "plan_ms": {
+            "p50": percentile(&acc.log.iter().map(|l| l.plan_time).collect::<Vec<_>>(), 0.5).map(|x| x * 1e3),
+            "p99": percentile(&acc.log.iter().map(|l| l.plan_time).collect::<Vec<_>>(), 0.99).map(|x| x * 1e3),
+        },
+        "deadline_misses": acc.deadline_misses,
+        "frames": {
+            "received": st.received.get(),
+            "too_old": st.too_old.get(),
+            "bad": st.bad.get(),
+            "out_of_order": st.out_of_order.get(),
+            "no_hand": st.no_hand.get(),
+        },
+        "safety": {
+            "fallbacks": c.fallbacks,
+            "rate_limited": c.rate_limited,
+            "limit_clamped": c.limit_clamped,
+            "non_finite": c.non_finite,
+            "injected_planner_failures": hooks.injected,
+            "max_command_step": hooks.max_step,
+            "rate_limit_step": hw.safety.max_rate * dt,
+            "goal_clips": watched.sink.clipped,
+        },
+        "tracking_rad": {
+            "rms": (!hooks.tracking.is_empty()).then(|| (hooks.tracking.iter().map(|x| x * x).sum::<f64>() / hooks.tracking.len() as f64).sqrt()),
+            "max": percentile(&hooks.tracking, 1.0),
+        },
+        "goal_writes": watched.sink.writes,
+        "bus_error": bus_error.as_ref().map(|e| json!({"motor": e.motor, "error": e.fault.to_string()})),
+        "torque_off": torque_result.is_none() && (bus_error.is_none() || hw.safety.torque_off_on_error),
+        "torque_off_error": torque_result.as_ref().map(|e| e.to_string()),
+        "virtual_motors": chain_json(&chain),
+    });
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&summary).map_err(|e| e.to_string())?);
+    } else {
+        println!(
+            "sinew run: {} steps in {:.1} s ({}), overruns {}, jitter p99 {} ms, frames {} received / {} too old / {} bad, fallbacks {}",
+            loop_steps,
+            loop_time,
+            reason.as_str(),
+            hooks.overruns,
+            summary["jitter_ms"]["p99"].as_f64().map_or("–".into(), |x| format!("{x:.2}")),
+            st.received.get(),
+            st.too_old.get(),
+            st.bad.get(),
+            c.fallbacks
+        );
+    }
+    drop(chain);
+    if let Some(e) = bus_error {
+        let torque = match (&torque_result, hw.safety.torque_off_on_error) {
+            (None, true) => "torque off".to_string(),
+            (Some(t), true) => format!("torque off attempted: {t}"),
+            (_, false) => "torque left on (torque_off_on_error = false)".to_string(),
+        };
+        return Err(format!("bus error: {e}; stopped commanding, {torque}"));
+    }
+    if let Some(t) = torque_result {
+        return Err(format!("torque off failed: {t}"));
+    }
+    Ok(())
+}
