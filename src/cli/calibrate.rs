@@ -4,10 +4,10 @@
 
 use super::hardware::{check_motors, load_hw, open};
 use super::CliResult;
+use sinew::core::KinematicModel;
 use sinew::hardware::config::write_zero_offsets;
 use sinew::hardware::driver::TendonDriver;
 use sinew::hardware::HardwareConfig;
-use sinew::core::KinematicModel;
 use std::path::PathBuf;
 
 #[derive(clap::Args)]
@@ -60,9 +60,15 @@ pub fn run(a: &CalibrateArgs) -> CliResult {
             .zip(&offsets)
             .map(|(m, z)| serde_json::json!({"id": m.id, "zero_offset": z, "previous": m.zero_offset}))
             .collect();
-        println!("{}", serde_json::json!({"motors": rows, "written": a.write}));
+        println!(
+            "{}",
+            serde_json::json!({"motors": rows, "written": a.write})
+        );
     } else {
-        println!("{:>4} {:>14} {:>14} {:>12}", "id", "zero_offset", "was", "change");
+        println!(
+            "{:>4} {:>14} {:>14} {:>12}",
+            "id", "zero_offset", "was", "change"
+        );
         for (m, z) in hw.motors.iter().zip(&offsets) {
             println!(
                 "{:>4} {:>14.6} {:>14.6} {:>12.6}",
@@ -78,8 +84,9 @@ pub fn run(a: &CalibrateArgs) -> CliResult {
             .map_err(|e| format!("{}: cannot read: {e}", a.config.display()))?;
         let new = write_zero_offsets(&text, &hw, &offsets);
         // Never write a file that would not load.
-        let check = HardwareConfig::from_str(&new, &a.config, cfg.robot.dof(), cfg.robot.actuator_count())
-            .map_err(|e| format!("the updated file would not load ({e}); left unchanged"))?;
+        let check =
+            HardwareConfig::from_str(&new, &a.config, cfg.robot.dof(), cfg.robot.actuator_count())
+                .map_err(|e| format!("the updated file would not load ({e}); left unchanged"))?;
         let ok = check.is_some_and(|c| {
             c.motors
                 .iter()
@@ -93,7 +100,11 @@ pub fn run(a: &CalibrateArgs) -> CliResult {
         std::fs::write(&tmp, new).map_err(|e| format!("{}: {e}", tmp.display()))?;
         std::fs::rename(&tmp, &a.config).map_err(|e| format!("{}: {e}", a.config.display()))?;
         if !a.json {
-            println!("wrote {} zero offsets to {}", offsets.len(), a.config.display());
+            println!(
+                "wrote {} zero offsets to {}",
+                offsets.len(),
+                a.config.display()
+            );
         }
     }
     Ok(())

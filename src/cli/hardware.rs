@@ -44,7 +44,11 @@ pub(crate) fn load_hw(config: &Path) -> Result<(Config, HardwareConfig), String>
 use sinew::core::KinematicModel;
 
 /// Open `target` for the motors of `hw`; `faults` only for `sim`.
-pub(crate) fn open(target: &str, hw: &HardwareConfig, faults: Vec<Fault>) -> Result<Opened, String> {
+pub(crate) fn open(
+    target: &str,
+    hw: &HardwareConfig,
+    faults: Vec<Fault>,
+) -> Result<Opened, String> {
     if target == "sim" {
         let (chain, port) = VirtualChain::start(&VirtualMotorSpec::from_config(hw), faults)
             .map_err(|e| format!("--hardware sim: cannot start the virtual chain: {e}"))?;
@@ -55,11 +59,21 @@ pub(crate) fn open(target: &str, hw: &HardwareConfig, faults: Vec<Fault>) -> Res
         });
     }
     if !faults.is_empty() {
-        return Err("--fault needs --hardware sim (faults are injected into the virtual chain)".into());
+        return Err(
+            "--fault needs --hardware sim (faults are injected into the virtual chain)".into(),
+        );
     }
-    let device = if target == "serial" { hw.device.as_str() } else { target };
-    let driver = DynamixelDriver::open(device, hw).map_err(|e| format!("--hardware {device}: {e}"))?;
-    Ok(Opened { driver, chain: None })
+    let device = if target == "serial" {
+        hw.device.as_str()
+    } else {
+        target
+    };
+    let driver =
+        DynamixelDriver::open(device, hw).map_err(|e| format!("--hardware {device}: {e}"))?;
+    Ok(Opened {
+        driver,
+        chain: None,
+    })
 }
 
 /// Ping every expected motor; an error naming the ones that did not answer.
@@ -107,7 +121,10 @@ pub fn run(cmd: HardwareCommand) -> CliResult {
                 .map_err(|e| e.to_string())?
         );
     } else {
-        println!("{:>4} {:>9} {:>6} {:>8}  status", "id", "model", "fw", "expected");
+        println!(
+            "{:>4} {:>9} {:>6} {:>8}  status",
+            "id", "model", "fw", "expected"
+        );
         for r in &rows {
             let s = |k: &str| r.get(k).map_or("–".to_string(), |v| v.to_string());
             let status = match (r["expected"].as_bool(), r["found"].as_bool()) {
@@ -120,7 +137,11 @@ pub fn run(cmd: HardwareCommand) -> CliResult {
                 s("id"),
                 s("model"),
                 s("firmware"),
-                if r["expected"].as_bool() == Some(true) { "yes" } else { "no" }
+                if r["expected"].as_bool() == Some(true) {
+                    "yes"
+                } else {
+                    "no"
+                }
             );
         }
     }

@@ -169,7 +169,8 @@ impl LoopHooks for Hooks {
             self.anchor = self.start;
             self.anchor_k = 0;
         } else {
-            let scheduled = self.anchor + Duration::from_secs_f64((k - self.anchor_k) as f64 * self.dt);
+            let scheduled =
+                self.anchor + Duration::from_secs_f64((k - self.anchor_k) as f64 * self.dt);
             let now = Instant::now();
             if scheduled > now {
                 std::thread::sleep(scheduled - now);
@@ -184,7 +185,8 @@ impl LoopHooks for Hooks {
                 self.anchor_k = k;
             }
             if let Some(prev) = self.last_start {
-                self.jitter.push(((now - prev).as_secs_f64() - self.dt).abs());
+                self.jitter
+                    .push(((now - prev).as_secs_f64() - self.dt).abs());
             }
             self.last_start = Some(now);
             return true;
@@ -193,10 +195,19 @@ impl LoopHooks for Hooks {
         true
     }
 
-    fn command(&mut self, t: f64, status: PlanStatus, plan_time: f64, trajectory: &[f64], u: &mut [f64]) {
+    fn command(
+        &mut self,
+        t: f64,
+        status: PlanStatus,
+        plan_time: f64,
+        trajectory: &[f64],
+        u: &mut [f64],
+    ) {
         let mut usable = !matches!(
             status,
-            PlanStatus::QpFailure { .. } | PlanStatus::ModelFailure { .. } | PlanStatus::InvalidWindow
+            PlanStatus::QpFailure { .. }
+                | PlanStatus::ModelFailure { .. }
+                | PlanStatus::InvalidWindow
         ) && plan_time <= self.deadline;
         if self.planner_faults.iter().any(|(a, b)| t >= *a && t < *b) {
             // Injected failure: the planner "returns" a far-off command.
@@ -204,7 +215,8 @@ impl LoopHooks for Hooks {
             self.injected += 1;
             u.iter_mut().for_each(|x| *x += 1.0);
         }
-        let age = self.status.target_age(t);
+        // No frame yet: the target has been missing since the loop started.
+        let age = self.status.target_age(t).or(Some(t));
         self.sup.step(PlanOutcome { usable, trajectory }, age, u);
         let step = u
             .iter()
@@ -218,12 +230,11 @@ impl LoopHooks for Hooks {
     }
 
     fn after_step(&mut self, l: &StepLog) {
-        let track = l
-            .q
-            .iter()
-            .zip(&self.u_before)
-            .map(|(a, b)| (a - b).abs())
-            .fold(0.0, f64::max);
+        let track =
+            l.q.iter()
+                .zip(&self.u_before)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0, f64::max);
         self.tracking.push(track);
         let age = self.status.target_age(l.t);
         let err = (l.tip - l.target).norm();
@@ -288,10 +299,12 @@ fn chain_json(chain: &Option<VirtualChain>) -> serde_json::Value {
 
 pub fn run(a: &RunArgs) -> CliResult {
     let (cfg, hw) = load_hw(&a.config)?;
-    let camera = cfg
-        .camera
-        .clone()
-        .ok_or_else(|| format!("{}: `sinew run` needs a [camera] section", a.config.display()))?;
+    let camera = cfg.camera.clone().ok_or_else(|| {
+        format!(
+            "{}: `sinew run` needs a [camera] section",
+            a.config.display()
+        )
+    })?;
     let spec = CameraSpec::parse(&a.camera)?;
     if let Some(d) = a.duration {
         if !(d > 0.0 && d.is_finite()) {
@@ -317,7 +330,10 @@ pub fn run(a: &RunArgs) -> CliResult {
     let n = robot.dof();
     let solver = a.solver.clone().unwrap_or_else(|| sim.solver.clone());
     let backend: Box<dyn QpSolver> = sinew::solvers::by_name(&solver).ok_or_else(|| {
-        format!("unknown solver {solver:?}; this build has {:?}", sinew::solvers::available())
+        format!(
+            "unknown solver {solver:?}; this build has {:?}",
+            sinew::solvers::available()
+        )
     })?;
     let mut settings = PlannerSettings::default()
         .with_warm_start(WarmStart::Shift)
@@ -325,8 +341,14 @@ pub fn run(a: &RunArgs) -> CliResult {
         // rest of the step, so a time-capped plan is still on time.
         .with_time_budget(Duration::from_secs_f64(0.6 * sim.deadline));
     settings.rti_iterations = sim.rti_iterations;
-    let mut planner = Planner::paper(robot.clone(), backend, sim.horizon, settings, &weights(n, sim))
-        .map_err(|e| format!("planner: {e}"))?;
+    let mut planner = Planner::paper(
+        robot.clone(),
+        backend,
+        sim.horizon,
+        settings,
+        &weights(n, sim),
+    )
+    .map_err(|e| format!("planner: {e}"))?;
     let straight = vec![0.0; n];
     let axis = camera_pose(&camera, &robot, &straight)
         .map(|w| w.rotation * Vector3::z())
@@ -354,7 +376,8 @@ pub fn run(a: &RunArgs) -> CliResult {
     };
     let stop = Arc::new(AtomicBool::new(false));
     for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
-        signal_hook::flag::register(sig, stop.clone()).map_err(|e| format!("signal handler: {e}"))?;
+        signal_hook::flag::register(sig, stop.clone())
+            .map_err(|e| format!("signal handler: {e}"))?;
     }
     let log = match &a.log {
         Some(p) => Some(std::io::BufWriter::new(
@@ -498,7 +521,10 @@ pub fn run(a: &RunArgs) -> CliResult {
         "virtual_motors": chain_json(&chain),
     });
     if a.json {
-        println!("{}", serde_json::to_string_pretty(&summary).map_err(|e| e.to_string())?);
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&summary).map_err(|e| e.to_string())?
+        );
     } else {
         println!(
             "sinew run: {} steps in {:.1} s ({}), overruns {}, jitter p99 {} ms, frames {} received / {} too old / {} bad, fallbacks {}",

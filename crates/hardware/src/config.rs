@@ -232,11 +232,7 @@ fn positive(
     }
 }
 
-fn nonnegative(
-    loc: &Locator,
-    v: &Option<Spanned<f64>>,
-    key: &str,
-) -> Result<f64, ConfigError> {
+fn nonnegative(loc: &Locator, v: &Option<Spanned<f64>>, key: &str) -> Result<f64, ConfigError> {
     match v {
         None => Ok(0.0),
         Some(s) if s.get_ref().is_finite() && *s.get_ref() >= 0.0 => Ok(*s.get_ref()),
@@ -256,6 +252,36 @@ fn finite(loc: &Locator, v: &Spanned<f64>, key: &str) -> Result<f64, ConfigError
     }
 }
 
+/// A syntax error with the key of its line named (`key = value` lines), so
+/// a wrong type says which field it is.
+fn with_key(text: &str, e: ConfigError) -> ConfigError {
+    match e {
+        ConfigError::Syntax {
+            file,
+            line,
+            column,
+            reason,
+        } => {
+            let key = text
+                .lines()
+                .nth(line.saturating_sub(1))
+                .and_then(|l| l.split_once('='))
+                .map(|(k, _)| k.trim().to_string())
+                .filter(|k| !k.is_empty() && !k.starts_with('#') && !k.starts_with('['));
+            ConfigError::Syntax {
+                file,
+                line,
+                column,
+                reason: match key {
+                    Some(k) => format!("`{k}`: {reason}"),
+                    None => reason,
+                },
+            }
+        }
+        other => other,
+    }
+}
+
 impl HardwareConfig {
     /// Parse the `[hardware]` section of configuration text (`None` when the
     /// file has none). `dof` and `actuators` are the robot's: the motor list
@@ -267,7 +293,7 @@ impl HardwareConfig {
         actuators: usize,
     ) -> Result<Option<HardwareConfig>, ConfigError> {
         let loc = Locator::new(file, text);
-        let raw: RawFile = loc.parse()?;
+        let raw: RawFile = loc.parse().map_err(|e| with_key(text, e))?;
         let Some(hw) = raw.hardware else {
             return Ok(None);
         };
@@ -301,14 +327,21 @@ impl HardwareConfig {
                     return Err(loc.invalid(
                         m.span(),
                         "hardware.operating_mode",
-                        format!("unknown mode {other:?}; expected one of {:?}", OperatingMode::NAMES),
+                        format!(
+                            "unknown mode {other:?}; expected one of {:?}",
+                            OperatingMode::NAMES
+                        ),
                     ))
                 }
             },
         };
-        let profile_velocity = nonnegative(&loc, &hw.profile_velocity, "hardware.profile_velocity")?;
-        let profile_acceleration =
-            nonnegative(&loc, &hw.profile_acceleration, "hardware.profile_acceleration")?;
+        let profile_velocity =
+            nonnegative(&loc, &hw.profile_velocity, "hardware.profile_velocity")?;
+        let profile_acceleration = nonnegative(
+            &loc,
+            &hw.profile_acceleration,
+            "hardware.profile_acceleration",
+        )?;
         if hw.motor.len() != actuators {
             return Err(loc.invalid(
                 span,
@@ -341,7 +374,12 @@ impl HardwareConfig {
                     format!("id {id} is already used by hardware.motor[{prev}]"),
                 ));
             }
-            let spool_radius = positive(&loc, &Some(m.spool_radius.clone()), &key("spool_radius"), 0.0)?;
+            let spool_radius = positive(
+                &loc,
+                &Some(m.spool_radius.clone()),
+                &key("spool_radius"),
+                0.0,
+            )?;
             let sign = match &m.sign {
                 None => 1.0,
                 Some(s) if *s.get_ref() == 1 || *s.get_ref() == -1 => *s.get_ref() as f64,
@@ -363,7 +401,9 @@ impl HardwareConfig {
                 return Err(loc.invalid(
                     m.max_position.span(),
                     key("max_position"),
-                    format!("must exceed min_position ({min_position} rad), got {max_position} rad"),
+                    format!(
+                        "must exceed min_position ({min_position} rad), got {max_position} rad"
+                    ),
                 ));
             }
             if !(zero_offset >= min_position && zero_offset <= max_position) {
@@ -391,7 +431,12 @@ impl HardwareConfig {
             None => d,
             Some(s) => {
                 let max_rate = positive(&loc, &s.max_rate, "hardware.safety.max_rate", d.max_rate)?;
-                let slow_rate = positive(&loc, &s.slow_rate, "hardware.safety.slow_rate", d.slow_rate.min(max_rate))?;
+                let slow_rate = positive(
+                    &loc,
+                    &s.slow_rate,
+                    "hardware.safety.slow_rate",
+                    d.slow_rate.min(max_rate),
+                )?;
                 if slow_rate > max_rate {
                     let sp = s.slow_rate.as_ref().map_or(span.clone(), |v| v.span());
                     return Err(loc.invalid(
@@ -400,8 +445,18 @@ impl HardwareConfig {
                         format!("must not exceed max_rate ({max_rate} rad/s), got {slow_rate}"),
                     ));
                 }
-                let hold_after = positive(&loc, &s.hold_after, "hardware.safety.hold_after", d.hold_after)?;
-                let rest_after = positive(&loc, &s.rest_after, "hardware.safety.rest_after", d.rest_after.max(hold_after))?;
+                let hold_after = positive(
+                    &loc,
+                    &s.hold_after,
+                    "hardware.safety.hold_after",
+                    d.hold_after,
+                )?;
+                let rest_after = positive(
+                    &loc,
+                    &s.rest_after,
+                    "hardware.safety.rest_after",
+                    d.rest_after.max(hold_after),
+                )?;
                 if rest_after < hold_after {
                     let sp = s.rest_after.as_ref().map_or(span.clone(), |v| v.span());
                     return Err(loc.invalid(
@@ -429,11 +484,21 @@ impl HardwareConfig {
                 SafetyConfig {
                     max_rate,
                     slow_rate,
-                    start_time: positive(&loc, &s.start_time, "hardware.safety.start_time", d.start_time)?,
+                    start_time: positive(
+                        &loc,
+                        &s.start_time,
+                        "hardware.safety.start_time",
+                        d.start_time,
+                    )?,
                     hold_after,
                     rest_after,
                     rest,
-                    max_frame_age: positive(&loc, &s.max_frame_age, "hardware.safety.max_frame_age", d.max_frame_age)?,
+                    max_frame_age: positive(
+                        &loc,
+                        &s.max_frame_age,
+                        "hardware.safety.max_frame_age",
+                        d.max_frame_age,
+                    )?,
                     standoff: match &s.standoff {
                         None => d.standoff,
                         Some(v) => finite(&loc, v, "hardware.safety.standoff")?,
@@ -476,7 +541,8 @@ impl HardwareConfig {
             line: 1,
             column: 1,
             key: "hardware".into(),
-            reason: "this command needs a [hardware] section (see the README, \"Driving a robot\")".into(),
+            reason: "this command needs a [hardware] section (see the README, \"Driving a robot\")"
+                .into(),
         })
     }
 

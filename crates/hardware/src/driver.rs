@@ -44,7 +44,9 @@ pub fn angle(ticks: i32) -> f64 {
 
 /// Profile velocity [rad/s] → register units (0.229 rev/min).
 pub fn velocity_units(rad_s: f64) -> u32 {
-    (rad_s * 60.0 / std::f64::consts::TAU / 0.229).round().max(0.0) as u32
+    (rad_s * 60.0 / std::f64::consts::TAU / 0.229)
+        .round()
+        .max(0.0) as u32
 }
 
 /// Profile acceleration [rad/s²] → register units (214.577 rev/min²).
@@ -116,11 +118,18 @@ impl fmt::Display for BusFault {
             BusFault::Checksum => write!(f, "reply with a bad CRC"),
             BusFault::BadReply(s) => write!(f, "malformed reply: {s}"),
             BusFault::HardwareError(b) => {
-                write!(f, "hardware error: {} (0x{b:02x})", hardware_error_names(*b))
+                write!(
+                    f,
+                    "hardware error: {} (0x{b:02x})",
+                    hardware_error_names(*b)
+                )
             }
             BusFault::Instruction(e) => write!(f, "instruction rejected (error {e})"),
             BusFault::NotFollowing { error } => {
-                write!(f, "not following its goal ({error:.3} rad away): stuck or blocked")
+                write!(
+                    f,
+                    "not following its goal ({error:.3} rad away): stuck or blocked"
+                )
             }
             BusFault::Io(s) => write!(f, "serial port: {s}"),
         }

@@ -41,15 +41,19 @@ fn transfer_fault(e: &TransferError) -> BusFault {
 impl DynamixelDriver {
     /// Open `device` at the configured baud rate.
     pub fn open(device: &str, hw: &HardwareConfig) -> Result<Self, BusError> {
-        let port = dynamixel2::serial2::SerialPort::open(device, hw.baud).map_err(|e| BusError {
-            motor: None,
-            fault: BusFault::Io(format!("{device}: {e}")),
-        })?;
+        let port =
+            dynamixel2::serial2::SerialPort::open(device, hw.baud).map_err(|e| BusError {
+                motor: None,
+                fault: BusFault::Io(format!("{device}: {e}")),
+            })?;
         Self::new(port, hw)
     }
 
     /// A driver on an open serial port (a real adapter or the virtual chain's pty).
-    pub fn new(port: dynamixel2::serial2::SerialPort, hw: &HardwareConfig) -> Result<Self, BusError> {
+    pub fn new(
+        port: dynamixel2::serial2::SerialPort,
+        hw: &HardwareConfig,
+    ) -> Result<Self, BusError> {
         let bus = Bus::with_buffers(port, vec![0; 1024], vec![0; 1024]).map_err(|e| BusError {
             motor: None,
             fault: BusFault::Io(e.to_string()),

@@ -157,7 +157,11 @@ impl<M: KinematicModel> Supervisor<M> {
                 _ => return false,
             }
         }
-        if self.model.actuator_displacements(q, &mut self.disp).is_err() {
+        if self
+            .model
+            .actuator_displacements(q, &mut self.disp)
+            .is_err()
+        {
             return false;
         }
         self.disp
@@ -240,7 +244,11 @@ impl<M: KinematicModel> Supervisor<M> {
         let slow = !matches!(self.mode, Mode::Follow | Mode::Hold);
         let mut scale: f64 = 1.0;
         for i in 0..n {
-            let r = if slow { self.safety.slow_rate.min(self.rate[i]) } else { self.rate[i] };
+            let r = if slow {
+                self.safety.slow_rate.min(self.rate[i])
+            } else {
+                self.rate[i]
+            };
             let d = (self.goal[i] - self.prev[i]).abs();
             if d > r * self.dt {
                 scale = scale.min(r * self.dt / d);
@@ -400,12 +408,26 @@ mod tests {
             })
             .collect();
         let mut u = traj[n..2 * n].to_vec();
-        sup.step(PlanOutcome { usable: true, trajectory: &traj }, Some(0.0), &mut u);
+        sup.step(
+            PlanOutcome {
+                usable: true,
+                trajectory: &traj,
+            },
+            Some(0.0),
+            &mut u,
+        );
         assert!((u[0] - 0.001).abs() < 1e-12);
         // The planner fails and returns garbage: node 2, then node 3.
         for want in [0.002, 0.003] {
             let mut u = vec![5.0; n];
-            sup.step(PlanOutcome { usable: false, trajectory: &[] }, Some(0.0), &mut u);
+            sup.step(
+                PlanOutcome {
+                    usable: false,
+                    trajectory: &[],
+                },
+                Some(0.0),
+                &mut u,
+            );
             assert!((u[0] - want).abs() < 1e-12, "{} vs {want}", u[0]);
             assert!(u[1..].iter().all(|x| x.abs() < 1e-12));
         }
@@ -426,12 +448,26 @@ mod tests {
         u[0] = 0.25;
         let traj: Vec<f64> = q0.iter().chain(u.clone().iter()).cloned().collect();
         // Hold: the pose stays, whatever the plan says.
-        sup.step(PlanOutcome { usable: true, trajectory: &traj }, Some(1.0), &mut u);
+        sup.step(
+            PlanOutcome {
+                usable: true,
+                trajectory: &traj,
+            },
+            Some(1.0),
+            &mut u,
+        );
         assert_eq!(sup.mode(), Mode::Hold);
         assert!((u[0] - 0.2).abs() < 1e-12);
         // Rest: moves towards straight at slow_rate.
         let mut u = vec![0.3; n];
-        sup.step(PlanOutcome { usable: true, trajectory: &traj }, Some(5.0), &mut u);
+        sup.step(
+            PlanOutcome {
+                usable: true,
+                trajectory: &traj,
+            },
+            Some(5.0),
+            &mut u,
+        );
         assert_eq!(sup.mode(), Mode::Rest);
         assert!((u[0] - (0.2 - h.safety.slow_rate * dt)).abs() < 1e-9);
     }

@@ -28,7 +28,11 @@ pub fn motor_angles(
 }
 
 /// The configuration [rad] measured from motor angles [rad].
-pub fn measured_configuration(robot: &Robot, motors: &[MotorConfig], angles: &[f64]) -> Option<Vec<f64>> {
+pub fn measured_configuration(
+    robot: &Robot,
+    motors: &[MotorConfig],
+    angles: &[f64],
+) -> Option<Vec<f64>> {
     let pcc = robot.pcc();
     let mut lengths: Vec<Vec<f64>> = Vec::new();
     let mut k = 0;
@@ -108,7 +112,15 @@ impl<D: TendonDriver> HardwareSink<D> {
     }
 
     fn exchange(&mut self, u: &[f64], dt: f64) -> Result<(), BusError> {
-        if motor_angles(&self.robot, &self.motors, u, &mut self.disp, &mut self.goals).is_none() {
+        if motor_angles(
+            &self.robot,
+            &self.motors,
+            u,
+            &mut self.disp,
+            &mut self.goals,
+        )
+        .is_none()
+        {
             // Keep the last goals (never command an unevaluable pose).
             return Ok(());
         }
@@ -127,7 +139,10 @@ impl<D: TendonDriver> HardwareSink<D> {
             if e > self.max_following_error {
                 self.following_for[i] += dt;
                 if self.following_for[i] > self.following_timeout {
-                    return Err(BusError::motor(self.motors[i].id, BusFault::NotFollowing { error: e }));
+                    return Err(BusError::motor(
+                        self.motors[i].id,
+                        BusFault::NotFollowing { error: e },
+                    ));
                 }
             } else {
                 self.following_for[i] = 0.0;

@@ -143,7 +143,12 @@ struct Motor {
 impl Motor {
     fn u32_at(&self, a: u16) -> u32 {
         let a = a as usize;
-        u32::from_le_bytes([self.regs[a], self.regs[a + 1], self.regs[a + 2], self.regs[a + 3]])
+        u32::from_le_bytes([
+            self.regs[a],
+            self.regs[a + 1],
+            self.regs[a + 2],
+            self.regs[a + 3],
+        ])
     }
     fn set_u32(&mut self, a: u16, v: u32) {
         let a = a as usize;
@@ -237,9 +242,7 @@ impl Chain {
             m.last_goal = Some(now);
             m.goal_writes += 1;
         }
-        if (addr == table::OPERATING_MODE || addr == table::MIN_POSITION_LIMIT)
-            && m.torque()
-        {
+        if (addr == table::OPERATING_MODE || addr == table::MIN_POSITION_LIMIT) && m.torque() {
             // EEPROM area is locked while torque is on.
             return 0x07;
         }
@@ -369,7 +372,8 @@ impl Chain {
                 }
             }
             0x02 => {
-                let (Some(a), Some(n), Some(i)) = (u16_at(p, 0), u16_at(p, 2), self.index(id)) else {
+                let (Some(a), Some(n), Some(i)) = (u16_at(p, 0), u16_at(p, 2), self.index(id))
+                else {
                     return;
                 };
                 let (a, n) = (a as usize, n as usize);
@@ -446,7 +450,11 @@ fn serve(mut port: SerialPort, chain: Arc<Mutex<Chain>>, stop: Arc<AtomicBool>) 
         match port.read(&mut chunk) {
             Ok(0) => continue,
             Ok(n) => buf.extend_from_slice(&chunk[..n]),
-            Err(e) if e.kind() == io::ErrorKind::TimedOut || e.kind() == io::ErrorKind::WouldBlock => continue,
+            Err(e)
+                if e.kind() == io::ErrorKind::TimedOut || e.kind() == io::ErrorKind::WouldBlock =>
+            {
+                continue
+            }
             Err(_) => {
                 std::thread::sleep(Duration::from_millis(5));
                 continue;
@@ -471,7 +479,10 @@ impl VirtualChain {
     /// of its pseudo-terminal (hand that to [`DynamixelDriver::new`]).
     ///
     /// [`DynamixelDriver::new`]: crate::dxl::DynamixelDriver::new
-    pub fn start(motors: &[VirtualMotorSpec], faults: Vec<Fault>) -> io::Result<(VirtualChain, SerialPort)> {
+    pub fn start(
+        motors: &[VirtualMotorSpec],
+        faults: Vec<Fault>,
+    ) -> io::Result<(VirtualChain, SerialPort)> {
         let (device, host) = SerialPort::pair()?;
         let now = Instant::now();
         let motors = motors
@@ -564,7 +575,13 @@ mod tests {
                 at: 1.5
             })
         );
-        for bad in ["silent", "loud:1@0", "crc:x@1", "stuck:1@-1", "hwerror:300@1"] {
+        for bad in [
+            "silent",
+            "loud:1@0",
+            "crc:x@1",
+            "stuck:1@-1",
+            "hwerror:300@1",
+        ] {
             assert!(Fault::parse(bad).is_err(), "{bad}");
         }
     }

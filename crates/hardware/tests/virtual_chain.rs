@@ -2,7 +2,9 @@
 
 use sinew_hardware::driver::{BusFault, TendonDriver};
 use sinew_hardware::dxl::DynamixelDriver;
-use sinew_hardware::virtual_chain::{Fault, FaultKind, VirtualChain, VirtualMotorSpec, VIRTUAL_MODEL};
+use sinew_hardware::virtual_chain::{
+    Fault, FaultKind, VirtualChain, VirtualMotorSpec, VIRTUAL_MODEL,
+};
 use sinew_hardware::HardwareConfig;
 use std::path::Path;
 use std::time::Duration;
@@ -26,7 +28,9 @@ max_position = 6.0
 "#;
 
 fn setup(faults: Vec<Fault>) -> (VirtualChain, DynamixelDriver) {
-    let hw = HardwareConfig::from_str(HW, Path::new("hw.toml"), 2, 2).unwrap().unwrap();
+    let hw = HardwareConfig::from_str(HW, Path::new("hw.toml"), 2, 2)
+        .unwrap()
+        .unwrap();
     let (chain, port) = VirtualChain::start(&VirtualMotorSpec::from_config(&hw), faults).unwrap();
     let drv = DynamixelDriver::new(port, &hw).unwrap();
     (chain, drv)
@@ -46,21 +50,33 @@ fn ping_configure_move_and_read() {
     let mut p = [0.0; 2];
     drv.read_positions(&mut p).unwrap();
     // Starts a little off the straight pose (−0.02, 0 rad).
-    assert!((p[0] - 2.98).abs() < 0.01 && (p[1] - 3.0).abs() < 0.01, "{p:?}");
+    assert!(
+        (p[0] - 2.98).abs() < 0.01 && (p[1] - 3.0).abs() < 0.01,
+        "{p:?}"
+    );
     for _ in 0..20 {
         drv.write_goals(&[3.5, 2.5]).unwrap();
         std::thread::sleep(Duration::from_millis(20));
     }
     drv.read_positions(&mut p).unwrap();
-    assert!((p[0] - 3.5).abs() < 0.01 && (p[1] - 2.5).abs() < 0.01, "{p:?}");
+    assert!(
+        (p[0] - 3.5).abs() < 0.01 && (p[1] - 2.5).abs() < 0.01,
+        "{p:?}"
+    );
     drv.set_torque(false).unwrap();
     let r = chain.report();
-    assert!(r.iter().all(|m| m.goal_writes == 20 && !m.torque && m.torque_was_on));
+    assert!(r
+        .iter()
+        .all(|m| m.goal_writes == 20 && !m.torque && m.torque_was_on));
 }
 
 #[test]
 fn silent_motor_is_a_timeout_naming_it() {
-    let (_chain, mut drv) = setup(vec![Fault { kind: FaultKind::Silent, id: 2, at: 0.0 }]);
+    let (_chain, mut drv) = setup(vec![Fault {
+        kind: FaultKind::Silent,
+        id: 2,
+        at: 0.0,
+    }]);
     let mut p = [0.0; 2];
     let e = drv.read_positions(&mut p).unwrap_err();
     assert_eq!(e.motor, Some(2));
@@ -70,7 +86,11 @@ fn silent_motor_is_a_timeout_naming_it() {
 
 #[test]
 fn bad_crc_is_reported() {
-    let (_chain, mut drv) = setup(vec![Fault { kind: FaultKind::BadCrc, id: 1, at: 0.0 }]);
+    let (_chain, mut drv) = setup(vec![Fault {
+        kind: FaultKind::BadCrc,
+        id: 1,
+        at: 0.0,
+    }]);
     let mut p = [0.0; 2];
     let e = drv.read_positions(&mut p).unwrap_err();
     assert_eq!((e.motor, e.fault), (Some(1), BusFault::Checksum));
@@ -78,9 +98,16 @@ fn bad_crc_is_reported() {
 
 #[test]
 fn hardware_error_bit_is_read_out() {
-    let (_chain, mut drv) = setup(vec![Fault { kind: FaultKind::HardwareError, id: 2, at: 0.0 }]);
+    let (_chain, mut drv) = setup(vec![Fault {
+        kind: FaultKind::HardwareError,
+        id: 2,
+        at: 0.0,
+    }]);
     let mut p = [0.0; 2];
     let e = drv.read_positions(&mut p).unwrap_err();
-    assert_eq!((e.motor, e.fault.clone()), (Some(2), BusFault::HardwareError(0x20)));
+    assert_eq!(
+        (e.motor, e.fault.clone()),
+        (Some(2), BusFault::HardwareError(0x20))
+    );
     assert!(e.to_string().contains("overload"), "{e}");
 }

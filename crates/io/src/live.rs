@@ -123,16 +123,22 @@ pub struct LiveSource {
 impl LiveSource {
     /// Open `spec`. `max_age` [s]: older frames are dropped. `end_after`
     /// [s]: a UDP stream idle this long has ended (`None`: never).
-    pub fn open(spec: &CameraSpec, max_age: f64, end_after: Option<f64>) -> Result<LiveSource, String> {
+    pub fn open(
+        spec: &CameraSpec,
+        max_age: f64,
+        end_after: Option<f64>,
+    ) -> Result<LiveSource, String> {
         let stop = Arc::new(AtomicBool::new(false));
         let (tx, rx) = channel();
         let inner = match spec {
             CameraSpec::File(p) => {
-                let f = std::fs::File::open(p).map_err(|e| format!("{}: cannot read: {e}", p.display()))?;
+                let f = std::fs::File::open(p)
+                    .map_err(|e| format!("{}: cannot read: {e}", p.display()))?;
                 Inner::File(ReplaySource::new(std::io::BufReader::new(f)))
             }
             CameraSpec::Udp(addr) => {
-                let sock = UdpSocket::bind(addr).map_err(|e| format!("udp:{addr}: cannot listen: {e}"))?;
+                let sock =
+                    UdpSocket::bind(addr).map_err(|e| format!("udp:{addr}: cannot listen: {e}"))?;
                 sock.set_read_timeout(Some(Duration::from_millis(50)))
                     .map_err(|e| format!("udp:{addr}: {e}"))?;
                 let flag = stop.clone();
@@ -145,7 +151,10 @@ impl LiveSource {
                             match sock.recv_from(&mut buf) {
                                 Ok((n, _)) => {
                                     let s = String::from_utf8_lossy(&buf[..n]).trim().to_string();
-                                    if tx.send(Msg::Line(s, Instant::now(), SystemTime::now())).is_err() {
+                                    if tx
+                                        .send(Msg::Line(s, Instant::now(), SystemTime::now()))
+                                        .is_err()
+                                    {
                                         return;
                                     }
                                 }
@@ -169,7 +178,10 @@ impl LiveSource {
                         let stdin = std::io::stdin();
                         for line in stdin.lock().lines() {
                             let Ok(line) = line else { break };
-                            if tx.send(Msg::Line(line, Instant::now(), SystemTime::now())).is_err() {
+                            if tx
+                                .send(Msg::Line(line, Instant::now(), SystemTime::now()))
+                                .is_err()
+                            {
                                 return;
                             }
                         }
@@ -286,7 +298,9 @@ impl FrameSource for LiveSource {
                                 };
                                 let arr_l = el(arrival, start);
                                 let capture = if f.t > 1e9 {
-                                    let unix = wall.duration_since(UNIX_EPOCH).map_or(0.0, |d| d.as_secs_f64());
+                                    let unix = wall
+                                        .duration_since(UNIX_EPOCH)
+                                        .map_or(0.0, |d| d.as_secs_f64());
                                     arr_l - (unix - f.t).max(0.0)
                                 } else {
                                     let off = arr_l - f.t;
@@ -337,14 +351,19 @@ mod tests {
             CameraSpec::parse("udp:127.0.0.1:5005"),
             Ok(CameraSpec::Udp("127.0.0.1:5005".parse().unwrap()))
         );
-        assert_eq!(CameraSpec::parse("file:a.jsonl"), Ok(CameraSpec::File("a.jsonl".into())));
+        assert_eq!(
+            CameraSpec::parse("file:a.jsonl"),
+            Ok(CameraSpec::File("a.jsonl".into()))
+        );
         for bad in ["udp:nohost", "tcp:1.2.3.4:5", "file:", ""] {
             assert!(CameraSpec::parse(bad).is_err(), "{bad}");
         }
     }
 
     fn frame(t: f64) -> String {
-        let lm: Vec<[f64; 3]> = (0..21).map(|i| [0.5 + 0.001 * i as f64, 0.5, 0.0]).collect();
+        let lm: Vec<[f64; 3]> = (0..21)
+            .map(|i| [0.5 + 0.001 * i as f64, 0.5, 0.0])
+            .collect();
         serde_json::json!({"t": t, "width": 640, "height": 480,
             "hands": [{"handedness": "Right", "score": 0.9, "landmarks": lm}]})
         .to_string()
@@ -359,7 +378,10 @@ mod tests {
         src.start_clock();
         let tx = UdpSocket::bind("127.0.0.1:0").unwrap();
         // Unix-time stamps: one fresh, one 0.5 s old, one garbage line.
-        let now = SystemTime::now().duration_since(UNIX_EPOCH).unwrap().as_secs_f64();
+        let now = SystemTime::now()
+            .duration_since(UNIX_EPOCH)
+            .unwrap()
+            .as_secs_f64();
         tx.send_to(frame(now).as_bytes(), addr).unwrap();
         tx.send_to(frame(now - 0.5).as_bytes(), addr).unwrap();
         tx.send_to(b"{not json", addr).unwrap();
@@ -367,7 +389,12 @@ mod tests {
         let mut out = Vec::new();
         let t0 = Instant::now();
         while st.received.get() < 3 && t0.elapsed() < Duration::from_secs(5) {
-            src.poll(src.start.elapsed().as_secs_f64(), &Isometry3::identity(), &[], &mut out);
+            src.poll(
+                src.start.elapsed().as_secs_f64(),
+                &Isometry3::identity(),
+                &[],
+                &mut out,
+            );
             std::thread::sleep(Duration::from_millis(5));
         }
         assert_eq!(st.received.get(), 3);

@@ -233,7 +233,14 @@ pub trait LoopHooks {
     /// The command `u` [rad] about to be sent at loop time `t`, with the
     /// plan it came from (`status`, planning time [s], nodes `0 … T` of
     /// `n` values each); the hook may replace `u`.
-    fn command(&mut self, t: f64, status: PlanStatus, plan_time: f64, trajectory: &[f64], u: &mut [f64]);
+    fn command(
+        &mut self,
+        t: f64,
+        status: PlanStatus,
+        plan_time: f64,
+        trajectory: &[f64],
+        u: &mut [f64],
+    );
     /// After the step's log entry was written.
     fn after_step(&mut self, log: &StepLog);
 }
@@ -379,7 +386,13 @@ pub fn run_loop_with<M, S, E>(
             u.copy_from_slice(&q1);
         }
         q_prev = q.clone();
-        hooks.command(t, status, plan_time.as_secs_f64(), planner.trajectory(), &mut u);
+        hooks.command(
+            t,
+            status,
+            plan_time.as_secs_f64(),
+            planner.trajectory(),
+            &mut u,
+        );
         sink.apply(&u, dt);
         let qn = sink.state().to_vec();
         // Metrics.

@@ -1,0 +1,550 @@
+//! `sinew run` end to end with `--hardware sim` (virtual Protocol 2.0 motors
+//! on a pty): a UDP landmark stream replayed by the test, and the fault
+//! cases of issue 10, each with its stated outcome. The runs are serialized
+//! (one at a time) and the assertions count events, not milliseconds, so a
+//! loaded machine slows them down without failing them.
+
+use serde_json::Value;
+use std::net::UdpSocket;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+use std::sync::Mutex;
+use std::time::{Duration, Instant};
+
+/// The straight pose of every motor in examples/live-sim.toml [rad].
+#[allow(clippy::approx_constant)] // The TOML value, not π.
+const STRAIGHT: f64 = 3.141593;
+
+static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn config() -> PathBuf {
+    root().join("examples/live-sim.toml")
+}
+
+fn stream() -> Vec<String> {
+    std::fs::read_to_string(root().join("tests/data/circle_yz.jsonl"))
+        .unwrap()
+        .lines()
+        .map(str::to_string)
+        .collect()
+}
+
+fn free_port() -> u16 {
+    UdpSocket::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+/// Send `frames` lines of the recording at 30 Hz (recorded speed) to
+/// `port`, starting after `delay`; `edit(i, line)` may change a line.
+fn replay(
+    port: u16,
+    frames: usize,
+    delay: Duration,
+    edit: fn(usize, &str) -> String,
+) -> std::thread::JoinHandle<usize> {
+    let lines = stream();
+    std::thread::spawn(move || {
+        let sock = UdpSocket::bind("127.0.0.1:0").unwrap();
+        std::thread::sleep(delay);
+        let start = Instant::now();
+        let mut sent = 0;
+        for (i, l) in lines.iter().take(frames).enumerate() {
+            let at = start + Duration::from_secs_f64(i as f64 / 30.0);
+            if let Some(w) = at.checked_duration_since(Instant::now()) {
+                std::thread::sleep(w);
+            }
+            if sock
+                .send_to(edit(i, l).as_bytes(), ("127.0.0.1", port))
+                .is_ok()
+            {
+                sent += 1;
+            }
+        }
+        sent
+    })
+}
+
+fn same(_: usize, l: &str) -> String {
+    l.to_string()
+}
+
+fn sinew(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_sinew"))
+        .args(args)
+        .output()
+        .expect("run sinew")
+}
+
+fn summary(out: &Output) -> Value {
+    serde_json::from_slice(&out.stdout).unwrap_or_else(|e| {
+        panic!(
+            "no JSON summary ({e}); stdout {}\nstderr {}",
+            String::from_utf8_lossy(&out.stdout),
+            String::from_utf8_lossy(&out.stderr)
+        )
+    })
+}
+
+fn log_lines(p: &Path) -> Vec<Value> {
+    std::fs::read_to_string(p)
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect()
+}
+
+fn vec_of(v: &Value) -> Vec<f64> {
+    v.as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect()
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("sinew-live-{}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d.join(name)
+}
+
+/// Every virtual motor got a goal every control step (and every stop
+/// step) and ends with torque off after having had it on.
+fn assert_motors_commanded_and_off(s: &Value) {
+    let steps = s["steps"].as_u64().unwrap() + s["stop_steps"].as_u64().unwrap();
+    let motors = s["virtual_motors"].as_array().unwrap();
+    assert_eq!(motors.len(), 12);
+    for m in motors {
+        assert_eq!(m["goal_writes"].as_u64().unwrap(), steps, "{m}");
+        assert_eq!(m["torque"], false, "{m}");
+        assert_eq!(m["torque_was_on"], true, "{m}");
+    }
+}
+
+#[test]
+fn udp_stream_drives_the_virtual_chain_and_stops_cleanly() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let port = free_port();
+    let log = tmp("udp.jsonl");
+    let sender = replay(port, 120, Duration::from_millis(300), same);
+    let out = sinew(&[
+        "run",
+        config().to_str().unwrap(),
+        "--camera",
+        &format!("udp:127.0.0.1:{port}"),
+        "--hardware",
+        "sim",
+        "--end-after",
+        "1.0",
+        "--json",
+        "--log",
+        log.to_str().unwrap(),
+    ]);
+    let sent = sender.join().unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let s = summary(&out);
+    assert_eq!(s["exit"], "end of stream");
+    assert_eq!(sent, 120);
+    // The frames arrived and most were used (a few may go stale while the
+    // loop starts or on a loaded machine).
+    let received = s["frames"]["received"].as_u64().unwrap();
+    assert!(received >= 110, "{s}");
+    assert!(
+        s["frames"]["too_old"].as_u64().unwrap() < received / 2,
+        "{s}"
+    );
+    assert_eq!(s["bus_error"], Value::Null);
+    assert_eq!(s["torque_off"], true);
+    assert_motors_commanded_and_off(&s);
+    // The measured configuration tracks the commands (one step behind: the
+    // motors' position lag).
+    let rms = s["tracking_rad"]["rms"].as_f64().unwrap();
+    assert!(rms < 0.03, "tracking RMS {rms} rad");
+    // The robot followed the target: it moved away from its start and the
+    // tip came within 5 cm of the target.
+    let l = log_lines(&log);
+    assert!(l.len() >= 60);
+    let moved = l
+        .iter()
+        .map(|x| vec_of(&x["q"]).iter().map(|v| v.abs()).fold(0.0, f64::max))
+        .fold(0.0, f64::max);
+    assert!(moved > 0.2, "largest |q| {moved} rad");
+    let best = l
+        .iter()
+        .filter_map(|x| x["tip_error"].as_f64())
+        .fold(f64::INFINITY, f64::min);
+    assert!(best < 0.05, "closest tip error {best} m");
+    // Clean stop: the last command is the rest pose (straight).
+    let last = s["virtual_motors"][0]["present"].as_f64().unwrap();
+    assert!(
+        (last - STRAIGHT).abs() < 0.02,
+        "motor 1 at {last} rad, straight is 3.141593"
+    );
+}
+
+#[test]
+fn camera_stream_stops_hold_then_rest() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let port = free_port();
+    let log = tmp("stale.jsonl");
+    let sender = replay(port, 60, Duration::from_millis(300), same);
+    let out = sinew(&[
+        "run",
+        config().to_str().unwrap(),
+        "--camera",
+        &format!("udp:127.0.0.1:{port}"),
+        "--hardware",
+        "sim",
+        "--end-after",
+        "3.5",
+        "--json",
+        "--log",
+        log.to_str().unwrap(),
+    ]);
+    sender.join().unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let l = log_lines(&log);
+    let modes: Vec<&str> = l.iter().map(|x| x["mode"].as_str().unwrap()).collect();
+    // The stream's end: the last step that followed the target.
+    let end = modes
+        .iter()
+        .rposition(|m| *m == "follow" || *m == "start")
+        .expect("never followed");
+    let after = |m: &str| modes[end..].iter().position(|x| *x == m).map(|i| i + end);
+    let (hold, rest) = (
+        after("hold").expect("no hold"),
+        after("rest").expect("no rest"),
+    );
+    assert_eq!(hold, end + 1);
+    assert!(hold < rest, "hold at step {hold}, rest at {rest}");
+    // Hold: the pose does not change; it starts 0.5 s after the last frame.
+    let age_at_hold = l[hold]["target_age"].as_f64().unwrap();
+    assert!((0.5..0.7).contains(&age_at_hold), "{age_at_hold}");
+    let u_hold = vec_of(&l[hold]["u"]);
+    for x in &l[hold..rest] {
+        assert_eq!(x["mode"], "hold");
+        assert_eq!(vec_of(&x["u"]), u_hold);
+    }
+    // Rest from 2 s on: the command moves to straight, at most slow_rate·dt a step.
+    assert!(l[rest]["target_age"].as_f64().unwrap() > 2.0);
+    let norm = |x: &Value| vec_of(&x["u"]).iter().map(|v| v.abs()).fold(0.0, f64::max);
+    assert!(norm(&l[rest]) > 0.05, "moved before going stale");
+    let mut prev = vec_of(&l[rest - 1]["u"]);
+    for x in &l[rest..] {
+        let u = vec_of(&x["u"]);
+        let step = u
+            .iter()
+            .zip(&prev)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        assert!(step <= 0.3 / 30.0 + 1e-9, "rest step {step}");
+        prev = u;
+    }
+    assert!(norm(l.last().unwrap()) < norm(&l[rest]));
+    let s = summary(&out);
+    assert_eq!(s["exit"], "end of stream");
+    assert_motors_commanded_and_off(&s);
+}
+
+fn delay_every_third(i: usize, l: &str) -> String {
+    if i % 3 != 2 {
+        return l.to_string();
+    }
+    let mut v: Value = serde_json::from_str(l).unwrap();
+    let t = v["t"].as_f64().unwrap();
+    v["t"] = Value::from(t - 0.5);
+    v.to_string()
+}
+
+#[test]
+fn frames_half_a_second_late_are_dropped_and_counted() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let port = free_port();
+    let sender = replay(port, 90, Duration::from_millis(300), delay_every_third);
+    let out = sinew(&[
+        "run",
+        config().to_str().unwrap(),
+        "--camera",
+        &format!("udp:127.0.0.1:{port}"),
+        "--hardware",
+        "sim",
+        "--end-after",
+        "0.7",
+        "--json",
+    ]);
+    sender.join().unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let s = summary(&out);
+    let f = &s["frames"];
+    let (received, too_old) = (
+        f["received"].as_u64().unwrap(),
+        f["too_old"].as_u64().unwrap(),
+    );
+    assert!(received >= 85, "{f}");
+    // The 30 delayed frames (max_frame_age 0.25 s) are all dropped; of the
+    // 60 on time, most are used.
+    assert!(too_old >= 30, "{f}");
+    assert!(too_old <= 30 + 20, "{f}");
+    assert_motors_commanded_and_off(&s);
+}
+
+fn run_with_fault(fault: &str) -> (Output, Value) {
+    let out = sinew(&[
+        "run",
+        config().to_str().unwrap(),
+        "--camera",
+        &format!(
+            "file:{}",
+            root().join("tests/data/circle_yz.jsonl").display()
+        ),
+        "--hardware",
+        "sim",
+        "--duration",
+        "3",
+        "--fault",
+        fault,
+        "--json",
+    ]);
+    let s = summary(&out);
+    (out, s)
+}
+
+#[test]
+fn motor_that_stops_replying_stops_the_run_with_torque_off() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let (out, s) = run_with_fault("silent:3@1.0");
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("motor 3") && err.contains("no reply"), "{err}");
+    assert_eq!(s["exit"], "bus error");
+    assert_eq!(s["bus_error"]["motor"], 3);
+    assert_eq!(s["stop_steps"], 0, "no easing on a failed bus");
+    // Every motor that can hear it has torque off; motor 3 cannot answer,
+    // and the summary says the torque-off did not reach it.
+    for m in s["virtual_motors"].as_array().unwrap() {
+        if m["id"] != 3 {
+            assert_eq!(m["torque"], false, "{m}");
+        }
+    }
+    assert_eq!(s["torque_off"], false);
+    assert!(s["torque_off_error"].as_str().unwrap().contains("motor 3"));
+    // Nothing was commanded after the error: the goal writes stop at the
+    // step it happened in (the last loop step).
+    let steps = s["steps"].as_u64().unwrap();
+    assert_eq!(s["goal_writes"].as_u64().unwrap(), steps);
+    for m in s["virtual_motors"].as_array().unwrap() {
+        if m["id"] != 3 {
+            assert_eq!(m["goal_writes"].as_u64().unwrap(), steps, "{m}");
+        }
+    }
+}
+
+#[test]
+fn hardware_error_bit_stops_the_run_with_torque_off() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let (out, s) = run_with_fault("hwerror:2@1.0");
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("motor 2") && err.contains("overload"), "{err}");
+    assert!(err.contains("torque off"), "{err}");
+    assert_eq!(s["bus_error"]["motor"], 2);
+    assert_eq!(s["torque_off"], true);
+    for m in s["virtual_motors"].as_array().unwrap() {
+        assert_eq!(m["torque"], false, "{m}");
+    }
+}
+
+#[test]
+fn injected_planner_failure_never_jumps_beyond_the_rate_limit() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let log = tmp("planner.jsonl");
+    let out = sinew(&[
+        "run",
+        config().to_str().unwrap(),
+        "--camera",
+        &format!(
+            "file:{}",
+            root().join("tests/data/circle_yz.jsonl").display()
+        ),
+        "--hardware",
+        "sim",
+        "--duration",
+        "3",
+        "--fault",
+        "planner@1.0+1.0",
+        "--json",
+        "--log",
+        log.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let s = summary(&out);
+    let injected = s["safety"]["injected_planner_failures"].as_u64().unwrap();
+    assert!(injected >= 20, "{s}");
+    assert!(s["safety"]["fallbacks"].as_u64().unwrap() >= injected);
+    let limit = s["safety"]["rate_limit_step"].as_f64().unwrap();
+    assert!(s["safety"]["max_command_step"].as_f64().unwrap() <= limit + 1e-9);
+    // From the log: no step of the command beyond max_rate·dt, failure or not.
+    let l = log_lines(&log);
+    for w in l.windows(2) {
+        let (a, b) = (vec_of(&w[0]["u"]), vec_of(&w[1]["u"]));
+        let step = a
+            .iter()
+            .zip(&b)
+            .map(|(x, y)| (x - y).abs())
+            .fold(0.0, f64::max);
+        assert!(
+            step <= limit + 1e-9,
+            "step {step} > {limit} at t = {}",
+            w[1]["t"]
+        );
+    }
+    assert_motors_commanded_and_off(&s);
+}
+
+#[test]
+fn hardware_ping_lists_the_motors_and_calibrate_writes_offsets() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let out = sinew(&[
+        "hardware",
+        "ping",
+        config().to_str().unwrap(),
+        "--hardware",
+        "sim",
+        "--json",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let s = summary(&out);
+    assert_eq!(s["missing"], 0);
+    let m = s["motors"].as_array().unwrap();
+    assert_eq!(m.len(), 12);
+    assert!(m.iter().all(|x| x["found"] == true && x["model"] == 1020));
+    // Calibrate on a copy: the virtual motors start −0.02, 0, +0.02 rad off.
+    let copy = tmp("calibrate.toml");
+    std::fs::copy(config(), &copy).unwrap();
+    let out = sinew(&[
+        "calibrate",
+        copy.to_str().unwrap(),
+        "--hardware",
+        "sim",
+        "--write",
+        "--json",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = std::fs::read_to_string(&copy).unwrap();
+    let z: Vec<f64> = text
+        .lines()
+        .filter_map(|l| l.strip_prefix("zero_offset = "))
+        .map(|v| v.parse().unwrap())
+        .collect();
+    assert_eq!(z.len(), 12);
+    for (i, v) in z.iter().enumerate() {
+        let want = STRAIGHT + 0.02 * ((i % 3) as f64 - 1.0);
+        assert!((v - want).abs() < 2e-3, "motor {}: {v} vs {want}", i + 1);
+    }
+    // The comments survive.
+    assert!(text.contains("# One motor per tendon"));
+}
+
+#[test]
+fn hardware_section_errors_name_file_line_and_key() {
+    let base = std::fs::read_to_string(config()).unwrap();
+    let cases = [
+        ("spool_radius = 0.01", "spool_radius = -0.01", "spool_radius = -0.01", "hardware.motor[0].spool_radius"),
+        ("sign = 1", "sign = 2", "sign = 2", "hardware.motor[0].sign"),
+        ("baud = 1000000", "baud = 12", "baud = 12", "hardware.baud"),
+        ("max_rate = 1.5", "max_rate = 0.1", "slow_rate = 0.3", "hardware.safety.slow_rate"),
+        ("id = 2\n", "id = 1\n", "id = 1\nspool_radius = 0.01\nsign = 1\nzero_offset = 3.141593\nmin_position = -1.5\nmax_position = 7.8\n\n[[hardware.motor]]\nid = 3", "hardware.motor[1].id"),
+        ("min_position = -1.5", "min_position = 9.0", "max_position = 7.8", "hardware.motor[0].max_position"),
+        ("standoff = 0.15", "standoff = \"far\"", "standoff = \"far\"", "standoff"),
+    ];
+    for (from, to, at, key) in cases {
+        let bad = base.replacen(from, to, 1);
+        assert_ne!(bad, base, "{from}");
+        let p = tmp("bad.toml");
+        std::fs::write(&p, &bad).unwrap();
+        let out = sinew(&["hardware", "ping", p.to_str().unwrap(), "--hardware", "sim"]);
+        assert!(!out.status.success());
+        let err = String::from_utf8_lossy(&out.stderr);
+        // The error's line: that of `at` (for the duplicate id: the second `id = 1`).
+        let pos = if key == "hardware.motor[1].id" {
+            bad.match_indices("id = 1\n").nth(1).unwrap().0
+        } else {
+            bad.find(at).unwrap()
+        };
+        let line = bad[..pos].matches('\n').count() + 1;
+        assert!(
+            err.contains(&format!("bad.toml:{line}:")),
+            "{err} (want line {line})"
+        );
+        assert!(err.contains(key), "{err} (want {key})");
+    }
+}
+
+#[test]
+fn sigterm_eases_to_rest_then_torque_off() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let child = Command::new(env!("CARGO_BIN_EXE_sinew"))
+        .args([
+            "run",
+            config().to_str().unwrap(),
+            "--camera",
+            &format!(
+                "file:{}",
+                root().join("tests/data/circle_yz.jsonl").display()
+            ),
+            "--hardware",
+            "sim",
+            "--json",
+        ])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_secs(3));
+    let killed = Command::new("kill")
+        .args(["-TERM", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(killed.success());
+    let out = child.wait_with_output().unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let s = summary(&out);
+    assert_eq!(s["exit"], "signal");
+    assert!(s["stop_steps"].as_u64().unwrap() > 0, "eased to rest");
+    assert_eq!(s["torque_off"], true);
+    assert_motors_commanded_and_off(&s);
+}
