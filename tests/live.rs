@@ -233,7 +233,7 @@ fn camera_stream_stops_hold_then_rest() {
     assert!(hold < rest, "hold at step {hold}, rest at {rest}");
     // Hold: the pose does not change; it starts 0.5 s after the last frame.
     let age_at_hold = l[hold]["target_age"].as_f64().unwrap();
-    assert!((0.5..0.7).contains(&age_at_hold), "{age_at_hold}");
+    assert!((0.5..0.9).contains(&age_at_hold), "{age_at_hold}");
     let u_hold = vec_of(&l[hold]["u"]);
     for x in &l[hold..rest] {
         assert_eq!(x["mode"], "hold");

@@ -137,6 +137,8 @@ struct Hooks {
     /// |period − dt| between consecutive starts [s].
     jitter: Vec<f64>,
     overruns: usize,
+    /// Time from a step's start to its end (frames, plan, bus, log) [s].
+    work: Vec<f64>,
     reason: Option<Reason>,
     u: Vec<f64>,
     u_prev: Vec<f64>,
@@ -215,8 +217,12 @@ impl LoopHooks for Hooks {
             self.injected += 1;
             u.iter_mut().for_each(|x| *x += 1.0);
         }
-        // No frame yet: the target has been missing since the loop started.
-        let age = self.status.target_age(t).or(Some(t));
+        // Wall-clock staleness (the loop clock lags after overruns); no frame
+        // yet: the target has been missing since the loop started.
+        let age = self
+            .status
+            .stale_for()
+            .or(Some(self.start.elapsed().as_secs_f64()));
         self.sup.step(PlanOutcome { usable, trajectory }, age, u);
         let step = u
             .iter()
@@ -230,13 +236,16 @@ impl LoopHooks for Hooks {
     }
 
     fn after_step(&mut self, l: &StepLog) {
+        if let Some(s) = self.last_start {
+            self.work.push(s.elapsed().as_secs_f64());
+        }
         let track =
             l.q.iter()
                 .zip(&self.u_before)
                 .map(|(a, b)| (a - b).abs())
                 .fold(0.0, f64::max);
         self.tracking.push(track);
-        let age = self.status.target_age(l.t);
+        let age = self.status.stale_for();
         let err = (l.tip - l.target).norm();
         if let Some(w) = &mut self.log {
             let line = json!({
@@ -362,11 +371,27 @@ pub fn run(a: &RunArgs) -> CliResult {
     let d = &mut opened.driver;
     d.set_torque(false).map_err(|e| e.to_string())?;
     d.configure().map_err(|e| e.to_string())?;
-    d.set_torque(true).map_err(|e| e.to_string())?;
+    if let Err(e) = d.set_torque(true) {
+        let off = d.set_torque(false).err();
+        return Err(format!(
+            "torque on: {e}; {}",
+            off.map_or("torque off again".to_string(), |o| format!(
+                "torque off failed too: {o}"
+            ))
+        ));
+    }
     let chain = opened.chain.take();
     let sink = match HardwareSink::new(opened.driver, robot.clone(), &hw) {
         Ok(s) => s,
-        Err(e) => return Err(format!("{e}; torque may be on: switch the motors off")),
+        Err((e, mut driver)) => {
+            let off = driver.set_torque(false).err();
+            return Err(format!(
+                "first position read: {e}; {}",
+                off.map_or("torque off".to_string(), |o| format!(
+                    "torque off failed too: {o}"
+                ))
+            ));
+        }
     };
     let q0 = sink.state().to_vec();
     let faulted = Rc::new(Cell::new(false));
@@ -403,6 +428,7 @@ pub fn run(a: &RunArgs) -> CliResult {
         lateness: Vec::with_capacity(1 << 16),
         jitter: Vec::with_capacity(1 << 16),
         overruns: 0,
+        work: Vec::with_capacity(1 << 16),
         reason: None,
         u: q0.clone(),
         u_prev: q0.clone(),
@@ -445,11 +471,17 @@ pub fn run(a: &RunArgs) -> CliResult {
     let mut reason = hooks.reason.unwrap_or(Reason::Steps);
     // Stop: ease to rest (unless the bus failed), then torque off.
     let mut stop_steps = 0;
+    // A second Ctrl-C / SIGTERM while easing to rest: torque off at once.
+    stop.store(false, Ordering::Relaxed);
     if watched.sink.fault().is_none() {
         let mut u = hooks.sup.last_command().to_vec();
         let limit = Instant::now() + Duration::from_secs(60);
         let mut next = Instant::now();
         while !hooks.sup.at_rest() && Instant::now() < limit {
+            if stop.load(Ordering::Relaxed) {
+                reason = Reason::Signal;
+                break;
+            }
             hooks.sup.stop_step(&mut u);
             watched.apply(&u, dt);
             stop_steps += 1;
@@ -486,6 +518,11 @@ pub fn run(a: &RunArgs) -> CliResult {
             "p50": percentile(&hooks.jitter, 0.5).map(|x| x * 1e3),
             "p99": percentile(&hooks.jitter, 0.99).map(|x| x * 1e3),
             "max": percentile(&hooks.jitter, 1.0).map(|x| x * 1e3),
+        },
+        "step_ms": {
+            "p50": percentile(&hooks.work, 0.5).map(|x| x * 1e3),
+            "p99": percentile(&hooks.work, 0.99).map(|x| x * 1e3),
+            "max": percentile(&hooks.work, 1.0).map(|x| x * 1e3),
         },
         "lateness_ms_p99": percentile(&hooks.lateness, 0.99).map(|x| x * 1e3),
         "plan_ms": {

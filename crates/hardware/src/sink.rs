@@ -70,15 +70,21 @@ pub struct HardwareSink<D: TendonDriver> {
 }
 
 impl<D: TendonDriver> HardwareSink<D> {
-    /// A sink on `driver`; reads the present positions once for the start pose.
-    pub fn new(mut driver: D, robot: Robot, hw: &HardwareConfig) -> Result<Self, BusError> {
+    /// A sink on `driver`; reads the present positions once for the start
+    /// pose. On an error the driver comes back (to switch torque off).
+    pub fn new(mut driver: D, robot: Robot, hw: &HardwareConfig) -> Result<Self, (BusError, D)> {
         let n = hw.motors.len();
         let mut present = vec![0.0; n];
-        driver.read_positions(&mut present)?;
-        let q = measured_configuration(&robot, &hw.motors, &present).ok_or(BusError {
-            motor: None,
-            fault: BusFault::BadReply("present positions give no configuration".into()),
-        })?;
+        if let Err(e) = driver.read_positions(&mut present) {
+            return Err((e, driver));
+        }
+        let Some(q) = measured_configuration(&robot, &hw.motors, &present) else {
+            let e = BusError {
+                motor: None,
+                fault: BusFault::BadReply("present positions give no configuration".into()),
+            };
+            return Err((e, driver));
+        };
         Ok(HardwareSink {
             driver,
             goals: present.clone(),

@@ -68,6 +68,9 @@ impl CameraSpec {
 pub struct SourceStatus {
     /// Loop time [s] of the capture of the last frame with a hand.
     pub last_accepted: Cell<Option<f64>>,
+    /// Wall-clock instant of that capture (the loop clock lags the wall
+    /// clock after overruns; staleness is judged on the wall clock).
+    pub last_seen: Cell<Option<Instant>>,
     /// Age [s] of the last delivered frame when the loop took it.
     pub last_age: Cell<Option<f64>>,
     /// The stream has ended (end of input, or idle for `end_after`).
@@ -88,6 +91,19 @@ impl SourceStatus {
     /// Time [s] since the last frame with a hand, at loop time `t`.
     pub fn target_age(&self, t: f64) -> Option<f64> {
         self.last_accepted.get().map(|a| (t - a).max(0.0))
+    }
+
+    /// Wall-clock time [s] since the capture of the last frame with a hand.
+    pub fn stale_for(&self) -> Option<f64> {
+        self.last_seen.get().map(|i| i.elapsed().as_secs_f64())
+    }
+
+    fn seen(&self, age: f64) {
+        let now = Instant::now();
+        let at = now
+            .checked_sub(Duration::from_secs_f64(age.max(0.0)))
+            .unwrap_or(now);
+        self.last_seen.set(Some(at));
     }
 
     fn bump(c: &Cell<usize>) {
@@ -236,6 +252,7 @@ impl LiveSource {
             SourceStatus::bump(&st.no_hand);
         } else {
             st.last_accepted.set(Some(capture));
+            st.seen(age);
         }
         f.t = capture;
         out.push(f);
@@ -266,6 +283,7 @@ impl FrameSource for LiveSource {
                     SourceStatus::bump(&st.received);
                     if !f.hands.is_empty() {
                         st.last_accepted.set(Some(f.t));
+                        st.seen(t - f.t);
                     }
                     st.last_age.set(Some((t - f.t).max(0.0)));
                 }
