@@ -2,7 +2,9 @@
 //! on a pty): a UDP landmark stream replayed by the test, and the fault
 //! cases of issue 10, each with its stated outcome. The runs are serialized
 //! (one at a time) and the assertions count events, not milliseconds, so a
-//! loaded machine slows them down without failing them.
+//! loaded machine slows them down without failing them. They use the stage
+//! backend only, so CI's second pass with the OSQP feature skips them.
+#![cfg(not(feature = "osqp"))]
 
 use serde_json::Value;
 use std::net::UdpSocket;
@@ -21,8 +23,19 @@ fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
 
+/// The README's example, with a faster (still limited) `slow_rate` so the
+/// ease to rest at the end of each run takes half the time.
+const SLOW_RATE: f64 = 0.6;
+
 fn config() -> PathBuf {
-    root().join("examples/live-sim.toml")
+    let text = std::fs::read_to_string(root().join("examples/live-sim.toml")).unwrap();
+    let fast = text.replacen("slow_rate = 0.3", &format!("slow_rate = {SLOW_RATE}"), 1);
+    assert_ne!(fast, text);
+    static N: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+    let n = N.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let p = tmp(&format!("live-sim-{n}.toml"));
+    std::fs::write(&p, fast).unwrap();
+    p
 }
 
 fn stream() -> Vec<String> {
@@ -251,7 +264,7 @@ fn camera_stream_stops_hold_then_rest() {
             .zip(&prev)
             .map(|(a, b)| (a - b).abs())
             .fold(0.0, f64::max);
-        assert!(step <= 0.3 / 30.0 + 1e-9, "rest step {step}");
+        assert!(step <= SLOW_RATE / 30.0 + 1e-9, "rest step {step}");
         prev = u;
     }
     assert!(norm(l.last().unwrap()) < norm(&l[rest]));
@@ -482,7 +495,7 @@ fn hardware_section_errors_name_file_line_and_key() {
         ("spool_radius = 0.01", "spool_radius = -0.01", "spool_radius = -0.01", "hardware.motor[0].spool_radius"),
         ("sign = 1", "sign = 2", "sign = 2", "hardware.motor[0].sign"),
         ("baud = 1000000", "baud = 12", "baud = 12", "hardware.baud"),
-        ("max_rate = 1.5", "max_rate = 0.1", "slow_rate = 0.3", "hardware.safety.slow_rate"),
+        ("max_rate = 1.5", "max_rate = 0.1", "slow_rate = 0.6", "hardware.safety.slow_rate"),
         ("id = 2\n", "id = 1\n", "id = 1\nspool_radius = 0.01\nsign = 1\nzero_offset = 3.141593\nmin_position = -1.5\nmax_position = 7.8\n\n[[hardware.motor]]\nid = 3", "hardware.motor[1].id"),
         ("min_position = -1.5", "min_position = 9.0", "max_position = 7.8", "hardware.motor[0].max_position"),
         ("standoff = 0.15", "standoff = \"far\"", "standoff = \"far\"", "standoff"),
