@@ -111,3 +111,78 @@ fn hardware_error_bit_is_read_out() {
     );
     assert!(e.to_string().contains("overload"), "{e}");
 }
+
+/// The paper's robot (12 tendons) on the virtual chain through the sink.
+fn paper_sink(
+    faults: Vec<Fault>,
+) -> (
+    VirtualChain,
+    sinew_hardware::sink::HardwareSink<DynamixelDriver>,
+    HardwareConfig,
+) {
+    use sinew_core::KinematicModel;
+    let robot = sinew_models::Robot::from(sinew_models::TendonPccRobot::paper());
+    let mut text = String::from(
+        "[hardware]\n[hardware.safety]\nmax_following_error = 0.2\nfollowing_timeout = 0.3\n",
+    );
+    for id in 1..=12 {
+        text += &format!(
+            "[[hardware.motor]]\nid = {id}\nspool_radius = 0.01\nzero_offset = 3.0\nmin_position = -3.0\nmax_position = 9.0\n"
+        );
+    }
+    let hw = HardwareConfig::from_str(
+        &text,
+        Path::new("hw.toml"),
+        robot.dof(),
+        robot.actuator_count(),
+    )
+    .unwrap()
+    .unwrap();
+    let (chain, port) = VirtualChain::start(&VirtualMotorSpec::from_config(&hw), faults).unwrap();
+    let mut drv = DynamixelDriver::new(port, &hw).unwrap();
+    drv.set_torque(true).unwrap();
+    let sink = match sinew_hardware::sink::HardwareSink::new(drv, robot, &hw) {
+        Ok(s) => s,
+        Err((e, _)) => panic!("{e}"),
+    };
+    (chain, sink, hw)
+}
+
+#[test]
+fn sink_measures_the_configuration_it_commands() {
+    use sinew_io::ports::CommandSink;
+    let (_chain, mut sink, _) = paper_sink(vec![]);
+    let q = [0.3, -0.2, 0.1, 0.25, -0.15, 0.05];
+    for _ in 0..15 {
+        sink.apply(&q, 1.0 / 30.0);
+        std::thread::sleep(Duration::from_millis(33));
+    }
+    assert!(sink.fault().is_none());
+    // Tick quantization (1.5 mrad of shaft) and the lag's remainder only.
+    for (a, b) in sink.state().iter().zip(&q) {
+        assert!((a - b).abs() < 5e-3, "{:?} vs {q:?}", sink.state());
+    }
+}
+
+#[test]
+fn stuck_motor_is_reported_as_not_following() {
+    use sinew_io::ports::CommandSink;
+    let (_chain, mut sink, _) = paper_sink(vec![Fault {
+        kind: FaultKind::Stuck,
+        id: 5,
+        at: 0.0,
+    }]);
+    // Bend segment 2 hard: its tendons (motors 5–8) must turn ≈ 0.5 rad.
+    let q = [0.0, 0.0, 0.45, 0.0, 0.0, 0.0];
+    let mut steps = 0;
+    while sink.fault().is_none() && steps < 60 {
+        sink.apply(&q, 1.0 / 30.0);
+        std::thread::sleep(Duration::from_millis(10));
+        steps += 1;
+    }
+    let e = sink.fault().expect("a stuck motor is a fault");
+    assert_eq!(e.motor, Some(5));
+    assert!(matches!(e.fault, BusFault::NotFollowing { .. }), "{e}");
+    // Reported after following_timeout (0.3 s of commanded time), not at once.
+    assert!(steps >= 9, "after {steps} steps");
+}
