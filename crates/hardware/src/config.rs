@@ -79,8 +79,11 @@ pub struct MotorConfig {
     pub min_position: f64,
     /// Highest motor angle commanded [rad].
     pub max_position: f64,
-    /// Byte span of this motor's table in the file (for `calibrate --write`).
+    /// Byte span of this motor's table header in the file.
     pub span: Range<usize>,
+    /// Byte span of its `id` value (`calibrate --write` adds a missing
+    /// `zero_offset` on the next line).
+    pub id_span: Range<usize>,
     /// Byte span of the `zero_offset` value, when written.
     pub zero_offset_span: Option<Range<usize>>,
 }
@@ -423,6 +426,7 @@ impl HardwareConfig {
                 min_position,
                 max_position,
                 span: mspan,
+                id_span: m.id.span(),
                 zero_offset_span: m.zero_offset.as_ref().map(|z| z.span()),
             });
         }
@@ -563,12 +567,14 @@ pub fn write_zero_offsets(text: &str, hw: &HardwareConfig, offsets: &[f64]) -> S
             Some(s) => edits.push((s.clone(), format!("{z:.6}"))),
             None => {
                 // After the end of the line holding `id`.
-                let table = &text[m.span.clone()];
-                let at = table
-                    .find("id")
-                    .and_then(|p| table[p..].find('\n').map(|e| m.span.start + p + e + 1))
-                    .unwrap_or(m.span.end);
-                edits.push((at..at, format!("zero_offset = {z:.6}\n")));
+                let end = m.id_span.end.min(text.len());
+                let at = text[end..].find('\n').map_or(text.len(), |e| end + e + 1);
+                let nl = if at == text.len() && !text.ends_with('\n') {
+                    "\n"
+                } else {
+                    ""
+                };
+                edits.push((at..at, format!("{nl}zero_offset = {z:.6}\n")));
             }
         }
     }
@@ -578,4 +584,42 @@ pub fn write_zero_offsets(text: &str, hw: &HardwareConfig, offsets: &[f64]) -> S
         out.replace_range(r, &s);
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const TEXT: &str = "[robot]\n# comment\n[hardware]\n[[hardware.motor]]\nid = 1 # first\nspool_radius = 0.01\nmin_position = -1.0\nmax_position = 1.0\n[[hardware.motor]]\nid = 2\nspool_radius = 0.01\nzero_offset = 0.5\nmin_position = -1.0\nmax_position = 1.0\n";
+
+    #[test]
+    fn zero_offsets_replaced_or_added_keeping_comments() {
+        let hw = HardwareConfig::from_str(TEXT, Path::new("a.toml"), 0, 2)
+            .unwrap()
+            .unwrap();
+        assert_eq!(hw.motors[0].zero_offset, 0.0);
+        let out = write_zero_offsets(TEXT, &hw, &[0.25, -0.125]);
+        let again = HardwareConfig::from_str(&out, Path::new("a.toml"), 0, 2)
+            .unwrap()
+            .unwrap();
+        assert_eq!(again.motors[0].zero_offset, 0.25);
+        assert_eq!(again.motors[1].zero_offset, -0.125);
+        assert!(out.contains("# comment") && out.contains("id = 1 # first"));
+    }
+
+    #[test]
+    fn missing_section_is_none_and_wrong_motor_count_is_an_error() {
+        assert!(
+            HardwareConfig::from_str("[robot]\n", Path::new("a.toml"), 0, 2)
+                .unwrap()
+                .is_none()
+        );
+        let e = HardwareConfig::from_str(TEXT, Path::new("a.toml"), 0, 3)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.starts_with("a.toml:3:") && e.contains("hardware.motor") && e.contains("3"),
+            "{e}"
+        );
+    }
 }

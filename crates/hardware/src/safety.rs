@@ -357,6 +357,7 @@ mod tests {
                     min_position: -10.0,
                     max_position: 10.0,
                     span: 0..0,
+                    id_span: 0..0,
                     zero_offset_span: None,
                 })
                 .collect(),

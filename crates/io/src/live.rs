@@ -134,6 +134,8 @@ pub struct LiveSource {
     max_age: f64,
     last_t: f64,
     status: Rc<SourceStatus>,
+    /// Frames taken from the channel this poll (kept for its capacity).
+    got: Vec<(Frame, f64)>,
 }
 
 impl LiveSource {
@@ -219,6 +221,7 @@ impl LiveSource {
             max_age,
             last_t: f64::NEG_INFINITY,
             status: Rc::new(SourceStatus::default()),
+            got: Vec::with_capacity(64),
         })
     }
 
@@ -292,7 +295,8 @@ impl FrameSource for LiveSource {
                 st.ended.set(r.finished());
             }
             Inner::Stream { .. } => {
-                let mut got: Vec<(Frame, f64)> = Vec::new();
+                let mut got = std::mem::take(&mut self.got);
+                got.clear();
                 let start = self.start;
                 if let Inner::Stream {
                     rx,
@@ -345,9 +349,10 @@ impl FrameSource for LiveSource {
                         }
                     }
                 }
-                for (f, capture) in got {
+                for (f, capture) in got.drain(..) {
                     self.deliver(f, capture, t, out);
                 }
+                self.got = got;
             }
         }
     }
