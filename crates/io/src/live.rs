@@ -397,29 +397,33 @@ mod tests {
         let probe = UdpSocket::bind("127.0.0.1:0").unwrap();
         let addr = probe.local_addr().unwrap();
         drop(probe);
-        let mut src = LiveSource::open(&CameraSpec::Udp(addr), 0.2, Some(0.3)).unwrap();
+        let mut src = LiveSource::open(&CameraSpec::Udp(addr), 0.3, Some(0.3)).unwrap();
         src.start_clock();
         let tx = UdpSocket::bind("127.0.0.1:0").unwrap();
-        // Unix-time stamps: one fresh, one 0.5 s old, one garbage line.
+        // Unix-time stamps: one 0.1 s old, one 0.5 s old, one garbage line.
         let now = SystemTime::now()
             .duration_since(UNIX_EPOCH)
             .unwrap()
             .as_secs_f64();
-        tx.send_to(frame(now).as_bytes(), addr).unwrap();
+        tx.send_to(frame(now - 0.1).as_bytes(), addr).unwrap();
         tx.send_to(frame(now - 0.5).as_bytes(), addr).unwrap();
         tx.send_to(b"{not json", addr).unwrap();
         let st = src.status();
         let mut out = Vec::new();
         let t0 = Instant::now();
+        let mut first_poll = None;
         while st.received.get() < 3 && t0.elapsed() < Duration::from_secs(5) {
-            src.poll(
-                src.start.elapsed().as_secs_f64(),
-                &Isometry3::identity(),
-                &[],
-                &mut out,
-            );
+            let t = src.start.elapsed().as_secs_f64();
+            src.poll(t, &Isometry3::identity(), &[], &mut out);
+            if !out.is_empty() && first_poll.is_none() {
+                first_poll = Some(t);
+            }
             std::thread::sleep(Duration::from_millis(5));
         }
+        // Latency compensation: the frame sits at its capture time on the
+        // loop clock, 0.1 s (plus the transit) before the poll that took it.
+        let lag = first_poll.unwrap() - out[0].t;
+        assert!((0.1..0.3).contains(&lag), "{lag}");
         assert_eq!(st.received.get(), 3);
         assert_eq!(out.len(), 1);
         assert_eq!((st.too_old.get(), st.bad.get()), (1, 1));
