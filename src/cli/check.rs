@@ -7,6 +7,10 @@ use std::path::Path;
 pub fn run(path: &Path) -> CliResult {
     let cfg = load(path)?;
     let r = &cfg.robot;
+    // [hardware] is validated by its own reader; `valid` covers it too.
+    let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let hw = sinew::hardware::HardwareConfig::from_str(&text, path, r.dof(), r.actuator_count())
+        .map_err(|e| e.to_string())?;
     println!("{}: valid", path.display());
     println!(
         "robot {:?}: {} segments, {} configuration coordinates, backbone {:.4} m, convention {:?}",
@@ -34,6 +38,15 @@ pub fn run(path: &Path) -> CliResult {
             c.mount, c.intrinsics.width, c.intrinsics.height, c.intrinsics.fx
         ),
         None => println!("camera: none"),
+    }
+    if let Some(h) = hw {
+        println!(
+            "hardware: {} motors (ids {:?}) on {} at {} bit/s",
+            h.motors.len(),
+            h.ids(),
+            h.device,
+            h.baud
+        );
     }
     Ok(())
 }
