@@ -50,7 +50,7 @@ pub struct RunArgs {
     /// Stop after this many seconds [s] (ease to rest, torque off).
     #[arg(long)]
     pub duration: Option<f64>,
-    /// A UDP stream idle this long [s] has ended (default: never).
+    /// A UDP stream idle this long [s] after its first frame has ended (default: never).
     #[arg(long)]
     pub end_after: Option<f64>,
     /// Write one JSON line per control step here.
@@ -307,6 +307,12 @@ fn chain_json(chain: &Option<VirtualChain>) -> serde_json::Value {
 }
 
 pub fn run(a: &RunArgs) -> CliResult {
+    // First of all: a Ctrl-C / SIGTERM from now on stops the run the safe way.
+    let stop = Arc::new(AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register(sig, stop.clone())
+            .map_err(|e| format!("signal handler: {e}"))?;
+    }
     let (cfg, hw) = load_hw(&a.config)?;
     let camera = cfg.camera.clone().ok_or_else(|| {
         format!(
@@ -399,11 +405,6 @@ pub fn run(a: &RunArgs) -> CliResult {
         sink,
         faulted: faulted.clone(),
     };
-    let stop = Arc::new(AtomicBool::new(false));
-    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
-        signal_hook::flag::register(sig, stop.clone())
-            .map_err(|e| format!("signal handler: {e}"))?;
-    }
     let log = match &a.log {
         Some(p) => Some(std::io::BufWriter::new(
             std::fs::File::create(p).map_err(|e| format!("{}: {e}", p.display()))?,

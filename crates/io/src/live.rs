@@ -121,7 +121,9 @@ enum Inner {
         rx: Receiver<Msg>,
         stop: Arc<AtomicBool>,
         end_after: Option<f64>,
-        last_arrival: Instant,
+        /// Arrival of the last datagram (`None`: none yet; the idle time
+        /// only counts once the stream has begun).
+        last_arrival: Option<Instant>,
         min_offset: Option<f64>,
     },
     File(ReplaySource<std::io::BufReader<std::fs::File>>),
@@ -185,7 +187,7 @@ impl LiveSource {
                     rx,
                     stop,
                     end_after,
-                    last_arrival: Instant::now(),
+                    last_arrival: None,
                     min_offset: None,
                 }
             }
@@ -210,7 +212,7 @@ impl LiveSource {
                     rx,
                     stop,
                     end_after: None,
-                    last_arrival: Instant::now(),
+                    last_arrival: None,
                     min_offset: None,
                 }
             }
@@ -229,7 +231,7 @@ impl LiveSource {
     pub fn start_clock(&mut self) {
         self.start = Instant::now();
         if let Inner::Stream { last_arrival, .. } = &mut self.inner {
-            *last_arrival = self.start;
+            *last_arrival = None;
         }
     }
 
@@ -309,7 +311,7 @@ impl FrameSource for LiveSource {
                     loop {
                         match rx.try_recv() {
                             Ok(Msg::Line(line, arrival, wall)) => {
-                                *last_arrival = arrival;
+                                *last_arrival = Some(arrival);
                                 SourceStatus::bump(&self.status.received);
                                 let f = match parse_line(&line) {
                                     Ok(f) => f,
@@ -344,7 +346,7 @@ impl FrameSource for LiveSource {
                         }
                     }
                     if let Some(e) = end_after {
-                        if el(now, *last_arrival) > *e {
+                        if last_arrival.is_some_and(|a| el(now, a) > *e) {
                             self.status.ended.set(true);
                         }
                     }
