@@ -9,7 +9,8 @@
 use crate::metrics::{motion_stats, AxisStats, MotionStats};
 use nalgebra::{Isometry3, Vector3};
 use sinew_core::estimator::Estimator;
-use sinew_core::planner::{PlanStatus, Planner};
+use sinew_core::estimator::TargetState;
+use sinew_core::planner::{PlanReport, PlanStatus, Planner};
 use sinew_core::qp::QpSolver;
 use sinew_core::window::Window;
 use sinew_core::KinematicModel;
@@ -225,11 +226,65 @@ fn window(s: &LoopSettings, q_prev: &[f64], q: &[f64], targets: &[Vector3<f64>])
     }
 }
 
-/// Run the loop for `steps` control steps from the sink's present state,
-/// adding every step's figures to `acc`. The planner's model is the nominal
-/// one the software believes (camera transform, command limits); `truth`,
-/// when given, supplies the true camera pose, tip and target for the
-/// metrics. `progress` is called after every step.
+/// Everything one control step saw and did, lent to a [`LoopObserver`].
+/// Positions in metres in the world frame, configurations in radians,
+/// times in seconds on the combined log's clock (`time_offset` + loop time).
+#[derive(Debug, Clone, Copy)]
+pub struct StepView<'a> {
+    /// Step index within this run.
+    pub k: usize,
+    /// Time of the step's start [s].
+    pub t: f64,
+    /// Control period [s].
+    pub dt: f64,
+    /// Measured configuration at the step's start [rad].
+    pub q: &'a [f64],
+    /// World ← camera pose used to poll the frame source (the true one when known).
+    pub world_from_camera: &'a Isometry3<f64>,
+    /// The landmark frames received this step, as received.
+    pub frames: &'a [Frame],
+    /// Times [s] of this step's raw target measurements (followed hand, minus the target offset).
+    pub raw_t: &'a [f64],
+    /// This step's raw target measurements [m, world].
+    pub raw_p: &'a [Vector3<f64>],
+    /// The followed hand's filter state after this step's frames (the palm,
+    /// not offset), when a hand is followed.
+    pub filtered: Option<&'a TargetState>,
+    /// The planner's targets over the window, node 0 at `t` [m, world].
+    pub forecast: &'a [Vector3<f64>],
+    /// The plan: `horizon + 1` nodes of `dof` values, node-major [rad].
+    pub trajectory: &'a [f64],
+    /// The plan's report (`None`: the window was rejected, nothing was planned).
+    pub report: Option<&'a PlanReport>,
+    /// The configuration command sent [rad].
+    pub command: &'a [f64],
+    /// The measured configuration after the command's period [rad].
+    pub measured: &'a [f64],
+    /// The step's log entry (metrics).
+    pub log: &'a StepLog,
+}
+
+/// Something that watches the loop (a recorder, a live viewer): told when a
+/// run starts, after every step, and when the run ends. Its methods must
+/// not block the loop for long; a slow consumer should queue and drop.
+pub trait LoopObserver {
+    /// A run of `steps` steps starts from the measured configuration `q0`.
+    fn run_started(&mut self, _settings: &LoopSettings, _q0: &[f64], _steps: usize) {}
+    /// One step has been run.
+    fn step(&mut self, step: &StepView<'_>);
+    /// The run ended after `steps_run` steps.
+    fn run_finished(&mut self, _steps_run: usize) {}
+}
+
+/// The observer that watches nothing.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct NoObserver;
+
+impl LoopObserver for NoObserver {
+    fn step(&mut self, _: &StepView<'_>) {}
+}
+
+/// [`run_loop_observed`] without an observer.
 #[allow(clippy::too_many_arguments)]
 pub fn run_loop<M, S, E>(
     settings: &LoopSettings,
@@ -241,6 +296,43 @@ pub fn run_loop<M, S, E>(
     steps: usize,
     acc: &mut Accumulator,
     progress: &mut dyn FnMut(),
+) where
+    M: KinematicModel,
+    S: QpSolver,
+    E: Estimator + Clone,
+{
+    run_loop_observed(
+        settings,
+        planner,
+        pipeline,
+        source,
+        sink,
+        truth,
+        steps,
+        acc,
+        progress,
+        &mut NoObserver,
+    )
+}
+
+/// Run the loop for `steps` control steps from the sink's present state,
+/// adding every step's figures to `acc`. The planner's model is the nominal
+/// one the software believes (camera transform, command limits); `truth`,
+/// when given, supplies the true camera pose, tip and target for the
+/// metrics. `progress` is called after every step, `observer` with every
+/// step's inputs and outputs ([`StepView`]).
+#[allow(clippy::too_many_arguments)]
+pub fn run_loop_observed<M, S, E>(
+    settings: &LoopSettings,
+    planner: &mut Planner<M, S>,
+    pipeline: &mut IntentPipeline<E>,
+    source: &mut dyn FrameSource,
+    sink: &mut dyn CommandSink,
+    truth: Option<&dyn GroundTruth>,
+    steps: usize,
+    acc: &mut Accumulator,
+    progress: &mut dyn FnMut(),
+    observer: &mut dyn LoopObserver,
 ) where
     M: KinematicModel,
     S: QpSolver,
@@ -264,6 +356,7 @@ pub fn run_loop<M, S, E>(
     let t_offset = settings.time_offset;
     let offset = settings.target_offset;
     let rejected_before = pipeline.counts.rejected;
+    observer.run_started(settings, &q_prev, steps);
     for k in 0..steps {
         let t = k as f64 * dt;
         let q = sink.state().to_vec();
@@ -276,6 +369,7 @@ pub fn run_loop<M, S, E>(
             .unwrap_or_else(Isometry3::identity);
         frames.clear();
         source.poll(t, &wc, &q, &mut frames);
+        let raw_before = acc.raw_t.len();
         for f in &frames {
             let r = pipeline.process(f, model, &q);
             if let Some(p) = r.raw {
@@ -303,9 +397,9 @@ pub fn run_loop<M, S, E>(
             acc.f_p.push(targets[0]);
         }
         let w = window(settings, &q_prev, &q, &targets);
-        let (status, plan_time) = match planner.plan(&w) {
-            Ok(r) => (r.status, r.solve_time),
-            Err(_) => (PlanStatus::InvalidWindow, Duration::ZERO),
+        let (status, plan_time, planned) = match planner.plan(&w) {
+            Ok(r) => (r.status, r.solve_time, true),
+            Err(_) => (PlanStatus::InvalidWindow, Duration::ZERO, false),
         };
         let model = planner.model();
         // Command node 1 with first-order lead for the actuator lag,
@@ -382,8 +476,28 @@ pub fn run_loop<M, S, E>(
                 .collect(),
         });
         acc.steps += 1;
+        if let Some(log) = acc.log.last() {
+            observer.step(&StepView {
+                k,
+                t: t_offset + t,
+                dt,
+                q: &q,
+                world_from_camera: &wc,
+                frames: &frames,
+                raw_t: &acc.raw_t[raw_before..],
+                raw_p: &acc.raw_p[raw_before..],
+                filtered: followed.as_ref().and_then(|f| f.state()),
+                forecast: &targets,
+                trajectory: planner.trajectory(),
+                report: planned.then(|| planner.report()),
+                command: &u,
+                measured: &qn,
+                log,
+            });
+        }
         progress();
     }
+    observer.run_finished(steps);
     let _ = n;
     if let (Some(a), Some(b)) = (
         motion_stats(&acc.raw_t[raw_start..], &acc.raw_p[raw_start..]),

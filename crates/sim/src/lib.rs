@@ -24,5 +24,8 @@ pub mod plant;
 pub mod scenarios;
 pub mod synth;
 
-pub use closed_loop::{run_loop, Accumulator, GroundTruth, LoopSettings, ScenarioResult, StepLog};
-pub use scenarios::{run, SimError};
+pub use closed_loop::{
+    run_loop, run_loop_observed, Accumulator, GroundTruth, LoopObserver, LoopSettings, NoObserver,
+    ScenarioResult, StepLog, StepView,
+};
+pub use scenarios::{run, run_observed, scenario_camera, simulation_planner, SimError};

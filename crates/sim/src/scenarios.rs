@@ -3,7 +3,10 @@
 //! (possibly mismatched), the intent pipeline and the planner, handed to
 //! [`run_loop`].
 
-use crate::closed_loop::{run_loop, Accumulator, GroundTruth, LoopSettings, ScenarioResult};
+use crate::closed_loop::{
+    run_loop_observed, Accumulator, GroundTruth, LoopObserver, LoopSettings, NoObserver,
+    ScenarioResult,
+};
 use crate::hand::{PalmPath, SyntheticHand};
 use crate::plant::SimulatedRobot;
 use crate::synth::SyntheticCamera;
@@ -114,15 +117,13 @@ fn settle(
     q
 }
 
-/// Start pose, camera and palm path of one run (`direction` for `Depth`).
-fn setup(cfg: &Config, sc: &Scenario, direction: usize, solver: &str) -> Result<Setup, SimError> {
-    let robot = &cfg.robot;
+/// The camera of scenario `sc`: the configuration's `[camera]` intrinsics
+/// with the scenario's mount (tip or a fixed world pose).
+pub fn scenario_camera(cfg: &Config, sc: &Scenario) -> Result<CameraConfig, SimError> {
     let base_camera = cfg.camera.clone().ok_or_else(|| {
         SimError::Config("the simulation needs a [camera] section (intrinsics)".into())
     })?;
-    let n = robot.dof();
-    let face = UnitQuaternion::from_euler_angles(std::f64::consts::PI, 0.0, 0.0);
-    let camera = match sc.camera {
+    Ok(match sc.camera {
         ScenarioCamera::Tip => CameraConfig {
             mount: CameraMount::Tip,
             ..base_camera
@@ -132,7 +133,40 @@ fn setup(cfg: &Config, sc: &Scenario, direction: usize, solver: &str) -> Result<
             pose,
             ..base_camera
         },
-    };
+    })
+}
+
+/// The simulation's planner: the configuration's robot, the backend named
+/// `solver`, `[simulation]` horizon, weights and RTI setting, shifted warm
+/// start, no wall-clock budget (a simulation is deterministic for a seed).
+pub fn simulation_planner(
+    cfg: &Config,
+    solver: &str,
+) -> Result<Planner<Robot, Box<dyn QpSolver>>, SimError> {
+    let sim = &cfg.simulation;
+    let backend: Box<dyn QpSolver> = sinew_solvers::by_name(solver).ok_or_else(|| {
+        SimError::Config(format!(
+            "unknown solver {solver:?}; this build has {:?}",
+            sinew_solvers::available()
+        ))
+    })?;
+    let mut settings = PlannerSettings::default().with_warm_start(WarmStart::Shift);
+    settings.rti_iterations = sim.rti_iterations;
+    Ok(Planner::paper(
+        cfg.robot.clone(),
+        backend,
+        sim.horizon,
+        settings,
+        &weights(cfg.robot.dof(), sim),
+    )?)
+}
+
+/// Start pose, camera and palm path of one run (`direction` for `Depth`).
+fn setup(cfg: &Config, sc: &Scenario, direction: usize, solver: &str) -> Result<Setup, SimError> {
+    let robot = &cfg.robot;
+    let camera = scenario_camera(cfg, sc)?;
+    let n = robot.dof();
+    let face = UnitQuaternion::from_euler_angles(std::f64::consts::PI, 0.0, 0.0);
     match &sc.motion {
         Motion::Depth {
             directions,
@@ -205,6 +239,19 @@ pub fn run(
     duration_scale: f64,
     progress: &mut dyn FnMut(usize, usize),
 ) -> Result<ScenarioResult, SimError> {
+    run_observed(cfg, sc, solver, seed, duration_scale, progress, &mut NoObserver)
+}
+
+/// [`run`] with an observer of every run and step (a recorder).
+pub fn run_observed(
+    cfg: &Config,
+    sc: &Scenario,
+    solver: &str,
+    seed: u64,
+    duration_scale: f64,
+    progress: &mut dyn FnMut(usize, usize),
+    observer: &mut dyn LoopObserver,
+) -> Result<ScenarioResult, SimError> {
     let sim = &cfg.simulation;
     let runs = match sc.motion {
         Motion::Depth { directions, .. } => directions,
@@ -213,24 +260,9 @@ pub fn run(
     let dt = 1.0 / sim.control_rate;
     let steps_per_run = ((sc.duration * duration_scale) / dt).round().max(2.0) as usize;
     let total = runs * steps_per_run;
-    let n = cfg.robot.dof();
-    let backend: Box<dyn QpSolver> = sinew_solvers::by_name(solver).ok_or_else(|| {
-        SimError::Config(format!(
-            "unknown solver {solver:?}; this build has {:?}",
-            sinew_solvers::available()
-        ))
-    })?;
-    let mut settings = PlannerSettings::default().with_warm_start(WarmStart::Shift);
-    settings.rti_iterations = sim.rti_iterations;
     // (No wall-clock budget here: a simulation is deterministic for a seed;
     // deadline misses are counted instead. A live loop sets one.)
-    let mut planner = Planner::paper(
-        cfg.robot.clone(),
-        backend,
-        sim.horizon,
-        settings,
-        &weights(n, sim),
-    )?;
+    let mut planner = simulation_planner(cfg, solver)?;
     let plant_model = cfg.robot.scaled(sim.model_mismatch);
     let mut acc = Accumulator::default();
     acc.log.reserve(total);
@@ -263,7 +295,7 @@ pub fn run(
             target_offset: s.axis * s.standoff,
             time_offset: run_index as f64 * steps_per_run as f64 * dt,
         };
-        run_loop(
+        run_loop_observed(
             &settings,
             &mut planner,
             &mut pipeline,
@@ -276,6 +308,7 @@ pub fn run(
                 done += 1;
                 progress(done, total);
             },
+            observer,
         );
     }
     Ok(acc.finish(&sc.name, cfg.robot.backbone_length()))
