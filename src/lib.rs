@@ -11,12 +11,14 @@
 //! - [`vision`]: camera geometry, palm target, multi-hand tracking;
 //! - [`io`]: file formats (configuration, windows, landmark streams), the
 //!   closed loop's ports, plots;
-//! - [`sim`]: the closed loop and the simulator.
+//! - [`sim`]: the closed loop and the simulator;
+//! - [`record`]: MCAP recordings of the loop (Foxglove schemas), replay.
 #![warn(missing_docs)]
 
 pub use sinew_core as core;
 pub use sinew_io as io;
 pub use sinew_models as models;
+pub use sinew_record as record;
 pub use sinew_sim as sim;
 pub use sinew_solvers as solvers;
 pub use sinew_vision as vision;

@@ -12,6 +12,8 @@ pub mod filter;
 pub mod fk;
 pub mod plan;
 pub mod render;
+pub mod replay;
+pub mod report;
 pub mod simulate;
 pub mod workspace;
 
@@ -95,6 +97,33 @@ pub enum Command {
         /// Write per-step CSV and Fig. 6/7-style SVG plots here.
         #[arg(long)]
         out: Option<PathBuf>,
+        /// Record every step as MCAP (Foxglove schemas) to this file.
+        #[arg(long)]
+        record: Option<PathBuf>,
+    },
+    /// Re-run the estimator and planner on a recording's frames (MCAP from
+    /// `simulate --record`) and report Tables I and II.
+    Replay {
+        /// The recording (MCAP).
+        recording: PathBuf,
+        /// QP backend (default: the recorded one).
+        #[arg(long)]
+        solver: Option<String>,
+        /// Print one JSON object instead of the tables.
+        #[arg(long)]
+        json: bool,
+        /// Record the replay as a new MCAP file.
+        #[arg(long)]
+        record: Option<PathBuf>,
+    },
+    /// The paper's figures from a recording: Fig. 6, Fig. 7 and a 3-D
+    /// backbone snapshot sequence, as SVG and PNG.
+    Report {
+        /// The recording (MCAP).
+        recording: PathBuf,
+        /// Output directory (created if missing).
+        #[arg(long)]
+        out: PathBuf,
     },
     /// Sample the reachable workspace: CSV of tip positions and an SVG picture.
     Workspace {
@@ -143,6 +172,7 @@ pub fn main_with(cli: Cli) -> ExitCode {
             duration_scale,
             json,
             out,
+            record,
         } => simulate::run(
             &config,
             &scenario,
@@ -151,7 +181,15 @@ pub fn main_with(cli: Cli) -> ExitCode {
             duration_scale,
             json,
             out.as_deref(),
+            record.as_deref(),
         ),
+        Command::Replay {
+            recording,
+            solver,
+            json,
+            record,
+        } => replay::run(&recording, solver.as_deref(), json, record.as_deref()),
+        Command::Report { recording, out } => report::run(&recording, &out),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

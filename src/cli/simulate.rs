@@ -6,6 +6,7 @@ use std::path::Path;
 
 use super::render::{scenario_json, write_scenario};
 
+#[allow(clippy::too_many_arguments)]
 pub fn run(
     config: &Path,
     which: &str,
@@ -14,6 +15,7 @@ pub fn run(
     scale: f64,
     as_json: bool,
     out: Option<&Path>,
+    record: Option<&Path>,
 ) -> CliResult {
     use std::io::IsTerminal;
     if !(scale > 0.0 && scale <= 1.0) {
@@ -44,18 +46,49 @@ pub fn run(
         );
         b
     });
+    let mut recorder = match record {
+        Some(path) => Some(super::replay::recorder(
+            path,
+            &cfg.robot,
+            sinew::record::messages::RunInfo {
+                command: "simulate".into(),
+                replayed: String::new(),
+                config_path: config.display().to_string(),
+                config_toml: std::fs::read_to_string(config)
+                    .map_err(|e| format!("{}: {e}", config.display()))?,
+                scenario: which.to_string(),
+                solver: solver.clone(),
+                seed: Some(seed),
+                duration_scale: Some(scale),
+            },
+        )?),
+        None => None,
+    };
     let mut results = Vec::new();
     for sc in scenarios {
         if let Some(b) = &bar {
             b.set_prefix(sc.name.clone());
             b.set_position(0);
         }
-        let r = sinew::sim::run(&cfg, sc, &solver, seed, scale, &mut |done, total| {
-            if let Some(b) = &bar {
-                b.set_length(total as u64);
-                b.set_position(done as u64);
-            }
-        })
+        let mut no_observer = sinew::sim::NoObserver;
+        let observer: &mut dyn sinew::sim::LoopObserver = match recorder.as_mut() {
+            Some(r) => r,
+            None => &mut no_observer,
+        };
+        let r = sinew::sim::run_observed(
+            &cfg,
+            sc,
+            &solver,
+            seed,
+            scale,
+            &mut |done, total| {
+                if let Some(b) = &bar {
+                    b.set_length(total as u64);
+                    b.set_position(done as u64);
+                }
+            },
+            observer,
+        )
         .map_err(|e| format!("{}: scenario {}: {e}", config.display(), sc.name))?;
         if let Some(dir) = out {
             write_scenario(dir, &r)?;
@@ -64,6 +97,16 @@ pub fn run(
     }
     if let Some(b) = bar {
         b.finish_and_clear();
+    }
+    if let Some(r) = recorder {
+        let s = r.finish().map_err(|e| e.to_string())?;
+        eprintln!(
+            "recorded {} steps ({} runs, {} messages) to {}",
+            s.steps,
+            s.runs,
+            s.messages,
+            s.path.display()
+        );
     }
     if as_json {
         let list: Vec<_> = results.iter().map(scenario_json).collect();
@@ -80,6 +123,12 @@ pub fn run(
         "sinew simulate {} — backend {solver}, seed {seed}",
         config.display()
     );
+    print_tables(&results);
+    Ok(())
+}
+
+/// Tables II and I of scenario results (shared with `sinew replay`).
+pub(crate) fn print_tables(results: &[sinew::sim::ScenarioResult]) {
     println!();
     println!("Table II — tracking (errors after the warm-up, tip vs target at the same time)");
     println!(
@@ -96,7 +145,7 @@ pub fn run(
         "misses",
         "dropped"
     );
-    for r in &results {
+    for r in results {
         println!(
             "{:<18} {:>6} {:>22} {:>20} {:>20} {:>7} {:>8} {:>5} {:>7} {:>7} {:>7}",
             r.name,
@@ -117,7 +166,7 @@ pub fn run(
     }
     println!();
     println!("Table I — velocity std of the target, raw → filtered [m/s] (reduction)");
-    for r in &results {
+    for r in results {
         if let Some((raw, f)) = &r.filter {
             let red = sinew::sim::metrics::reduction_pct(raw, f);
             let cell = |a: usize| {
@@ -135,7 +184,6 @@ pub fn run(
             );
         }
     }
-    Ok(())
 }
 
 /// `mean/rms/max` with 3 decimals, or `–` when missing.

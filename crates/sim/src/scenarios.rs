@@ -239,7 +239,15 @@ pub fn run(
     duration_scale: f64,
     progress: &mut dyn FnMut(usize, usize),
 ) -> Result<ScenarioResult, SimError> {
-    run_observed(cfg, sc, solver, seed, duration_scale, progress, &mut NoObserver)
+    run_observed(
+        cfg,
+        sc,
+        solver,
+        seed,
+        duration_scale,
+        progress,
+        &mut NoObserver,
+    )
 }
 
 /// [`run`] with an observer of every run and step (a recorder).
@@ -266,6 +274,7 @@ pub fn run_observed(
     let plant_model = cfg.robot.scaled(sim.model_mismatch);
     let mut acc = Accumulator::default();
     acc.log.reserve(total);
+    observer.scenario(&sc.name);
     let mut done = 0;
     for run_index in 0..runs {
         let s = setup(cfg, sc, run_index, solver)?;

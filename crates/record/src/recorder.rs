@@ -1,0 +1,642 @@
+//! The recorder: a [`LoopObserver`] writing every step to an MCAP file.
+
+use crate::messages::{
+    FilteredTargetRecord, ForecastRecord, PalmState, PlanRecord, RawMeasurement, RawTargetRecord,
+    ReportRecord, RunInfo, RunRecord, StepRecord,
+};
+use crate::schemas::json_schema;
+use crate::{nanos, topics, METADATA_NAME};
+use foxglove::messages::{
+    ArrowPrimitive, Color, FrameTransform, FrameTransforms, JointState, JointStates, LinePrimitive,
+    Point3, Pose as FxPose, Quaternion, SceneEntity, SceneUpdate, SpherePrimitive, Timestamp,
+    Vector3 as FxVector3,
+};
+use foxglove::{Channel, Context, McapWriteOptions, McapWriterHandle, PartialMetadata, RawChannel};
+use nalgebra::{Isometry3, UnitQuaternion, Vector3};
+use sinew_core::{KinematicModel, Pose};
+use sinew_sim::{LoopObserver, LoopSettings, StepView};
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+/// Why a recording could not be written.
+#[derive(Debug, thiserror::Error)]
+pub enum RecordError {
+    /// The file could not be created.
+    #[error("{path}: cannot create the recording: {source}")]
+    Create {
+        /// The file.
+        path: PathBuf,
+        /// The reason.
+        source: std::io::Error,
+    },
+    /// The MCAP writer failed.
+    #[error("{path}: MCAP: {message}")]
+    Mcap {
+        /// The file.
+        path: PathBuf,
+        /// The writer's message.
+        message: String,
+    },
+    /// A message could not be encoded.
+    #[error("{path}: encoding {topic}: {message}")]
+    Encode {
+        /// The file.
+        path: PathBuf,
+        /// The channel.
+        topic: &'static str,
+        /// The reason.
+        message: String,
+    },
+}
+
+/// Options of a [`Recorder`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RecorderOptions {
+    /// Log time of loop time 0 [ns since the Unix epoch]: 0 for a
+    /// simulation, the wall clock at the start for a live run.
+    pub time_base_ns: u64,
+    /// Backbone samples per segment in the scene (≥ 1).
+    pub backbone_samples: usize,
+}
+
+impl Default for RecorderOptions {
+    fn default() -> Self {
+        RecorderOptions {
+            time_base_ns: 0,
+            backbone_samples: 16,
+        }
+    }
+}
+
+/// What was written.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RecordSummary {
+    /// The file.
+    pub path: PathBuf,
+    /// Runs of the loop recorded.
+    pub runs: usize,
+    /// Steps recorded.
+    pub steps: usize,
+    /// Messages written.
+    pub messages: usize,
+}
+
+struct Json {
+    channel: Arc<RawChannel>,
+}
+
+struct Channels {
+    run: Json,
+    frames: Json,
+    raw: Json,
+    filtered: Json,
+    forecast: Json,
+    plan: Json,
+    step: Json,
+    command: Channel<JointStates>,
+    measured: Channel<JointStates>,
+    backbone: Channel<SceneUpdate>,
+    target_scene: Channel<SceneUpdate>,
+    camera_scene: Channel<SceneUpdate>,
+    tf: Channel<FrameTransforms>,
+}
+
+/// Segment colours (one per segment, cycling): blue, orange, green, red,
+/// purple, brown — the palette of the report's figures.
+pub(crate) const SEGMENT_RGB: [(u8, u8, u8); 6] = [
+    (31, 119, 180),
+    (255, 127, 14),
+    (44, 160, 44),
+    (214, 39, 40),
+    (148, 103, 189),
+    (140, 86, 75),
+];
+
+/// Records the closed loop to an MCAP file; attach it to the loop as its
+/// [`LoopObserver`], then call [`finish`](Self::finish).
+///
+/// ```no_run
+/// # fn demo(robot: sinew_models::Robot) -> Result<(), sinew_record::RecordError> {
+/// use sinew_record::{messages::RunInfo, Recorder, RecorderOptions};
+/// let mut rec = Recorder::create("run.mcap".as_ref(), robot, &RunInfo::default(), RecorderOptions::default())?;
+/// // run_loop_observed(…, &mut rec);
+/// rec.finish()?;
+/// # Ok(()) }
+/// ```
+///
+/// Recording allocates per step (message text and buffers; the loop's own
+/// code stays allocation-free); its cost is benchmarked (`cargo bench -p
+/// sinew-record`). A write error is kept and reported by `finish`.
+pub struct Recorder<M: KinematicModel> {
+    model: M,
+    path: PathBuf,
+    // Dropped after the writer.
+    _ctx: Arc<Context>,
+    writer: Option<McapWriterHandle<BufWriter<File>>>,
+    ch: Channels,
+    options: RecorderOptions,
+    run: Option<usize>,
+    scenario: String,
+    runs: usize,
+    steps: usize,
+    messages: usize,
+    error: Option<RecordError>,
+    buf: Vec<u8>,
+    poses: Vec<Pose>,
+    joint_names: Vec<String>,
+}
+
+fn point(p: &Vector3<f64>) -> Point3 {
+    Point3 {
+        x: p.x,
+        y: p.y,
+        z: p.z,
+    }
+}
+
+fn vec3(p: &Vector3<f64>) -> FxVector3 {
+    FxVector3 {
+        x: p.x,
+        y: p.y,
+        z: p.z,
+    }
+}
+
+fn quat(r: &UnitQuaternion<f64>) -> Quaternion {
+    Quaternion {
+        x: r.i,
+        y: r.j,
+        z: r.k,
+        w: r.w,
+    }
+}
+
+fn fx_pose(p: &Isometry3<f64>) -> FxPose {
+    FxPose {
+        position: Some(vec3(&p.translation.vector)),
+        orientation: Some(quat(&p.rotation)),
+    }
+}
+
+fn color(rgb: (u8, u8, u8), a: f64) -> Color {
+    Color {
+        r: rgb.0 as f64 / 255.0,
+        g: rgb.1 as f64 / 255.0,
+        b: rgb.2 as f64 / 255.0,
+        a,
+    }
+}
+
+fn stamp(ns: u64) -> Timestamp {
+    Timestamp::new((ns / 1_000_000_000) as u32, (ns % 1_000_000_000) as u32)
+}
+
+fn arr(p: &Vector3<f64>) -> [f64; 3] {
+    [p.x, p.y, p.z]
+}
+
+fn sphere(p: &Vector3<f64>, d: f64, c: Color) -> SpherePrimitive {
+    SpherePrimitive {
+        pose: Some(fx_pose(&Isometry3::translation(p.x, p.y, p.z))),
+        size: Some(FxVector3 { x: d, y: d, z: d }),
+        color: Some(c),
+    }
+}
+
+impl<M: KinematicModel> Recorder<M> {
+    /// Create `path` and write the metadata record `info` (configuration
+    /// text, command, scenario, solver, seed); `model` is the robot whose
+    /// backbone and tip are drawn (the nominal model).
+    pub fn create(
+        path: &Path,
+        model: M,
+        info: &RunInfo,
+        options: RecorderOptions,
+    ) -> Result<Self, RecordError> {
+        let file = File::create(path).map_err(|source| RecordError::Create {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        let mcap_err = |e: foxglove::FoxgloveError| RecordError::Mcap {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        };
+        let ctx = Context::new();
+        let writer = ctx
+            .mcap_writer_with_options(McapWriteOptions::new().library(format!(
+                "sinew {} (foxglove SDK)",
+                env!("CARGO_PKG_VERSION")
+            )))
+            .create(BufWriter::new(file))
+            .map_err(mcap_err)?;
+        writer
+            .write_metadata(METADATA_NAME, info.to_map())
+            .map_err(mcap_err)?;
+        let json = |topic: &'static str, schema: &str| -> Result<Json, RecordError> {
+            let channel = ctx
+                .channel_builder(topic)
+                .message_encoding("json")
+                .schema(foxglove::Schema::new(
+                    schema,
+                    "jsonschema",
+                    json_schema(schema).into_bytes(),
+                ))
+                .build_raw()
+                .map_err(mcap_err)?;
+            Ok(Json { channel })
+        };
+        let ch = Channels {
+            run: json(topics::RUN, "sinew.Run")?,
+            frames: json(topics::FRAMES, "sinew.LandmarkFrame")?,
+            raw: json(topics::TARGET_RAW, "sinew.RawTarget")?,
+            filtered: json(topics::TARGET_FILTERED, "sinew.FilteredTarget")?,
+            forecast: json(topics::FORECAST, "sinew.Forecast")?,
+            plan: json(topics::PLAN, "sinew.Plan")?,
+            step: json(topics::STEP, "sinew.Step")?,
+            command: ctx.channel_builder(topics::COMMAND).build(),
+            measured: ctx.channel_builder(topics::MEASURED).build(),
+            backbone: ctx.channel_builder(topics::BACKBONE).build(),
+            target_scene: ctx.channel_builder(topics::TARGET_SCENE).build(),
+            camera_scene: ctx.channel_builder(topics::CAMERA_SCENE).build(),
+            tf: ctx.channel_builder(topics::TF).build(),
+        };
+        let joint_names = (0..model.segment_count())
+            .flat_map(|s| [format!("segment{s}.theta_x"), format!("segment{s}.theta_y")])
+            .collect();
+        Ok(Recorder {
+            model,
+            path: path.to_path_buf(),
+            _ctx: ctx,
+            writer: Some(writer),
+            ch,
+            options: RecorderOptions {
+                backbone_samples: options.backbone_samples.max(1),
+                ..options
+            },
+            run: None,
+            scenario: String::new(),
+            runs: 0,
+            steps: 0,
+            messages: 0,
+            error: None,
+            buf: Vec::with_capacity(4096),
+            poses: Vec::new(),
+            joint_names,
+        })
+    }
+
+    /// Close the file; the first error met while recording, if any.
+    pub fn finish(mut self) -> Result<RecordSummary, RecordError> {
+        if let Some(w) = self.writer.take() {
+            if let Err(e) = w.close() {
+                self.error.get_or_insert(RecordError::Mcap {
+                    path: self.path.clone(),
+                    message: e.to_string(),
+                });
+            }
+        }
+        match self.error.take() {
+            Some(e) => Err(e),
+            None => Ok(RecordSummary {
+                path: self.path.clone(),
+                runs: self.runs,
+                steps: self.steps,
+                messages: self.messages,
+            }),
+        }
+    }
+
+    fn ns(&self, t: f64) -> u64 {
+        nanos(self.options.time_base_ns, t)
+    }
+
+    fn json<T: serde::Serialize>(
+        &mut self,
+        which: fn(&Channels) -> &Json,
+        topic: &'static str,
+        v: &T,
+        ns: u64,
+    ) {
+        self.buf.clear();
+        match serde_json::to_writer(&mut self.buf, v) {
+            Ok(()) => {
+                which(&self.ch)
+                    .channel
+                    .log_with_meta(&self.buf, PartialMetadata::with_log_time(ns));
+                self.messages += 1;
+            }
+            Err(e) => {
+                self.error.get_or_insert(RecordError::Encode {
+                    path: self.path.clone(),
+                    topic,
+                    message: e.to_string(),
+                });
+            }
+        }
+    }
+
+    fn joints(&self, q: &[f64], ns: u64) -> JointStates {
+        JointStates {
+            timestamp: Some(stamp(ns)),
+            joints: q
+                .iter()
+                .enumerate()
+                .map(|(i, v)| JointState {
+                    name: self
+                        .joint_names
+                        .get(i)
+                        .cloned()
+                        .unwrap_or_else(|| format!("q{i}")),
+                    position: Some(*v),
+                    ..Default::default()
+                })
+                .collect(),
+        }
+    }
+
+    /// The backbone as one line strip per segment (world frame), each
+    /// strip from the segment's base to its end.
+    fn backbone(&mut self, q: &[f64], ns: u64) -> SceneUpdate {
+        let n = self.options.backbone_samples;
+        let mut lines = Vec::new();
+        if self.model.backbone_poses(q, n, &mut self.poses).is_ok() {
+            for s in 0..self.model.segment_count() {
+                let pts = &self.poses[s * n..=(s + 1) * n];
+                lines.push(LinePrimitive {
+                    r#type: foxglove::messages::line_primitive::Type::LineStrip as i32,
+                    pose: Some(fx_pose(&Isometry3::identity())),
+                    thickness: 0.008,
+                    scale_invariant: false,
+                    points: pts.iter().map(|p| point(&p.translation.vector)).collect(),
+                    color: Some(color(SEGMENT_RGB[s % SEGMENT_RGB.len()], 1.0)),
+                    colors: Vec::new(),
+                    indices: Vec::new(),
+                });
+            }
+        }
+        SceneUpdate {
+            deletions: Vec::new(),
+            entities: vec![SceneEntity {
+                timestamp: Some(stamp(ns)),
+                frame_id: "world".into(),
+                id: "backbone".into(),
+                lines,
+                ..Default::default()
+            }],
+        }
+    }
+}
+
+impl<M: KinematicModel> LoopObserver for Recorder<M> {
+    fn scenario(&mut self, name: &str) {
+        self.scenario = name.to_string();
+    }
+
+    fn run_started(&mut self, s: &LoopSettings, q0: &[f64], steps: usize) {
+        let run = self.runs;
+        self.run = Some(run);
+        self.runs += 1;
+        let rec = RunRecord {
+            run,
+            scenario: self.scenario.clone(),
+            steps,
+            q0: q0.to_vec(),
+            dt: s.dt,
+            actuator_lag: s.actuator_lag,
+            warmup: s.warmup,
+            deadline: s.deadline,
+            terminal_tolerance: s.terminal_tolerance,
+            target_offset: arr(&s.target_offset),
+            time_offset: s.time_offset,
+        };
+        let ns = self.ns(s.time_offset);
+        self.json(|c| &c.run, topics::RUN, &rec, ns);
+    }
+
+    fn step(&mut self, v: &StepView<'_>) {
+        let run = self.run.unwrap_or(0);
+        let (k, t, dt) = (v.k, v.t, v.dt);
+        let ns0 = self.ns(t);
+        let ns1 = self.ns(t + dt);
+        // Frames as received (a frame a nanosecond after the previous one of
+        // the step keeps the channel's times strictly increasing).
+        for (i, f) in v.frames.iter().enumerate() {
+            let text = format!(
+                "{{\"run\":{run},\"k\":{k},\"frame\":{}}}",
+                sinew_io::landmarks::frame_json(f)
+            );
+            self.ch.frames.channel.log_with_meta(
+                text.as_bytes(),
+                PartialMetadata::with_log_time(ns0 + i as u64),
+            );
+            self.messages += 1;
+        }
+        let raw = RawTargetRecord {
+            run,
+            k,
+            t,
+            measurements: v
+                .raw_t
+                .iter()
+                .zip(v.raw_p)
+                .map(|(t, p)| RawMeasurement {
+                    t: *t,
+                    position: arr(p),
+                })
+                .collect(),
+        };
+        self.json(|c| &c.raw, topics::TARGET_RAW, &raw, ns0);
+        let palm = v.filtered.map(|s| {
+            let block = |r: usize| {
+                let mut out = [0.0; 9];
+                for i in 0..3 {
+                    for j in 0..3 {
+                        out[3 * i + j] = s.covariance[(r + i, r + j)];
+                    }
+                }
+                out
+            };
+            PalmState {
+                t: s.t,
+                position: arr(&s.position),
+                velocity: arr(&s.velocity),
+                position_covariance: block(0),
+                velocity_covariance: block(3),
+            }
+        });
+        let filtered = FilteredTargetRecord {
+            run,
+            k,
+            t,
+            target: palm.and(v.forecast.first().map(arr)),
+            palm,
+        };
+        self.json(|c| &c.filtered, topics::TARGET_FILTERED, &filtered, ns0);
+        let forecast = ForecastRecord {
+            run,
+            k,
+            t,
+            dt,
+            followed: v.filtered.is_some(),
+            points: v.forecast.iter().map(arr).collect(),
+        };
+        self.json(|c| &c.forecast, topics::FORECAST, &forecast, ns0);
+        let n = self.model.dof().max(1);
+        let nodes: Vec<Vec<f64>> = v.trajectory.chunks(n).map(|c| c.to_vec()).collect();
+        let tips = nodes
+            .iter()
+            .map(|q| {
+                self.model
+                    .tip_pose(q)
+                    .map(|p| arr(&p.translation.vector))
+                    .unwrap_or([f64::NAN; 3])
+            })
+            .collect();
+        let plan = PlanRecord {
+            run,
+            k,
+            t,
+            dt,
+            nodes,
+            tips,
+            report: v.report.map(|r| ReportRecord {
+                status: r.status.as_str().into(),
+                iterations: r.iterations,
+                qp_iterations: r.qp_iterations,
+                objective: r.objective,
+                terminal_error: r.terminal_error,
+                terminal_slack: r.terminal_slack,
+                stationarity: r.kkt.stationarity,
+                feasibility: r.kkt.feasibility,
+                complementarity: r.kkt.complementarity,
+                solve_time: r.solve_time.as_secs_f64(),
+                kept_previous: r.kept_previous,
+            }),
+        };
+        self.json(|c| &c.plan, topics::PLAN, &plan, ns0);
+        let l = v.log;
+        let step = StepRecord {
+            run,
+            k,
+            t,
+            dt,
+            q: v.q.to_vec(),
+            command: v.command.to_vec(),
+            measured: v.measured.to_vec(),
+            tip: arr(&l.tip),
+            target: arr(&l.target),
+            truth: l.truth.as_ref().map(arr),
+            plan_time: l.plan_time,
+            status: l.status.as_str().into(),
+            bend: l.bend.clone(),
+            frames: v.frames.len(),
+        };
+        self.json(|c| &c.step, topics::STEP, &step, ns1);
+        // Well-known schemas.
+        let cmd = self.joints(v.command, ns0);
+        self.ch.command.log_with_time(&cmd, ns0);
+        let meas = self.joints(v.measured, ns1);
+        self.ch.measured.log_with_time(&meas, ns1);
+        let bb = self.backbone(v.measured, ns1);
+        self.ch.backbone.log_with_time(&bb, ns1);
+        let mut spheres = Vec::new();
+        if v.filtered.is_some() {
+            if let Some(p) = v.forecast.first() {
+                spheres.push(sphere(p, 0.02, color((214, 39, 40), 0.9)));
+            }
+            for p in v.forecast.iter().skip(1) {
+                spheres.push(sphere(p, 0.008, color((255, 152, 150), 0.6)));
+            }
+        }
+        let raw_spheres = v
+            .raw_p
+            .iter()
+            .map(|p| sphere(p, 0.01, color((127, 127, 127), 0.8)))
+            .collect();
+        let truth_spheres = l
+            .truth
+            .iter()
+            .map(|p| sphere(p, 0.012, color((44, 160, 44), 0.8)))
+            .collect();
+        let entity = |id: &str, spheres: Vec<SpherePrimitive>| SceneEntity {
+            timestamp: Some(stamp(ns0)),
+            frame_id: "world".into(),
+            id: id.into(),
+            spheres,
+            ..Default::default()
+        };
+        let scene = SceneUpdate {
+            deletions: Vec::new(),
+            entities: vec![
+                entity("target+forecast", spheres),
+                entity("raw", raw_spheres),
+                entity("truth", truth_spheres),
+            ],
+        };
+        self.ch.target_scene.log_with_time(&scene, ns0);
+        // Camera axes (x red, y green, z blue; an arrow points along +x).
+        let axes = [
+            (UnitQuaternion::identity(), (214, 39, 40)),
+            (
+                UnitQuaternion::from_axis_angle(&Vector3::z_axis(), std::f64::consts::FRAC_PI_2),
+                (44, 160, 44),
+            ),
+            (
+                UnitQuaternion::from_axis_angle(&Vector3::y_axis(), -std::f64::consts::FRAC_PI_2),
+                (31, 119, 180),
+            ),
+        ];
+        let cam = SceneUpdate {
+            deletions: Vec::new(),
+            entities: vec![SceneEntity {
+                timestamp: Some(stamp(ns0)),
+                frame_id: "camera".into(),
+                id: "camera-axes".into(),
+                frame_locked: true,
+                arrows: axes
+                    .iter()
+                    .map(|(r, c)| ArrowPrimitive {
+                        pose: Some(FxPose {
+                            position: Some(FxVector3::default()),
+                            orientation: Some(quat(r)),
+                        }),
+                        shaft_length: 0.04,
+                        shaft_diameter: 0.003,
+                        head_length: 0.01,
+                        head_diameter: 0.008,
+                        color: Some(color(*c, 1.0)),
+                    })
+                    .collect(),
+                ..Default::default()
+            }],
+        };
+        self.ch.camera_scene.log_with_time(&cam, ns0);
+        let mut transforms = vec![FrameTransform {
+            timestamp: Some(stamp(ns0)),
+            parent_frame_id: "world".into(),
+            child_frame_id: "camera".into(),
+            translation: Some(vec3(&v.world_from_camera.translation.vector)),
+            rotation: Some(quat(&v.world_from_camera.rotation)),
+        }];
+        if let Ok(tip) = self.model.tip_pose(v.measured) {
+            transforms.push(FrameTransform {
+                timestamp: Some(stamp(ns1)),
+                parent_frame_id: "world".into(),
+                child_frame_id: "tip".into(),
+                translation: Some(vec3(&tip.translation.vector)),
+                rotation: Some(quat(&tip.rotation)),
+            });
+        }
+        self.ch
+            .tf
+            .log_with_time(&FrameTransforms { transforms }, ns1);
+        self.messages += 6;
+        self.steps += 1;
+    }
+
+    fn run_finished(&mut self, _steps_run: usize) {
+        self.run = None;
+    }
+}

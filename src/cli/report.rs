@@ -1,0 +1,3 @@
+pub fn run(_: &std::path::Path, _: &std::path::Path) -> super::CliResult {
+    Err("todo".into())
+}
