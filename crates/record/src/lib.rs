@@ -22,6 +22,7 @@
 //! log times are the loop's clock in ns plus [`RecorderOptions::time_base_ns`].
 #![warn(missing_docs)]
 
+pub mod figures;
 pub mod messages;
 mod reader;
 mod recorder;

@@ -139,6 +139,11 @@ pub struct Recorder<M: KinematicModel> {
     options: RecorderOptions,
     run: Option<usize>,
     scenario: String,
+    // Log clock: scenario time + `clock_base` [s]; a new scenario starts
+    // where the previous one ended (`clock_end`), so every channel's times
+    // strictly increase over a file of several scenarios.
+    clock_base: f64,
+    clock_end: f64,
     runs: usize,
     steps: usize,
     messages: usize,
@@ -277,6 +282,8 @@ impl<M: KinematicModel> Recorder<M> {
             },
             run: None,
             scenario: String::new(),
+            clock_base: 0.0,
+            clock_end: 0.0,
             runs: 0,
             steps: 0,
             messages: 0,
@@ -309,7 +316,7 @@ impl<M: KinematicModel> Recorder<M> {
     }
 
     fn ns(&self, t: f64) -> u64 {
-        nanos(self.options.time_base_ns, t)
+        nanos(self.options.time_base_ns, self.clock_base + t)
     }
 
     fn json<T: serde::Serialize>(
@@ -392,6 +399,7 @@ impl<M: KinematicModel> Recorder<M> {
 impl<M: KinematicModel> LoopObserver for Recorder<M> {
     fn scenario(&mut self, name: &str) {
         self.scenario = name.to_string();
+        self.clock_base = self.clock_end;
     }
 
     fn run_started(&mut self, s: &LoopSettings, q0: &[f64], steps: usize) {
@@ -634,6 +642,7 @@ impl<M: KinematicModel> LoopObserver for Recorder<M> {
             .log_with_time(&FrameTransforms { transforms }, ns1);
         self.messages += 6;
         self.steps += 1;
+        self.clock_end = self.clock_end.max(self.clock_base + t + dt);
     }
 
     fn run_finished(&mut self, _steps_run: usize) {
