@@ -309,6 +309,28 @@ fn simulate_records_every_channel_and_replay_reproduces_the_plans() {
         }
     }
     assert!(worst <= 1e-9, "replayed plan tips differ by {worst} m");
+
+    // The figures: Fig. 6, Fig. 7 and the snapshots per scenario, SVG and PNG.
+    let figs = dir.join("figures");
+    let listed = sinew(&["report", f, "--out", figs.to_str().unwrap()]);
+    for s in sim["scenarios"].as_array().unwrap() {
+        let name = s["name"].as_str().unwrap();
+        for kind in ["target", "tracking", "snapshots"] {
+            for ext in ["svg", "png"] {
+                let p = figs.join(format!("{name}-{kind}.{ext}"));
+                assert!(listed.contains(p.to_str().unwrap()), "{listed}");
+                let bytes = std::fs::read(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+                match ext {
+                    "png" => assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n", "{}", p.display()),
+                    _ => assert!(
+                        String::from_utf8_lossy(&bytes).contains("<polyline"),
+                        "{}",
+                        p.display()
+                    ),
+                }
+            }
+        }
+    }
     std::fs::remove_dir_all(&dir).ok();
 }
 

@@ -11,11 +11,7 @@ use sinew::record::{Recorder, RecorderOptions, Recording};
 use std::path::Path;
 
 /// A recorder of `robot`'s loop writing `path`.
-pub(crate) fn recorder(
-    path: &Path,
-    robot: &Robot,
-    info: RunInfo,
-) -> Result<Recorder<Robot>, String> {
+pub(crate) fn recorder(path: &Path, robot: &Robot, info: RunInfo) -> Result<Recorder, String> {
     Recorder::create(path, robot.clone(), &info, RecorderOptions::default())
         .map_err(|e| e.to_string())
 }

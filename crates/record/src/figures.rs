@@ -229,7 +229,17 @@ pub fn snapshots_svg<M: KinematicModel>(
             .margin(10)
             .x_label_area_size(40)
             .y_label_area_size(55)
-            .build_cartesian_2d(r(a), r(b))
+            .build_cartesian_2d(
+                {
+                    // Equal scales: widen the horizontal range to the
+                    // plotting area's aspect ratio.
+                    let (w, h) = panel.dim_in_pixel();
+                    let aspect = (w as f64 - 75.0) / (h as f64 - 85.0).max(1.0);
+                    let hw = half * aspect.max(1.0);
+                    (c[a] - hw)..(c[a] + hw)
+                },
+                r(b),
+            )
             .map_err(&e)?;
         chart
             .configure_mesh()

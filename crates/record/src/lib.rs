@@ -30,7 +30,7 @@ pub mod replay;
 mod schemas;
 
 pub use reader::{ReadError, Recording};
-pub use recorder::{RecordError, RecordSummary, Recorder, RecorderOptions};
+pub use recorder::{RecordError, RecordSummary, Recorder, RecorderOptions, SyncRecorder, WhenFull};
 
 /// The channels of a recording: topic, schema name, message encoding.
 pub mod topics {

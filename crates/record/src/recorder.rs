@@ -51,9 +51,23 @@ pub enum RecordError {
     },
 }
 
+/// What the loop does when the recorder's queue is full (the writer thread
+/// is behind).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum WhenFull {
+    /// Wait for room: nothing is lost (a simulation, a replay).
+    Block,
+    /// Drop the step's record and count it: the loop never waits (a live robot).
+    Drop,
+}
+
 /// Options of a [`Recorder`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RecorderOptions {
+    /// Steps the queue to the writer thread holds (≥ 1).
+    pub queue: usize,
+    /// What happens when it is full.
+    pub when_full: WhenFull,
     /// Log time of loop time 0 [ns since the Unix epoch]: 0 for a
     /// simulation, the wall clock at the start for a live run.
     pub time_base_ns: u64,
@@ -64,6 +78,8 @@ pub struct RecorderOptions {
 impl Default for RecorderOptions {
     fn default() -> Self {
         RecorderOptions {
+            queue: 256,
+            when_full: WhenFull::Block,
             time_base_ns: 0,
             backbone_samples: 16,
         }
@@ -81,6 +97,8 @@ pub struct RecordSummary {
     pub steps: usize,
     /// Messages written.
     pub messages: usize,
+    /// Steps not recorded because the queue was full ([`WhenFull::Drop`]).
+    pub dropped_steps: usize,
 }
 
 struct Json {
@@ -114,22 +132,12 @@ pub(crate) const SEGMENT_RGB: [(u8, u8, u8); 6] = [
     (140, 86, 75),
 ];
 
-/// Records the closed loop to an MCAP file; attach it to the loop as its
-/// [`LoopObserver`], then call [`finish`](Self::finish).
-///
-/// ```no_run
-/// # fn demo(robot: sinew_models::Robot) -> Result<(), sinew_record::RecordError> {
-/// use sinew_record::{messages::RunInfo, Recorder, RecorderOptions};
-/// let mut rec = Recorder::create("run.mcap".as_ref(), robot, &RunInfo::default(), RecorderOptions::default())?;
-/// // run_loop_observed(…, &mut rec);
-/// rec.finish()?;
-/// # Ok(()) }
-/// ```
-///
-/// Recording allocates per step (message text and buffers; the loop's own
-/// code stays allocation-free); its cost is benchmarked (`cargo bench -p
-/// sinew-record`). A write error is kept and reported by `finish`.
-pub struct Recorder<M: KinematicModel> {
+/// Records the closed loop to an MCAP file in the calling thread: every
+/// step is encoded and written inside [`LoopObserver::step`]. The loop
+/// should use [`Recorder`], which does this work on its own thread; this
+/// type is what that thread runs (and what the benchmark measures). A write
+/// error is kept and reported by [`finish`](Self::finish).
+pub struct SyncRecorder<M: KinematicModel> {
     model: M,
     path: PathBuf,
     // Dropped after the writer.
@@ -210,7 +218,7 @@ fn sphere(p: &Vector3<f64>, d: f64, c: Color) -> SpherePrimitive {
     }
 }
 
-impl<M: KinematicModel> Recorder<M> {
+impl<M: KinematicModel> SyncRecorder<M> {
     /// Create `path` and write the metadata record `info` (configuration
     /// text, command, scenario, solver, seed); `model` is the robot whose
     /// backbone and tip are drawn (the nominal model).
@@ -270,7 +278,7 @@ impl<M: KinematicModel> Recorder<M> {
         let joint_names = (0..model.segment_count())
             .flat_map(|s| [format!("segment{s}.theta_x"), format!("segment{s}.theta_y")])
             .collect();
-        Ok(Recorder {
+        Ok(SyncRecorder {
             model,
             path: path.to_path_buf(),
             _ctx: ctx,
@@ -311,6 +319,7 @@ impl<M: KinematicModel> Recorder<M> {
                 runs: self.runs,
                 steps: self.steps,
                 messages: self.messages,
+                dropped_steps: 0,
             }),
         }
     }
@@ -396,7 +405,7 @@ impl<M: KinematicModel> Recorder<M> {
     }
 }
 
-impl<M: KinematicModel> LoopObserver for Recorder<M> {
+impl<M: KinematicModel> LoopObserver for SyncRecorder<M> {
     fn scenario(&mut self, name: &str) {
         self.scenario = name.to_string();
         self.clock_base = self.clock_end;
@@ -647,5 +656,234 @@ impl<M: KinematicModel> LoopObserver for Recorder<M> {
 
     fn run_finished(&mut self, _steps_run: usize) {
         self.run = None;
+    }
+}
+
+/// An owned copy of a [`StepView`], sent to the writer thread.
+#[derive(Debug, Clone, Default)]
+struct Snapshot {
+    k: usize,
+    t: f64,
+    dt: f64,
+    q: Vec<f64>,
+    wc: Isometry3<f64>,
+    frames: Vec<sinew_io::landmarks::Frame>,
+    raw_t: Vec<f64>,
+    raw_p: Vec<Vector3<f64>>,
+    filtered: Option<sinew_core::estimator::TargetState>,
+    forecast: Vec<Vector3<f64>>,
+    trajectory: Vec<f64>,
+    report: Option<sinew_core::planner::PlanReport>,
+    command: Vec<f64>,
+    measured: Vec<f64>,
+    log: Option<sinew_sim::StepLog>,
+}
+
+impl Snapshot {
+    /// Copy `v` in, reusing this snapshot's buffers.
+    fn fill(&mut self, v: &StepView<'_>) {
+        self.k = v.k;
+        self.t = v.t;
+        self.dt = v.dt;
+        self.q.clone_from_slice_or_extend(v.q);
+        self.wc = *v.world_from_camera;
+        self.frames.clear();
+        self.frames.extend_from_slice(v.frames);
+        self.raw_t.clone_from_slice_or_extend(v.raw_t);
+        self.raw_p.clone_from_slice_or_extend(v.raw_p);
+        self.filtered = v.filtered.copied();
+        self.forecast.clone_from_slice_or_extend(v.forecast);
+        self.trajectory.clone_from_slice_or_extend(v.trajectory);
+        match (&mut self.report, v.report) {
+            (Some(a), Some(b)) => a.clone_from(b),
+            (a, b) => *a = b.cloned(),
+        }
+        self.command.clone_from_slice_or_extend(v.command);
+        self.measured.clone_from_slice_or_extend(v.measured);
+        match (&mut self.log, v.log) {
+            (Some(a), b) => a.clone_from(b),
+            (a, b) => *a = Some(b.clone()),
+        }
+    }
+}
+
+trait Refill<T: Clone> {
+    fn clone_from_slice_or_extend(&mut self, src: &[T]);
+}
+
+impl<T: Clone> Refill<T> for Vec<T> {
+    fn clone_from_slice_or_extend(&mut self, src: &[T]) {
+        self.clear();
+        self.extend_from_slice(src);
+    }
+}
+
+enum ToWriter {
+    Scenario(String),
+    RunStarted(LoopSettings, Vec<f64>, usize),
+    Step(Box<Snapshot>),
+    RunFinished(usize),
+}
+
+/// Records the closed loop to an MCAP file; attach it to the loop as its
+/// [`LoopObserver`], then call [`finish`](Self::finish). The loop only
+/// copies each step into a recycled buffer and queues it (bounded,
+/// [`RecorderOptions::queue`]); a thread encodes and writes
+/// ([`SyncRecorder`]). With [`WhenFull::Drop`] a slow disk never slows the
+/// loop: steps that find the queue full are dropped and counted.
+///
+/// ```no_run
+/// # fn demo(robot: sinew_models::Robot) -> Result<(), sinew_record::RecordError> {
+/// use sinew_record::{messages::RunInfo, Recorder, RecorderOptions};
+/// let mut rec = Recorder::create("run.mcap".as_ref(), robot, &RunInfo::default(), RecorderOptions::default())?;
+/// // run_loop_observed(…, &mut rec);
+/// let summary = rec.finish()?;
+/// # Ok(()) }
+/// ```
+pub struct Recorder {
+    tx: Option<std::sync::mpsc::SyncSender<ToWriter>>,
+    free: std::sync::mpsc::Receiver<Box<Snapshot>>,
+    thread: Option<std::thread::JoinHandle<Result<RecordSummary, RecordError>>>,
+    when_full: WhenFull,
+    dropped: usize,
+    path: PathBuf,
+}
+
+impl Recorder {
+    /// Create `path` and write the metadata record `info`; `model` is the
+    /// robot whose backbone and tip are drawn (the nominal model). Errors
+    /// creating the file are returned here.
+    pub fn create<M: KinematicModel + Send + 'static>(
+        path: &Path,
+        model: M,
+        info: &RunInfo,
+        options: RecorderOptions,
+    ) -> Result<Self, RecordError> {
+        let mut writer = SyncRecorder::create(path, model, info, options)?;
+        let queue = options.queue.max(1);
+        let (tx, rx) = std::sync::mpsc::sync_channel::<ToWriter>(queue);
+        let (free_tx, free) = std::sync::mpsc::sync_channel::<Box<Snapshot>>(queue + 2);
+        // Buffers allocated up front, recycled by the writer.
+        for _ in 0..queue.min(8) {
+            let _ = free_tx.try_send(Box::default());
+        }
+        let thread = std::thread::Builder::new()
+            .name("sinew-recorder".into())
+            .spawn(move || {
+                for m in rx {
+                    match m {
+                        ToWriter::Scenario(name) => writer.scenario(&name),
+                        ToWriter::RunStarted(s, q0, n) => writer.run_started(&s, &q0, n),
+                        ToWriter::Step(snap) => {
+                            if let Some(log) = &snap.log {
+                                writer.step(&StepView {
+                                    k: snap.k,
+                                    t: snap.t,
+                                    dt: snap.dt,
+                                    q: &snap.q,
+                                    world_from_camera: &snap.wc,
+                                    frames: &snap.frames,
+                                    raw_t: &snap.raw_t,
+                                    raw_p: &snap.raw_p,
+                                    filtered: snap.filtered.as_ref(),
+                                    forecast: &snap.forecast,
+                                    trajectory: &snap.trajectory,
+                                    report: snap.report.as_ref(),
+                                    command: &snap.command,
+                                    measured: &snap.measured,
+                                    log,
+                                });
+                            }
+                            let _ = free_tx.try_send(snap);
+                        }
+                        ToWriter::RunFinished(n) => writer.run_finished(n),
+                    }
+                }
+                writer.finish()
+            })
+            .map_err(|source| RecordError::Create {
+                path: path.to_path_buf(),
+                source,
+            })?;
+        Ok(Recorder {
+            tx: Some(tx),
+            free,
+            thread: Some(thread),
+            when_full: options.when_full,
+            dropped: 0,
+            path: path.to_path_buf(),
+        })
+    }
+
+    /// Steps dropped so far (queue full with [`WhenFull::Drop`]).
+    pub fn dropped_steps(&self) -> usize {
+        self.dropped
+    }
+
+    fn send(&mut self, m: ToWriter) -> Option<ToWriter> {
+        let tx = self.tx.as_ref()?;
+        match self.when_full {
+            WhenFull::Block => tx.send(m).err().map(|e| e.0),
+            WhenFull::Drop => match tx.try_send(m) {
+                Ok(()) => None,
+                Err(std::sync::mpsc::TrySendError::Full(m))
+                | Err(std::sync::mpsc::TrySendError::Disconnected(m)) => Some(m),
+            },
+        }
+    }
+
+    /// Wait for the writer to write everything queued and close the file;
+    /// the first error met while recording, if any.
+    pub fn finish(mut self) -> Result<RecordSummary, RecordError> {
+        self.tx = None;
+        let dropped = self.dropped;
+        match self.thread.take().map(|h| h.join()) {
+            Some(Ok(r)) => r.map(|s| RecordSummary {
+                dropped_steps: dropped,
+                ..s
+            }),
+            _ => Err(RecordError::Mcap {
+                path: self.path.clone(),
+                message: "the writer thread panicked".into(),
+            }),
+        }
+    }
+}
+
+impl Drop for Recorder {
+    fn drop(&mut self) {
+        self.tx = None;
+        if let Some(h) = self.thread.take() {
+            let _ = h.join();
+        }
+    }
+}
+
+impl LoopObserver for Recorder {
+    fn scenario(&mut self, name: &str) {
+        // (Control messages always wait: they are rare and tiny.)
+        if let Some(tx) = &self.tx {
+            let _ = tx.send(ToWriter::Scenario(name.to_string()));
+        }
+    }
+
+    fn run_started(&mut self, s: &LoopSettings, q0: &[f64], steps: usize) {
+        if let Some(tx) = &self.tx {
+            let _ = tx.send(ToWriter::RunStarted(s.clone(), q0.to_vec(), steps));
+        }
+    }
+
+    fn step(&mut self, v: &StepView<'_>) {
+        let mut snap = self.free.try_recv().unwrap_or_default();
+        snap.fill(v);
+        if self.send(ToWriter::Step(snap)).is_some() {
+            self.dropped += 1;
+        }
+    }
+
+    fn run_finished(&mut self, n: usize) {
+        if let Some(tx) = &self.tx {
+            let _ = tx.send(ToWriter::RunFinished(n));
+        }
     }
 }
