@@ -144,30 +144,36 @@ pub fn snapshots_svg<M: KinematicModel>(
             .map_err(&e)?;
         let to3 = |p: &Vector3<f64>| -> Pt { (p.x, p.z, p.y) };
         let lab = ("sans-serif", 17).into_font().color(&BLACK);
+        // Each axis name beside the middle of the edge plotters ticks.
         for (text, at) in [
-            ("x [m]", (c.x + half * 1.05, c.z - half, c.y - half)),
-            ("z [m]", (c.x - half, c.z + half * 1.05, c.y - half)),
-            ("y [m]", (c.x - half, c.z - half, c.y + half * 1.05)),
+            ("x [m]", (c.x, c.z - half, c.y + half * 1.3)),
+            ("y [m]", (c.x + half * 1.3, c.z - half, c.y)),
+            ("z [m]", (c.x - half, c.z + half * 1.08, c.y + half)),
         ] {
             chart
                 .draw_series(std::iter::once(Text::new(text, at, lab.clone())))
                 .map_err(&e)?;
         }
+        chart
+            .draw_series(LineSeries::new(path.iter().map(to3), BLACK.stroke_width(1)))
+            .map_err(&e)?
+            .label("target path (filtered, the planner's)")
+            .legend(|(x, y)| PathElement::new([(x, y), (x + 20, y)], BLACK.stroke_width(1)));
         if truth.len() > 1 {
             chart
                 .draw_series(LineSeries::new(
                     truth.iter().map(to3),
-                    RGBColor(150, 150, 150).stroke_width(1),
+                    RGBColor(140, 140, 140).mix(0.8).stroke_width(3),
                 ))
                 .map_err(&e)?
                 .label("true target path")
-                .legend(|(x, y)| PathElement::new([(x, y), (x + 20, y)], RGBColor(150, 150, 150)));
+                .legend(|(x, y)| {
+                    PathElement::new(
+                        [(x, y), (x + 20, y)],
+                        RGBColor(140, 140, 140).stroke_width(3),
+                    )
+                });
         }
-        chart
-            .draw_series(LineSeries::new(path.iter().map(to3), BLACK.stroke_width(2)))
-            .map_err(&e)?
-            .label("target path (planner's)")
-            .legend(|(x, y)| PathElement::new([(x, y), (x + 20, y)], BLACK.stroke_width(2)));
         for (j, (shape, s)) in shapes.iter().zip(snapshots).enumerate() {
             for (g, seg) in shape.iter().enumerate() {
                 let (r8, g8, b8) = SEGMENT_RGB[g % SEGMENT_RGB.len()];
@@ -250,17 +256,17 @@ pub fn snapshots_svg<M: KinematicModel>(
             .draw()
             .map_err(&e)?;
         let to2 = move |p: &Vector3<f64>| (p[a], p[b]);
+        chart
+            .draw_series(LineSeries::new(path.iter().map(to2), BLACK.stroke_width(1)))
+            .map_err(&e)?;
         if truth.len() > 1 {
             chart
                 .draw_series(LineSeries::new(
                     truth.iter().map(to2),
-                    RGBColor(150, 150, 150).stroke_width(1),
+                    RGBColor(140, 140, 140).mix(0.8).stroke_width(3),
                 ))
                 .map_err(&e)?;
         }
-        chart
-            .draw_series(LineSeries::new(path.iter().map(to2), BLACK.stroke_width(2)))
-            .map_err(&e)?;
         for (j, (shape, s)) in shapes.iter().zip(snapshots).enumerate() {
             for (g, seg) in shape.iter().enumerate() {
                 let (r8, g8, b8) = SEGMENT_RGB[g % SEGMENT_RGB.len()];
