@@ -269,7 +269,7 @@ pub struct StepView<'a> {
 /// not block the loop for long; a slow consumer should queue and drop.
 pub trait LoopObserver {
     /// The runs that follow belong to scenario `name` (called by
-    /// [`run_observed`](crate::scenarios::run_observed); a live run may not).
+    /// `sinew_sim::run_observed`; a live run may not).
     fn scenario(&mut self, _name: &str) {}
     /// A run of `steps` steps starts from the measured configuration `q0`.
     fn run_started(&mut self, _settings: &LoopSettings, _q0: &[f64], _steps: usize) {}
