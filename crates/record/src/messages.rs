@@ -4,8 +4,22 @@
 //! `run` numbers the runs of the loop in the file (0, 1, …), `k` the step
 //! within a run.
 
-use serde::{Deserialize, Serialize};
+use serde::{Deserialize, Deserializer, Serialize};
 use std::collections::BTreeMap;
+
+// JSON has no NaN: serde_json writes a NaN (a value the model could not
+// evaluate) as `null`; these read it back as NaN.
+fn nan_vec<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<f64>, D::Error> {
+    let v: Vec<Option<f64>> = Deserialize::deserialize(d)?;
+    Ok(v.into_iter().map(|x| x.unwrap_or(f64::NAN)).collect())
+}
+
+fn nan_points<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<[f64; 3]>, D::Error> {
+    let v: Vec<[Option<f64>; 3]> = Deserialize::deserialize(d)?;
+    Ok(v.into_iter()
+        .map(|p| p.map(|x| x.unwrap_or(f64::NAN)))
+        .collect())
+}
 
 /// One run of the loop: its settings and where it started.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -156,7 +170,9 @@ pub struct PlanRecord {
     pub dt: f64,
     /// Nodes 0 … T, each the configuration [rad].
     pub nodes: Vec<Vec<f64>>,
-    /// Tip position of every node (nominal model) [m, world].
+    /// Tip position of every node (nominal model; NaN where it could not be
+    /// evaluated) [m, world].
+    #[serde(deserialize_with = "nan_points")]
     pub tips: Vec<[f64; 3]>,
     /// The report; `None` when the window was rejected and nothing was planned.
     pub report: Option<ReportRecord>,
@@ -189,7 +205,8 @@ pub struct StepRecord {
     pub plan_time: f64,
     /// Plan status name.
     pub status: String,
-    /// Bending angle of every segment at `t + dt` [rad].
+    /// Bending angle of every segment at `t + dt` [rad] (NaN: not evaluated).
+    #[serde(deserialize_with = "nan_vec")]
     pub bend: Vec<f64>,
     /// Frames received this step.
     pub frames: usize,
@@ -256,5 +273,58 @@ impl RunInfo {
             seed: m.get("seed").and_then(|v| v.parse().ok()),
             duration_scale: m.get("duration_scale").and_then(|v| v.parse().ok()),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_nan_survives_the_json_round_trip_as_nan() {
+        let s = StepRecord {
+            run: 0,
+            k: 1,
+            t: 0.1,
+            dt: 0.05,
+            q: vec![0.1, -0.2],
+            command: vec![0.1, -0.2],
+            measured: vec![0.1 + 1e-17, -0.2],
+            tip: [0.0, 0.1, 0.5],
+            target: [0.0, 0.1, 0.5],
+            truth: None,
+            plan_time: 1e-3,
+            status: "converged".into(),
+            bend: vec![0.3, f64::NAN],
+            frames: 1,
+        };
+        let text = serde_json::to_string(&s).unwrap();
+        let back: StepRecord = serde_json::from_str(&text).unwrap();
+        assert_eq!(back.bend[0], 0.3);
+        assert!(back.bend[1].is_nan());
+        // Every other number bit for bit.
+        assert_eq!(back.measured, s.measured);
+        assert_eq!(back.t.to_bits(), s.t.to_bits());
+    }
+
+    #[test]
+    fn run_info_round_trips_through_metadata() {
+        let i = RunInfo {
+            command: "replay".into(),
+            replayed: "simulate".into(),
+            config_path: "examples/paper.toml".into(),
+            config_toml: "[robot]\n".into(),
+            scenario: "all".into(),
+            solver: "stage".into(),
+            seed: Some(7),
+            duration_scale: Some(0.1),
+        };
+        assert_eq!(RunInfo::from_map(&i.to_map()), i);
+        assert!(i.simulated());
+        let live = RunInfo {
+            command: "run".into(),
+            ..Default::default()
+        };
+        assert!(!live.simulated());
     }
 }

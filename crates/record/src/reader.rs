@@ -142,3 +142,27 @@ impl Recording {
         self.steps.iter().filter(move |s| s.run == run)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn bad_files_are_typed_errors_naming_the_file() {
+        let path = Path::new("x.mcap");
+        // An MCAP file with no sinew metadata (written by the mcap crate).
+        let mut empty = std::io::Cursor::new(Vec::new());
+        mcap::Writer::new(&mut empty).unwrap().finish().unwrap();
+        let cases: [(&[u8], &str); 3] = [
+            (b"", "not a readable MCAP file"),
+            (b"\x89MCAP0\r\n truncated", "not a readable MCAP file"),
+            (empty.get_ref(), "no 'sinew' metadata record"),
+        ];
+        for (bytes, want) in cases {
+            let e = Recording::from_bytes(bytes, path).unwrap_err().to_string();
+            assert!(e.starts_with("x.mcap: ") && e.contains(want), "{e}");
+        }
+        let e = Recording::open(Path::new("/nonexistent/x.mcap")).unwrap_err();
+        assert!(matches!(e, ReadError::Io { .. }), "{e}");
+    }
+}
