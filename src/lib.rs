@@ -14,12 +14,14 @@
 //! - [`sim`]: the closed loop and the simulator;
 //! - [`hardware`]: tendon motors (Dynamixel Protocol 2.0, a virtual chain)
 //!   and the safety supervisor of a live run.
+//! - [`record`]: MCAP recordings of the loop (Foxglove schemas), replay.
 #![warn(missing_docs)]
 
 pub use sinew_core as core;
 pub use sinew_hardware as hardware;
 pub use sinew_io as io;
 pub use sinew_models as models;
+pub use sinew_record as record;
 pub use sinew_sim as sim;
 pub use sinew_solvers as solvers;
 pub use sinew_vision as vision;

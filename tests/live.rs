@@ -145,6 +145,7 @@ fn udp_stream_drives_the_virtual_chain_and_stops_cleanly() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let port = free_port();
     let log = tmp("udp.jsonl");
+    let mcap = tmp("udp.mcap");
     let sender = replay(port, 120, Duration::from_millis(800), same);
     let out = sinew(&[
         "run",
@@ -158,6 +159,8 @@ fn udp_stream_drives_the_virtual_chain_and_stops_cleanly() {
         "--json",
         "--log",
         log.to_str().unwrap(),
+        "--record",
+        mcap.to_str().unwrap(),
     ]);
     let sent = sender.join().unwrap();
     assert!(
@@ -198,6 +201,23 @@ fn udp_stream_drives_the_virtual_chain_and_stops_cleanly() {
         .filter_map(|x| x["tip_error"].as_f64())
         .fold(f64::INFINITY, f64::min);
     assert!(best < 0.05, "closest tip error {best} m");
+    // The recording holds every loop step not dropped by its queue, one
+    // plan per recorded step, and says it came from `run`.
+    let rec = sinew::record::Recording::open(&mcap).unwrap();
+    assert_eq!(rec.info.command, "run");
+    let r = &s["recording"];
+    let (steps, dropped) = (
+        r["steps"].as_u64().unwrap() as usize,
+        r["dropped_steps"].as_u64().unwrap() as usize,
+    );
+    assert_eq!(
+        steps + dropped,
+        s["steps"].as_u64().unwrap() as usize,
+        "{s}"
+    );
+    assert_eq!(rec.steps.len(), steps);
+    assert_eq!(rec.plans.len(), steps);
+    assert!(steps >= 60, "{s}");
     // Clean stop: the last command is the rest pose (straight).
     let last = s["virtual_motors"][0]["present"].as_f64().unwrap();
     assert!(

@@ -23,7 +23,7 @@ use sinew::hardware::virtual_chain::{Fault, VirtualChain};
 use sinew::io::live::{CameraSpec, LiveSource, SourceStatus};
 use sinew::io::ports::CommandSink;
 use sinew::models::Robot;
-use sinew::sim::{run_loop_with, Accumulator, LoopHooks, LoopSettings, StepLog};
+use sinew::sim::{run_loop_with, Accumulator, LoopHooks, LoopSettings, NoObserver, StepLog};
 use sinew::vision::camera::camera_pose;
 use sinew::vision::intent::IntentPipeline;
 use std::cell::Cell;
@@ -56,6 +56,10 @@ pub struct RunArgs {
     /// Write one JSON line per control step here.
     #[arg(long)]
     pub log: Option<PathBuf>,
+    /// Record the run to this MCAP file (Foxglove schemas; a full queue
+    /// drops steps and counts them, the loop never waits for the disk).
+    #[arg(long)]
+    pub record: Option<PathBuf>,
     /// Print the summary as one JSON object.
     #[arg(long)]
     pub json: bool,
@@ -452,6 +456,40 @@ pub fn run(a: &RunArgs) -> CliResult {
     };
     let mut pipeline = IntentPipeline::new(camera, cfg.vision, cfg.estimator);
     let mut acc = Accumulator::default();
+    let mut recorder = match &a.record {
+        Some(path) => {
+            let info = sinew::record::messages::RunInfo {
+                command: "run".into(),
+                replayed: String::new(),
+                config_path: a.config.display().to_string(),
+                config_toml: std::fs::read_to_string(&a.config)
+                    .map_err(|e| format!("{}: {e}", a.config.display()))?,
+                scenario: "live".into(),
+                solver: planner.solver_name().to_string(),
+                seed: None,
+                duration_scale: None,
+            };
+            let since_epoch = std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .map(|d| d.as_nanos() as u64)
+                .unwrap_or(0);
+            let options = sinew::record::RecorderOptions {
+                when_full: sinew::record::WhenFull::Drop,
+                time_base_ns: since_epoch,
+                ..Default::default()
+            };
+            Some(
+                sinew::record::Recorder::create(path, robot.clone(), &info, options)
+                    .map_err(|e| e.to_string())?,
+            )
+        }
+        None => None,
+    };
+    let mut no_observer = NoObserver;
+    let observer: &mut dyn sinew::sim::LoopObserver = match recorder.as_mut() {
+        Some(r) => r,
+        None => &mut no_observer,
+    };
     source.start_clock();
     run_loop_with(
         &loop_settings,
@@ -463,7 +501,12 @@ pub fn run(a: &RunArgs) -> CliResult {
         usize::MAX,
         &mut acc,
         &mut hooks,
+        observer,
     );
+    let recorded = match recorder {
+        Some(r) => Some(r.finish().map_err(|e| e.to_string())?),
+        None => None,
+    };
     if hooks.tty {
         eprintln!();
     }
@@ -509,6 +552,12 @@ pub fn run(a: &RunArgs) -> CliResult {
     let st = &status;
     let summary = json!({
         "exit": reason.as_str(),
+        "recording": recorded.as_ref().map(|r| json!({
+            "path": r.path.display().to_string(),
+            "steps": r.steps,
+            "messages": r.messages,
+            "dropped_steps": r.dropped_steps,
+        })),
         "steps": loop_steps,
         "stop_steps": stop_steps,
         "seconds": loop_time,

@@ -25,7 +25,7 @@ pub mod scenarios;
 pub mod synth;
 
 pub use closed_loop::{
-    run_loop, run_loop_with, Accumulator, GroundTruth, LoopHooks, LoopSettings, ScenarioResult,
-    StepLog,
+    run_loop, run_loop_observed, run_loop_with, Accumulator, GroundTruth, LoopHooks, LoopObserver,
+    LoopSettings, NoObserver, ScenarioResult, StepLog, StepView,
 };
-pub use scenarios::{run, SimError};
+pub use scenarios::{run, run_observed, scenario_camera, simulation_planner, SimError};
