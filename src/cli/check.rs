@@ -7,8 +7,8 @@ use std::path::Path;
 pub fn run(path: &Path) -> CliResult {
     let cfg = load(path)?;
     let r = &cfg.robot;
-    println!("{}: valid", path.display());
-    println!(
+    outln!("{}: valid", path.display());
+    outln!(
         "robot {:?}: {} segments, {} configuration coordinates, backbone {:.4} m, convention {:?}",
         cfg.robot_name,
         r.segment_count(),
@@ -16,9 +16,9 @@ pub fn run(path: &Path) -> CliResult {
         r.backbone_length(),
         r.pcc().convention()
     );
-    println!("kind: {}", r.kind());
+    outln!("kind: {}", r.kind());
     for (i, s) in r.pcc().segment_specs().enumerate() {
-        println!(
+        outln!(
             "  segment {i}: L = {:.4} m, {} tendons, κmax = {:.3} 1/m (bend ≤ {:.1}°), travel ±{:.4} m, rate ≤ {:.3} rad/s",
             s.length,
             s.tendons.len(),
@@ -29,11 +29,11 @@ pub fn run(path: &Path) -> CliResult {
         );
     }
     match &cfg.camera {
-        Some(c) => println!(
+        Some(c) => outln!(
             "camera: {:?} mount, {}×{} px, fx = {:.1} px",
             c.mount, c.intrinsics.width, c.intrinsics.height, c.intrinsics.fx
         ),
-        None => println!("camera: none"),
+        None => outln!("camera: none"),
     }
     Ok(())
 }

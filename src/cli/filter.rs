@@ -57,7 +57,7 @@ pub fn run(config: &Path, landmarks: &Path, as_json: bool, out: Option<&Path>) -
         ));
     }
     for s in &reader.skipped {
-        eprintln!(
+        errln!(
             "warning: {}:{}: skipped: {}",
             landmarks.display(),
             s.line,
@@ -107,7 +107,7 @@ pub fn run(config: &Path, landmarks: &Path, as_json: bool, out: Option<&Path>) -
         )
         .map_err(|e| e.to_string())?;
         if !as_json {
-            println!("wrote {} and {}", path.display(), svg.display());
+            outln!("wrote {} and {}", path.display(), svg.display());
         }
     }
     if as_json {
@@ -122,12 +122,12 @@ pub fn run(config: &Path, landmarks: &Path, as_json: bool, out: Option<&Path>) -
             "skipped_lines": reader.skipped.len(),
             "tracks": pipeline.tracker.tracks.len(),
         });
-        println!(
+        outln!(
             "{}",
             serde_json::to_string_pretty(&v).map_err(|e| e.to_string())?
         );
     } else {
-        println!(
+        outln!(
             "{}: {} frames ({} without a hand), {} measurements rejected by the gate, {} lines skipped",
             landmarks.display(),
             counts.frames,
@@ -135,7 +135,7 @@ pub fn run(config: &Path, landmarks: &Path, as_json: bool, out: Option<&Path>) -
             counts.rejected,
             reader.skipped.len()
         );
-        print!("{}", table(&rs, &fs));
+        out!("{}", table(&rs, &fs));
     }
     Ok(())
 }

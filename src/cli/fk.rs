@@ -44,31 +44,31 @@ pub fn run(path: &Path, q: &str, as_json: bool) -> CliResult {
             "segments": planes.iter().map(|(k, b)| json!({"curvature": k, "bending_plane": b})).collect::<Vec<_>>(),
             "tendon_lengths": lengths,
         });
-        println!(
+        outln!(
             "{}",
             serde_json::to_string_pretty(&out).map_err(|e| e.to_string())?
         );
     } else {
-        println!(
+        outln!(
             "tip position [m]: ({:.6}, {:.6}, {:.6})",
             t[(0, 3)],
             t[(1, 3)],
             t[(2, 3)]
         );
-        println!("tip pose (world ← tip):");
+        outln!("tip pose (world ← tip):");
         for row in &rows {
-            println!(
+            outln!(
                 "  {:>10.6} {:>10.6} {:>10.6} {:>10.6}",
                 row[0], row[1], row[2], row[3]
             );
         }
-        println!(
+        outln!(
             "{:>8} {:>14} {:>16}  tendon lengths [m]",
             "segment", "κ [1/m]", "β [rad]"
         );
         for (i, ((k, b), l)) in planes.iter().zip(&lengths).enumerate() {
             let l: Vec<String> = l.iter().map(|v| format!("{v:.6}")).collect();
-            println!("{i:>8} {k:>14.6} {b:>16.6}  {}", l.join(" "));
+            outln!("{i:>8} {k:>14.6} {b:>16.6}  {}", l.join(" "));
         }
     }
     Ok(())

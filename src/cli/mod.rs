@@ -2,10 +2,56 @@
 //! output they share.
 
 use clap::{Parser, Subcommand};
+use std::io::Write;
 
 use sinew::io::Config;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
+
+/// The error message of a write to a closed standard output: the program
+/// ends quietly (as `cat` does, see [`main_with`]).
+pub(crate) const STDOUT_CLOSED: &str = "\u{0}standard output closed";
+
+/// Exit status when standard output was closed: 141 = 128 + SIGPIPE, what
+/// a shell reports for `cat` in the same place.
+pub(crate) const EXIT_STDOUT_CLOSED: u8 = 141;
+
+/// Write to standard output; a closed pipe becomes [`STDOUT_CLOSED`], any
+/// other failure an error naming standard output.
+pub(crate) fn write_stdout(args: std::fmt::Arguments, newline: bool) -> Result<(), String> {
+    let mut o = std::io::stdout().lock();
+    o.write_fmt(args)
+        .and_then(|_| if newline { o.write_all(b"\n") } else { Ok(()) })
+        .map_err(stdout_error)
+}
+
+fn stdout_error(e: std::io::Error) -> String {
+    if e.kind() == std::io::ErrorKind::BrokenPipe {
+        STDOUT_CLOSED.to_string()
+    } else {
+        format!("standard output: {e}")
+    }
+}
+
+/// `println!` that returns `Err` (with `?`) instead of panicking when
+/// standard output is closed or fails.
+macro_rules! outln {
+    () => { $crate::cli::write_stdout(format_args!(""), true)? };
+    ($($a:tt)*) => { $crate::cli::write_stdout(format_args!($($a)*), true)? };
+}
+
+/// `print!` that returns `Err` (with `?`) instead of panicking.
+macro_rules! out {
+    ($($a:tt)*) => { $crate::cli::write_stdout(format_args!($($a)*), false)? };
+}
+
+/// `eprintln!` that never panics (a closed standard error loses the message).
+macro_rules! errln {
+    ($($a:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stderr().lock(), $($a)*);
+    }};
+}
 
 pub mod check;
 pub mod filter;
@@ -153,10 +199,13 @@ pub fn main_with(cli: Cli) -> ExitCode {
             out.as_deref(),
         ),
     };
+    // (Buffered output still waiting: a closed pipe shows here.)
+    let result = result.and_then(|()| std::io::stdout().flush().map_err(stdout_error));
     match result {
         Ok(()) => ExitCode::SUCCESS,
+        Err(message) if message == STDOUT_CLOSED => ExitCode::from(EXIT_STDOUT_CLOSED),
         Err(message) => {
-            eprintln!("error: {message}");
+            errln!("error: {message}");
             ExitCode::from(2)
         }
     }

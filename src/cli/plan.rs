@@ -64,12 +64,12 @@ pub fn run(config: &Path, window: &Path, solver: Option<&str>, as_json: bool) ->
             "failure": failure(&report.status),
             "kkt": {"stationarity": report.kkt.stationarity, "feasibility": report.kkt.feasibility, "complementarity": report.kkt.complementarity},
         });
-        println!(
+        outln!(
             "{}",
             serde_json::to_string_pretty(&out).map_err(|e| e.to_string())?
         );
     } else {
-        println!(
+        outln!(
             "{}: {} after {} SQP iterations in {:.0} µs ({} backend)",
             window.display(),
             report.status.as_str(),
@@ -77,25 +77,25 @@ pub fn run(config: &Path, window: &Path, solver: Option<&str>, as_json: bool) ->
             report.solve_time.as_secs_f64() * 1e6,
             planner.solver_name()
         );
-        println!(
+        outln!(
             "objective {:.6e} = smooth {:.6e} + align {:.6e} + cont {:.6e}",
             report.objective,
             term("smooth"),
             term("align"),
             term("cont")
         );
-        println!(
+        outln!(
             "terminal error {:.4} m, slack {:.4} m",
             report.terminal_error, report.terminal_slack
         );
         let v = report.max_violation;
-        println!(
+        outln!(
             "max violation: curvature {:.1e} 1/m, travel {:.1e} m, rate {:.1e} rad/s",
             v.curvature, v.travel, v.rate
         );
         for (i, q) in nodes.iter().enumerate() {
             let q: Vec<String> = q.iter().map(|v| format!("{v:>9.5}")).collect();
-            println!("  node {i:>3}: {}", q.join(" "));
+            outln!("  node {i:>3}: {}", q.join(" "));
         }
     }
     Ok(())

@@ -28,22 +28,59 @@ pub fn scenario_json(r: &sinew::sim::ScenarioResult) -> serde_json::Value {
         "violations": r.violations,
         "relaxed_steps": r.relaxed_steps,
         "deadline_misses": r.deadline_misses,
+        "worst_deadline_ratio": r.worst_deadline_ratio,
         "dropped_frames": r.dropped_frames,
         "filter": filter,
     })
 }
 
-pub fn write_scenario(dir: &Path, r: &sinew::sim::ScenarioResult) -> CliResult {
-    std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
-    let mut csv =
-        String::from("t,tip_x,tip_y,tip_z,target_x,target_y,target_z,true_x,true_y,true_z,error_m");
-    let n = r.log.first().map_or(0, |l| l.q.len());
-    for i in 0..n {
-        csv.push_str(&format!(",q{i}"));
+/// The per-step CSV of a scenario (`DIR/NAME.csv`), written line by line as
+/// the loop runs (a [`StepSink`](sinew::sim::StepSink)): memory does not
+/// grow with the run. The first write error is kept and reported by
+/// `finish`; later steps are not written.
+pub struct CsvSteps {
+    path: std::path::PathBuf,
+    file: Option<std::io::BufWriter<std::fs::File>>,
+    error: Option<String>,
+    line: String,
+}
+
+impl CsvSteps {
+    /// Create `DIR/NAME.csv` with its header for a robot with `dof` coordinates.
+    pub fn create(dir: &Path, name: &str, dof: usize) -> Result<CsvSteps, String> {
+        use std::io::Write;
+        std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+        let path = dir.join(format!("{name}.csv"));
+        let err = |e: std::io::Error| format!("{}: {e}", path.display());
+        let mut file = std::io::BufWriter::new(std::fs::File::create(&path).map_err(err)?);
+        let mut header = String::from(
+            "t,tip_x,tip_y,tip_z,target_x,target_y,target_z,true_x,true_y,true_z,error_m",
+        );
+        for i in 0..dof {
+            header.push_str(&format!(",q{i}"));
+        }
+        header.push_str(",plan_time_us,status\n");
+        file.write_all(header.as_bytes()).map_err(err)?;
+        Ok(CsvSteps {
+            path,
+            file: Some(file),
+            error: None,
+            line: String::new(),
+        })
     }
-    csv.push_str(",plan_time_us,status\n");
-    for l in &r.log {
-        csv.push_str(&format!(
+}
+
+impl sinew::sim::StepSink for CsvSteps {
+    fn step(&mut self, l: &sinew::sim::StepLog) {
+        use std::fmt::Write as _;
+        use std::io::Write as _;
+        let Some(file) = self.file.as_mut() else {
+            return;
+        };
+        let line = &mut self.line;
+        line.clear();
+        let _ = write!(
+            line,
             "{},{},{},{},{},{},{},{},{},{},{}",
             l.t,
             l.tip.x,
@@ -56,19 +93,37 @@ pub fn write_scenario(dir: &Path, r: &sinew::sim::ScenarioResult) -> CliResult {
             opt(l.truth.map(|p| p.y)),
             opt(l.truth.map(|p| p.z)),
             (l.tip - l.target).norm()
-        ));
+        );
         for q in &l.q {
-            csv.push_str(&format!(",{q}"));
+            let _ = write!(line, ",{q}");
         }
-        csv.push_str(&format!(",{},{}\n", l.plan_time * 1e6, l.status.as_str()));
+        let _ = writeln!(line, ",{},{}", l.plan_time * 1e6, l.status.as_str());
+        if let Err(e) = file.write_all(line.as_bytes()) {
+            self.error = Some(format!("{}: {e}", self.path.display()));
+            self.file = None;
+        }
     }
-    let path = dir.join(format!("{}.csv", r.name));
-    std::fs::write(&path, csv).map_err(|e| format!("{}: {e}", path.display()))?;
-    let t: Vec<f64> = r.log.iter().map(|l| l.t).collect();
-    let tip: Vec<_> = r.log.iter().map(|l| l.tip).collect();
-    let target: Vec<_> = r.log.iter().map(|l| l.target).collect();
-    let bend: Vec<Vec<f64>> = r.log.iter().map(|l| l.bend.clone()).collect();
-    let plan_us: Vec<f64> = r.log.iter().map(|l| l.plan_time * 1e6).collect();
+
+    fn finish(&mut self) -> Result<(), String> {
+        use std::io::Write as _;
+        if let Some(mut f) = self.file.take() {
+            if let Err(e) = f.flush() {
+                self.error = Some(format!("{}: {e}", self.path.display()));
+            }
+        }
+        self.error.take().map_or(Ok(()), Err)
+    }
+}
+
+/// The plots of a scenario (`DIR/NAME-tracking.svg`, `DIR/NAME-target.svg`)
+/// from its evenly spaced plot samples.
+pub fn write_plots(dir: &Path, r: &sinew::sim::ScenarioResult) -> CliResult {
+    std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+    let t: Vec<f64> = r.plot_log.iter().map(|l| l.t).collect();
+    let tip: Vec<_> = r.plot_log.iter().map(|l| l.tip).collect();
+    let target: Vec<_> = r.plot_log.iter().map(|l| l.target).collect();
+    let bend: Vec<Vec<f64>> = r.plot_log.iter().map(|l| l.bend.clone()).collect();
+    let plan_us: Vec<f64> = r.plot_log.iter().map(|l| l.plan_time * 1e6).collect();
     let rec = sinew::io::plot::Tracking {
         t: &t,
         tip: &tip,

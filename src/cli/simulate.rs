@@ -4,7 +4,8 @@ use super::{load, CliResult};
 use serde_json::json;
 use std::path::Path;
 
-use super::render::{scenario_json, write_scenario};
+use super::render::{scenario_json, write_plots, CsvSteps};
+use sinew::core::KinematicModel;
 
 pub fn run(
     config: &Path,
@@ -50,15 +51,30 @@ pub fn run(
             b.set_prefix(sc.name.clone());
             b.set_position(0);
         }
-        let r = sinew::sim::run(&cfg, sc, &solver, seed, scale, &mut |done, total| {
-            if let Some(b) = &bar {
-                b.set_length(total as u64);
-                b.set_position(done as u64);
-            }
-        })
+        let sink: Option<Box<dyn sinew::sim::StepSink>> = match out {
+            Some(dir) => Some(Box::new(CsvSteps::create(dir, &sc.name, cfg.robot.dof())?)),
+            None => None,
+        };
+        let (r, sink) = sinew::sim::run_with_sink(
+            &cfg,
+            sc,
+            &solver,
+            seed,
+            scale,
+            sink,
+            &mut |done, total| {
+                if let Some(b) = &bar {
+                    b.set_length(total as u64);
+                    b.set_position(done as u64);
+                }
+            },
+        )
         .map_err(|e| format!("{}: scenario {}: {e}", config.display(), sc.name))?;
+        if let Some(mut sink) = sink {
+            sink.finish()?;
+        }
         if let Some(dir) = out {
-            write_scenario(dir, &r)?;
+            write_plots(dir, &r)?;
         }
         results.push(r);
     }
@@ -67,7 +83,7 @@ pub fn run(
     }
     if as_json {
         let list: Vec<_> = results.iter().map(scenario_json).collect();
-        println!(
+        outln!(
             "{}",
             serde_json::to_string_pretty(
                 &json!({"solver": solver, "seed": seed, "scenarios": list})
@@ -76,13 +92,13 @@ pub fn run(
         );
         return Ok(());
     }
-    println!(
+    outln!(
         "sinew simulate {} — backend {solver}, seed {seed}",
         config.display()
     );
-    println!();
-    println!("Table II — tracking (errors after the warm-up, tip vs target at the same time)");
-    println!(
+    outln!();
+    outln!("Table II — tracking (errors after the warm-up, tip vs target at the same time)");
+    outln!(
         "{:<18} {:>6} {:>22} {:>20} {:>20} {:>7} {:>8} {:>5} {:>7} {:>7} {:>7}",
         "scenario",
         "steps",
@@ -97,7 +113,7 @@ pub fn run(
         "dropped"
     );
     for r in &results {
-        println!(
+        outln!(
             "{:<18} {:>6} {:>22} {:>20} {:>20} {:>7} {:>8} {:>5} {:>7} {:>7} {:>7}",
             r.name,
             r.steps,
@@ -115,8 +131,8 @@ pub fn run(
             r.dropped_frames
         );
     }
-    println!();
-    println!("Table I — velocity std of the target, raw → filtered [m/s] (reduction)");
+    outln!();
+    outln!("Table I — velocity std of the target, raw → filtered [m/s] (reduction)");
     for r in &results {
         if let Some((raw, f)) = &r.filter {
             let red = sinew::sim::metrics::reduction_pct(raw, f);
@@ -126,7 +142,7 @@ pub fn run(
                     raw[a].speed_std, f[a].speed_std, red[a].speed_std
                 )
             };
-            println!(
+            outln!(
                 "{:<18} x {:<26} y {:<26} z {:<26}",
                 r.name,
                 cell(0),

@@ -27,6 +27,6 @@ pub fn run(path: &Path, samples: usize, seed: u64, out: &Path) -> CliResult {
         &svg,
     )
     .map_err(|e| e.to_string())?;
-    println!("wrote {} and {}", csv.display(), svg.display());
+    outln!("wrote {} and {}", csv.display(), svg.display());
     Ok(())
 }

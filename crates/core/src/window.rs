@@ -119,6 +119,16 @@ fn nonneg(field: &str, v: &[f64]) -> Result<(), WindowError> {
     }
 }
 
+/// Smallest accepted node spacing `dt` [s] (a 10 kHz loop).
+pub const MIN_DT: f64 = 1e-4;
+/// Largest accepted node spacing `dt` [s].
+pub const MAX_DT: f64 = 10.0;
+/// Largest accepted magnitude of a configuration coordinate [rad] (far
+/// beyond any bending limit; bounds keep every derived number finite).
+pub const MAX_CONFIGURATION: f64 = 100.0;
+/// Largest accepted distance of a target from the world origin [m].
+pub const MAX_TARGET_DISTANCE: f64 = 1e3;
+
 impl Window {
     /// The horizon `T = targets.len() − 1`.
     pub fn horizon(&self) -> usize {
@@ -133,6 +143,15 @@ impl Window {
                 format!("must be a finite number > 0 [s], got {}", self.dt),
             ));
         }
+        if !(MIN_DT..=MAX_DT).contains(&self.dt) {
+            return Err(bad(
+                "dt",
+                format!(
+                    "must lie in [{MIN_DT}, {MAX_DT}] s (a control rate of 0.1 Hz to 10 kHz), got {}",
+                    self.dt
+                ),
+            ));
+        }
         for (name, q) in [("q_prev", &self.q_prev), ("q_current", &self.q_current)] {
             if q.len() != dof {
                 return Err(bad(
@@ -144,6 +163,15 @@ impl Window {
                 ));
             }
             finite(name, q)?;
+            if let Some(i) = q.iter().position(|v| v.abs() > MAX_CONFIGURATION) {
+                return Err(bad(
+                    format!("{name}[{i}]"),
+                    format!(
+                        "must lie in [-{MAX_CONFIGURATION}, {MAX_CONFIGURATION}] rad, got {}",
+                        q[i]
+                    ),
+                ));
+            }
         }
         if self.targets.len() < 2 {
             return Err(bad(
@@ -162,11 +190,26 @@ impl Window {
         {
             finite(&format!("targets[{i}]"), self.targets[i].as_slice())?;
         }
-        if !(self.terminal_tolerance.is_finite() && self.terminal_tolerance >= 0.0) {
+        if let Some(i) = self
+            .targets
+            .iter()
+            .position(|p| p.norm() > MAX_TARGET_DISTANCE)
+        {
+            return Err(bad(
+                format!("targets[{i}]"),
+                format!(
+                    "must lie within {MAX_TARGET_DISTANCE} m of the world origin, got {:?}",
+                    self.targets[i].as_slice()
+                ),
+            ));
+        }
+        if !(self.terminal_tolerance.is_finite()
+            && (0.0..=MAX_TARGET_DISTANCE).contains(&self.terminal_tolerance))
+        {
             return Err(bad(
                 "terminal_tolerance",
                 format!(
-                    "must be a finite number ≥ 0 [m], got {}",
+                    "must be a number in [0, {MAX_TARGET_DISTANCE}] [m], got {}",
                     self.terminal_tolerance
                 ),
             ));

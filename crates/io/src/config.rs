@@ -564,14 +564,15 @@ impl Config {
     pub fn from_str(text: &str, file: &Path) -> Result<Config, ConfigError> {
         let loc = Locator::new(file, text);
         let raw: RawFile = loc.parse()?;
+        let simulation = crate::scenario::simulation(&loc, &raw.simulation)?;
         Ok(Config {
             robot_name: raw.robot.name.clone().unwrap_or_else(|| "robot".into()),
             robot: robot(&loc, &raw.robot)?,
             camera: raw.camera.as_ref().map(|c| camera(&loc, c)).transpose()?,
             vision: vision(&loc, &raw.vision)?,
             estimator: estimator(&loc, &raw.estimator)?,
-            simulation: crate::scenario::simulation(&loc, &raw.simulation)?,
-            scenarios: crate::scenario::scenarios(&loc, &raw.scenario)?,
+            scenarios: crate::scenario::scenarios(&loc, &raw.scenario, simulation.control_rate)?,
+            simulation,
         })
     }
 

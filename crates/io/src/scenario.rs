@@ -124,6 +124,51 @@ pub struct Scenario {
     pub standoff: f64,
 }
 
+/// Smallest accepted control (and camera) rate [Hz].
+pub const MIN_CONTROL_RATE: f64 = 0.1;
+/// Largest accepted control (and camera) rate [Hz].
+pub const MAX_CONTROL_RATE: f64 = 1000.0;
+/// Largest accepted scenario duration [s] (per direction for `depth`).
+pub const MAX_DURATION: f64 = 1e6;
+/// Largest accepted number of control steps of one scenario (all its runs):
+/// 10⁸ steps (about five weeks of simulated time at 30 Hz). It bounds the
+/// run time; memory does not grow with the step count.
+pub const MAX_SCENARIO_STEPS: f64 = 1e8;
+/// Largest accepted camera latency [s].
+pub const MAX_LATENCY: f64 = 10.0;
+/// Largest accepted planning deadline [ms].
+pub const MAX_DEADLINE_MS: f64 = 60_000.0;
+
+impl Scenario {
+    /// Number of runs (directions of a `depth` scenario, else 1).
+    pub fn runs(&self) -> usize {
+        match self.motion {
+            Motion::Depth { directions, .. } => directions,
+            _ => 1,
+        }
+    }
+
+    /// Control steps of one run at `control_rate` [Hz] with the duration
+    /// scaled by `scale` (≤ 1): at least 2.
+    pub fn steps_per_run(&self, control_rate: f64, scale: f64) -> usize {
+        (self.duration * scale * control_rate).round().max(2.0) as usize
+    }
+
+    /// Check that the scenario's step count at `control_rate` stays within
+    /// [`MAX_SCENARIO_STEPS`]; the reason otherwise. `check` (through
+    /// config validation) and `simulate` both call this.
+    pub fn check_steps(&self, control_rate: f64) -> Result<(), String> {
+        let steps = (self.duration * control_rate).round().max(2.0) * self.runs() as f64;
+        if steps.is_finite() && steps <= MAX_SCENARIO_STEPS {
+            Ok(())
+        } else {
+            Err(format!(
+                "duration × control_rate × runs = {steps:.3e} control steps; at most {MAX_SCENARIO_STEPS:.0e} are accepted"
+            ))
+        }
+    }
+}
+
 /// Planner weights for the simulation.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SimWeights {
@@ -278,10 +323,18 @@ pub(crate) fn simulation(
     let get = |v: Option<f64>, key: &str, d: f64, bound: Bound| {
         bounded(loc, &span, format!("simulation.{key}"), v, d, bound)
     };
-    let pos = |v, key, d| get(v, key, d, POSITIVE);
     let nonneg = |v, key, d| get(v, key, d, NONNEG);
     let prob = |v, key, d| get(v, key, d, PROBABILITY);
-    s.control_rate = pos(r.control_rate, "control_rate", s.control_rate)?;
+    s.control_rate = get(
+        r.control_rate,
+        "control_rate",
+        s.control_rate,
+        (
+            MIN_CONTROL_RATE,
+            MAX_CONTROL_RATE,
+            "a rate in [0.1, 1000] Hz",
+        ),
+    )?;
     s.deadline = 1.0 / s.control_rate;
     if let Some(h) = r.horizon {
         s.horizon = usize::try_from(h)
@@ -311,7 +364,12 @@ pub(crate) fn simulation(
             }
         };
     }
-    s.deadline = pos(r.deadline_ms.map(|v| v * 1e-3), "deadline_ms", s.deadline)?;
+    s.deadline = get(
+        r.deadline_ms,
+        "deadline_ms",
+        s.deadline * 1e3,
+        (f64::MIN_POSITIVE, MAX_DEADLINE_MS, "a time in (0, 60000] ms"),
+    )? * 1e-3;
     s.actuator_lag = nonneg(r.actuator_lag, "actuator_lag", s.actuator_lag)?;
     s.model_mismatch = get(
         r.model_mismatch,
@@ -320,7 +378,12 @@ pub(crate) fn simulation(
         (-0.5, 0.5, "a fraction in [-0.5, 0.5]"),
     )?;
     s.warmup = nonneg(r.warmup, "warmup", s.warmup)?;
-    s.latency = nonneg(r.latency, "latency", s.latency)?;
+    s.latency = get(
+        r.latency,
+        "latency",
+        s.latency,
+        (0.0, MAX_LATENCY, "a time in [0, 10] s"),
+    )?;
     s.noise.pixel_std = nonneg(r.pixel_noise, "pixel_noise", s.noise.pixel_std)?;
     s.noise.width_jitter = nonneg(
         r.hand_width_jitter,
@@ -379,6 +442,7 @@ fn vec3(
 pub(crate) fn scenarios(
     loc: &Locator,
     raw: &[Spanned<RawScenario>],
+    control_rate: f64,
 ) -> Result<Vec<Scenario>, ConfigError> {
     let mut out: Vec<Scenario> = Vec::new();
     for (i, rs) in raw.iter().enumerate() {
@@ -396,7 +460,14 @@ pub(crate) fn scenarios(
                 ),
             ));
         }
-        let duration = pos(Some(r.duration), "duration", 1.0)?;
+        let duration = bounded(
+            loc,
+            &span,
+            key("duration"),
+            Some(r.duration),
+            1.0,
+            (f64::MIN_POSITIVE, MAX_DURATION, "a time in (0, 1e6] s"),
+        )?;
         let plane = match r.plane.as_deref() {
             None | Some("yz") => Plane::Yz,
             Some("xy") => Plane::Xy,
@@ -503,13 +574,17 @@ pub(crate) fn scenarios(
             0.0,
             (0.0, 2.0, "a distance in [0, 2] m"),
         )?;
-        out.push(Scenario {
+        let scenario = Scenario {
             name: r.name.clone(),
             motion,
             duration,
             camera,
             standoff,
-        });
+        };
+        scenario
+            .check_steps(control_rate)
+            .map_err(|reason| loc.invalid(span.clone(), key("duration"), reason))?;
+        out.push(scenario);
     }
     Ok(out)
 }

@@ -148,10 +148,11 @@ impl SolverOptions {
         }
         s.rti_iterations = self.rti_iterations;
         if let Some(ms) = self.time_budget_ms {
-            if !(ms.is_finite() && ms > 0.0) {
+            let max_ms = sinew_core::planner::MAX_TIME_BUDGET.as_secs_f64() * 1e3;
+            if !(ms.is_finite() && ms > 0.0 && ms <= max_ms) {
                 return Err((
                     "solver.time_budget_ms".into(),
-                    format!("must be a finite number > 0, got {ms}"),
+                    format!("must be a number in (0, {max_ms}] ms, got {ms}"),
                 ));
             }
             s.time_budget = Some(Duration::from_secs_f64(ms * 1e-3));

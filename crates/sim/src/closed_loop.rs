@@ -6,7 +6,9 @@
 //! run (camera stream, tendon hardware): [`run_loop`] takes the parts it is
 //! given.
 
-use crate::metrics::{motion_stats, AxisStats, MotionStats};
+use crate::metrics::{
+    AxisStats, Decimated, LogHistogram, MotionAccumulator, MotionStats, RunningStats,
+};
 use nalgebra::{Isometry3, Vector3};
 use sinew_core::estimator::Estimator;
 use sinew_core::planner::{PlanStatus, Planner};
@@ -70,18 +72,35 @@ pub struct StepLog {
     pub bend: Vec<f64>,
 }
 
-/// Per-step figures collected over one or more runs of the loop.
-#[derive(Debug, Clone, Default)]
+/// Where per-step logs go as they happen (a CSV file, a recording): the
+/// loop keeps none of them itself.
+pub trait StepSink {
+    /// One control step (called once per step, in order).
+    fn step(&mut self, log: &StepLog);
+    /// The end of the scenario: flush, and report the first error the sink
+    /// met (a sink does not stop the loop; it reports here). Default: `Ok`.
+    fn finish(&mut self) -> Result<(), String> {
+        Ok(())
+    }
+}
+
+/// Per-step figures collected over one or more runs of the loop, in
+/// constant memory: running statistics, a quantile histogram of the
+/// planning times, at most [`PLOT_SAMPLES`](crate::metrics::PLOT_SAMPLES) evenly spaced samples per plotted
+/// signal; every step's log goes to the [`StepSink`], when one is attached.
+#[derive(Default)]
 pub struct Accumulator {
-    errors: Vec<f64>,
-    true_errors: Vec<f64>,
-    times: Vec<f64>,
-    ang: Vec<f64>,
-    raw_t: Vec<f64>,
-    raw_p: Vec<Vector3<f64>>,
-    f_t: Vec<f64>,
-    f_p: Vec<Vector3<f64>>,
+    errors: RunningStats,
+    true_errors: RunningStats,
+    times: LogHistogram,
+    ang: RunningStats,
+    raw: Decimated<(f64, Vector3<f64>)>,
+    filtered: Decimated<(f64, Vector3<f64>)>,
+    plot_log: Decimated<StepLog>,
     run_stats: Vec<(MotionStats, MotionStats)>,
+    /// The step log being filled (reused: no allocation per step).
+    scratch: Option<StepLog>,
+    sink: Option<Box<dyn StepSink>>,
     /// Steps run.
     pub steps: usize,
     /// Steps with a limit violated (plant state or command).
@@ -90,12 +109,37 @@ pub struct Accumulator {
     pub relaxed_steps: usize,
     /// Steps whose planning exceeded the deadline.
     pub deadline_misses: usize,
+    /// Largest planning time as a multiple of the deadline.
+    pub worst_deadline_ratio: f64,
     /// Camera frames without a detection.
     pub dropped_frames: usize,
     /// Gate rejections in the filter.
     pub rejected: usize,
-    /// Per-step log.
-    pub log: Vec<StepLog>,
+}
+
+impl std::fmt::Debug for Accumulator {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Accumulator")
+            .field("steps", &self.steps)
+            .field("violations", &self.violations)
+            .field("sink", &self.sink.is_some())
+            .finish_non_exhaustive()
+    }
+}
+
+impl Accumulator {
+    /// An accumulator that hands every step's log to `sink` as it happens.
+    pub fn with_sink(sink: Box<dyn StepSink>) -> Self {
+        Accumulator {
+            sink: Some(sink),
+            ..Accumulator::default()
+        }
+    }
+
+    /// Take the sink back (e.g. to flush a file and see its error).
+    pub fn take_sink(&mut self) -> Option<Box<dyn StepSink>> {
+        self.sink.take()
+    }
 }
 
 /// Statistics of a scenario (Tables I and II).
@@ -105,7 +149,8 @@ pub struct ScenarioResult {
     pub name: String,
     /// Control steps.
     pub steps: usize,
-    /// Planning time median, p99, max [µs].
+    /// Planning time median, p99, max [µs] (median and p99 from a histogram
+    /// with 0.5 % bins, the maximum exact).
     pub plan_time_us: [f64; 3],
     /// Tip error against the filtered target: mean, RMS, max [cm] (`None`:
     /// no step after the warm-up).
@@ -123,39 +168,23 @@ pub struct ScenarioResult {
     pub relaxed_steps: usize,
     /// Steps whose planning exceeded the deadline.
     pub deadline_misses: usize,
+    /// Largest planning time as a multiple of the deadline.
+    pub worst_deadline_ratio: f64,
     /// Camera frames without a detection.
     pub dropped_frames: usize,
     /// Gate rejections in the filter.
     pub rejected: usize,
     /// Raw and filtered target statistics (Table I).
     pub filter: Option<(MotionStats, MotionStats)>,
-    /// Raw target samples (t, p) for plots.
+    /// Raw target samples (t, p) for plots: at most [`PLOT_SAMPLES`](crate::metrics::PLOT_SAMPLES),
+    /// evenly spaced.
     pub raw: Vec<(f64, Vector3<f64>)>,
-    /// Filtered target samples (t, p) for plots.
+    /// Filtered target samples (t, p) for plots: at most [`PLOT_SAMPLES`](crate::metrics::PLOT_SAMPLES),
+    /// evenly spaced.
     pub filtered: Vec<(f64, Vector3<f64>)>,
-    /// Per-step log.
-    pub log: Vec<StepLog>,
-}
-
-fn stats3(v: &[f64]) -> Option<[f64; 3]> {
-    if v.is_empty() {
-        return None;
-    }
-    let n = v.len() as f64;
-    Some([
-        v.iter().sum::<f64>() / n,
-        (v.iter().map(|x| x * x).sum::<f64>() / n).sqrt(),
-        v.iter().cloned().fold(0.0, f64::max),
-    ])
-}
-
-fn percentile(v: &mut [f64], p: f64) -> f64 {
-    if v.is_empty() {
-        return 0.0;
-    }
-    v.sort_by(f64::total_cmp);
-    let k = ((v.len() - 1) as f64 * p).round() as usize;
-    v[k]
+    /// Step logs for plots: at most [`PLOT_SAMPLES`](crate::metrics::PLOT_SAMPLES) evenly spaced steps
+    /// (every step goes to the accumulator's [`StepSink`]).
+    pub plot_log: Vec<StepLog>,
 }
 
 /// Pool per-run statistics (runs of equal length): mean speeds, pooled
@@ -188,28 +217,30 @@ fn combine(runs: &[(MotionStats, MotionStats)]) -> Option<(MotionStats, MotionSt
 impl Accumulator {
     /// The scenario's statistics; `backbone_length` [m] scales the relative error.
     pub fn finish(self, name: &str, backbone_length: f64) -> ScenarioResult {
-        let error_cm = stats3(&self.errors);
-        let median = percentile(&mut self.times.clone(), 0.5);
-        let p99 = percentile(&mut self.times.clone(), 0.99);
+        let error_cm = self.errors.mean_rms_max();
         ScenarioResult {
             name: name.to_string(),
             steps: self.steps,
-            plan_time_us: [median, p99, self.times.iter().cloned().fold(0.0, f64::max)],
+            plan_time_us: [
+                self.times.quantile(0.5),
+                self.times.quantile(0.99),
+                self.times.max(),
+            ],
             error_cm,
-            true_error_cm: stats3(&self.true_errors),
+            true_error_cm: self.true_errors.mean_rms_max(),
             relative_error_pct: error_cm.map(|e| e[2] / 100.0 / backbone_length * 100.0),
-            avg_angular_velocity_deg_s: (!self.ang.is_empty())
-                .then(|| self.ang.iter().sum::<f64>() / self.ang.len() as f64),
+            avg_angular_velocity_deg_s: self.ang.mean(),
             violations: self.violations,
             relaxed_steps: self.relaxed_steps,
             deadline_misses: self.deadline_misses,
+            worst_deadline_ratio: self.worst_deadline_ratio,
             dropped_frames: self.dropped_frames,
             rejected: self.rejected,
             // Table I within runs only (a jump between directions is not motion).
             filter: combine(&self.run_stats),
-            raw: self.raw_t.into_iter().zip(self.raw_p).collect(),
-            filtered: self.f_t.into_iter().zip(self.f_p).collect(),
-            log: self.log,
+            raw: self.raw.into_items(),
+            filtered: self.filtered.into_items(),
+            plot_log: self.plot_log.into_items(),
         }
     }
 }
@@ -258,7 +289,7 @@ pub fn run_loop<M, S, E>(
         .collect();
     planner.reset();
     let mut q_prev = sink.state().to_vec();
-    let (raw_start, f_start) = (acc.raw_t.len(), acc.f_t.len());
+    let (mut raw_motion, mut f_motion) = (MotionAccumulator::default(), MotionAccumulator::default());
     let mut frames: Vec<Frame> = Vec::new();
     let mut targets = vec![Vector3::zeros(); horizon + 1];
     let t_offset = settings.time_offset;
@@ -279,8 +310,8 @@ pub fn run_loop<M, S, E>(
         for f in &frames {
             let r = pipeline.process(f, model, &q);
             if let Some(p) = r.raw {
-                acc.raw_t.push(t_offset + r.t);
-                acc.raw_p.push(p - offset);
+                raw_motion.push(t_offset + r.t, p - offset);
+                acc.raw.push_with(|| (t_offset + r.t, p - offset));
             }
         }
         // Forecast over the window.
@@ -299,8 +330,8 @@ pub fn run_loop<M, S, E>(
             };
         }
         if followed.is_some() {
-            acc.f_t.push(t_offset + t);
-            acc.f_p.push(targets[0]);
+            f_motion.push(t_offset + t, targets[0]);
+            acc.filtered.push_with(|| (t_offset + t, targets[0]));
         }
         let w = window(settings, &q_prev, &q, &targets);
         let (status, plan_time) = match planner.plan(&w) {
@@ -353,6 +384,9 @@ pub fn run_loop<M, S, E>(
         acc.violations += violated as usize;
         acc.relaxed_steps += (status == PlanStatus::TerminalRelaxed) as usize;
         acc.deadline_misses += (plan_time.as_secs_f64() > settings.deadline) as usize;
+        acc.worst_deadline_ratio = acc
+            .worst_deadline_ratio
+            .max(plan_time.as_secs_f64() / settings.deadline);
         acc.times.push(plan_time.as_secs_f64() * 1e6);
         // The tip at t + dt against the target for t + dt (node 1 of this plan).
         if t + dt >= settings.warmup {
@@ -369,26 +403,36 @@ pub fn run_loop<M, S, E>(
                 }
             }
         }
-        acc.log.push(StepLog {
-            t: t_offset + t + dt,
+        let mut log = acc.scratch.take().unwrap_or_else(|| StepLog {
+            t: 0.0,
             tip,
             target: targets[1],
-            truth: truth_next,
-            q: qn.clone(),
-            plan_time: plan_time.as_secs_f64(),
-            status,
-            bend: (0..segments)
-                .map(|s| model.bending_angle(&qn, s).unwrap_or(f64::NAN))
-                .collect(),
+            truth: None,
+            q: Vec::with_capacity(n),
+            plan_time: 0.0,
+            status: status.clone(),
+            bend: Vec::with_capacity(segments),
         });
+        log.t = t_offset + t + dt;
+        log.tip = tip;
+        log.target = targets[1];
+        log.truth = truth_next;
+        log.q.clear();
+        log.q.extend_from_slice(&qn);
+        log.plan_time = plan_time.as_secs_f64();
+        log.status = status;
+        log.bend.clear();
+        log.bend
+            .extend((0..segments).map(|s| model.bending_angle(&qn, s).unwrap_or(f64::NAN)));
+        if let Some(sink) = acc.sink.as_mut() {
+            sink.step(&log);
+        }
+        acc.plot_log.push_with(|| log.clone());
+        acc.scratch = Some(log);
         acc.steps += 1;
         progress();
     }
-    let _ = n;
-    if let (Some(a), Some(b)) = (
-        motion_stats(&acc.raw_t[raw_start..], &acc.raw_p[raw_start..]),
-        motion_stats(&acc.f_t[f_start..], &acc.f_p[f_start..]),
-    ) {
+    if let (Some(a), Some(b)) = (raw_motion.stats(), f_motion.stats()) {
         acc.run_stats.push((a, b));
     }
     acc.dropped_frames += source.dropped();

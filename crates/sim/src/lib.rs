@@ -24,5 +24,7 @@ pub mod plant;
 pub mod scenarios;
 pub mod synth;
 
-pub use closed_loop::{run_loop, Accumulator, GroundTruth, LoopSettings, ScenarioResult, StepLog};
-pub use scenarios::{run, SimError};
+pub use closed_loop::{
+    run_loop, Accumulator, GroundTruth, LoopSettings, ScenarioResult, StepLog, StepSink,
+};
+pub use scenarios::{run, run_with_sink, SimError};

@@ -3,7 +3,9 @@
 //! (possibly mismatched), the intent pipeline and the planner, handed to
 //! [`run_loop`].
 
-use crate::closed_loop::{run_loop, Accumulator, GroundTruth, LoopSettings, ScenarioResult};
+use crate::closed_loop::{
+    run_loop, Accumulator, GroundTruth, LoopSettings, ScenarioResult, StepSink,
+};
 use crate::hand::{PalmPath, SyntheticHand};
 use crate::plant::SimulatedRobot;
 use crate::synth::SyntheticCamera;
@@ -205,13 +207,33 @@ pub fn run(
     duration_scale: f64,
     progress: &mut dyn FnMut(usize, usize),
 ) -> Result<ScenarioResult, SimError> {
+    run_with_sink(cfg, sc, solver, seed, duration_scale, None, progress).map(|(r, _)| r)
+}
+
+/// [`run`], handing every step's log to `sink` as it happens (memory stays
+/// constant however long the scenario); the sink is handed back.
+pub fn run_with_sink(
+    cfg: &Config,
+    sc: &Scenario,
+    solver: &str,
+    seed: u64,
+    duration_scale: f64,
+    sink: Option<Box<dyn StepSink>>,
+    progress: &mut dyn FnMut(usize, usize),
+) -> Result<(ScenarioResult, Option<Box<dyn StepSink>>), SimError> {
     let sim = &cfg.simulation;
-    let runs = match sc.motion {
-        Motion::Depth { directions, .. } => directions,
-        _ => 1,
-    };
+    // (The same bound `check` applies; a configuration built in code is
+    // held to it too.)
+    sc.check_steps(sim.control_rate)
+        .map_err(|r| SimError::Config(format!("`duration`: {r}")))?;
+    if !(duration_scale > 0.0 && duration_scale <= 1.0) {
+        return Err(SimError::Config(format!(
+            "duration scale must lie in (0, 1], got {duration_scale}"
+        )));
+    }
+    let runs = sc.runs();
     let dt = 1.0 / sim.control_rate;
-    let steps_per_run = ((sc.duration * duration_scale) / dt).round().max(2.0) as usize;
+    let steps_per_run = sc.steps_per_run(sim.control_rate, duration_scale);
     let total = runs * steps_per_run;
     let n = cfg.robot.dof();
     let backend: Box<dyn QpSolver> = sinew_solvers::by_name(solver).ok_or_else(|| {
@@ -232,8 +254,10 @@ pub fn run(
         &weights(n, sim),
     )?;
     let plant_model = cfg.robot.scaled(sim.model_mismatch);
-    let mut acc = Accumulator::default();
-    acc.log.reserve(total);
+    let mut acc = match sink {
+        Some(s) => Accumulator::with_sink(s),
+        None => Accumulator::default(),
+    };
     let mut done = 0;
     for run_index in 0..runs {
         let s = setup(cfg, sc, run_index, solver)?;
@@ -278,5 +302,6 @@ pub fn run(
             },
         );
     }
-    Ok(acc.finish(&sc.name, cfg.robot.backbone_length()))
+    let sink = acc.take_sink();
+    Ok((acc.finish(&sc.name, cfg.robot.backbone_length()), sink))
 }

@@ -48,7 +48,10 @@ mod tests;
 
 pub use builder::PlannerBuilder;
 pub use report::{Kkt, MaxViolation, PlanReport, PlanStatus, QpFailureCause, TermViolation};
-pub use settings::{HessianMode, PlannerError, PlannerSettings, WarmStart};
+pub use settings::{
+    HessianMode, PlannerError, PlannerSettings, WarmStart, MAX_ITERATIONS, MAX_QP_ITERATIONS,
+    MAX_TIME_BUDGET,
+};
 
 use crate::linalg as convexify;
 

@@ -5,6 +5,13 @@ use crate::window::WindowError;
 use std::time::Duration;
 use thiserror::Error;
 
+/// Largest accepted SQP iteration cap (`max_iter`, `rti_iterations`).
+pub const MAX_ITERATIONS: usize = 10_000;
+/// Largest accepted QP backend iteration cap.
+pub const MAX_QP_ITERATIONS: u32 = 1_000_000;
+/// Largest accepted wall-clock budget of one step (60 s).
+pub const MAX_TIME_BUDGET: Duration = Duration::from_secs(60);
+
 /// How the first iterate of a step is chosen.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum WarmStart {
@@ -165,7 +172,9 @@ impl PlannerSettings {
         self
     }
 
-    /// Check every field.
+    /// Check every field (including the upper bounds [`MAX_ITERATIONS`],
+    /// [`MAX_QP_ITERATIONS`] and [`MAX_TIME_BUDGET`] that keep a step's time
+    /// bounded).
     pub fn validate(&self) -> Result<(), PlannerError> {
         let bad = |field, reason: &str| {
             Err(PlannerError::Settings {
@@ -176,8 +185,14 @@ impl PlannerSettings {
         if self.max_iter == 0 {
             return bad("max_iter", "must be ≥ 1");
         }
+        if self.max_iter > MAX_ITERATIONS {
+            return bad("max_iter", "must be ≤ 10000");
+        }
         if self.rti_iterations == Some(0) {
             return bad("rti_iterations", "must be ≥ 1");
+        }
+        if self.rti_iterations.is_some_and(|n| n > MAX_ITERATIONS) {
+            return bad("rti_iterations", "must be ≤ 10000");
         }
         for (f, v) in [
             ("tol_stationarity", self.tol_stationarity),
@@ -200,8 +215,14 @@ impl PlannerSettings {
         if self.qp.max_iter == Some(0) {
             return bad("qp.max_iter", "must be ≥ 1");
         }
+        if self.qp.max_iter.is_some_and(|n| n > MAX_QP_ITERATIONS) {
+            return bad("qp.max_iter", "must be ≤ 1000000");
+        }
         if self.time_budget == Some(Duration::ZERO) {
             return bad("time_budget", "must be > 0");
+        }
+        if self.time_budget.is_some_and(|t| t > MAX_TIME_BUDGET) {
+            return bad("time_budget", "must be ≤ 60 s");
         }
         Ok(())
     }

@@ -376,7 +376,7 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
         let mut mv = MaxViolation::default();
         for (c, tv) in self.constraints.iter_mut().zip(r.violations.iter_mut()) {
             let mut v = Violation::default();
-            c.violation(&e, &mut v);
+            c.reported_violation(&e, &mut v);
             let v = v.max;
             tv.max = v;
             match c.kind() {

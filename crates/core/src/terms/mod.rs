@@ -198,8 +198,15 @@ pub trait ConstraintTerm<M: KinematicModel + ?Sized> {
     fn jacobian_pattern(&self, layout: &Layout, conic: bool, out: &mut Vec<(usize, usize)>);
     /// Write the linearization at `e`: `a` (pattern order) and `b` (rows).
     fn linearize(&mut self, e: &Eval<M>, conic: bool, a: &mut [f64], b: &mut [f64]);
-    /// Record the violation of the exact constraint at `e` in `out`.
+    /// Record the violation of the exact constraint at `e` in `out` (the
+    /// rows the QP sees; used in the merit function).
     fn violation(&mut self, e: &Eval<M>, out: &mut Violation);
+    /// Record the violation of every limit this term stands for at `e`,
+    /// including rows left out of the QP as redundant (what a plan's report
+    /// states). Default: [`violation`](Self::violation).
+    fn reported_violation(&mut self, e: &Eval<M>, out: &mut Violation) {
+        self.violation(e, out);
+    }
     /// Entries `(row, col)`, `row ≤ col`, of this term's contribution to the
     /// Hessian of the Lagrangian (its curvature weighted by its multipliers),
     /// in the order [`add_hessian`](Self::add_hessian) writes them. Default:

@@ -12,6 +12,11 @@ use crate::window::{Eval, Layout};
 pub struct TravelLimit {
     /// Actuators with at least one finite limit: (index, lo, hi).
     rows: Vec<(usize, f64, f64)>,
+    /// Every actuator with a finite limit, including the rows dropped from
+    /// the QP as duplicates or as implied by the curvature limits: the
+    /// violation of a plan is measured on all of them (an unconverged or
+    /// curvature-violating plan may exceed a dropped row's limit).
+    limited: Vec<(usize, f64, f64)>,
     /// Structural nonzeros of the Jacobian: per kept actuator, coordinates.
     cols: Vec<Vec<usize>>,
     disp: Vec<f64>,
@@ -36,10 +41,12 @@ impl TravelLimit {
                 .all(|(x, y)| (x - sign * y).abs() <= 1e-12 * (1.0 + x.abs()))
         };
         let mut rows: Vec<(usize, f64, f64)> = Vec::new();
+        let mut limited: Vec<(usize, f64, f64)> = Vec::new();
         for (i, &(lo, hi)) in lim.iter().enumerate() {
             if !(lo.is_finite() || hi.is_finite()) {
                 continue;
             }
+            limited.push((i, lo, hi));
             // With a linear map, a row equal to a kept one (or its negative
             // with mirrored limits) is the same constraint: keep one, so QP
             // backends see no duplicate rows.
@@ -63,6 +70,7 @@ impl TravelLimit {
             .collect();
         TravelLimit {
             rows,
+            limited,
             cols,
             disp: vec![0.0; m],
             jac,
@@ -151,6 +159,21 @@ impl<M: KinematicModel + ?Sized> ConstraintTerm<M> for TravelLimit {
                 continue;
             }
             for &(i, lo, hi) in &self.rows {
+                v.add(self.disp[i] - hi);
+                v.add(lo - self.disp[i]);
+            }
+        }
+    }
+    fn reported_violation(&mut self, e: &Eval<M>, v: &mut Violation) {
+        for j in 1..=e.layout.horizon as isize {
+            if e.model
+                .actuator_displacements(e.node(j), &mut self.disp)
+                .is_err()
+            {
+                v.add(f64::INFINITY);
+                continue;
+            }
+            for &(i, lo, hi) in &self.limited {
                 v.add(self.disp[i] - hi);
                 v.add(lo - self.disp[i]);
             }
