@@ -1,14 +1,17 @@
-//! `sinew filter`: landmark stream → EKF, Table I.
+//! `sinew filter`: landmark stream → EKF, Table I. Memory stays bounded
+//! however long the stream: statistics are running ones, the CSV is written
+//! as frames arrive, the plot keeps evenly spaced samples.
 
 use super::{load, CliResult};
 use serde_json::json;
 use sinew::core::KinematicModel;
+use std::io::Write;
 use std::path::Path;
 
 pub fn run(config: &Path, landmarks: &Path, as_json: bool, out: Option<&Path>) -> CliResult {
-    use super::render::{stats_json, table};
+    use super::render::{finite_stats, stats_json, table};
     use sinew::io::landmarks::LandmarkReader;
-    use sinew::sim::metrics::{motion_stats, reduction_pct};
+    use sinew::sim::metrics::{reduction_pct, Decimated, MotionAccumulator};
     use sinew::vision::intent::IntentPipeline;
     let cfg = load(config)?;
     let camera = cfg.camera.clone().ok_or_else(|| {
@@ -24,37 +27,59 @@ pub fn run(config: &Path, landmarks: &Path, as_json: bool, out: Option<&Path>) -
             .map_err(|e| format!("{}: cannot read: {e}", landmarks.display()))?;
         Box::new(std::io::BufReader::new(file))
     };
+    let mut csv = match out {
+        Some(dir) => {
+            std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+            let path = dir.join("filtered.csv");
+            let mut f = std::io::BufWriter::new(
+                std::fs::File::create(&path).map_err(|e| format!("{}: {e}", path.display()))?,
+            );
+            f.write_all(
+                b"t,raw_x,raw_y,raw_z,filtered_x,filtered_y,filtered_z,vx,vy,vz,rejected\n",
+            )
+            .map_err(|e| format!("{}: {e}", path.display()))?;
+            Some((path, f))
+        }
+        None => None,
+    };
     let mut reader = LandmarkReader::new(input);
     let mut pipeline = IntentPipeline::new(camera, cfg.vision, cfg.estimator);
     let q0 = vec![0.0; cfg.robot.dof()];
-    let (mut tr, mut raw, mut tf, mut filt) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
-    let mut csv =
-        String::from("t,raw_x,raw_y,raw_z,filtered_x,filtered_y,filtered_z,vx,vy,vz,rejected\n");
+    let (mut raw_stats, mut f_stats) = (MotionAccumulator::default(), MotionAccumulator::default());
+    let (mut raw_plot, mut f_plot) = (Decimated::default(), Decimated::default());
+    let mut line = String::new();
     for frame in reader.by_ref() {
         let r = pipeline.process(&frame, &cfg.robot, &q0);
         if let Some(p) = r.raw {
-            tr.push(r.t);
-            raw.push(p);
+            raw_stats.push(r.t, p);
+            raw_plot.push_with(|| (r.t, p));
         }
         if let Some(s) = r.filtered {
-            tf.push(r.t);
-            filt.push(s.position);
+            f_stats.push(r.t, s.position);
+            f_plot.push_with(|| (r.t, s.position));
         }
-        let f = |o: Option<f64>| o.map_or(String::new(), |v| v.to_string());
-        csv.push_str(&format!(
-            "{},{},{},{},{},{},{},{},{},{},{}\n",
-            r.t,
-            f(r.raw.map(|p| p.x)),
-            f(r.raw.map(|p| p.y)),
-            f(r.raw.map(|p| p.z)),
-            f(r.filtered.map(|s| s.position.x)),
-            f(r.filtered.map(|s| s.position.y)),
-            f(r.filtered.map(|s| s.position.z)),
-            f(r.filtered.map(|s| s.velocity.x)),
-            f(r.filtered.map(|s| s.velocity.y)),
-            f(r.filtered.map(|s| s.velocity.z)),
-            r.rejected as u8
-        ));
+        if let Some((path, f)) = csv.as_mut() {
+            use std::fmt::Write as _;
+            let o = |o: Option<f64>| o.map_or(String::new(), |v| v.to_string());
+            line.clear();
+            let _ = writeln!(
+                line,
+                "{},{},{},{},{},{},{},{},{},{},{}",
+                r.t,
+                o(r.raw.map(|p| p.x)),
+                o(r.raw.map(|p| p.y)),
+                o(r.raw.map(|p| p.z)),
+                o(r.filtered.map(|s| s.position.x)),
+                o(r.filtered.map(|s| s.position.y)),
+                o(r.filtered.map(|s| s.position.z)),
+                o(r.filtered.map(|s| s.velocity.x)),
+                o(r.filtered.map(|s| s.velocity.y)),
+                o(r.filtered.map(|s| s.velocity.z)),
+                r.rejected as u8
+            );
+            f.write_all(line.as_bytes())
+                .map_err(|e| format!("{}: {e}", path.display()))?;
+        }
     }
     for s in &reader.skipped {
         errln!(
@@ -64,23 +89,39 @@ pub fn run(config: &Path, landmarks: &Path, as_json: bool, out: Option<&Path>) -
             s.reason
         );
     }
+    let skipped = reader.skipped_lines();
+    if skipped > reader.skipped.len() {
+        errln!(
+            "warning: {}: {} more lines skipped",
+            landmarks.display(),
+            skipped - reader.skipped.len()
+        );
+    }
+    if let Some(e) = &reader.error {
+        return Err(format!("{}: {e}", landmarks.display()));
+    }
+    if let Some((path, mut f)) = csv.take() {
+        f.flush().map_err(|e| format!("{}: {e}", path.display()))?;
+    }
     let counts = pipeline.counts;
-    let (rs, fs) = match (motion_stats(&tr, &raw), motion_stats(&tf, &filt)) {
+    let (rs, fs) = match (raw_stats.stats(), f_stats.stats()) {
         (Some(a), Some(b)) => (a, b),
         _ => {
             return Err(format!(
                 "{}: fewer than 3 usable frames ({} frames read, {} lines skipped)",
                 landmarks.display(),
                 counts.frames,
-                reader.skipped.len()
+                skipped
             ))
         }
     };
+    let red = reduction_pct(&rs, &fs);
+    finite_stats(&[&rs, &fs, &red]).map_err(|e| format!("{}: {e}", landmarks.display()))?;
     if let Some(dir) = out {
-        std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
         let path = dir.join("filtered.csv");
-        std::fs::write(&path, csv).map_err(|e| format!("{}: {e}", path.display()))?;
         let svg = dir.join("filtered.svg");
+        let (tr, raw): (Vec<f64>, Vec<_>) = raw_plot.into_items().into_iter().unzip();
+        let (tf, filt): (Vec<f64>, Vec<_>) = f_plot.into_items().into_iter().unzip();
         let series = [
             sinew::io::plot::Series {
                 label: "raw",
@@ -114,12 +155,12 @@ pub fn run(config: &Path, landmarks: &Path, as_json: bool, out: Option<&Path>) -
         let v = json!({
             "raw": stats_json(&rs),
             "filtered": stats_json(&fs),
-            "reduction_pct": stats_json(&reduction_pct(&rs, &fs)),
+            "reduction_pct": stats_json(&red),
             "frames": counts.frames,
             "empty_frames": counts.empty_frames,
             "rejected": counts.rejected,
             "unusable_hands": counts.unusable_hands,
-            "skipped_lines": reader.skipped.len(),
+            "skipped_lines": skipped,
             "tracks": pipeline.tracker.tracks.len(),
         });
         outln!(
@@ -133,7 +174,7 @@ pub fn run(config: &Path, landmarks: &Path, as_json: bool, out: Option<&Path>) -
             counts.frames,
             counts.empty_frames,
             counts.rejected,
-            reader.skipped.len()
+            skipped
         );
         out!("{}", table(&rs, &fs));
     }

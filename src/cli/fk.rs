@@ -10,8 +10,12 @@ pub(crate) fn parse_q(text: &str, n: usize) -> Result<Vec<f64>, String> {
         .split(',')
         .map(|s| {
             let s = s.trim();
+            let max = sinew::core::window::MAX_CONFIGURATION;
             match s.parse::<f64>() {
-                Ok(v) if v.is_finite() => Ok(v),
+                Ok(v) if v.is_finite() && v.abs() <= max => Ok(v),
+                Ok(v) if v.is_finite() => Err(format!(
+                    "--q: {s:?} lies outside [-{max}, {max}] rad"
+                )),
                 _ => Err(format!("--q: {s:?} is not a finite number")),
             }
         })
@@ -36,6 +40,16 @@ pub fn run(path: &Path, q: &str, as_json: bool) -> CliResult {
     let rows: Vec<[f64; 4]> = (0..4)
         .map(|i| [t[(i, 0)], t[(i, 1)], t[(i, 2)], t[(i, 3)]])
         .collect();
+    // No non-finite number is ever printed as a result.
+    let finite = rows.iter().flatten().all(|v| v.is_finite())
+        && planes.iter().all(|(k, b)| k.is_finite() && b.is_finite())
+        && lengths.iter().flatten().all(|v| v.is_finite());
+    if !finite {
+        return Err(format!(
+            "--q: the kinematics of this configuration are not finite ({})",
+            path.display()
+        ));
+    }
     if as_json {
         let out = json!({
             "q": q,

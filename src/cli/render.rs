@@ -212,3 +212,24 @@ pub fn table(raw: &MotionStats, filtered: &MotionStats) -> String {
     }
     s
 }
+
+/// `Err` naming the first non-finite entry of any of the statistics.
+pub fn finite_stats(all: &[&MotionStats]) -> Result<(), String> {
+    for s in all {
+        for (a, axis) in s.iter().enumerate() {
+            for (name, v) in [
+                ("avg_speed", axis.avg_speed),
+                ("speed_std", axis.speed_std),
+                ("max_velocity_change", axis.max_velocity_change),
+            ] {
+                if !v.is_finite() {
+                    return Err(format!(
+                        "Table I: {name} along {} is not finite ({v}); the stream's numbers are out of range",
+                        ["x", "y", "z"][a]
+                    ));
+                }
+            }
+        }
+    }
+    Ok(())
+}

@@ -3,9 +3,14 @@
 use super::{load, CliResult};
 use std::path::Path;
 
+/// Largest accepted `--samples` (the points are kept for the picture).
+const MAX_SAMPLES: usize = 10_000_000;
+
 pub fn run(path: &Path, samples: usize, seed: u64, out: &Path) -> CliResult {
-    if samples == 0 {
-        return Err("--samples must be at least 1".into());
+    if !(1..=MAX_SAMPLES).contains(&samples) {
+        return Err(format!(
+            "--samples must lie in [1, {MAX_SAMPLES}], got {samples}"
+        ));
     }
     let cfg = load(path)?;
     let points = sinew::models::sample_workspace(&cfg.robot, samples, seed);

@@ -147,7 +147,7 @@ impl Window {
             return Err(bad(
                 "dt",
                 format!(
-                    "must lie in [{MIN_DT}, {MAX_DT}] s (a control rate of 0.1 Hz to 10 kHz), got {}",
+                    "must lie in [{MIN_DT}, {MAX_DT}] s (a control rate of 0.1 Hz to 10 kHz), got {:?}",
                     self.dt
                 ),
             ));
@@ -167,7 +167,7 @@ impl Window {
                 return Err(bad(
                     format!("{name}[{i}]"),
                     format!(
-                        "must lie in [-{MAX_CONFIGURATION}, {MAX_CONFIGURATION}] rad, got {}",
+                        "must lie in [-{MAX_CONFIGURATION}, {MAX_CONFIGURATION}] rad, got {:?}",
                         q[i]
                     ),
                 ));

@@ -70,19 +70,55 @@ impl<'a> Locator<'a> {
         (line, column)
     }
 
-    /// An [`ConfigError::Invalid`] at `span`.
+    /// Where the key `name = …` is written inside `span` (a table's span):
+    /// the offset of its first character.
+    fn key_in(&self, span: &Range<usize>, name: &str) -> Option<usize> {
+        // (A table's span may cover only its header: search on to the next
+        // table header.)
+        let start = span.start.min(self.text.len());
+        let after = self.text.get(start..)?;
+        let first_line = after.find('\n').map_or(after.len(), |i| i + 1);
+        let next_header = after[first_line..]
+            .match_indices('\n')
+            .map(|(i, _)| first_line + i + 1)
+            .find(|&i| after[i..].trim_start().starts_with('['))
+            .unwrap_or(after.len());
+        let end = (start + next_header).max(span.end.min(self.text.len()));
+        let body = self.text.get(start..end)?;
+        let mut offset = start;
+        for line in body.split_inclusive('\n') {
+            let trimmed = line.trim_start();
+            if let Some(rest) = trimmed.strip_prefix(name) {
+                if rest.trim_start().starts_with('=') {
+                    return Some(offset + (line.len() - trimmed.len()));
+                }
+            }
+            offset += line.len();
+        }
+        None
+    }
+
+    /// An [`ConfigError::Invalid`] at `span`; when `span` is a table's and
+    /// the key's last component is written in it, at that key's line.
     pub fn invalid(
         &self,
         span: Range<usize>,
         key: impl Into<String>,
         reason: impl Into<String>,
     ) -> ConfigError {
-        let (line, column) = self.line_column(span.start);
+        let key = key.into();
+        let last = key.rsplit('.').next().unwrap_or_default();
+        let last = last.split('[').next().unwrap_or_default();
+        let at = (!last.is_empty())
+            .then(|| self.key_in(&span, last))
+            .flatten()
+            .unwrap_or(span.start);
+        let (line, column) = self.line_column(at);
         ConfigError::Invalid {
             file: self.file.to_path_buf(),
             line,
             column,
-            key: key.into(),
+            key,
             reason: reason.into(),
         }
     }

@@ -108,7 +108,7 @@ impl<R: BufRead> FrameSource for ReplaySource<R> {
     }
 
     fn dropped(&self) -> usize {
-        self.dropped + self.reader.skipped.len()
+        self.dropped + self.reader.skipped_lines()
     }
 }
 

@@ -308,7 +308,7 @@ fn bounded(
     match v {
         None => Ok(default),
         Some(v) if v.is_finite() && v >= lo && v <= hi => Ok(v),
-        Some(v) => Err(loc.invalid(span.clone(), key, format!("must be {what}, got {v}"))),
+        Some(v) => Err(loc.invalid(span.clone(), key, format!("must be {what}, got {v:?}"))),
     }
 }
 

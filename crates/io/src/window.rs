@@ -35,10 +35,13 @@ pub enum WindowFileError {
         reason: String,
     },
     /// A value is unacceptable.
-    #[error("{file}: `{field}`: {reason}")]
+    #[error("{file}:{line}: `{field}`: {reason}")]
     Invalid {
         /// The file.
         file: PathBuf,
+        /// 1-based line of the field's key in the file (of the nearest
+        /// enclosing key present, 1 when none is).
+        line: usize,
         /// The field, e.g. `dt`, `targets[3]`, `weights.accel`.
         field: String,
         /// Why.
@@ -152,7 +155,7 @@ impl SolverOptions {
             if !(ms.is_finite() && ms > 0.0 && ms <= max_ms) {
                 return Err((
                     "solver.time_budget_ms".into(),
-                    format!("must be a number in (0, {max_ms}] ms, got {ms}"),
+                    format!("must be a number in (0, {max_ms}] ms, got {ms:?}"),
                 ));
             }
             s.time_budget = Some(Duration::from_secs_f64(ms * 1e-3));
@@ -192,6 +195,22 @@ impl SolverOptions {
     }
 }
 
+/// 1-based line of the JSON key of `field` (`solver.time_budget_ms`,
+/// `targets[3]`): the innermost named component found after its parents,
+/// else 1.
+fn key_line(text: &str, field: &str) -> usize {
+    let mut from = 0;
+    for name in field.split('.') {
+        let name = name.split('[').next().unwrap_or_default();
+        let quoted = format!("\"{name}\"");
+        match text[from..].find(&quoted) {
+            Some(i) => from += i,
+            None => break,
+        }
+    }
+    text[..from].bytes().filter(|&b| b == b'\n').count() + 1
+}
+
 impl WindowFile {
     /// Parse window JSON for a robot with `dof` configuration coordinates.
     pub fn from_str(text: &str, file: &Path, dof: usize) -> Result<WindowFile, WindowFileError> {
@@ -208,6 +227,7 @@ impl WindowFile {
         })?;
         let invalid = |field: String, reason: String| WindowFileError::Invalid {
             file: file.to_path_buf(),
+            line: key_line(text, &field),
             field,
             reason,
         };

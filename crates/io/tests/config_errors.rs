@@ -81,10 +81,21 @@ fn bad_files_are_rejected_with_location_key_and_reason() {
         (format!("{}\n[estimator]\naccel_noise = nan\n", file(SEGMENT)), 12, vec!["estimator.accel_noise", "finite"]),
         (format!("{}\n[estimator]\nmax_consecutive_rejections = 0\n", file(SEGMENT)), 12, vec!["estimator.max_consecutive_rejections"]),
         (format!("{}\n[estimator]\nwhatever = 1.0\n", file(SEGMENT)), 12, vec!["unknown field", "whatever"]),
-        (format!("{}\n[simulation]\ndrop_probability = 1.5\n", file(SEGMENT)), 11, vec!["simulation.drop_probability", "probability in [0, 1]"]),
-        (format!("{}\n[simulation]\nhorizon = 0\n", file(SEGMENT)), 11, vec!["simulation.horizon", "1 to 500"]),
-        (format!("{}\n[[scenario]]\nname = \"a\"\nkind = \"spiral\"\nduration = 1.0\n", file(SEGMENT)), 11, vec!["scenario[0].kind", "unknown kind"]),
-        (format!("{}\n[[scenario]]\nname = \"a\"\nkind = \"circle\"\nduration = -1.0\n", file(SEGMENT)), 11, vec!["scenario[0].duration", "> 0"]),
+        // (Errors in a table name the key's line.)
+        (format!("{}\n[simulation]\ndrop_probability = 1.5\n", file(SEGMENT)), 12, vec!["simulation.drop_probability", "probability in [0, 1]"]),
+        (format!("{}\n[simulation]\nhorizon = 0\n", file(SEGMENT)), 12, vec!["simulation.horizon", "1 to 500"]),
+        (format!("{}\n[[scenario]]\nname = \"a\"\nkind = \"spiral\"\nduration = 1.0\n", file(SEGMENT)), 13, vec!["scenario[0].kind", "unknown kind"]),
+        (format!("{}\n[[scenario]]\nname = \"a\"\nkind = \"circle\"\nduration = -1.0\n", file(SEGMENT)), 14, vec!["scenario[0].duration", "(0, 1e6] s"]),
+        // Issue 14: bounds that keep memory and time bounded (`check` and
+        // `simulate` share this validation).
+        (format!("{}\n[[scenario]]\nname = \"a\"\nkind = \"circle\"\nduration = 1e300\n", file(SEGMENT)), 14, vec!["scenario[0].duration", "(0, 1e6] s", "1e300"]),
+        (format!("{}\n[[scenario]]\nname = \"a\"\nkind = \"circle\"\nduration = 1e9\n", file(SEGMENT)), 14, vec!["scenario[0].duration", "(0, 1e6] s"]),
+        (format!("{}\n[simulation]\ncontrol_rate = 1e300\n", file(SEGMENT)), 12, vec!["simulation.control_rate", "[0.1, 1000] Hz"]),
+        (format!("{}\n[simulation]\ncontrol_rate = 1e8\n", file(SEGMENT)), 12, vec!["simulation.control_rate", "[0.1, 1000] Hz"]),
+        (format!("{}\n[simulation]\ncontrol_rate = 1e-9\n", file(SEGMENT)), 12, vec!["simulation.control_rate"]),
+        (format!("{}\n[simulation]\ncontrol_rate = 1000.0\n\n[[scenario]]\nname = \"a\"\nkind = \"depth\"\ndirections = 64\nduration = 1e6\n", file(SEGMENT)), 18, vec!["scenario[0].duration", "control steps", "1e8"]),
+        (format!("{}\n[simulation]\nlatency = 1e6\n", file(SEGMENT)), 12, vec!["simulation.latency", "[0, 10] s"]),
+        (format!("{}\n[simulation]\ndeadline_ms = 1e30\n", file(SEGMENT)), 12, vec!["simulation.deadline_ms", "(0, 60000] ms"]),
     ];
     for (i, (text, line, fragments)) in cases.iter().enumerate() {
         let err = Config::from_str(text, Path::new("bad.toml"))

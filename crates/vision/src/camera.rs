@@ -137,7 +137,13 @@ pub enum PalmError {
     ZeroWidth,
     /// The palm points are degenerate (no orientation).
     Degenerate,
+    /// The palm would lie behind the camera or farther than
+    /// [`MAX_PALM_DEPTH`]: not a hand the camera can see.
+    ImplausibleDepth,
 }
+
+/// Largest accepted palm depth in front of the camera [m].
+pub const MAX_PALM_DEPTH: f64 = 10.0;
 
 /// Palm centre, depth and orientation from MediaPipe image landmarks.
 ///
@@ -165,6 +171,9 @@ pub fn palm_from_landmarks(
     let z0 = vs.nominal_hand_width / wn;
     let pts: Vec<Vector3<f64>> = PALM.iter().map(|&i| ray(i) * z0).collect();
     let centre = pts.iter().sum::<Vector3<f64>>() / PALM.len() as f64;
+    if !(centre.z > 0.0 && centre.z <= MAX_PALM_DEPTH && centre.iter().all(|v| v.is_finite())) {
+        return Err(PalmError::ImplausibleDepth);
+    }
     let (p0, p5, p17) = (pts[0], pts[1], pts[4]);
     let up = (p5 + p17) * 0.5 - p0;
     let across = p5 - p17;
