@@ -301,7 +301,8 @@ fn filter_skips_out_of_range_frames_and_prints_only_finite_numbers() {
             "t_one_ulp_apart",
             Box::new(|i, v, prev| {
                 if i % 10 == 5 {
-                    v["t"] = serde_json::json!(prev.next_up());
+                    // (the next larger f64; prev > 0 here)
+                    v["t"] = serde_json::json!(f64::from_bits(prev.to_bits() + 1));
                 }
                 true
             }),

@@ -40,34 +40,16 @@ pub fn run(config: &Path, window: &Path, solver: Option<&str>, as_json: bool) ->
     let nodes: Vec<Vec<f64>> = (0..=horizon).map(|i| planner.node(i).to_vec()).collect();
     let term = |k: &str| report.term(k).unwrap_or(0.0);
     // No non-finite number is ever printed as a result.
-    let mv = &report.max_violation;
-    let mut numbers: Vec<(String, f64)> = vec![
-        ("objective".into(), report.objective),
-        ("terminal_error".into(), report.terminal_error),
-        ("terminal_slack".into(), report.terminal_slack),
-        ("max_violation.curvature".into(), mv.curvature),
-        ("max_violation.travel".into(), mv.travel),
-        ("max_violation.rate".into(), mv.rate),
-        ("kkt.stationarity".into(), report.kkt.stationarity),
-        ("kkt.feasibility".into(), report.kkt.feasibility),
-        ("kkt.complementarity".into(), report.kkt.complementarity),
-    ];
-    numbers.extend(
-        report
-            .objective_terms
-            .iter()
-            .map(|(k, v)| (format!("objective_terms.{k}"), *v)),
-    );
-    numbers.extend(
-        report
-            .violations
-            .iter()
-            .map(|v| (format!("violations.{}", v.name), v.max)),
-    );
+    let mut bad = report.first_non_finite();
     for (i, q) in nodes.iter().enumerate() {
-        numbers.extend(q.iter().enumerate().map(|(c, v)| (format!("q[{i}][{c}]"), *v)));
+        if bad.is_none() {
+            bad = q
+                .iter()
+                .position(|v| !v.is_finite())
+                .map(|c| (format!("q[{i}][{c}]"), q[c]));
+        }
     }
-    if let Some((field, v)) = numbers.iter().find(|(_, v)| !v.is_finite()) {
+    if let Some((field, v)) = bad {
         return Err(format!(
             "{}: no usable plan: `{field}` is {v} (status {}{})",
             window.display(),

@@ -147,6 +147,35 @@ impl PlanReport {
             .map(|v| v.max)
     }
 
+    /// The first number of the report that is not finite, by its name as
+    /// `sinew plan --json` prints it (`objective`, `max_violation.travel`,
+    /// `objective_terms.align`, …); `None` when every one is finite. A
+    /// caller never shows a plan with such a number as a result.
+    pub fn first_non_finite(&self) -> Option<(String, f64)> {
+        let mv = &self.max_violation;
+        let fixed = [
+            ("objective", self.objective),
+            ("terminal_error", self.terminal_error),
+            ("terminal_slack", self.terminal_slack),
+            ("max_violation.curvature", mv.curvature),
+            ("max_violation.travel", mv.travel),
+            ("max_violation.rate", mv.rate),
+            ("kkt.stationarity", self.kkt.stationarity),
+            ("kkt.feasibility", self.kkt.feasibility),
+            ("kkt.complementarity", self.kkt.complementarity),
+        ];
+        if let Some((k, v)) = fixed.iter().find(|(_, v)| !v.is_finite()) {
+            return Some((k.to_string(), *v));
+        }
+        if let Some((k, v)) = self.objective_terms.iter().find(|(_, v)| !v.is_finite()) {
+            return Some((format!("objective_terms.{k}"), *v));
+        }
+        self.violations
+            .iter()
+            .find(|v| !v.max.is_finite())
+            .map(|v| (format!("violations.{}", v.name), v.max))
+    }
+
     /// Value of the cost term `name`, if present.
     pub fn term(&self, name: &str) -> Option<f64> {
         self.objective_terms
