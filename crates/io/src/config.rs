@@ -69,7 +69,13 @@ struct RawEstimator {
     max_consecutive_rejections: Option<Spanned<i64>>,
 }
 
-/// A present value must be finite and > 0 (or ≥ 0 with `allow_zero`).
+/// Largest accepted value of a `[vision]` or `[estimator]` setting.
+pub const MAX_SETTING: f64 = 1e6;
+/// Largest accepted |coordinate| of a position [m] or angle [rad] in a pose.
+pub const MAX_POSE: f64 = 1e3;
+
+/// A present value must be finite and > 0 (or ≥ 0 with `allow_zero`) and
+/// at most [`MAX_SETTING`].
 fn opt_positive(
     loc: &Locator,
     v: &Option<Spanned<f64>>,
@@ -81,7 +87,13 @@ fn opt_positive(
         None => Ok(default),
         Some(s) => {
             let x = *s.get_ref();
-            if x.is_finite() && (x > 0.0 || (allow_zero && x == 0.0)) {
+            if x > MAX_SETTING && x.is_finite() {
+                Err(loc.invalid(
+                    s.span(),
+                    key,
+                    format!("must be at most {MAX_SETTING:e}, got {x:?}"),
+                ))
+            } else if x.is_finite() && (x > 0.0 || (allow_zero && x == 0.0)) {
                 Ok(x)
             } else {
                 Err(loc.invalid(
@@ -266,6 +278,13 @@ fn vec3(
             if x.iter().any(|v| !v.is_finite()) {
                 return Err(loc.invalid(s.span(), key, "must be finite"));
             }
+            if x.iter().any(|v| v.abs() > MAX_POSE) {
+                return Err(loc.invalid(
+                    s.span(),
+                    key,
+                    format!("every number must lie in [-{MAX_POSE:e}, {MAX_POSE:e}], got {x:?}"),
+                ));
+            }
             Ok(Vector3::new(x[0], x[1], x[2]))
         }
     }
@@ -381,11 +400,11 @@ fn robot(loc: &Locator, raw: &RawRobot) -> Result<Robot, ConfigError> {
     let tool = match (kind, &raw.tool_length) {
         ("tendon-pcc", None) => None,
         ("tendon-pcc-tool", Some(l)) => {
-            if !(l.get_ref().is_finite() && *l.get_ref() >= 0.0) {
+            if !(l.get_ref().is_finite() && (0.0..=100.0).contains(l.get_ref())) {
                 return Err(loc.invalid(
                     l.span(),
                     "robot.tool_length",
-                    format!("must be a finite number ≥ 0 [m], got {}", l.get_ref()),
+                    format!("must be a finite number ≥ 0 [m], at most 100, got {:?}", l.get_ref()),
                 ));
             }
             Some(*l.get_ref())
@@ -498,32 +517,36 @@ fn camera(loc: &Locator, c: &RawCamera) -> Result<CameraConfig, ConfigError> {
     let pose = pose(loc, &c.position, &c.rpy, ["camera.position", "camera.rpy"])?;
     let px = |v: &Spanned<i64>, key: &str| -> Result<u32, ConfigError> {
         match u32::try_from(*v.get_ref()) {
-            Ok(n) if n > 0 => Ok(n),
+            Ok(n) if n > 0 && n <= 100_000 => Ok(n),
             _ => Err(loc.invalid(
                 v.span(),
                 key,
-                format!("must be a positive pixel count, got {}", v.get_ref()),
+                format!("must be a positive pixel count ≤ 100000, got {}", v.get_ref()),
             )),
         }
     };
     let focal = |v: &Spanned<f64>, key: &str| -> Result<f64, ConfigError> {
         let x = *v.get_ref();
-        if x.is_finite() && x > 0.0 {
+        if x.is_finite() && x > 0.0 && x <= 1e7 {
             Ok(x)
         } else {
             Err(loc.invalid(
                 v.span(),
                 key,
-                format!("must be a finite number > 0 [px], got {x}"),
+                format!("must be a finite number > 0 [px], at most 1e7, got {x:?}"),
             ))
         }
     };
     let finite = |v: &Spanned<f64>, key: &str| -> Result<f64, ConfigError> {
         let x = *v.get_ref();
-        if x.is_finite() {
+        if x.is_finite() && x.abs() <= 1e7 {
             Ok(x)
         } else {
-            Err(loc.invalid(v.span(), key, format!("must be finite, got {x}")))
+            Err(loc.invalid(
+                v.span(),
+                key,
+                format!("must be finite, within ±1e7 px, got {x:?}"),
+            ))
         }
     };
     let mut distortion = [0.0; 5];
@@ -541,6 +564,13 @@ fn camera(loc: &Locator, c: &RawCamera) -> Result<CameraConfig, ConfigError> {
         }
         if v.iter().any(|x| !x.is_finite()) {
             return Err(loc.invalid(d.span(), "camera.distortion", "must be finite"));
+        }
+        if v.iter().any(|x| x.abs() > 100.0) {
+            return Err(loc.invalid(
+                d.span(),
+                "camera.distortion",
+                format!("every coefficient must lie in [-100, 100], got {v:?}"),
+            ));
         }
         distortion[..v.len()].copy_from_slice(v);
     }

@@ -292,8 +292,8 @@ pub(crate) struct RawScenario {
 
 /// An accepted range of a number and how to say it.
 type Bound = (f64, f64, &'static str);
-const POSITIVE: Bound = (f64::MIN_POSITIVE, f64::MAX, "a finite number > 0");
-const NONNEG: Bound = (0.0, f64::MAX, "a finite number ≥ 0");
+const POSITIVE: Bound = (f64::MIN_POSITIVE, 1e9, "a finite number > 0, at most 1e9");
+const NONNEG: Bound = (0.0, 1e9, "a finite number ≥ 0, at most 1e9");
 const PROBABILITY: Bound = (0.0, 1.0, "a probability in [0, 1]");
 
 /// `v` if present and within `bound`, `default` if absent, else an error at `span`.
@@ -428,13 +428,13 @@ fn vec3(
 ) -> Result<Vector3<f64>, ConfigError> {
     match v {
         None => Ok(d),
-        Some(v) if v.len() == 3 && v.iter().all(|x| x.is_finite()) => {
+        Some(v) if v.len() == 3 && v.iter().all(|x| x.is_finite() && x.abs() <= 1e3) => {
             Ok(Vector3::new(v[0], v[1], v[2]))
         }
         Some(v) => Err(loc.invalid(
             span.clone(),
             key,
-            format!("needs 3 finite numbers, got {v:?}"),
+            format!("needs 3 finite numbers within ±1e3, got {v:?}"),
         )),
     }
 }

@@ -54,7 +54,7 @@ pub enum SpecError {
         reason: String,
     },
     /// The base pose is not finite.
-    #[error("`base` must be finite")]
+    #[error("`base` must be finite, within 1e3 m of the world origin")]
     Base,
 }
 
@@ -68,6 +68,38 @@ fn positive(segment: usize, field: &'static str, v: f64) -> Result<(), SpecError
             reason: format!("must be a finite number > 0, got {v}"),
         })
     }
+}
+
+/// Accepted ranges of a segment's values (SI units): wide enough for any
+/// continuum robot, narrow enough that every derived number stays finite.
+pub mod limits {
+    /// Segments per robot.
+    pub const MAX_SEGMENTS: usize = 64;
+    /// Segment length range [m].
+    pub const LENGTH: (f64, f64) = (1e-4, 100.0);
+    /// Largest curvature limit [1/m].
+    pub const MAX_KAPPA: f64 = 1e4;
+    /// Largest tendon travel [m].
+    pub const MAX_TRAVEL: f64 = 10.0;
+    /// Largest bending rate [rad/s].
+    pub const MAX_RATE: f64 = 1e4;
+    /// Tendon radius range [m].
+    pub const RADIUS: (f64, f64) = (1e-6, 1.0);
+    /// Largest distance of the base from the world origin [m].
+    pub const MAX_BASE: f64 = 1e3;
+}
+
+/// `v` > 0, finite and within `[lo, hi]`.
+fn bounded(segment: usize, field: &'static str, v: f64, lo: f64, hi: f64) -> Result<(), SpecError> {
+    positive(segment, field, v)?;
+    if v < lo || v > hi {
+        return Err(SpecError::Segment {
+            segment,
+            field,
+            reason: format!("must lie in [{lo:e}, {hi:e}], got {v:?}"),
+        });
+    }
+    Ok(())
 }
 
 /// A validated segment with precomputed tables.
@@ -97,19 +129,32 @@ impl TendonPccRobot {
         if spec.segments.is_empty() {
             return Err(SpecError::NoSegments);
         }
+        if spec.segments.len() > limits::MAX_SEGMENTS {
+            return Err(SpecError::Segment {
+                segment: limits::MAX_SEGMENTS,
+                field: "segments",
+                reason: format!(
+                    "at most {} segments are accepted, got {}",
+                    limits::MAX_SEGMENTS,
+                    spec.segments.len()
+                ),
+            });
+        }
         let b = &spec.base;
         if !(b.translation.vector.iter().all(|v| v.is_finite())
-            && b.rotation.coords.iter().all(|v| v.is_finite()))
+            && b.rotation.coords.iter().all(|v| v.is_finite())
+            && b.translation.vector.norm() <= limits::MAX_BASE)
         {
             return Err(SpecError::Base);
         }
         let mut segments = Vec::with_capacity(spec.segments.len());
         let mut actuators = Vec::new();
         for (i, s) in spec.segments.into_iter().enumerate() {
-            positive(i, "length", s.length)?;
-            positive(i, "kappa_max", s.kappa_max)?;
-            positive(i, "tendon_travel", s.tendon_travel)?;
-            positive(i, "max_bending_rate", s.max_bending_rate)?;
+            let (l0, l1) = limits::LENGTH;
+            bounded(i, "length", s.length, l0, l1)?;
+            bounded(i, "kappa_max", s.kappa_max, 0.0, limits::MAX_KAPPA)?;
+            bounded(i, "tendon_travel", s.tendon_travel, 0.0, limits::MAX_TRAVEL)?;
+            bounded(i, "max_bending_rate", s.max_bending_rate, 0.0, limits::MAX_RATE)?;
             for (j, t) in s.tendons.iter().enumerate() {
                 if !t.angle.is_finite() {
                     return Err(SpecError::Segment {
@@ -118,14 +163,22 @@ impl TendonPccRobot {
                         reason: format!("tendon {j}: angle must be finite, got {}", t.angle),
                     });
                 }
-                if !(t.radius.is_finite() && t.radius > 0.0) {
+                let (r0, r1) = limits::RADIUS;
+                if !(t.radius.is_finite() && t.radius > 0.0) || t.radius < r0 || t.radius > r1 {
                     return Err(SpecError::Segment {
                         segment: i,
                         field: "tendons",
                         reason: format!(
-                            "tendon {j}: radius must be a finite number > 0, got {}",
+                            "tendon {j}: radius must be a finite number > 0 in [{r0:e}, {r1:e}] m, got {:?}",
                             t.radius
                         ),
+                    });
+                }
+                if t.angle.abs() > 1e3 {
+                    return Err(SpecError::Segment {
+                        segment: i,
+                        field: "tendons",
+                        reason: format!("tendon {j}: angle must lie in [-1e3, 1e3] rad, got {:?}", t.angle),
                     });
                 }
             }
