@@ -178,11 +178,7 @@ fn windows_out_of_range_are_rejected_naming_file_line_and_field() {
                 backend,
                 "--json",
             ]);
-            assert_error(
-                name,
-                &o,
-                &[&format!("{name}.json:{line}:"), fragment],
-            );
+            assert_error(name, &o, &[&format!("{name}.json:{line}:"), fragment]);
             assert!(o.stdout.is_empty(), "{name}: nothing printed");
         }
     }
@@ -255,7 +251,13 @@ fn fk_of_a_huge_configuration_is_an_error_not_nan() {
         assert!(o.stdout.is_empty());
     }
     // The bound itself is fine and finite.
-    let o = sinew(&["fk", "examples/paper.toml", "--q", "100,0,0,0,0,-100", "--json"]);
+    let o = sinew(&[
+        "fk",
+        "examples/paper.toml",
+        "--q",
+        "100,0,0,0,0,-100",
+        "--json",
+    ]);
     assert!(o.status.success(), "{}", text(&o.stderr));
     assert!(!text(&o.stdout).contains("null"));
 }
@@ -331,7 +333,12 @@ fn filter_skips_out_of_range_frames_and_prints_only_finite_numbers() {
     ];
     for (name, edit, reason) in &cases {
         let f = stream_with(name, edit.as_ref());
-        let o = sinew(&["filter", "tests/data/circle_yz.toml", f.to_str().unwrap(), "--json"]);
+        let o = sinew(&[
+            "filter",
+            "tests/data/circle_yz.toml",
+            f.to_str().unwrap(),
+            "--json",
+        ]);
         let err = text(&o.stderr);
         assert!(o.status.success(), "{name}: {err}");
         assert!(err.contains(reason), "{name}: {err}");
@@ -344,8 +351,17 @@ fn filter_skips_out_of_range_frames_and_prints_only_finite_numbers() {
         v["t"] = serde_json::json!(i as f64 * 1e-300);
         true
     });
-    let o = sinew(&["filter", "tests/data/circle_yz.toml", f.to_str().unwrap(), "--json"]);
-    assert_error("t_1e-300_apart", &o, &["fewer than 3 usable frames", "359 lines skipped"]);
+    let o = sinew(&[
+        "filter",
+        "tests/data/circle_yz.toml",
+        f.to_str().unwrap(),
+        "--json",
+    ]);
+    assert_error(
+        "t_1e-300_apart",
+        &o,
+        &["fewer than 3 usable frames", "359 lines skipped"],
+    );
     assert!(o.stdout.is_empty());
 }
 
@@ -405,11 +421,17 @@ fn filter_memory_is_bounded_on_endless_garbage_and_zeros() {
     // Short garbage lines: each was stored as a skipped line.
     let garbage = b"{not json at all}\n".repeat(4096);
     let (early, peak, sent) = filter_memory_while_fed("garbage", garbage, 4.0);
-    assert!(peak < 64 * 1024, "garbage: peak RSS {peak} kB after {sent} bytes");
+    assert!(
+        peak < 64 * 1024,
+        "garbage: peak RSS {peak} kB after {sent} bytes"
+    );
     assert!(peak < early + 16 * 1024, "garbage: {early} → {peak} kB");
     // Zeros: one endless line (as /dev/zero).
     let (early, peak, sent) = filter_memory_while_fed("zeros", vec![0u8; 1 << 16], 4.0);
-    assert!(peak < 64 * 1024, "zeros: peak RSS {peak} kB after {sent} bytes");
+    assert!(
+        peak < 64 * 1024,
+        "zeros: peak RSS {peak} kB after {sent} bytes"
+    );
     assert!(peak < early + 16 * 1024, "zeros: {early} → {peak} kB");
 }
 
@@ -435,10 +457,25 @@ fn closed_stdout_ends_every_command_quietly() {
     let cases: Vec<Vec<&str>> = vec![
         vec!["check", "examples/paper.toml"],
         vec!["fk", "examples/paper.toml", "--q", "0.1,0,0,0,0,0"],
-        vec!["fk", "examples/paper.toml", "--q", "0.1,0,0,0,0,0", "--json"],
+        vec![
+            "fk",
+            "examples/paper.toml",
+            "--q",
+            "0.1,0,0,0,0,0",
+            "--json",
+        ],
         vec!["plan", "examples/paper.toml", "examples/window.json"],
-        vec!["plan", "examples/paper.toml", "examples/window.json", "--json"],
-        vec!["filter", "tests/data/circle_yz.toml", "tests/data/circle_yz.jsonl"],
+        vec![
+            "plan",
+            "examples/paper.toml",
+            "examples/window.json",
+            "--json",
+        ],
+        vec![
+            "filter",
+            "tests/data/circle_yz.toml",
+            "tests/data/circle_yz.jsonl",
+        ],
         vec![
             "simulate",
             "examples/paper.toml",
@@ -447,7 +484,14 @@ fn closed_stdout_ends_every_command_quietly() {
             "--duration-scale",
             "0.05",
         ],
-        vec!["workspace", "examples/paper.toml", "--samples", "50", "--out", ws.to_str().unwrap()],
+        vec![
+            "workspace",
+            "examples/paper.toml",
+            "--samples",
+            "50",
+            "--out",
+            ws.to_str().unwrap(),
+        ],
     ];
     for args in &cases {
         let o = with_closed_stdout(args);

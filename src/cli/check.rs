@@ -31,7 +31,10 @@ pub fn run(path: &Path) -> CliResult {
     match &cfg.camera {
         Some(c) => outln!(
             "camera: {:?} mount, {}×{} px, fx = {:.1} px",
-            c.mount, c.intrinsics.width, c.intrinsics.height, c.intrinsics.fx
+            c.mount,
+            c.intrinsics.width,
+            c.intrinsics.height,
+            c.intrinsics.fx
         ),
         None => outln!("camera: none"),
     }

@@ -13,9 +13,9 @@ pub(crate) fn parse_q(text: &str, n: usize) -> Result<Vec<f64>, String> {
             let max = sinew::core::window::MAX_CONFIGURATION;
             match s.parse::<f64>() {
                 Ok(v) if v.is_finite() && v.abs() <= max => Ok(v),
-                Ok(v) if v.is_finite() => Err(format!(
-                    "--q: {s:?} lies outside [-{max}, {max}] rad"
-                )),
+                Ok(v) if v.is_finite() => {
+                    Err(format!("--q: {s:?} lies outside [-{max}, {max}] rad"))
+                }
                 _ => Err(format!("--q: {s:?} is not a finite number")),
             }
         })
@@ -73,12 +73,17 @@ pub fn run(path: &Path, q: &str, as_json: bool) -> CliResult {
         for row in &rows {
             outln!(
                 "  {:>10.6} {:>10.6} {:>10.6} {:>10.6}",
-                row[0], row[1], row[2], row[3]
+                row[0],
+                row[1],
+                row[2],
+                row[3]
             );
         }
         outln!(
             "{:>8} {:>14} {:>16}  tendon lengths [m]",
-            "segment", "κ [1/m]", "β [rad]"
+            "segment",
+            "κ [1/m]",
+            "β [rad]"
         );
         for (i, ((k, b), l)) in planes.iter().zip(&lengths).enumerate() {
             let l: Vec<String> = l.iter().map(|v| format!("{v:.6}")).collect();

@@ -107,12 +107,15 @@ pub fn run(config: &Path, window: &Path, solver: Option<&str>, as_json: bool) ->
         );
         outln!(
             "terminal error {:.4} m, slack {:.4} m",
-            report.terminal_error, report.terminal_slack
+            report.terminal_error,
+            report.terminal_slack
         );
         let v = report.max_violation;
         outln!(
             "max violation: curvature {:.1e} 1/m, travel {:.1e} m, rate {:.1e} rad/s",
-            v.curvature, v.travel, v.rate
+            v.curvature,
+            v.travel,
+            v.rate
         );
         for (i, q) in nodes.iter().enumerate() {
             let q: Vec<String> = q.iter().map(|v| format!("{v:>9.5}")).collect();

@@ -55,21 +55,14 @@ pub fn run(
             Some(dir) => Some(Box::new(CsvSteps::create(dir, &sc.name, cfg.robot.dof())?)),
             None => None,
         };
-        let (r, sink) = sinew::sim::run_with_sink(
-            &cfg,
-            sc,
-            &solver,
-            seed,
-            scale,
-            sink,
-            &mut |done, total| {
+        let (r, sink) =
+            sinew::sim::run_with_sink(&cfg, sc, &solver, seed, scale, sink, &mut |done, total| {
                 if let Some(b) = &bar {
                     b.set_length(total as u64);
                     b.set_position(done as u64);
                 }
-            },
-        )
-        .map_err(|e| format!("{}: scenario {}: {e}", config.display(), sc.name))?;
+            })
+            .map_err(|e| format!("{}: scenario {}: {e}", config.display(), sc.name))?;
         if let Some(mut sink) = sink {
             sink.finish()?;
         }

@@ -92,57 +92,64 @@ pub fn run(family: Family, inputs: u32, seed: u64) -> Result<Tally, String> {
         tally.set(t);
     };
     let result = match family {
-        Family::Config => runner.run(
-            &(any::<usize>(), mutate::edits(), mutate::byte_edit()),
-            |(base, edits, bytes)| {
-                let simulate = tally.get().accepted % SIMULATE_EVERY == SIMULATE_EVERY - 1;
-                let o = targets::config(&corpus, base, &edits, bytes, simulate)
-                    .map_err(TestCaseError::fail)?;
-                count(o, 0);
-                Ok(())
-            },
-        )
-        .map_err(|e| describe(family, e)),
-        Family::Window => runner.run(
-            &(any::<usize>(), mutate::edits(), mutate::byte_edit(), any::<bool>()),
-            |(base, edits, bytes, alt)| {
-                let plan = tally.get().accepted % PLAN_EVERY == 0;
-                let o = targets::window(&corpus, base, &edits, bytes, plan, alt)
-                    .map_err(TestCaseError::fail)?;
-                count(o, 0);
-                Ok(())
-            },
-        )
-        .map_err(|e| describe(family, e)),
-        Family::Stream => runner.run(
-            &(
-                any::<usize>(),
-                1usize..13,
-                prop::collection::vec((any::<usize>(), mutate::edits()), 0..4),
-                mutate::byte_edit(),
-            ),
-            |(start, len, edits, bytes)| {
-                let edits: Vec<_> = edits
-                    .into_iter()
-                    .flat_map(|(w, es)| es.into_iter().map(move |e| (w, e)))
-                    .collect();
-                let (o, lines) = targets::stream(&corpus, start, len, &edits, bytes)
-                    .map_err(TestCaseError::fail)?;
-                count(o, lines);
-                Ok(())
-            },
-        )
-        .map_err(|e| describe(family, e)),
+        Family::Config => runner
+            .run(
+                &(any::<usize>(), mutate::edits(), mutate::byte_edit()),
+                |(base, edits, bytes)| {
+                    let simulate = tally.get().accepted % SIMULATE_EVERY == SIMULATE_EVERY - 1;
+                    let o = targets::config(&corpus, base, &edits, bytes, simulate)
+                        .map_err(TestCaseError::fail)?;
+                    count(o, 0);
+                    Ok(())
+                },
+            )
+            .map_err(|e| describe(family, e)),
+        Family::Window => runner
+            .run(
+                &(
+                    any::<usize>(),
+                    mutate::edits(),
+                    mutate::byte_edit(),
+                    any::<bool>(),
+                ),
+                |(base, edits, bytes, alt)| {
+                    let plan = tally.get().accepted % PLAN_EVERY == 0;
+                    let o = targets::window(&corpus, base, &edits, bytes, plan, alt)
+                        .map_err(TestCaseError::fail)?;
+                    count(o, 0);
+                    Ok(())
+                },
+            )
+            .map_err(|e| describe(family, e)),
+        Family::Stream => runner
+            .run(
+                &(
+                    any::<usize>(),
+                    1usize..13,
+                    prop::collection::vec((any::<usize>(), mutate::edits()), 0..4),
+                    mutate::byte_edit(),
+                ),
+                |(start, len, edits, bytes)| {
+                    let edits: Vec<_> = edits
+                        .into_iter()
+                        .flat_map(|(w, es)| es.into_iter().map(move |e| (w, e)))
+                        .collect();
+                    let (o, lines) = targets::stream(&corpus, start, len, &edits, bytes)
+                        .map_err(TestCaseError::fail)?;
+                    count(o, lines);
+                    Ok(())
+                },
+            )
+            .map_err(|e| describe(family, e)),
     };
     result.map(|()| tally.get())
 }
 
 fn describe<T: std::fmt::Debug>(family: Family, e: TestError<T>) -> String {
     match e {
-        TestError::Fail(why, input) => format!(
-            "{} family: {why}\nminimal input: {input:?}",
-            family.name()
-        ),
+        TestError::Fail(why, input) => {
+            format!("{} family: {why}\nminimal input: {input:?}", family.name())
+        }
         TestError::Abort(why) => format!("{} family aborted: {why}", family.name()),
     }
 }

@@ -26,7 +26,8 @@ fn main() -> ExitCode {
     };
     let parse = |name: &str, default: u64| -> Result<u64, String> {
         get(name).map_or(Ok(default), |v| {
-            v.parse().map_err(|_| format!("{name}: {v:?} is not a count"))
+            v.parse()
+                .map_err(|_| format!("{name}: {v:?} is not a count"))
         })
     };
     let (inputs, seed, rounds) = match (
@@ -66,7 +67,10 @@ fn main() -> ExitCode {
                     total.lines += t.lines;
                 }
                 Err(e) => {
-                    println!("DEFECT (round {round}, seed {}): {e}", seed.wrapping_add(round));
+                    println!(
+                        "DEFECT (round {round}, seed {}): {e}",
+                        seed.wrapping_add(round)
+                    );
                     println!("total before the defect: {total:?}");
                     return ExitCode::from(1);
                 }

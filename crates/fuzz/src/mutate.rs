@@ -38,11 +38,7 @@ pub struct ByteEdit {
 /// One to four tree edits.
 pub fn edits() -> impl Strategy<Value = Vec<Edit>> {
     prop::collection::vec(
-        (any::<u64>(), kind(), any::<u64>()).prop_map(|(at, kind, param)| Edit {
-            at,
-            kind,
-            param,
-        }),
+        (any::<u64>(), kind(), any::<u64>()).prop_map(|(at, kind, param)| Edit { at, kind, param }),
         1..4,
     )
 }
@@ -350,7 +346,12 @@ pub fn damage(text: &[u8], e: &ByteEdit) -> Vec<u8> {
     }
     let at = (e.at % b.len() as u64) as usize;
     let lines: Vec<usize> = std::iter::once(0)
-        .chain(b.iter().enumerate().filter(|(_, &c)| c == b'\n').map(|(i, _)| i + 1))
+        .chain(
+            b.iter()
+                .enumerate()
+                .filter(|(_, &c)| c == b'\n')
+                .map(|(i, _)| i + 1),
+        )
         .filter(|&i| i < b.len())
         .collect();
     let line = lines[(e.at % lines.len() as u64) as usize];
@@ -381,15 +382,50 @@ mod tests {
     fn edits_change_what_they_say() {
         let mut v: Value = serde_json::json!({"a": 1.0, "b": [1, 2, 3]});
         // Node order: root, a, b, b[0], b[1], b[2].
-        apply(&mut v, &[Edit { at: 1, kind: 0, param: 6 }]);
+        apply(
+            &mut v,
+            &[Edit {
+                at: 1,
+                kind: 0,
+                param: 6,
+            }],
+        );
         assert_eq!(v["a"], number(1e-300));
-        apply(&mut v, &[Edit { at: 2, kind: 7, param: 2 }]);
+        apply(
+            &mut v,
+            &[Edit {
+                at: 2,
+                kind: 7,
+                param: 2,
+            }],
+        );
         assert_eq!(v["b"], serde_json::json!([]));
-        apply(&mut v, &[Edit { at: 1, kind: 5, param: 0 }]);
+        apply(
+            &mut v,
+            &[Edit {
+                at: 1,
+                kind: 5,
+                param: 0,
+            }],
+        );
         assert!(v.get("a").is_none());
-        apply(&mut v, &[Edit { at: 0, kind: 6, param: 0 }]);
+        apply(
+            &mut v,
+            &[Edit {
+                at: 0,
+                kind: 6,
+                param: 0,
+            }],
+        );
         assert!(v.get("fuzz_unknown").is_some());
-        apply(&mut v, &[Edit { at: 1, kind: 3, param: 0 }]);
+        apply(
+            &mut v,
+            &[Edit {
+                at: 1,
+                kind: 3,
+                param: 0,
+            }],
+        );
         let t = write_toml(&v).unwrap();
         assert!(t.contains("= nan"), "{t}");
         assert!(write_json(&v, false).contains("NaN"));
@@ -399,7 +435,14 @@ mod tests {
     fn damage_stays_in_range() {
         for kind in 0..5 {
             for at in [0, 1, 7, u64::MAX] {
-                let out = damage(b"ab\ncd\n", &ByteEdit { kind, at, byte: 0xff });
+                let out = damage(
+                    b"ab\ncd\n",
+                    &ByteEdit {
+                        kind,
+                        at,
+                        byte: 0xff,
+                    },
+                );
                 assert!(out.len() <= 9);
             }
         }

@@ -198,7 +198,7 @@ pub fn window(
 ) -> Result<Outcome, Defect> {
     let mut tree = c.windows[base % c.windows.len()].clone();
     apply(&mut tree, edits);
-    let text = write_json(&tree, base % 2 == 0);
+    let text = write_json(&tree, base & 1 == 0);
     let text = match bytes {
         Some(b) => damage(text.as_bytes(), &b),
         None => text.into_bytes(),

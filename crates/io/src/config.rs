@@ -404,7 +404,10 @@ fn robot(loc: &Locator, raw: &RawRobot) -> Result<Robot, ConfigError> {
                 return Err(loc.invalid(
                     l.span(),
                     "robot.tool_length",
-                    format!("must be a finite number ≥ 0 [m], at most 100, got {:?}", l.get_ref()),
+                    format!(
+                        "must be a finite number ≥ 0 [m], at most 100, got {:?}",
+                        l.get_ref()
+                    ),
                 ));
             }
             Some(*l.get_ref())
@@ -521,7 +524,10 @@ fn camera(loc: &Locator, c: &RawCamera) -> Result<CameraConfig, ConfigError> {
             _ => Err(loc.invalid(
                 v.span(),
                 key,
-                format!("must be a positive pixel count ≤ 100000, got {}", v.get_ref()),
+                format!(
+                    "must be a positive pixel count ≤ 100000, got {}",
+                    v.get_ref()
+                ),
             )),
         }
     };

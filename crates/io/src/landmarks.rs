@@ -124,7 +124,10 @@ pub fn parse_line(line: &str) -> Result<Frame, String> {
         }
         let max = sinew_core::window::MAX_CONFIGURATION;
         if let Some(i) = q.iter().position(|v| v.abs() > max) {
-            return Err(format!("`q[{i}]` must lie in [-{max}, {max}] rad, got {:?}", q[i]));
+            return Err(format!(
+                "`q[{i}]` must lie in [-{max}, {max}] rad, got {:?}",
+                q[i]
+            ));
         }
     }
     Ok(Frame {
@@ -200,7 +203,9 @@ impl<R: BufRead> LandmarkReader<R> {
         use std::io::Read;
         self.buf.clear();
         let limit = MAX_LINE_BYTES as u64 + 1;
-        let n = (&mut self.input).take(limit).read_until(b'\n', &mut self.buf)?;
+        let n = (&mut self.input)
+            .take(limit)
+            .read_until(b'\n', &mut self.buf)?;
         if n == 0 {
             return Ok(None);
         }

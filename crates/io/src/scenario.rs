@@ -368,7 +368,11 @@ pub(crate) fn simulation(
         r.deadline_ms,
         "deadline_ms",
         s.deadline * 1e3,
-        (f64::MIN_POSITIVE, MAX_DEADLINE_MS, "a time in (0, 60000] ms"),
+        (
+            f64::MIN_POSITIVE,
+            MAX_DEADLINE_MS,
+            "a time in (0, 60000] ms",
+        ),
     )? * 1e-3;
     s.actuator_lag = nonneg(r.actuator_lag, "actuator_lag", s.actuator_lag)?;
     s.model_mismatch = get(

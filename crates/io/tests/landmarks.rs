@@ -5,9 +5,7 @@ use sinew_io::landmarks::{LandmarkReader, KEPT_MESSAGES, MAX_LINE_BYTES};
 use std::io::{BufReader, Read};
 
 fn frame(t: f64) -> String {
-    format!(
-        "{{\"t\": {t}, \"width\": 640, \"height\": 480, \"hands\": []}}\n"
-    )
+    format!("{{\"t\": {t}, \"width\": 640, \"height\": 480, \"hands\": []}}\n")
 }
 
 #[test]

@@ -154,7 +154,13 @@ impl TendonPccRobot {
             bounded(i, "length", s.length, l0, l1)?;
             bounded(i, "kappa_max", s.kappa_max, 0.0, limits::MAX_KAPPA)?;
             bounded(i, "tendon_travel", s.tendon_travel, 0.0, limits::MAX_TRAVEL)?;
-            bounded(i, "max_bending_rate", s.max_bending_rate, 0.0, limits::MAX_RATE)?;
+            bounded(
+                i,
+                "max_bending_rate",
+                s.max_bending_rate,
+                0.0,
+                limits::MAX_RATE,
+            )?;
             for (j, t) in s.tendons.iter().enumerate() {
                 if !t.angle.is_finite() {
                     return Err(SpecError::Segment {
@@ -178,7 +184,10 @@ impl TendonPccRobot {
                     return Err(SpecError::Segment {
                         segment: i,
                         field: "tendons",
-                        reason: format!("tendon {j}: angle must lie in [-1e3, 1e3] rad, got {:?}", t.angle),
+                        reason: format!(
+                            "tendon {j}: angle must lie in [-1e3, 1e3] rad, got {:?}",
+                            t.angle
+                        ),
                     });
                 }
             }

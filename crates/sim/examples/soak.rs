@@ -89,7 +89,10 @@ fn main() -> ExitCode {
             format!("{:.3}/{:.3}/{:.3}", v[0], v[1], v[2])
         })
     };
-    println!("soak {path} ({}): {} steps in {seconds:.0} s", sc.name, r.steps);
+    println!(
+        "soak {path} ({}): {} steps in {seconds:.0} s",
+        sc.name, r.steps
+    );
     println!(
         "  violations {}, relaxed {}, deadline misses {}, worst plan time {:.2}× the {:.1} ms deadline",
         r.violations,

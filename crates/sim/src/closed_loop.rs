@@ -289,7 +289,8 @@ pub fn run_loop<M, S, E>(
         .collect();
     planner.reset();
     let mut q_prev = sink.state().to_vec();
-    let (mut raw_motion, mut f_motion) = (MotionAccumulator::default(), MotionAccumulator::default());
+    let (mut raw_motion, mut f_motion) =
+        (MotionAccumulator::default(), MotionAccumulator::default());
     let mut frames: Vec<Frame> = Vec::new();
     let mut targets = vec![Vector3::zeros(); horizon + 1];
     let t_offset = settings.time_offset;
@@ -410,7 +411,7 @@ pub fn run_loop<M, S, E>(
             truth: None,
             q: Vec::with_capacity(n),
             plan_time: 0.0,
-            status: status.clone(),
+            status,
             bend: Vec::with_capacity(segments),
         });
         log.t = t_offset + t + dt;

@@ -246,7 +246,8 @@ impl<T> Decimated<T> {
 
     /// Offer one item; `make` runs only when it is kept.
     pub fn push_with(&mut self, make: impl FnOnce() -> T) {
-        if self.seen % self.stride == 0 {
+        // (`stride` is a power of two: the mask tests divisibility.)
+        if self.seen & (self.stride - 1) == 0 {
             if self.items.len() == self.capacity {
                 let mut i = 0;
                 self.items.retain(|_| {
@@ -255,7 +256,7 @@ impl<T> Decimated<T> {
                 });
                 self.stride *= 2;
             }
-            if self.seen % self.stride == 0 {
+            if self.seen & (self.stride - 1) == 0 {
                 self.items.push(make());
             }
         }

@@ -96,6 +96,10 @@ proptest! {
 fn motion_stats_reject_repeated_times_and_infinite_velocities() {
     let p = [Vector3::zeros(), Vector3::x(), Vector3::y()];
     assert!(motion_stats(&[0.0, 0.0, 1.0], &p).is_none());
-    assert!(motion_stats(&[0.0, 1e-300, 1.0], &[Vector3::zeros(), Vector3::x() * 1e300, Vector3::y()]).is_none());
+    assert!(motion_stats(
+        &[0.0, 1e-300, 1.0],
+        &[Vector3::zeros(), Vector3::x() * 1e300, Vector3::y()]
+    )
+    .is_none());
     assert!(motion_stats(&[0.0, 1.0, 2.0], &p).is_some());
 }
