@@ -55,6 +55,9 @@ struct RawVision {
     nominal_hand_width: Option<Spanned<f64>>,
     pixel_noise: Option<Spanned<f64>>,
     hand_width_noise: Option<Spanned<f64>>,
+    max_hand_speed: Option<Spanned<f64>>,
+    hold_after: Option<Spanned<f64>>,
+    max_extrapolation: Option<Spanned<f64>>,
 }
 
 #[derive(Deserialize)]
@@ -134,6 +137,29 @@ fn vision(loc: &Locator, raw: &Option<RawVision>) -> Result<VisionSettings, Conf
             d.hand_width_noise,
             true,
         )?,
+        forecast: sinew_vision::camera::ForecastLimits {
+            max_hand_speed: opt_positive(
+                loc,
+                &v.max_hand_speed,
+                "vision.max_hand_speed",
+                d.forecast.max_hand_speed,
+                false,
+            )?,
+            hold_after: opt_positive(
+                loc,
+                &v.hold_after,
+                "vision.hold_after",
+                d.forecast.hold_after,
+                true,
+            )?,
+            max_extrapolation: opt_positive(
+                loc,
+                &v.max_extrapolation,
+                "vision.max_extrapolation",
+                d.forecast.max_extrapolation,
+                true,
+            )?,
+        },
     })
 }
 

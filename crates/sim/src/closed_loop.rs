@@ -320,12 +320,12 @@ pub fn run_loop<M, S, E>(
             .tip_pose(&q)
             .map(|p| p.translation.vector)
             .unwrap_or_default();
-        let followed = pipeline.tracker.followed().map(|tr| tr.filter.clone());
+        // (Bounded: a hand that is not measured is not extrapolated far or
+        // fast, and after `hold_after` the target holds.)
+        let limits = pipeline.vision().forecast;
+        let followed = pipeline.tracker.followed();
         for (i, tg) in targets.iter_mut().enumerate() {
-            *tg = match followed
-                .as_ref()
-                .and_then(|f| f.forecast(t + i as f64 * dt))
-            {
+            *tg = match followed.and_then(|f| f.bounded_forecast(t, t + i as f64 * dt, &limits)) {
                 Some((p, _)) => p - offset,
                 None => tip_nominal,
             };

@@ -67,6 +67,34 @@ pub struct VisionSettings {
     /// spread), for the depth variance. (A wrong nominal width is a bias,
     /// not noise: it scales the depth.)
     pub hand_width_noise: f64,
+    /// Runaway limits of the target forecast (see
+    /// [`Track::bounded_forecast`](crate::tracker::Track::bounded_forecast)).
+    pub forecast: ForecastLimits,
+}
+
+/// Runaway limits of the target forecast: a hand that is not measured is not
+/// extrapolated far or fast (`[vision]` keys `max_hand_speed`, `hold_after`,
+/// `max_extrapolation`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ForecastLimits {
+    /// Largest speed a forecast moves at from the filter's present state
+    /// [m/s] (a hand moves at most ~1.5 m/s near a robot).
+    pub max_hand_speed: f64,
+    /// After this long without an accepted measurement the target stops
+    /// moving: every forecast is the held point [s].
+    pub hold_after: f64,
+    /// Largest distance of any forecast from the last accepted estimate [m].
+    pub max_extrapolation: f64,
+}
+
+impl Default for ForecastLimits {
+    fn default() -> Self {
+        ForecastLimits {
+            max_hand_speed: 1.5,
+            hold_after: 0.3,
+            max_extrapolation: 0.3,
+        }
+    }
 }
 
 impl Default for VisionSettings {
@@ -75,6 +103,7 @@ impl Default for VisionSettings {
             nominal_hand_width: 0.08,
             pixel_noise: 2.0,
             hand_width_noise: 0.03,
+            forecast: ForecastLimits::default(),
         }
     }
 }

@@ -86,6 +86,11 @@ impl<E: Estimator + Clone> IntentPipeline<E> {
         &self.camera
     }
 
+    /// The palm measurement and forecast settings.
+    pub fn vision(&self) -> &VisionSettings {
+        &self.vision
+    }
+
     /// Process a frame. `q` is the robot configuration at the frame's time
     /// (used for a tip-mounted camera; a frame's own `q` takes precedence).
     pub fn process<M: KinematicModel>(

@@ -2,6 +2,8 @@
 //! by handedness and Mahalanobis distance, and the rule for which hand the
 //! robot follows.
 
+use crate::camera::ForecastLimits;
+use nalgebra::{Matrix3, Vector3};
 use sinew_core::estimator::{Estimator, TargetMeasurement, UpdateOutcome};
 
 /// A measured hand, as the tracker sees it.
@@ -32,6 +34,67 @@ pub struct Track<E> {
     pub last_seen: f64,
     /// Running mean detection score.
     pub mean_score: f64,
+    /// Filtered position right after the last accepted measurement [m,
+    /// world] (the anchor of [`bounded_forecast`](Self::bounded_forecast)).
+    pub anchor: Option<Vector3<f64>>,
+}
+
+impl<E: Estimator> Track<E> {
+    /// The filter's forecast for time `t` with the runaway limits applied,
+    /// `now` being the present time [s]:
+    /// - the forecast moves at most `max_hand_speed` from the filter's
+    ///   present position;
+    /// - it stays within `max_extrapolation` of the last accepted estimate;
+    /// - once no measurement was accepted for `hold_after`, every forecast
+    ///   is the held point (the limited forecast for `last_seen +
+    ///   hold_after`): the target stops and the robot comes to rest there.
+    ///
+    /// `None` before the filter is initialized.
+    pub fn bounded_forecast(
+        &self,
+        now: f64,
+        t: f64,
+        lim: &ForecastLimits,
+    ) -> Option<(Vector3<f64>, Matrix3<f64>)> {
+        let state = self.filter.state()?;
+        let held = now - self.last_seen > lim.hold_after;
+        let tq = if held {
+            self.last_seen + lim.hold_after
+        } else {
+            t
+        };
+        let (p, cov) = self.filter.forecast(tq.max(state.t))?;
+        let mut p = if held { self.held_point(lim)? } else { p };
+        // Speed limit from the present state.
+        let step = p - state.position;
+        let reach = lim.max_hand_speed * (tq - state.t).max(0.0);
+        if !held && step.norm() > reach {
+            p = state.position + step * (reach / step.norm());
+        }
+        // Distance limit from the last accepted estimate.
+        if let Some(a) = self.anchor {
+            let d = p - a;
+            if d.norm() > lim.max_extrapolation {
+                p = a + d * (lim.max_extrapolation / d.norm());
+            }
+        }
+        p.iter().all(|v| v.is_finite()).then_some((p, cov))
+    }
+
+    /// The held point: the anchor moved by the filter's velocity (at most
+    /// `max_hand_speed`) for `hold_after`.
+    fn held_point(&self, lim: &ForecastLimits) -> Option<Vector3<f64>> {
+        let s = self.filter.state()?;
+        let a = self.anchor.unwrap_or(s.position);
+        let v = s.velocity;
+        let speed = v.norm();
+        let v = if speed > lim.max_hand_speed {
+            v * (lim.max_hand_speed / speed)
+        } else {
+            v
+        };
+        Some(a + v * lim.hold_after)
+    }
 }
 
 /// Several hands at once, one estimator (a clone of a prototype) each.
@@ -104,6 +167,7 @@ impl<E: Estimator + Clone> Tracker<E> {
                         rejected: 0,
                         last_seen: t,
                         mean_score: h.score,
+                        anchor: None,
                     });
                     self.next_id += 1;
                     self.tracks.len() - 1
@@ -120,6 +184,7 @@ impl<E: Estimator + Clone> Tracker<E> {
                 UpdateOutcome::Accepted { .. } | UpdateOutcome::Initialized => {
                     tr.accepted += 1;
                     tr.last_seen = t;
+                    tr.anchor = tr.filter.state().map(|s| s.position);
                     tr.mean_score += (h.score - tr.mean_score) / tr.accepted as f64;
                 }
                 UpdateOutcome::Rejected { .. } => tr.rejected += 1,
@@ -195,5 +260,63 @@ mod tests {
         // A hand lost for longer than reinit_after is dropped.
         tr.frame(5.0, &[], &mut out);
         assert!(tr.tracks.is_empty());
+    }
+
+    /// A fast hand that vanishes: its forecast does not run away (it
+    /// stays within `max_extrapolation` of the last estimate and holds
+    /// still after `hold_after`); while measured, the forecast is the
+    /// filter's own.
+    #[test]
+    fn a_lost_hand_is_not_extrapolated_across_the_workspace() {
+        let settings = EkfSettings::default();
+        let mut tr = Tracker::new(PoseEkf::new(settings), settings.reinit_after, 4);
+        let lim = ForecastLimits::default();
+        let cov = Matrix3::identity() * 1e-6;
+        let mut out = Vec::new();
+        let v = Vector3::new(0.0, 0.3, 0.0);
+        let p0 = Vector3::new(0.3, 0.0, 0.4);
+        let mut t = 0.0;
+        for k in 0..60 {
+            t = k as f64 / 30.0;
+            let m = HandMeasurement {
+                measurement: TargetMeasurement {
+                    t,
+                    position: p0 + v * t,
+                    position_cov: cov,
+                    orientation: None,
+                },
+                right: true,
+                score: 0.9,
+            };
+            tr.frame(t, &[m], &mut out);
+        }
+        let track = tr.followed().unwrap();
+        for i in 0..=20 {
+            let tq = t + i as f64 / 30.0;
+            let (a, _) = track.bounded_forecast(t, tq, &lim).unwrap();
+            let (b, _) = track.filter.forecast(tq).unwrap();
+            assert!((a - b).norm() < 1e-12, "measured: the filter's forecast");
+        }
+        // Now the hand is gone for 0.8 s (until just before its track is dropped).
+        let anchor = track.anchor.unwrap();
+        let mut held = None;
+        for k in 1..=24 {
+            let now = t + k as f64 / 30.0;
+            tr.frame(now, &[], &mut out);
+            let track = tr.followed().unwrap();
+            for i in 0..=20 {
+                let (p, _) = track
+                    .bounded_forecast(now, now + i as f64 / 30.0, &lim)
+                    .unwrap();
+                assert!((p - anchor).norm() <= lim.max_extrapolation + 1e-12);
+                if now - t > lim.hold_after {
+                    let h = *held.get_or_insert(p);
+                    assert!((p - h).norm() < 1e-12, "held still");
+                }
+            }
+        }
+        let h = held.unwrap();
+        // Held where the hand would be 0.3 s after it was last seen.
+        assert!((h - (anchor + v * lim.hold_after)).norm() < 0.01, "{h}");
     }
 }
