@@ -74,6 +74,7 @@ fn the_same_seed_gives_identical_metrics() {
         for s in v["scenarios"].as_array_mut().unwrap() {
             s.as_object_mut().unwrap().remove("plan_time_us");
             s.as_object_mut().unwrap().remove("deadline_misses");
+            s.as_object_mut().unwrap().remove("worst_deadline_ratio");
         }
         v
     };
