@@ -529,3 +529,35 @@ fn simulate_into_head_ends_quietly() {
     assert!(matches!(o.status.code(), Some(0) | Some(141)), "{err}");
     assert!(!err.contains("panicked"), "{err}");
 }
+
+/// Drop probability 1.0: no hand is ever seen. The error against a target
+/// is missing (it read 0.000 while the tip was centimetres from the palm),
+/// every step after the warm-up is counted as without a target, and the
+/// error against the true palm is still reported.
+#[test]
+fn simulate_without_any_detection_reports_no_target_not_zero_error() {
+    let f = paper_with(
+        "drop_all",
+        "drop_probability = 0.02",
+        "drop_probability = 1.0",
+    );
+    let o = sinew(&[
+        "simulate",
+        f.to_str().unwrap(),
+        "--scenario",
+        "circle-yz",
+        "--duration-scale",
+        "0.25",
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let s = &v["scenarios"][0];
+    assert!(s["error_cm"].is_null(), "{s}");
+    let steps = s["steps"].as_u64().unwrap();
+    let without = s["steps_without_target"].as_u64().unwrap();
+    // Every step after the 0.5 s warm-up (30 Hz).
+    assert_eq!(without, steps - 14, "{s}");
+    assert!(s["true_error_cm"]["max"].as_f64().unwrap() > 1.0, "{s}");
+    assert_eq!(s["violations"], 0);
+}

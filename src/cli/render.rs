@@ -29,6 +29,7 @@ pub fn scenario_json(r: &sinew::sim::ScenarioResult) -> serde_json::Value {
         "relaxed_steps": r.relaxed_steps,
         "deadline_misses": r.deadline_misses,
         "worst_deadline_ratio": r.worst_deadline_ratio,
+        "steps_without_target": r.steps_without_target,
         "dropped_frames": r.dropped_frames,
         "filter": filter,
     })

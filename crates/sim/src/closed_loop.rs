@@ -111,6 +111,9 @@ pub struct Accumulator {
     pub deadline_misses: usize,
     /// Largest planning time as a multiple of the deadline.
     pub worst_deadline_ratio: f64,
+    /// Steps after the warm-up without a followed hand (the robot held;
+    /// not in `error_cm`).
+    pub steps_without_target: usize,
     /// Camera frames without a detection.
     pub dropped_frames: usize,
     /// Gate rejections in the filter.
@@ -152,8 +155,8 @@ pub struct ScenarioResult {
     /// Planning time median, p99, max [µs] (median and p99 from a histogram
     /// with 0.5 % bins, the maximum exact).
     pub plan_time_us: [f64; 3],
-    /// Tip error against the filtered target: mean, RMS, max [cm] (`None`:
-    /// no step after the warm-up).
+    /// Tip error against the filtered target: mean, RMS, max [cm] over the
+    /// steps after the warm-up with a followed hand (`None`: no such step).
     pub error_cm: Option<[f64; 3]>,
     /// Tip error against the true target: mean, RMS, max [cm] (`None`: no
     /// ground truth, as in a live run).
@@ -170,6 +173,8 @@ pub struct ScenarioResult {
     pub deadline_misses: usize,
     /// Largest planning time as a multiple of the deadline.
     pub worst_deadline_ratio: f64,
+    /// Steps after the warm-up without a followed hand.
+    pub steps_without_target: usize,
     /// Camera frames without a detection.
     pub dropped_frames: usize,
     /// Gate rejections in the filter.
@@ -234,6 +239,7 @@ impl Accumulator {
             relaxed_steps: self.relaxed_steps,
             deadline_misses: self.deadline_misses,
             worst_deadline_ratio: self.worst_deadline_ratio,
+            steps_without_target: self.steps_without_target,
             dropped_frames: self.dropped_frames,
             rejected: self.rejected,
             // Table I within runs only (a jump between directions is not motion).
@@ -330,7 +336,8 @@ pub fn run_loop<M, S, E>(
                 None => tip_nominal,
             };
         }
-        if followed.is_some() {
+        let has_target = followed.is_some();
+        if has_target {
             f_motion.push(t_offset + t, targets[0]);
             acc.filtered.push_with(|| (t_offset + t, targets[0]));
         }
@@ -391,7 +398,13 @@ pub fn run_loop<M, S, E>(
         acc.times.push(plan_time.as_secs_f64() * 1e6);
         // The tip at t + dt against the target for t + dt (node 1 of this plan).
         if t + dt >= settings.warmup {
-            acc.errors.push((tip - targets[1]).norm() * 100.0);
+            // Without a followed hand the target is the tip itself: no
+            // error against a target can be measured (counted instead).
+            if has_target {
+                acc.errors.push((tip - targets[1]).norm() * 100.0);
+            } else {
+                acc.steps_without_target += 1;
+            }
             if let Some(tn) = truth_next {
                 acc.true_errors.push((tip - tn).norm() * 100.0);
             }
