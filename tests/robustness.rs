@@ -150,6 +150,12 @@ fn windows_out_of_range_are_rejected_naming_file_line_and_field() {
             "`q_prev[0]`",
         ),
         (
+            // Found by the fuzzer: the objective overflowed to inf.
+            "align_weight_1e308",
+            Box::new(|v| v["weights"]["align"] = serde_json::json!(1e308)),
+            "`weights.align[0]`: must be at most 1e12",
+        ),
+        (
             "max_iter_huge",
             Box::new(|v| v["solver"] = serde_json::json!({"max_iter": 1_000_000_000u64})),
             "`solver.max_iter`: must be ≤ 10000",

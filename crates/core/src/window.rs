@@ -61,6 +61,20 @@ impl Weights {
         nonneg("weights.align", &w.align)?;
         nonneg("weights.lambda_align", &[w.lambda_align])?;
         nonneg("weights.lambda_vel", &[w.lambda_vel])?;
+        for (name, v) in [
+            ("weights.accel", &w.accel[..]),
+            ("weights.vel", &w.vel[..]),
+            ("weights.align", &w.align[..]),
+            ("weights.lambda_align", &[w.lambda_align][..]),
+            ("weights.lambda_vel", &[w.lambda_vel][..]),
+        ] {
+            if let Some(i) = v.iter().position(|x| *x > MAX_WEIGHT) {
+                return Err(bad(
+                    format!("{name}[{i}]"),
+                    format!("must be at most {MAX_WEIGHT:e}, got {:?}", v[i]),
+                ));
+            }
+        }
         Ok(())
     }
 }
@@ -119,6 +133,9 @@ fn nonneg(field: &str, v: &[f64]) -> Result<(), WindowError> {
     }
 }
 
+/// Largest accepted cost weight (any entry of [`Weights`]): the objective
+/// stays finite for every accepted window.
+pub const MAX_WEIGHT: f64 = 1e12;
 /// Smallest accepted node spacing `dt` [s] (a 10 kHz loop).
 pub const MIN_DT: f64 = 1e-4;
 /// Largest accepted node spacing `dt` [s].

@@ -203,6 +203,9 @@ impl PlannerSettings {
             if !(v.is_finite() && v > 0.0) {
                 return bad(f, "must be a finite number > 0");
             }
+            if v > 1e12 {
+                return bad(f, "must be at most 1e12");
+            }
         }
         if !(self.regularization.is_finite() && self.regularization >= 0.0) {
             return bad("regularization", "must be a finite number ≥ 0");
