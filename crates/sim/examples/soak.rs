@@ -1,4 +1,4 @@
-//! Soak test (issue 14): `soak CONFIG [STEPS]` runs the configuration's
+//! Soak test (issue 14): `soak CONFIG [STEPS] [--no-deadline-gate]` runs the configuration's
 //! first scenario in closed loop (shortened to STEPS control steps when
 //! given) and checks that
 //! - no step violates a limit,
@@ -7,7 +7,10 @@
 //! - no step's planning took more than 2× its deadline.
 //!
 //! Prints the figures; exits 1 when one does not hold (Linux: memory from
-//! /proc/self/status).
+//! /proc/self/status). Planning times are wall-clock: on a machine shared
+//! beyond its cores a preempted step overruns its deadline however fast the
+//! planner is; `--no-deadline-gate` still prints the deadline figures but
+//! does not fail on them (CI on a shared machine).
 
 use sinew_io::config::Config;
 use std::path::Path;
@@ -22,7 +25,9 @@ fn rss_kib() -> Option<u64> {
 }
 
 fn main() -> ExitCode {
-    let args: Vec<String> = std::env::args().skip(1).collect();
+    let mut args: Vec<String> = std::env::args().skip(1).collect();
+    let gate_deadline = !args.iter().any(|a| a == "--no-deadline-gate");
+    args.retain(|a| a != "--no-deadline-gate");
     let Some(path) = args.first() else {
         eprintln!("usage: soak CONFIG [STEPS]");
         return ExitCode::from(2);
@@ -124,17 +129,25 @@ fn main() -> ExitCode {
     }
     if r.worst_deadline_ratio > 2.0 {
         println!(
-            "FAIL: a step took {:.2}× its deadline (> 2×)",
+            "{}: a step took {:.2}× its deadline (> 2×)",
+            if gate_deadline { "FAIL" } else { "NOT GATED" },
             r.worst_deadline_ratio
         );
-        ok = false;
+        ok &= !gate_deadline;
     }
     if early == 0 || end == 0 {
         println!("FAIL: resident memory could not be read");
         ok = false;
     }
     if ok {
-        println!("soak: all figures hold");
+        println!(
+            "soak: {}",
+            if gate_deadline || r.worst_deadline_ratio <= 2.0 {
+                "all figures hold"
+            } else {
+                "violations and memory hold; the deadline figure does not (not gated)"
+            }
+        );
         ExitCode::SUCCESS
     } else {
         ExitCode::from(1)
