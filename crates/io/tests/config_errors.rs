@@ -38,6 +38,9 @@ fn bad_files_are_rejected_with_location_key_and_reason() {
         (replace("length", "0.0"), 5, vec!["robot.segments[0].length", "> 0", "got 0"]),
         (replace("length", "-0.2"), 5, vec!["robot.segments[0].length", "> 0"]),
         (replace("length", "nan"), 5, vec!["robot.segments[0].length", "finite"]),
+        // Found by the fuzzer (infinite curvature in `fk`); issue 14's bounds.
+        (replace("length", "5e-324"), 5, vec!["robot.segments[0].length", "[1e-4, 1e2]"]),
+        (replace("kappa_max", "1e300"), 6, vec!["kappa_max", "[0e0, 1e4]"]),
         (replace("kappa_max", "-1.0"), 6, vec!["kappa_max", "> 0"]),
         (replace("kappa_max", "inf"), 6, vec!["kappa_max", "finite"]),
         (replace("tendon_travel", "-0.01"), 7, vec!["tendon_travel", "> 0"]),
