@@ -60,17 +60,20 @@ pub fn run(a: &CalibrateArgs) -> CliResult {
             .zip(&offsets)
             .map(|(m, z)| serde_json::json!({"id": m.id, "zero_offset": z, "previous": m.zero_offset}))
             .collect();
-        println!(
+        outln!(
             "{}",
             serde_json::json!({"motors": rows, "written": a.write})
         );
     } else {
-        println!(
+        outln!(
             "{:>4} {:>14} {:>14} {:>12}",
-            "id", "zero_offset", "was", "change"
+            "id",
+            "zero_offset",
+            "was",
+            "change"
         );
         for (m, z) in hw.motors.iter().zip(&offsets) {
-            println!(
+            outln!(
                 "{:>4} {:>14.6} {:>14.6} {:>12.6}",
                 m.id,
                 z,
@@ -100,7 +103,7 @@ pub fn run(a: &CalibrateArgs) -> CliResult {
         std::fs::write(&tmp, new).map_err(|e| format!("{}: {e}", tmp.display()))?;
         std::fs::rename(&tmp, &a.config).map_err(|e| format!("{}: {e}", a.config.display()))?;
         if !a.json {
-            println!(
+            outln!(
                 "wrote {} zero offsets to {}",
                 offsets.len(),
                 a.config.display()

@@ -11,8 +11,8 @@ pub fn run(path: &Path) -> CliResult {
     let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
     let hw = sinew::hardware::HardwareConfig::from_str(&text, path, r.dof(), r.actuator_count())
         .map_err(|e| e.to_string())?;
-    println!("{}: valid", path.display());
-    println!(
+    outln!("{}: valid", path.display());
+    outln!(
         "robot {:?}: {} segments, {} configuration coordinates, backbone {:.4} m, convention {:?}",
         cfg.robot_name,
         r.segment_count(),
@@ -20,9 +20,9 @@ pub fn run(path: &Path) -> CliResult {
         r.backbone_length(),
         r.pcc().convention()
     );
-    println!("kind: {}", r.kind());
+    outln!("kind: {}", r.kind());
     for (i, s) in r.pcc().segment_specs().enumerate() {
-        println!(
+        outln!(
             "  segment {i}: L = {:.4} m, {} tendons, κmax = {:.3} 1/m (bend ≤ {:.1}°), travel ±{:.4} m, rate ≤ {:.3} rad/s",
             s.length,
             s.tendons.len(),
@@ -33,14 +33,17 @@ pub fn run(path: &Path) -> CliResult {
         );
     }
     match &cfg.camera {
-        Some(c) => println!(
+        Some(c) => outln!(
             "camera: {:?} mount, {}×{} px, fx = {:.1} px",
-            c.mount, c.intrinsics.width, c.intrinsics.height, c.intrinsics.fx
+            c.mount,
+            c.intrinsics.width,
+            c.intrinsics.height,
+            c.intrinsics.fx
         ),
-        None => println!("camera: none"),
+        None => outln!("camera: none"),
     }
     if let Some(h) = hw {
-        println!(
+        outln!(
             "hardware: {} motors (ids {:?}) on {} at {} bit/s",
             h.motors.len(),
             h.ids(),

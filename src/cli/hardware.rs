@@ -115,15 +115,18 @@ pub fn run(cmd: HardwareCommand) -> CliResult {
     }
     let missing = expected.iter().filter(|(_, r)| r.is_err()).count();
     if json {
-        println!(
+        outln!(
             "{}",
             serde_json::to_string_pretty(&serde_json::json!({"motors": rows, "missing": missing}))
                 .map_err(|e| e.to_string())?
         );
     } else {
-        println!(
+        outln!(
             "{:>4} {:>9} {:>6} {:>8}  status",
-            "id", "model", "fw", "expected"
+            "id",
+            "model",
+            "fw",
+            "expected"
         );
         for r in &rows {
             let s = |k: &str| r.get(k).map_or("–".to_string(), |v| v.to_string());
@@ -132,7 +135,7 @@ pub fn run(cmd: HardwareCommand) -> CliResult {
                 (Some(true), _) => format!("MISSING: {}", r["error"].as_str().unwrap_or("")),
                 _ => "not in the [hardware] section".to_string(),
             };
-            println!(
+            outln!(
                 "{:>4} {:>9} {:>6} {:>8}  {status}",
                 s("id"),
                 s("model"),

@@ -39,6 +39,27 @@ pub fn run(config: &Path, window: &Path, solver: Option<&str>, as_json: bool) ->
         .clone();
     let nodes: Vec<Vec<f64>> = (0..=horizon).map(|i| planner.node(i).to_vec()).collect();
     let term = |k: &str| report.term(k).unwrap_or(0.0);
+    // No non-finite number is ever printed as a result.
+    let mut bad = report.first_non_finite();
+    for (i, q) in nodes.iter().enumerate() {
+        if bad.is_none() {
+            bad = q
+                .iter()
+                .position(|v| !v.is_finite())
+                .map(|c| (format!("q[{i}][{c}]"), q[c]));
+        }
+    }
+    if let Some((field, v)) = bad {
+        return Err(format!(
+            "{}: no usable plan: `{field}` is {v} (status {}{})",
+            window.display(),
+            report.status.as_str(),
+            match failure(&report.status) {
+                serde_json::Value::String(f) => format!(": {f}"),
+                _ => String::new(),
+            }
+        ));
+    }
     if as_json {
         let out = json!({
             "q": nodes,
@@ -64,12 +85,12 @@ pub fn run(config: &Path, window: &Path, solver: Option<&str>, as_json: bool) ->
             "failure": failure(&report.status),
             "kkt": {"stationarity": report.kkt.stationarity, "feasibility": report.kkt.feasibility, "complementarity": report.kkt.complementarity},
         });
-        println!(
+        outln!(
             "{}",
             serde_json::to_string_pretty(&out).map_err(|e| e.to_string())?
         );
     } else {
-        println!(
+        outln!(
             "{}: {} after {} SQP iterations in {:.0} µs ({} backend)",
             window.display(),
             report.status.as_str(),
@@ -77,25 +98,28 @@ pub fn run(config: &Path, window: &Path, solver: Option<&str>, as_json: bool) ->
             report.solve_time.as_secs_f64() * 1e6,
             planner.solver_name()
         );
-        println!(
+        outln!(
             "objective {:.6e} = smooth {:.6e} + align {:.6e} + cont {:.6e}",
             report.objective,
             term("smooth"),
             term("align"),
             term("cont")
         );
-        println!(
+        outln!(
             "terminal error {:.4} m, slack {:.4} m",
-            report.terminal_error, report.terminal_slack
+            report.terminal_error,
+            report.terminal_slack
         );
         let v = report.max_violation;
-        println!(
+        outln!(
             "max violation: curvature {:.1e} 1/m, travel {:.1e} m, rate {:.1e} rad/s",
-            v.curvature, v.travel, v.rate
+            v.curvature,
+            v.travel,
+            v.rate
         );
         for (i, q) in nodes.iter().enumerate() {
             let q: Vec<String> = q.iter().map(|v| format!("{v:>9.5}")).collect();
-            println!("  node {i:>3}: {}", q.join(" "));
+            outln!("  node {i:>3}: {}", q.join(" "));
         }
     }
     Ok(())

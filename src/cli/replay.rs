@@ -24,7 +24,7 @@ pub fn run(
 ) -> CliResult {
     let rec = Recording::open(recording).map_err(|e| e.to_string())?;
     if let Some(first) = rec.skipped.first() {
-        eprintln!(
+        errln!(
             "warning: {}: {} messages could not be decoded and were skipped (first: {first})",
             recording.display(),
             rec.skipped.len()
@@ -58,7 +58,7 @@ pub fn run(
         .map_err(|e| format!("{}: {e}", recording.display()))?;
     if let Some(r) = recorder {
         let s = r.finish().map_err(|e| e.to_string())?;
-        eprintln!(
+        errln!(
             "recorded {} steps ({} runs, {} messages) to {}",
             s.steps,
             s.runs,
@@ -69,7 +69,7 @@ pub fn run(
     let d = out.diff;
     if as_json {
         let list: Vec<_> = out.results.iter().map(scenario_json).collect();
-        println!(
+        outln!(
             "{}",
             serde_json::to_string_pretty(&json!({
                 "recording": recording.display().to_string(),
@@ -85,17 +85,17 @@ pub fn run(
         );
         return Ok(());
     }
-    println!(
+    outln!(
         "sinew replay {} — backend {}, recorded by `sinew {}` ({})",
         recording.display(),
         out.solver,
         rec.info.command,
         rec.info.config_path
     );
-    println!(
+    outln!(
         "{} plans replayed: largest difference from the recorded plans {:.3e} m (tip), {:.3e} rad (configuration); {} statuses changed",
         d.plans, d.max_tip, d.max_q, d.status_changed
     );
-    super::simulate::print_tables(&out.results);
+    super::simulate::print_tables(&out.results)?;
     Ok(())
 }

@@ -130,8 +130,8 @@ pub fn run(recording: &Path, out: &Path) -> CliResult {
     for svg in &written {
         png.render(svg, &svg.with_extension("png"))
             .map_err(|e| e.to_string())?;
-        println!("{}", svg.display());
-        println!("{}", svg.with_extension("png").display());
+        outln!("{}", svg.display());
+        outln!("{}", svg.with_extension("png").display());
     }
     Ok(())
 }

@@ -270,7 +270,8 @@ impl LoopHooks for Hooks {
         if self.tty && self.last_status.elapsed() > Duration::from_millis(250) {
             self.last_status = Instant::now();
             let rate = l.t / self.start.elapsed().as_secs_f64().max(1e-9) / self.dt;
-            eprint!(
+            let _ = write!(
+                std::io::stderr().lock(),
                 "\r{:>7.2} s  rate {:>5.1} Hz  plan {:>6.2} ms  target age {:>6}  tip error {:>6.1} mm  {:<6}   ",
                 l.t,
                 rate,
@@ -508,7 +509,7 @@ pub fn run(a: &RunArgs) -> CliResult {
         None => None,
     };
     if hooks.tty {
-        eprintln!();
+        errln!();
     }
     let loop_time = hooks.start.elapsed().as_secs_f64();
     let loop_steps = acc.steps;
@@ -576,8 +577,8 @@ pub fn run(a: &RunArgs) -> CliResult {
         },
         "lateness_ms_p99": percentile(&hooks.lateness, 0.99).map(|x| x * 1e3),
         "plan_ms": {
-            "p50": percentile(&acc.log.iter().map(|l| l.plan_time).collect::<Vec<_>>(), 0.5).map(|x| x * 1e3),
-            "p99": percentile(&acc.log.iter().map(|l| l.plan_time).collect::<Vec<_>>(), 0.99).map(|x| x * 1e3),
+            "p50": acc.plan_time_quantile(0.5).map(|x| x * 1e3),
+            "p99": acc.plan_time_quantile(0.99).map(|x| x * 1e3),
         },
         "deadline_misses": acc.deadline_misses,
         "frames": {
@@ -608,12 +609,12 @@ pub fn run(a: &RunArgs) -> CliResult {
         "virtual_motors": chain_json(&chain),
     });
     if a.json {
-        println!(
+        outln!(
             "{}",
             serde_json::to_string_pretty(&summary).map_err(|e| e.to_string())?
         );
     } else {
-        println!(
+        outln!(
             "sinew run: {} steps in {:.1} s ({}), overruns {}, jitter p99 {} ms, frames {} received / {} too old / {} bad, fallbacks {}",
             loop_steps,
             loop_time,

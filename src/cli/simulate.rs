@@ -4,7 +4,8 @@ use super::{load, CliResult};
 use serde_json::json;
 use std::path::Path;
 
-use super::render::{scenario_json, write_scenario};
+use super::render::{scenario_json, write_plots, CsvSteps};
+use sinew::core::KinematicModel;
 
 #[allow(clippy::too_many_arguments)]
 pub fn run(
@@ -70,17 +71,22 @@ pub fn run(
             b.set_prefix(sc.name.clone());
             b.set_position(0);
         }
+        let sink: Option<Box<dyn sinew::sim::StepSink>> = match out {
+            Some(dir) => Some(Box::new(CsvSteps::create(dir, &sc.name, cfg.robot.dof())?)),
+            None => None,
+        };
         let mut no_observer = sinew::sim::NoObserver;
         let observer: &mut dyn sinew::sim::LoopObserver = match recorder.as_mut() {
             Some(r) => r,
             None => &mut no_observer,
         };
-        let r = sinew::sim::run_observed(
+        let (r, sink) = sinew::sim::run_with(
             &cfg,
             sc,
             &solver,
             seed,
             scale,
+            sink,
             &mut |done, total| {
                 if let Some(b) = &bar {
                     b.set_length(total as u64);
@@ -90,8 +96,11 @@ pub fn run(
             observer,
         )
         .map_err(|e| format!("{}: scenario {}: {e}", config.display(), sc.name))?;
+        if let Some(mut sink) = sink {
+            sink.finish()?;
+        }
         if let Some(dir) = out {
-            write_scenario(dir, &r)?;
+            write_plots(dir, &r)?;
         }
         results.push(r);
     }
@@ -100,7 +109,7 @@ pub fn run(
     }
     if let Some(r) = recorder {
         let s = r.finish().map_err(|e| e.to_string())?;
-        eprintln!(
+        errln!(
             "recorded {} steps ({} runs, {} messages) to {}",
             s.steps,
             s.runs,
@@ -110,7 +119,7 @@ pub fn run(
     }
     if as_json {
         let list: Vec<_> = results.iter().map(scenario_json).collect();
-        println!(
+        outln!(
             "{}",
             serde_json::to_string_pretty(
                 &json!({"solver": solver, "seed": seed, "scenarios": list})
@@ -119,19 +128,18 @@ pub fn run(
         );
         return Ok(());
     }
-    println!(
+    outln!(
         "sinew simulate {} — backend {solver}, seed {seed}",
         config.display()
     );
-    print_tables(&results);
-    Ok(())
+    print_tables(&results)
 }
 
 /// Tables II and I of scenario results (shared with `sinew replay`).
-pub(crate) fn print_tables(results: &[sinew::sim::ScenarioResult]) {
-    println!();
-    println!("Table II — tracking (errors after the warm-up, tip vs target at the same time)");
-    println!(
+pub(crate) fn print_tables(results: &[sinew::sim::ScenarioResult]) -> CliResult {
+    outln!();
+    outln!("Table II — tracking (errors after the warm-up, tip vs target at the same time)");
+    outln!(
         "{:<18} {:>6} {:>22} {:>20} {:>20} {:>7} {:>8} {:>5} {:>7} {:>7} {:>7}",
         "scenario",
         "steps",
@@ -146,7 +154,7 @@ pub(crate) fn print_tables(results: &[sinew::sim::ScenarioResult]) {
         "dropped"
     );
     for r in results {
-        println!(
+        outln!(
             "{:<18} {:>6} {:>22} {:>20} {:>20} {:>7} {:>8} {:>5} {:>7} {:>7} {:>7}",
             r.name,
             r.steps,
@@ -164,8 +172,8 @@ pub(crate) fn print_tables(results: &[sinew::sim::ScenarioResult]) {
             r.dropped_frames
         );
     }
-    println!();
-    println!("Table I — velocity std of the target, raw → filtered [m/s] (reduction)");
+    outln!();
+    outln!("Table I — velocity std of the target, raw → filtered [m/s] (reduction)");
     for r in results {
         if let Some((raw, f)) = &r.filter {
             let red = sinew::sim::metrics::reduction_pct(raw, f);
@@ -175,7 +183,7 @@ pub(crate) fn print_tables(results: &[sinew::sim::ScenarioResult]) {
                     raw[a].speed_std, f[a].speed_std, red[a].speed_std
                 )
             };
-            println!(
+            outln!(
                 "{:<18} x {:<26} y {:<26} z {:<26}",
                 r.name,
                 cell(0),
@@ -184,6 +192,7 @@ pub(crate) fn print_tables(results: &[sinew::sim::ScenarioResult]) {
             );
         }
     }
+    Ok(())
 }
 
 /// `mean/rms/max` with 3 decimals, or `–` when missing.

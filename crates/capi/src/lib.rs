@@ -264,7 +264,7 @@ fn check_buffer(
     align: usize,
     what: &str,
 ) -> Result<(), Error> {
-    if addr % align != 0 {
+    if !addr.is_multiple_of(align) {
         return Err(Error::new(
             SINEW_ERROR_INVALID_ARGUMENT,
             format!("`{what}` is not aligned to {align} bytes"),
@@ -295,7 +295,7 @@ unsafe fn out<'a, T>(p: *mut T, what: &str) -> Result<&'a mut T, Error> {
     if p.is_null() {
         return Err(null(what));
     }
-    if (p as usize) % std::mem::align_of::<T>() != 0 {
+    if !(p as usize).is_multiple_of(std::mem::align_of::<T>()) {
         return Err(Error::new(
             SINEW_ERROR_INVALID_ARGUMENT,
             format!("`{what}` is misaligned"),
@@ -580,7 +580,7 @@ unsafe fn options_from(o: *const SinewPlannerOptions) -> Result<PlannerOptions, 
     if o.is_null() {
         return Ok(PlannerOptions::default());
     }
-    if (o as usize) % std::mem::align_of::<SinewPlannerOptions>() != 0 {
+    if !(o as usize).is_multiple_of(std::mem::align_of::<SinewPlannerOptions>()) {
         return Err(Error::new(
             SINEW_ERROR_INVALID_ARGUMENT,
             "`options` is misaligned",
@@ -616,7 +616,7 @@ unsafe fn weights_from<'a>(w: *const SinewWeights) -> Result<WeightsSpec<'a>, Er
     if w.is_null() {
         return Err(null("weights"));
     }
-    if (w as usize) % std::mem::align_of::<SinewWeights>() != 0 {
+    if !(w as usize).is_multiple_of(std::mem::align_of::<SinewWeights>()) {
         return Err(Error::new(
             SINEW_ERROR_INVALID_ARGUMENT,
             "`weights` is misaligned",
@@ -812,7 +812,7 @@ pub unsafe extern "C" fn sinew_planner_plan(
                 }
                 check_buffer(trajectory as usize, trajectory_len, 8, 8, "trajectory")?;
             }
-            if !report.is_null() && (report as usize) % std::mem::align_of::<SinewPlanReport>() != 0
+            if !report.is_null() && !(report as usize).is_multiple_of(std::mem::align_of::<SinewPlanReport>())
             {
                 return Err(Error::new(
                     SINEW_ERROR_INVALID_ARGUMENT,

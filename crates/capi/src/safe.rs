@@ -605,7 +605,7 @@ impl EstimatorHandle {
                 format!("`t0`, `dt`: must be finite with dt ≥ 0, got {t0}, {dt}"),
             ));
         }
-        if out.len() % 3 != 0 {
+        if !out.len().is_multiple_of(3) {
             return Err(Error::new(
                 SINEW_ERROR_LENGTH,
                 format!("`out`: needs 3 values per point, got {}", out.len()),

@@ -151,7 +151,7 @@ fn tendon_lengths_and_info() {
 fn config_errors_carry_the_cli_message() {
     let toml = CString::new("[robot]\n[[robot.segments]]\nlength = -0.2\nkappa_max = 7.5\ntendon_travel = 0.04\nmax_bending_rate = 1.5\ntendon_radius = 0.01\n").unwrap();
     let name = CString::new("robot.toml").unwrap();
-    let mut r = 1usize as *mut SinewRobot;
+    let mut r = std::ptr::dangling_mut::<SinewRobot>();
     let rc = unsafe { sinew_robot_from_toml_str(toml.as_ptr(), name.as_ptr(), &mut r) };
     assert_eq!(rc, SINEW_ERROR_CONFIG);
     assert!(r.is_null());

@@ -311,7 +311,7 @@ fn random_faults_give_error_codes() {
                 let len = rng.random_range(0..64);
                 let bytes: Vec<u8> = (0..len).map(|_| rng.random_range(1..=255u8)).collect();
                 let s = CString::new(bytes).unwrap();
-                let mut r = 1usize as *mut SinewRobot;
+                let mut r = std::ptr::dangling_mut::<SinewRobot>();
                 let rc = unsafe { sinew_robot_from_toml_str(s.as_ptr(), null(), &mut r) };
                 check(rc, true, "from_toml_str");
                 assert!(r.is_null());

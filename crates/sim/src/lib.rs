@@ -26,6 +26,8 @@ pub mod synth;
 
 pub use closed_loop::{
     run_loop, run_loop_observed, run_loop_with, Accumulator, GroundTruth, LoopHooks, LoopObserver,
-    LoopSettings, NoObserver, ScenarioResult, StepLog, StepView,
+    LoopSettings, NoObserver, ScenarioResult, StepLog, StepSink, StepView,
 };
-pub use scenarios::{run, run_observed, scenario_camera, simulation_planner, SimError};
+pub use scenarios::{
+    run, run_observed, run_with, run_with_sink, scenario_camera, simulation_planner, SimError,
+};

@@ -5,7 +5,7 @@
 
 use crate::closed_loop::{
     run_loop_observed, Accumulator, GroundTruth, LoopObserver, LoopSettings, NoObserver,
-    ScenarioResult,
+    ScenarioResult, StepSink,
 };
 use crate::hand::{PalmPath, SyntheticHand};
 use crate::plant::SimulatedRobot;
@@ -239,15 +239,17 @@ pub fn run(
     duration_scale: f64,
     progress: &mut dyn FnMut(usize, usize),
 ) -> Result<ScenarioResult, SimError> {
-    run_observed(
+    run_with(
         cfg,
         sc,
         solver,
         seed,
         duration_scale,
+        None,
         progress,
         &mut NoObserver,
     )
+    .map(|(r, _)| r)
 }
 
 /// [`run`] with an observer of every run and step (a recorder).
@@ -260,20 +262,77 @@ pub fn run_observed(
     progress: &mut dyn FnMut(usize, usize),
     observer: &mut dyn LoopObserver,
 ) -> Result<ScenarioResult, SimError> {
+    run_with(
+        cfg,
+        sc,
+        solver,
+        seed,
+        duration_scale,
+        None,
+        progress,
+        observer,
+    )
+    .map(|(r, _)| r)
+}
+
+/// [`run`], handing every step's log to `sink` as it happens (memory stays
+/// constant however long the scenario); the sink is handed back.
+pub fn run_with_sink(
+    cfg: &Config,
+    sc: &Scenario,
+    solver: &str,
+    seed: u64,
+    duration_scale: f64,
+    sink: Option<Box<dyn StepSink>>,
+    progress: &mut dyn FnMut(usize, usize),
+) -> Result<(ScenarioResult, Option<Box<dyn StepSink>>), SimError> {
+    run_with(
+        cfg,
+        sc,
+        solver,
+        seed,
+        duration_scale,
+        sink,
+        progress,
+        &mut NoObserver,
+    )
+}
+
+/// [`run`] with a step sink ([`run_with_sink`]) and an observer
+/// ([`run_observed`]).
+#[allow(clippy::too_many_arguments)]
+pub fn run_with(
+    cfg: &Config,
+    sc: &Scenario,
+    solver: &str,
+    seed: u64,
+    duration_scale: f64,
+    sink: Option<Box<dyn StepSink>>,
+    progress: &mut dyn FnMut(usize, usize),
+    observer: &mut dyn LoopObserver,
+) -> Result<(ScenarioResult, Option<Box<dyn StepSink>>), SimError> {
     let sim = &cfg.simulation;
-    let runs = match sc.motion {
-        Motion::Depth { directions, .. } => directions,
-        _ => 1,
-    };
+    // (The same bound `check` applies; a configuration built in code is
+    // held to it too.)
+    sc.check_steps(sim.control_rate)
+        .map_err(|r| SimError::Config(format!("`duration`: {r}")))?;
+    if !(duration_scale > 0.0 && duration_scale <= 1.0) {
+        return Err(SimError::Config(format!(
+            "duration scale must lie in (0, 1], got {duration_scale}"
+        )));
+    }
+    let runs = sc.runs();
     let dt = 1.0 / sim.control_rate;
-    let steps_per_run = ((sc.duration * duration_scale) / dt).round().max(2.0) as usize;
+    let steps_per_run = sc.steps_per_run(sim.control_rate, duration_scale);
     let total = runs * steps_per_run;
     // (No wall-clock budget here: a simulation is deterministic for a seed;
     // deadline misses are counted instead. A live loop sets one.)
     let mut planner = simulation_planner(cfg, solver)?;
     let plant_model = cfg.robot.scaled(sim.model_mismatch);
-    let mut acc = Accumulator::default();
-    acc.log.reserve(total);
+    let mut acc = match sink {
+        Some(s) => Accumulator::with_sink(s),
+        None => Accumulator::default(),
+    };
     observer.scenario(&sc.name);
     let mut done = 0;
     for run_index in 0..runs {
@@ -320,5 +379,6 @@ pub fn run_observed(
             observer,
         );
     }
-    Ok(acc.finish(&sc.name, cfg.robot.backbone_length()))
+    let sink = acc.take_sink();
+    Ok((acc.finish(&sc.name, cfg.robot.backbone_length()), sink))
 }

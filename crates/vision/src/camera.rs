@@ -67,6 +67,34 @@ pub struct VisionSettings {
     /// spread), for the depth variance. (A wrong nominal width is a bias,
     /// not noise: it scales the depth.)
     pub hand_width_noise: f64,
+    /// Runaway limits of the target forecast (see
+    /// [`Track::bounded_forecast`](crate::tracker::Track::bounded_forecast)).
+    pub forecast: ForecastLimits,
+}
+
+/// Runaway limits of the target forecast: a hand that is not measured is not
+/// extrapolated far or fast (`[vision]` keys `max_hand_speed`, `hold_after`,
+/// `max_extrapolation`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ForecastLimits {
+    /// Largest speed a forecast moves at from the filter's present state
+    /// [m/s] (a hand moves at most ~1.5 m/s near a robot).
+    pub max_hand_speed: f64,
+    /// After this long without an accepted measurement the target stops
+    /// moving: every forecast is the held point [s].
+    pub hold_after: f64,
+    /// Largest distance of any forecast from the last accepted estimate [m].
+    pub max_extrapolation: f64,
+}
+
+impl Default for ForecastLimits {
+    fn default() -> Self {
+        ForecastLimits {
+            max_hand_speed: 1.5,
+            hold_after: 0.3,
+            max_extrapolation: 0.3,
+        }
+    }
 }
 
 impl Default for VisionSettings {
@@ -75,6 +103,7 @@ impl Default for VisionSettings {
             nominal_hand_width: 0.08,
             pixel_noise: 2.0,
             hand_width_noise: 0.03,
+            forecast: ForecastLimits::default(),
         }
     }
 }
@@ -137,7 +166,13 @@ pub enum PalmError {
     ZeroWidth,
     /// The palm points are degenerate (no orientation).
     Degenerate,
+    /// The palm would lie behind the camera or farther than
+    /// [`MAX_PALM_DEPTH`]: not a hand the camera can see.
+    ImplausibleDepth,
 }
+
+/// Largest accepted palm depth in front of the camera [m].
+pub const MAX_PALM_DEPTH: f64 = 10.0;
 
 /// Palm centre, depth and orientation from MediaPipe image landmarks.
 ///
@@ -165,6 +200,9 @@ pub fn palm_from_landmarks(
     let z0 = vs.nominal_hand_width / wn;
     let pts: Vec<Vector3<f64>> = PALM.iter().map(|&i| ray(i) * z0).collect();
     let centre = pts.iter().sum::<Vector3<f64>>() / PALM.len() as f64;
+    if !(centre.z > 0.0 && centre.z <= MAX_PALM_DEPTH && centre.iter().all(|v| v.is_finite())) {
+        return Err(PalmError::ImplausibleDepth);
+    }
     let (p0, p5, p17) = (pts[0], pts[1], pts[4]);
     let up = (p5 + p17) * 0.5 - p0;
     let across = p5 - p17;
