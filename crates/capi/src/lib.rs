@@ -812,7 +812,8 @@ pub unsafe extern "C" fn sinew_planner_plan(
                 }
                 check_buffer(trajectory as usize, trajectory_len, 8, 8, "trajectory")?;
             }
-            if !report.is_null() && !(report as usize).is_multiple_of(std::mem::align_of::<SinewPlanReport>())
+            if !report.is_null()
+                && !(report as usize).is_multiple_of(std::mem::align_of::<SinewPlanReport>())
             {
                 return Err(Error::new(
                     SINEW_ERROR_INVALID_ARGUMENT,
