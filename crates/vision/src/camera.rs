@@ -68,7 +68,7 @@ pub struct VisionSettings {
     /// not noise: it scales the depth.)
     pub hand_width_noise: f64,
     /// Runaway limits of the target forecast (see
-    /// [`Track::bounded_forecast`](crate::tracker::Track::bounded_forecast)).
+    /// `Track::bounded_forecast` in the tracker module).
     pub forecast: ForecastLimits,
 }
 
