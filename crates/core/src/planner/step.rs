@@ -23,7 +23,6 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
                 .copy_from_slice(&self.prev[l.store(2)..l.store(t as isize + 1)]);
             let last = l.store(t as isize);
             self.traj[last..last + n].copy_from_slice(&self.prev[last..last + n]);
-            self.shift_multipliers();
         } else {
             for j in 1..=l.horizon as isize {
                 let s = l.store(j);
@@ -42,17 +41,7 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
         let rho = self.settings.terminal_penalty;
         self.nu.fill(0.0);
         self.mu = self.settings.regularization;
-        // A shifted warm start brings its multipliers: the first
-        // linearization already weights the constraints' curvature, the QP
-        // starts from them, and the exact Hessian takes over from the third
-        // iteration at the latest (two Gauss-Newton steps first absorb the
-        // new tail node and the new targets; replayed closed-loop windows of
-        // `examples/paper.toml` took 21 % fewer SQP iterations this way than
-        // with exact steps from the second iteration).
-        let warm_dual = self.settings.warm_start == WarmStart::Shift
-            && self.has_prev
-            && self.accurate_multipliers;
-        let mut have_z = warm_dual;
+        let mut have_z = false;
         let status;
         let mut iterations = 0;
         let mut qp_iterations = 0;
@@ -77,14 +66,13 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
             // cheap, PSD), the exact Hessian once the relative stationarity
             // is below 1e-3 (the local phase, where it converges
             // quadratically and Gauss-Newton only linearly), and from the
-            // fifth iteration on in any case (third, warm-started: see
-            // above), as Gauss-Newton stalls where residuals stay large.
+            // fifth iteration on in any case, as Gauss-Newton stalls where
+            // residuals stay large.
             self.exact_now = self.settings.hessian == HessianMode::Exact
                 && self.accurate_multipliers
                 && have_z
                 && iterations >= 1
-                && (kkt.stationarity <= 1e-3 * kkt.scale
-                    || iterations >= if warm_dual { 2 } else { 4 });
+                && (kkt.stationarity <= 1e-3 * kkt.scale || iterations >= 4);
             if let Err((node, error)) = self.linearize(rho, have_z) {
                 status = PlanStatus::ModelFailure { node, error };
                 break;
@@ -309,25 +297,6 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
         }
         self.finish(status, iterations, qp_iterations, kkt, kept_previous, start);
         Ok(&self.report)
-    }
-
-    /// The previous step's multipliers, shifted by one node like the
-    /// trajectory, into `z`: a term whose rows are node-major with the same
-    /// count per node (every built-in per-node term) gets node `j` ← node
-    /// `j + 1` and keeps the last; the terminal term and any other layout
-    /// keep theirs. (A warm start only: a poor guess costs iterations.)
-    fn shift_multipliers(&mut self) {
-        let t = self.layout.horizon;
-        self.z.copy_from_slice(&self.z_prev);
-        for (k, &(r0, r1)) in self.row_range.iter().enumerate() {
-            let rows = r1 - r0;
-            if self.kinds[k] == ConstraintKind::Terminal || rows % t != 0 || rows == 0 {
-                continue;
-            }
-            let per = rows / t;
-            self.z[r0..r1 - per].copy_from_slice(&self.z_prev[r0 + per..r1]);
-        }
-        self.z_prev.copy_from_slice(&self.z);
     }
 
     /// Exact feasibility of the present iterate (curvature, travel, rate).
