@@ -23,6 +23,7 @@ use sinew::hardware::virtual_chain::{Fault, VirtualChain};
 use sinew::io::live::{CameraSpec, LiveSource, SourceStatus};
 use sinew::io::ports::CommandSink;
 use sinew::models::Robot;
+use sinew::sim::metrics::LogHistogram;
 use sinew::sim::{run_loop_with, Accumulator, LoopHooks, LoopSettings, NoObserver, StepLog};
 use sinew::vision::camera::camera_pose;
 use sinew::vision::intent::IntentPipeline;
@@ -136,20 +137,24 @@ struct Hooks {
     anchor: Instant,
     anchor_k: usize,
     last_start: Option<Instant>,
-    /// |actual − scheduled| start of every step [s].
-    lateness: Vec<f64>,
-    /// |period − dt| between consecutive starts [s].
-    jitter: Vec<f64>,
+    /// |actual − scheduled| start of every step [µs] (constant memory).
+    lateness: LogHistogram,
+    /// The latest step's lateness [s] (for the log line).
+    last_late: Option<f64>,
+    /// |period − dt| between consecutive starts [µs].
+    jitter: LogHistogram,
     overruns: usize,
-    /// Time from a step's start to its end (frames, plan, bus, log) [s].
-    work: Vec<f64>,
+    /// Time from a step's start to its end (frames, plan, bus, log) [µs].
+    work: LogHistogram,
     reason: Option<Reason>,
     u: Vec<f64>,
     u_prev: Vec<f64>,
     /// Command one step earlier (what the measured pose should approach).
     u_before: Vec<f64>,
     max_step: f64,
-    tracking: Vec<f64>,
+    /// Measured configuration vs the previous command [rad]: running
+    /// sum of squares, count and maximum.
+    tracking: Running,
     log: Option<std::io::BufWriter<std::fs::File>>,
     last_status: Instant,
     tty: bool,
@@ -183,7 +188,8 @@ impl LoopHooks for Hooks {
             }
             let now = Instant::now();
             let late = now.saturating_duration_since(scheduled).as_secs_f64();
-            self.lateness.push(late);
+            self.lateness.push(late * 1e6);
+            self.last_late = Some(late);
             if late > self.dt {
                 // A whole period missed: count it and restart the grid here.
                 self.overruns += 1;
@@ -192,7 +198,7 @@ impl LoopHooks for Hooks {
             }
             if let Some(prev) = self.last_start {
                 self.jitter
-                    .push(((now - prev).as_secs_f64() - self.dt).abs());
+                    .push(((now - prev).as_secs_f64() - self.dt).abs() * 1e6);
             }
             self.last_start = Some(now);
             return true;
@@ -241,7 +247,7 @@ impl LoopHooks for Hooks {
 
     fn after_step(&mut self, l: &StepLog) {
         if let Some(s) = self.last_start {
-            self.work.push(s.elapsed().as_secs_f64());
+            self.work.push(s.elapsed().as_secs_f64() * 1e6);
         }
         let track =
             l.q.iter()
@@ -263,7 +269,7 @@ impl LoopHooks for Hooks {
                 "target_age": age,
                 "frame_age": self.status.last_age.get(),
                 "tip_error": err,
-                "late": self.lateness.last(),
+                "late": self.last_late,
             });
             let _ = writeln!(w, "{line}");
         }
@@ -284,13 +290,32 @@ impl LoopHooks for Hooks {
     }
 }
 
-fn percentile(v: &[f64], p: f64) -> Option<f64> {
-    if v.is_empty() {
-        return None;
+/// The `p`-quantile of a histogram of µs values, in ms (missing without
+/// values).
+fn quantile_ms(h: &LogHistogram, p: f64) -> Option<f64> {
+    (h.count() > 0).then(|| if p >= 1.0 { h.max() } else { h.quantile(p) } * 1e-3)
+}
+
+/// Running root mean square and maximum of non-negative values.
+#[derive(Default)]
+struct Running {
+    sum_sq: f64,
+    n: u64,
+    max: f64,
+}
+
+impl Running {
+    fn push(&mut self, v: f64) {
+        self.sum_sq += v * v;
+        self.n += 1;
+        self.max = self.max.max(v);
     }
-    let mut s = v.to_vec();
-    s.sort_by(f64::total_cmp);
-    Some(s[((s.len() - 1) as f64 * p).round() as usize])
+    fn rms(&self) -> Option<f64> {
+        (self.n > 0).then(|| (self.sum_sq / self.n as f64).sqrt())
+    }
+    fn max(&self) -> Option<f64> {
+        (self.n > 0).then_some(self.max)
+    }
 }
 
 fn chain_json(chain: &Option<VirtualChain>) -> serde_json::Value {
@@ -431,16 +456,17 @@ pub fn run(a: &RunArgs) -> CliResult {
         anchor: now,
         anchor_k: 0,
         last_start: None,
-        lateness: Vec::with_capacity(1 << 16),
-        jitter: Vec::with_capacity(1 << 16),
+        lateness: LogHistogram::default(),
+        last_late: None,
+        jitter: LogHistogram::default(),
         overruns: 0,
-        work: Vec::with_capacity(1 << 16),
+        work: LogHistogram::default(),
         reason: None,
         u: q0.clone(),
         u_prev: q0.clone(),
         u_before: q0.clone(),
         max_step: 0.0,
-        tracking: Vec::with_capacity(1 << 16),
+        tracking: Running::default(),
         log,
         last_status: now,
         tty: std::io::stderr().is_terminal() && !a.json,
@@ -566,16 +592,16 @@ pub fn run(a: &RunArgs) -> CliResult {
         "control_rate_hz": sim.control_rate,
         "overruns": hooks.overruns,
         "jitter_ms": {
-            "p50": percentile(&hooks.jitter, 0.5).map(|x| x * 1e3),
-            "p99": percentile(&hooks.jitter, 0.99).map(|x| x * 1e3),
-            "max": percentile(&hooks.jitter, 1.0).map(|x| x * 1e3),
+            "p50": quantile_ms(&hooks.jitter, 0.5),
+            "p99": quantile_ms(&hooks.jitter, 0.99),
+            "max": quantile_ms(&hooks.jitter, 1.0),
         },
         "step_ms": {
-            "p50": percentile(&hooks.work, 0.5).map(|x| x * 1e3),
-            "p99": percentile(&hooks.work, 0.99).map(|x| x * 1e3),
-            "max": percentile(&hooks.work, 1.0).map(|x| x * 1e3),
+            "p50": quantile_ms(&hooks.work, 0.5),
+            "p99": quantile_ms(&hooks.work, 0.99),
+            "max": quantile_ms(&hooks.work, 1.0),
         },
-        "lateness_ms_p99": percentile(&hooks.lateness, 0.99).map(|x| x * 1e3),
+        "lateness_ms_p99": quantile_ms(&hooks.lateness, 0.99),
         "plan_ms": {
             "p50": acc.plan_time_quantile(0.5).map(|x| x * 1e3),
             "p99": acc.plan_time_quantile(0.99).map(|x| x * 1e3),
@@ -599,8 +625,8 @@ pub fn run(a: &RunArgs) -> CliResult {
             "goal_clips": watched.sink.clipped,
         },
         "tracking_rad": {
-            "rms": (!hooks.tracking.is_empty()).then(|| (hooks.tracking.iter().map(|x| x * x).sum::<f64>() / hooks.tracking.len() as f64).sqrt()),
-            "max": percentile(&hooks.tracking, 1.0),
+            "rms": hooks.tracking.rms(),
+            "max": hooks.tracking.max(),
         },
         "goal_writes": watched.sink.writes,
         "bus_error": bus_error.as_ref().map(|e| json!({"motor": e.motor, "error": e.fault.to_string()})),
