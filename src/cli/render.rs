@@ -30,6 +30,9 @@ pub fn scenario_json(r: &sinew::sim::ScenarioResult) -> serde_json::Value {
         "deadline_misses": r.deadline_misses,
         "worst_deadline_ratio": r.worst_deadline_ratio,
         "steps_without_target": r.steps_without_target,
+        "hold_steps": r.hold_steps,
+        "hold_motion_cm": r.hold_motion_cm,
+        "tracking_true_error_cm": trio(r.tracking_true_error_cm),
         "dropped_frames": r.dropped_frames,
         "filter": filter,
     })

@@ -61,6 +61,12 @@ pub struct RunArgs {
     /// drops steps and counts them, the loop never waits for the disk).
     #[arg(long)]
     pub record: Option<PathBuf>,
+    /// Serve the recorder's channels live over Foxglove's WebSocket
+    /// protocol (open `ws://HOST:PORT` in Foxglove): `PORT` or `HOST:PORT`,
+    /// default 127.0.0.1:8765; each viewer has a bounded queue, so a slow
+    /// one never slows the loop. Needs a build with `--features view`.
+    #[arg(long, num_args = 0..=1, default_missing_value = "", value_name = "ADDR")]
+    pub view: Option<String>,
     /// Print the summary as one JSON object.
     #[arg(long)]
     pub json: bool,
@@ -483,8 +489,14 @@ pub fn run(a: &RunArgs) -> CliResult {
     };
     let mut pipeline = IntentPipeline::new(camera, cfg.vision, cfg.estimator);
     let mut acc = Accumulator::default();
-    let mut recorder = match &a.record {
-        Some(path) => {
+    let view = a
+        .view
+        .as_deref()
+        .map(sinew::record::view::ViewOptions::parse)
+        .transpose()?;
+    let mut recorder = match (&a.record, &view) {
+        (None, None) => None,
+        (path, view) => {
             let info = sinew::record::messages::RunInfo {
                 command: "run".into(),
                 replayed: String::new(),
@@ -505,13 +517,21 @@ pub fn run(a: &RunArgs) -> CliResult {
                 time_base_ns: since_epoch,
                 ..Default::default()
             };
-            Some(
-                sinew::record::Recorder::create(path, robot.clone(), &info, options)
-                    .map_err(|e| e.to_string())?,
+            let r = sinew::record::Recorder::create_with(
+                path.as_deref(),
+                view.as_ref(),
+                robot.clone(),
+                &info,
+                options,
             )
+            .map_err(|e| e.to_string())?;
+            if let (Some(v), Some(port)) = (&view, r.view_port()) {
+                errln!("sinew run: live view on ws://{}:{port} (Foxglove: open connection)", v.host);
+            }
+            Some(r)
         }
-        None => None,
     };
+    let view_port = recorder.as_ref().and_then(|r| r.view_port());
     let mut no_observer = NoObserver;
     let observer: &mut dyn sinew::sim::LoopObserver = match recorder.as_mut() {
         Some(r) => r,
@@ -580,7 +600,8 @@ pub fn run(a: &RunArgs) -> CliResult {
     let summary = json!({
         "exit": reason.as_str(),
         "recording": recorded.as_ref().map(|r| json!({
-            "path": r.path.display().to_string(),
+            "path": a.record.as_ref().map(|p| p.display().to_string()),
+            "view": view.as_ref().zip(view_port).map(|(v, port)| format!("ws://{}:{port}", v.host)),
             "steps": r.steps,
             "messages": r.messages,
             "dropped_steps": r.dropped_steps,

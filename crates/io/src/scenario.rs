@@ -205,6 +205,9 @@ pub struct SimulationConfig {
     pub warmup: f64,
     /// Camera latency [s].
     pub latency: f64,
+    /// A stalled camera: no frame arrives from `start` for `length` [s] of
+    /// each run (`camera_stall = [start, length]`; `None`: never).
+    pub camera_stall: Option<(f64, f64)>,
     /// Camera noise.
     pub noise: NoiseModel,
     /// Planner weights.
@@ -225,6 +228,7 @@ impl Default for SimulationConfig {
             model_mismatch: 0.0,
             warmup: 0.5,
             latency: 0.03,
+            camera_stall: None,
             noise: NoiseModel::default(),
             weights: SimWeights {
                 accel: 1e-4,
@@ -250,6 +254,7 @@ pub(crate) struct RawSimulation {
     model_mismatch: Option<f64>,
     warmup: Option<f64>,
     latency: Option<f64>,
+    camera_stall: Option<Vec<f64>>,
     pixel_noise: Option<f64>,
     hand_width_jitter: Option<f64>,
     drop_probability: Option<f64>,
@@ -388,6 +393,21 @@ pub(crate) fn simulation(
         s.latency,
         (0.0, MAX_LATENCY, "a time in [0, 10] s"),
     )?;
+    if let Some(v) = &r.camera_stall {
+        let bad = |why: String| loc.invalid(span.clone(), "simulation.camera_stall", why);
+        let [start, length] = v[..] else {
+            return Err(bad(format!(
+                "must be [start, length] in s, got {} numbers",
+                v.len()
+            )));
+        };
+        for (what, x) in [("start", start), ("length", length)] {
+            if !(x.is_finite() && (0.0..=MAX_DURATION).contains(&x)) {
+                return Err(bad(format!("{what} must be a time in [0, 1e6] s, got {x:?}")));
+            }
+        }
+        s.camera_stall = Some((start, length));
+    }
     s.noise.pixel_std = nonneg(r.pixel_noise, "pixel_noise", s.noise.pixel_std)?;
     s.noise.width_jitter = nonneg(
         r.hand_width_jitter,

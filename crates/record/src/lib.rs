@@ -28,6 +28,7 @@ mod reader;
 mod recorder;
 pub mod replay;
 mod schemas;
+pub mod view;
 
 pub use reader::{ReadError, Recording};
 pub use recorder::{RecordError, RecordSummary, Recorder, RecorderOptions, SyncRecorder, WhenFull};

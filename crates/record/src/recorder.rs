@@ -5,6 +5,7 @@ use crate::messages::{
     ReportRecord, RunInfo, RunRecord, StepRecord,
 };
 use crate::schemas::json_schema;
+use crate::view::{ViewOptions, ViewServer};
 use crate::{nanos, topics, METADATA_NAME};
 use foxglove::messages::{
     ArrowPrimitive, Color, FrameTransform, FrameTransforms, JointState, JointStates, LinePrimitive,
@@ -37,6 +38,12 @@ pub enum RecordError {
         /// The file.
         path: PathBuf,
         /// The writer's message.
+        message: String,
+    },
+    /// The live view could not be started.
+    #[error("{message}")]
+    View {
+        /// The reason (names the address).
         message: String,
     },
     /// A message could not be encoded.
@@ -143,6 +150,8 @@ pub struct SyncRecorder<M: KinematicModel> {
     // Dropped after the writer.
     _ctx: Arc<Context>,
     writer: Option<McapWriterHandle<BufWriter<File>>>,
+    // Stopped (when dropped) after the file is closed.
+    view: Option<ViewServer>,
     ch: Channels,
     options: RecorderOptions,
     run: Option<usize>,
@@ -228,25 +237,43 @@ impl<M: KinematicModel> SyncRecorder<M> {
         info: &RunInfo,
         options: RecorderOptions,
     ) -> Result<Self, RecordError> {
-        let file = File::create(path).map_err(|source| RecordError::Create {
-            path: path.to_path_buf(),
-            source,
-        })?;
+        Self::create_with(Some(path), None, model, info, options)
+    }
+
+    /// Record to `file` (if any) and serve the same channels live on
+    /// `view` (if any; see [`view`](crate::view)).
+    pub fn create_with(
+        file: Option<&Path>,
+        view: Option<&ViewOptions>,
+        model: M,
+        info: &RunInfo,
+        options: RecorderOptions,
+    ) -> Result<Self, RecordError> {
+        let path = file.map_or_else(|| PathBuf::from("(live view)"), Path::to_path_buf);
         let mcap_err = |e: foxglove::FoxgloveError| RecordError::Mcap {
-            path: path.to_path_buf(),
+            path: path.clone(),
             message: e.to_string(),
         };
         let ctx = Context::new();
-        let writer = ctx
-            .mcap_writer_with_options(McapWriteOptions::new().library(format!(
-                "sinew {} (foxglove SDK)",
-                env!("CARGO_PKG_VERSION")
-            )))
-            .create(BufWriter::new(file))
-            .map_err(mcap_err)?;
-        writer
-            .write_metadata(METADATA_NAME, info.to_map())
-            .map_err(mcap_err)?;
+        let writer = match file {
+            Some(p) => {
+                let f = File::create(p).map_err(|source| RecordError::Create {
+                    path: p.to_path_buf(),
+                    source,
+                })?;
+                let w = ctx
+                    .mcap_writer_with_options(McapWriteOptions::new().library(format!(
+                        "sinew {} (foxglove SDK)",
+                        env!("CARGO_PKG_VERSION")
+                    )))
+                    .create(BufWriter::new(f))
+                    .map_err(mcap_err)?;
+                w.write_metadata(METADATA_NAME, info.to_map())
+                    .map_err(mcap_err)?;
+                Some(w)
+            }
+            None => None,
+        };
         let json = |topic: &'static str, schema: &str| -> Result<Json, RecordError> {
             let channel = ctx
                 .channel_builder(topic)
@@ -278,11 +305,19 @@ impl<M: KinematicModel> SyncRecorder<M> {
         let joint_names = (0..model.segment_count())
             .flat_map(|s| [format!("segment{s}.theta_x"), format!("segment{s}.theta_y")])
             .collect();
+        let view = match view {
+            Some(v) => Some(
+                ViewServer::start(&ctx, v, &format!("sinew {}", info.command))
+                    .map_err(|message| RecordError::View { message })?,
+            ),
+            None => None,
+        };
         Ok(SyncRecorder {
             model,
-            path: path.to_path_buf(),
+            path,
             _ctx: ctx,
-            writer: Some(writer),
+            writer,
+            view,
             ch,
             options: RecorderOptions {
                 backbone_samples: options.backbone_samples.max(1),
@@ -302,7 +337,13 @@ impl<M: KinematicModel> SyncRecorder<M> {
         })
     }
 
-    /// Close the file; the first error met while recording, if any.
+    /// The live view's TCP port (when serving one).
+    pub fn view_port(&self) -> Option<u16> {
+        self.view.as_ref().map(ViewServer::port)
+    }
+
+    /// Close the file (and stop the live view); the first error met while
+    /// recording, if any.
     pub fn finish(mut self) -> Result<RecordSummary, RecordError> {
         if let Some(w) = self.writer.take() {
             if let Err(e) = w.close() {
@@ -747,6 +788,7 @@ pub struct Recorder {
     when_full: WhenFull,
     dropped: usize,
     path: PathBuf,
+    view_port: Option<u16>,
 }
 
 impl Recorder {
@@ -759,7 +801,21 @@ impl Recorder {
         info: &RunInfo,
         options: RecorderOptions,
     ) -> Result<Self, RecordError> {
-        let mut writer = SyncRecorder::create(path, model, info, options)?;
+        Self::create_with(Some(path), None, model, info, options)
+    }
+
+    /// Record to `file` (if any) and serve the same channels live on
+    /// `view` (if any; see [`view`](crate::view)), on the writer thread.
+    pub fn create_with<M: KinematicModel + Send + 'static>(
+        file: Option<&Path>,
+        view: Option<&ViewOptions>,
+        model: M,
+        info: &RunInfo,
+        options: RecorderOptions,
+    ) -> Result<Self, RecordError> {
+        let mut writer = SyncRecorder::create_with(file, view, model, info, options)?;
+        let view_port = writer.view_port();
+        let path = writer.path.clone();
         let queue = options.queue.max(1);
         let (tx, rx) = std::sync::mpsc::sync_channel::<ToWriter>(queue);
         let (free_tx, free) = std::sync::mpsc::sync_channel::<Box<Snapshot>>(queue + 2);
@@ -802,7 +858,7 @@ impl Recorder {
                 writer.finish()
             })
             .map_err(|source| RecordError::Create {
-                path: path.to_path_buf(),
+                path: path.clone(),
                 source,
             })?;
         Ok(Recorder {
@@ -811,8 +867,14 @@ impl Recorder {
             thread: Some(thread),
             when_full: options.when_full,
             dropped: 0,
-            path: path.to_path_buf(),
+            path,
+            view_port,
         })
+    }
+
+    /// The live view's TCP port (when serving one).
+    pub fn view_port(&self) -> Option<u16> {
+        self.view_port
     }
 
     /// Steps dropped so far (queue full with [`WhenFull::Drop`]).

@@ -119,6 +119,14 @@ pub struct Accumulator {
     pub dropped_frames: usize,
     /// Gate rejections in the filter.
     pub rejected: usize,
+    /// Steps after the warm-up holding: no followed hand, or none measured
+    /// for `hold_after` (the target is held still).
+    pub hold_steps: usize,
+    /// Largest tip displacement from where a hold began, over every hold
+    /// [m] (`None`: no hold).
+    pub hold_motion: Option<f64>,
+    /// Tip error against the true target over the steps not holding [cm].
+    tracking_true_errors: RunningStats,
 }
 
 impl std::fmt::Debug for Accumulator {
@@ -186,6 +194,16 @@ pub struct ScenarioResult {
     pub dropped_frames: usize,
     /// Gate rejections in the filter.
     pub rejected: usize,
+    /// Steps after the warm-up holding (no followed hand, or none measured
+    /// for `[vision] hold_after`: the target is held still).
+    pub hold_steps: usize,
+    /// Largest tip displacement from where a hold began [cm] (`None`: no
+    /// hold).
+    pub hold_motion_cm: Option<f64>,
+    /// Tip error against the true target over the steps after the warm-up
+    /// not holding: mean, RMS, max [cm] (`None`: no ground truth or no such
+    /// step).
+    pub tracking_true_error_cm: Option<[f64; 3]>,
     /// Raw and filtered target statistics (Table I).
     pub filter: Option<(MotionStats, MotionStats)>,
     /// Raw target samples (t, p) for plots: at most [`PLOT_SAMPLES`](crate::metrics::PLOT_SAMPLES),
@@ -249,6 +267,9 @@ impl Accumulator {
             steps_without_target: self.steps_without_target,
             dropped_frames: self.dropped_frames,
             rejected: self.rejected,
+            hold_steps: self.hold_steps,
+            hold_motion_cm: self.hold_motion.map(|m| m * 100.0),
+            tracking_true_error_cm: self.tracking_true_errors.mean_rms_max(),
             // Table I within runs only (a jump between directions is not motion).
             filter: combine(&self.run_stats),
             raw: self.raw.into_items(),
@@ -455,6 +476,8 @@ pub fn run_loop_with<M, S, E>(
         .collect();
     planner.reset();
     let mut q_prev = sink.state().to_vec();
+    // Where the tip was when the present hold began.
+    let mut hold_from: Option<Vector3<f64>> = None;
     let (mut raw_motion, mut f_motion) =
         (MotionAccumulator::default(), MotionAccumulator::default());
     let mut frames: Vec<Frame> = Vec::new();
@@ -508,6 +531,7 @@ pub fn run_loop_with<M, S, E>(
             };
         }
         let has_target = followed.is_some();
+        let holding = followed.is_none_or(|f| t - f.last_seen > limits.hold_after);
         if has_target {
             f_motion.push(t_offset + t, targets[0]);
             acc.filtered.push_with(|| (t_offset + t, targets[0]));
@@ -574,6 +598,9 @@ pub fn run_loop_with<M, S, E>(
             .worst_deadline_ratio
             .max(plan_time.as_secs_f64() / settings.deadline);
         acc.times.push(plan_time.as_secs_f64() * 1e6);
+        if !holding {
+            hold_from = None;
+        }
         // The tip at t + dt against the target for t + dt (node 1 of this plan).
         if t + dt >= settings.warmup {
             // Without a followed hand the target is the tip itself: no
@@ -585,6 +612,15 @@ pub fn run_loop_with<M, S, E>(
             }
             if let Some(tn) = truth_next {
                 acc.true_errors.push((tip - tn).norm() * 100.0);
+                if !holding {
+                    acc.tracking_true_errors.push((tip - tn).norm() * 100.0);
+                }
+            }
+            if holding {
+                acc.hold_steps += 1;
+                let from = *hold_from.get_or_insert(tip);
+                let m = (tip - from).norm();
+                acc.hold_motion = Some(acc.hold_motion.map_or(m, |x: f64| x.max(m)));
             }
             for sidx in 0..segments {
                 if let (Ok(a0), Ok(a1)) = (

@@ -70,6 +70,7 @@ pub struct SyntheticHand {
     camera: SyntheticCamera,
     latency: f64,
     queue: VecDeque<(f64, Frame)>,
+    stall: Option<(f64, f64)>,
     dropped: usize,
     /// Frames that carried an injected outlier.
     pub outliers: usize,
@@ -83,9 +84,17 @@ impl SyntheticHand {
             camera,
             latency,
             queue: VecDeque::new(),
+            stall: None,
             dropped: 0,
             outliers: 0,
         }
+    }
+
+    /// A stalled camera: no frame is captured from `start` for `length`
+    /// [s] (frames already on their way still arrive).
+    pub fn with_stall(mut self, stall: Option<(f64, f64)>) -> Self {
+        self.stall = stall;
+        self
     }
 
     /// The true palm path.
@@ -102,14 +111,19 @@ impl FrameSource for SyntheticHand {
         q: &[f64],
         out: &mut Vec<Frame>,
     ) {
-        let cam_palm = world_from_camera.inverse() * self.path.pose(t);
-        let (frame, fate) = self.camera.frame(t, &cam_palm, Some(q.to_vec()));
-        match fate {
-            FrameFate::Dropped => self.dropped += 1,
-            FrameFate::Outlier => self.outliers += 1,
-            FrameFate::Detected => {}
+        let stalled = self
+            .stall
+            .is_some_and(|(start, length)| t >= start && t < start + length);
+        if !stalled {
+            let cam_palm = world_from_camera.inverse() * self.path.pose(t);
+            let (frame, fate) = self.camera.frame(t, &cam_palm, Some(q.to_vec()));
+            match fate {
+                FrameFate::Dropped => self.dropped += 1,
+                FrameFate::Outlier => self.outliers += 1,
+                FrameFate::Detected => {}
+            }
+            self.queue.push_back((t + self.latency, frame));
         }
-        self.queue.push_back((t + self.latency, frame));
         while self
             .queue
             .front()

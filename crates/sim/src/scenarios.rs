@@ -346,7 +346,8 @@ pub fn run_with(
                 seed.wrapping_mul(1000).wrapping_add(run_index as u64),
             ),
             sim.latency,
-        );
+        )
+        .with_stall(sim.camera_stall);
         let mut plant = SimulatedRobot::new(plant_model.clone(), &s.q0, sim.actuator_lag);
         let mut pipeline = IntentPipeline::new(s.camera.clone(), cfg.vision, cfg.estimator);
         let truth = Truth {
