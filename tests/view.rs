@@ -122,7 +122,13 @@ fn connect(port: u16) -> (TcpStream, Vec<(u64, String)>) {
 fn run(view: bool) -> (Value, usize) {
     let mut cmd = Command::new(env!("CARGO_BIN_EXE_sinew"));
     cmd.current_dir(root())
-        .args(["run", "examples/live-sim.toml", "--hardware", "sim", "--json"])
+        .args([
+            "run",
+            "examples/live-sim.toml",
+            "--hardware",
+            "sim",
+            "--json",
+        ])
         .args(["--camera", "file:tests/data/circle_yz.jsonl"])
         .stdout(Stdio::piped())
         .stderr(Stdio::piped());
@@ -171,14 +177,20 @@ fn run(view: bool) -> (Value, usize) {
         rest
     });
     let mut out = String::new();
-    child.stdout.take().unwrap().read_to_string(&mut out).unwrap();
+    child
+        .stdout
+        .take()
+        .unwrap()
+        .read_to_string(&mut out)
+        .unwrap();
     let status = child.wait().unwrap();
     let err = drain.join().unwrap();
     assert!(status.success(), "{err}");
     // What reached the stalled client: binary message-data frames.
     let mut data = 0;
     if let Some(mut s) = client {
-        s.set_read_timeout(Some(Duration::from_millis(500))).unwrap();
+        s.set_read_timeout(Some(Duration::from_millis(500)))
+            .unwrap();
         while let Ok((op, payload)) = read_frame(&mut s) {
             if op == 2 && payload.first() == Some(&1) {
                 data += 1;
@@ -192,13 +204,21 @@ fn run(view: bool) -> (Value, usize) {
 fn a_viewer_that_reads_nothing_does_not_slow_the_loop() {
     let (plain, _) = run(false);
     let (viewed, data) = run(true);
-    eprintln!("without view: {plain}\nwith a stalled viewer: {viewed}\nmessages in its socket: {data}");
+    eprintln!(
+        "without view: {plain}\nwith a stalled viewer: {viewed}\nmessages in its socket: {data}"
+    );
     assert!(data > 0, "the subscribed client got no message data");
-    assert!(viewed["recording"]["view"].as_str().unwrap().starts_with("ws://127.0.0.1:"));
+    assert!(viewed["recording"]["view"]
+        .as_str()
+        .unwrap()
+        .starts_with("ws://127.0.0.1:"));
     // The viewer's queue in the server filled and dropped: it holds fewer
     // messages than were sent.
     let sent = viewed["recording"]["messages"].as_u64().unwrap();
-    assert!((data as u64) < sent, "{data} of {sent} messages: the client never stalled");
+    assert!(
+        (data as u64) < sent,
+        "{data} of {sent} messages: the client never stalled"
+    );
     for s in [&plain, &viewed] {
         assert_eq!(s["exit"], "end of stream");
         assert_eq!(s["torque_off"], true);
@@ -220,7 +240,10 @@ fn a_viewer_that_reads_nothing_does_not_slow_the_loop() {
     let steps = viewed["steps"].as_f64().unwrap();
     assert!(over(&viewed) <= over(&plain) + 0.01 * steps, "{viewed}");
     // The same stream gives the same number of steps (± 2 for start/stop).
-    let (a, b) = (plain["steps"].as_i64().unwrap(), viewed["steps"].as_i64().unwrap());
+    let (a, b) = (
+        plain["steps"].as_i64().unwrap(),
+        viewed["steps"].as_i64().unwrap(),
+    );
     assert!((a - b).abs() <= 2, "{a} vs {b} steps");
     assert_eq!(viewed["recording"]["dropped_steps"], 0, "{viewed}");
 }

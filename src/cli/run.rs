@@ -526,7 +526,10 @@ pub fn run(a: &RunArgs) -> CliResult {
             )
             .map_err(|e| e.to_string())?;
             if let (Some(v), Some(port)) = (&view, r.view_port()) {
-                errln!("sinew run: live view on ws://{}:{port} (Foxglove: open connection)", v.host);
+                errln!(
+                    "sinew run: live view on ws://{}:{port} (Foxglove: open connection)",
+                    v.host
+                );
             }
             Some(r)
         }

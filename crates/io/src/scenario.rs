@@ -403,7 +403,9 @@ pub(crate) fn simulation(
         };
         for (what, x) in [("start", start), ("length", length)] {
             if !(x.is_finite() && (0.0..=MAX_DURATION).contains(&x)) {
-                return Err(bad(format!("{what} must be a time in [0, 1e6] s, got {x:?}")));
+                return Err(bad(format!(
+                    "{what} must be a time in [0, 1e6] s, got {x:?}"
+                )));
             }
         }
         s.camera_stall = Some((start, length));
