@@ -89,6 +89,27 @@ fn configs_out_of_range_are_rejected_by_check_and_simulate_alike() {
             "control steps",
             106,
         ),
+        (
+            "stall_one_number",
+            "latency = 0.03 ",
+            "camera_stall = [1.0]\nlatency = 0.03 ",
+            "`simulation.camera_stall`: must be [start, length]",
+            76,
+        ),
+        (
+            "stall_negative",
+            "latency = 0.03 ",
+            "camera_stall = [-1.0, 2.0]\nlatency = 0.03 ",
+            "start must be a time in [0, 1e6] s",
+            76,
+        ),
+        (
+            "stall_huge",
+            "latency = 0.03 ",
+            "camera_stall = [1.0, 1e300]\nlatency = 0.03 ",
+            "length must be a time in [0, 1e6] s",
+            76,
+        ),
     ];
     for (name, from, to, key, line) in cases {
         let f = paper_with(name, from, to);
@@ -566,4 +587,46 @@ fn simulate_without_any_detection_reports_no_target_not_zero_error() {
     assert_eq!(without, steps - 14, "{s}");
     assert!(s["true_error_cm"]["max"].as_f64().unwrap() > 1.0, "{s}");
     assert_eq!(s["violations"], 0);
+    // It holds all the time, still, and nothing is "tracking".
+    assert_eq!(s["hold_steps"].as_u64().unwrap(), without, "{s}");
+    assert!(s["hold_motion_cm"].as_f64().unwrap() < 0.01, "{s}");
+    assert!(s["tracking_true_error_cm"].is_null(), "{s}");
+}
+
+/// A stalled camera (`camera_stall`): the robot holds still while no
+/// frame arrives (counted, tip motion < 1 cm) and tracks before and after;
+/// the error while tracking is reported apart from the one while holding.
+#[test]
+fn a_stalled_camera_holds_still_and_is_counted() {
+    let f = paper_with(
+        "stall",
+        "latency = 0.03 ",
+        "camera_stall = [2.0, 2.0]\nlatency = 0.03 ",
+    );
+    let o = sinew(&[
+        "simulate",
+        f.to_str().unwrap(),
+        "--scenario",
+        "circle-xy",
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let s = &v["scenarios"][0];
+    let hold = s["hold_steps"].as_u64().unwrap();
+    // 2 s at 30 Hz less the 0.3 s `hold_after` (± a frame of latency).
+    assert!((48..=54).contains(&hold), "{hold} hold steps: {s}");
+    assert!(s["hold_motion_cm"].as_f64().unwrap() < 1.0, "{s}");
+    assert!(s["tracking_true_error_cm"]["max"].as_f64().is_some(), "{s}");
+    assert_eq!(s["violations"], 0);
+    // Without the stall: no hold.
+    let o = sinew(&[
+        "simulate",
+        &format!("{ROOT}/examples/paper.toml"),
+        "--scenario",
+        "circle-xy",
+        "--json",
+    ]);
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["scenarios"][0]["hold_steps"], 0, "{v}");
 }

@@ -375,6 +375,22 @@ pub fn run(a: &RunArgs) -> CliResult {
             None => motor_faults.push(Fault::parse(f)?),
         }
     }
+    // The live view's address, and whether this build has one, before any
+    // hardware is touched.
+    let view = a
+        .view
+        .as_deref()
+        .map(sinew::record::view::ViewOptions::parse)
+        .transpose()?;
+    if let Some(v) = view
+        .as_ref()
+        .filter(|_| !sinew::record::view::ViewOptions::available())
+    {
+        return Err(format!(
+            "--view {}:{}: this build has no live view (build with `cargo build --release --features view`)",
+            v.host, v.port
+        ));
+    }
     let sim = &cfg.simulation;
     let dt = 1.0 / sim.control_rate;
     let robot = cfg.robot.clone();
@@ -489,11 +505,6 @@ pub fn run(a: &RunArgs) -> CliResult {
     };
     let mut pipeline = IntentPipeline::new(camera, cfg.vision, cfg.estimator);
     let mut acc = Accumulator::default();
-    let view = a
-        .view
-        .as_deref()
-        .map(sinew::record::view::ViewOptions::parse)
-        .transpose()?;
     let mut recorder = match (&a.record, &view) {
         (None, None) => None,
         (path, view) => {
