@@ -120,11 +120,22 @@ fn connect(port: u16) -> (TcpStream, Vec<(u64, String)>) {
 /// stops reading. Returns the summary and the messages the client finds in
 /// its socket afterwards.
 fn run(view: bool) -> (Value, usize) {
+    // One real-time iteration per step: in a debug build three take most of
+    // the period, and the overruns they cause would hide what a viewer does.
+    let text = std::fs::read_to_string(root().join("examples/live-sim.toml")).unwrap();
+    let light = text.replacen("rti_iterations = 3", "rti_iterations = 1", 1);
+    assert_ne!(light, text);
+    let config = std::env::temp_dir().join(format!(
+        "sinew-view-{}-{}.toml",
+        std::process::id(),
+        view as u8
+    ));
+    std::fs::write(&config, light).unwrap();
     let mut cmd = Command::new(env!("CARGO_BIN_EXE_sinew"));
     cmd.current_dir(root())
         .args([
             "run",
-            "examples/live-sim.toml",
+            config.to_str().unwrap(),
             "--hardware",
             "sim",
             "--json",
@@ -225,9 +236,8 @@ fn a_viewer_that_reads_nothing_does_not_slow_the_loop() {
         assert_eq!(s["frames"]["too_old"], 0);
         assert_eq!(s["frames"]["received"], 360, "{s}");
     }
-    // The rate with the stalled viewer is that without (within 2 %; in a
-    // debug build planning takes most of the period, so both runs overrun a
-    // few times; the release figures are in the README), and its overruns
+    // The rate with the stalled viewer is that without (within 2 %; the
+    // release figures of a 60 s run are in the README), and its overruns
     // are no more than 1 % of the steps above those without.
     let rate = |s: &Value| s["rate_hz"].as_f64().unwrap();
     assert!(
