@@ -477,31 +477,25 @@ fn filter_reports_skipped_lines_and_goes_on() {
 #[cfg(not(feature = "view"))]
 #[test]
 fn run_view_without_the_feature_says_how_to_build_it() {
-    let o = sinew(&[
-        "run",
-        "examples/live-sim.toml",
-        "--camera",
-        "file:tests/data/circle_yz.jsonl",
-        "--hardware",
-        "sim",
-        "--view",
-        "127.0.0.1:0",
-    ]);
+    let run_view = |addr: &str| {
+        sinew(&[
+            "run",
+            "examples/live-sim.toml",
+            "--camera",
+            "file:tests/data/circle_yz.jsonl",
+            "--hardware",
+            "sim",
+            "--view",
+            addr,
+        ])
+    };
+    let o = run_view("127.0.0.1:0");
     assert!(!o.status.success());
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(err.contains("127.0.0.1:0"), "{err}");
     assert!(err.contains("--features view"), "{err}");
     // A bad address is rejected with its reason.
-    let o = sinew(&[
-        "run",
-        "examples/live-sim.toml",
-        "--camera",
-        "file:tests/data/circle_yz.jsonl",
-        "--hardware",
-        "sim",
-        "--view",
-        "localhost:99999",
-    ]);
+    let o = run_view("localhost:99999");
     assert!(!o.status.success());
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(err.contains("not a TCP port"), "{err}");

@@ -382,14 +382,8 @@ pub fn run(a: &RunArgs) -> CliResult {
         .as_deref()
         .map(sinew::record::view::ViewOptions::parse)
         .transpose()?;
-    if let Some(v) = view
-        .as_ref()
-        .filter(|_| !sinew::record::view::ViewOptions::available())
-    {
-        return Err(format!(
-            "--view {}:{}: this build has no live view (build with `cargo build --release --features view`)",
-            v.host, v.port
-        ));
+    if let Some(why) = view.as_ref().and_then(|v| v.unavailable()) {
+        return Err(why);
     }
     let sim = &cfg.simulation;
     let dt = 1.0 / sim.control_rate;

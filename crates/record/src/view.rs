@@ -57,6 +57,18 @@ impl ViewOptions {
     pub const fn available() -> bool {
         cfg!(feature = "view")
     }
+
+    /// Why this build cannot serve the view at this address (`None` when
+    /// it can): the message names the address and how to build with it.
+    pub fn unavailable(&self) -> Option<String> {
+        (!Self::available()).then(|| {
+            format!(
+                "cannot serve the live view on {}:{}: this build has no live view \
+                 (build with `cargo build --release --features view`)",
+                self.host, self.port
+            )
+        })
+    }
 }
 
 /// A running server; stopped when dropped (at once: clients see the
@@ -88,11 +100,7 @@ impl ViewServer {
     /// Without the `view` feature: an error saying how to build with it.
     #[cfg(not(feature = "view"))]
     pub(crate) fn start(_ctx: &Arc<Context>, v: &ViewOptions, _name: &str) -> Result<Self, String> {
-        Err(format!(
-            "cannot serve the live view on {}:{}: this build has no live view \
-             (build with `cargo build --release --features view`)",
-            v.host, v.port
-        ))
+        Err(v.unavailable().unwrap_or_default())
     }
 
     /// The bound port.
