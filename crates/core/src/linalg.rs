@@ -181,6 +181,85 @@ mod tests {
             assert!((x - y).abs() < 1e-12, "{a:?} vs {want:?}");
         }
     }
+
+    /// The banded Cholesky reproduces `P + diag(shift)` as `L Lᵀ` on random
+    /// banded positive-definite matrices, and names the first column that
+    /// fails on indefinite ones (the same as a dense Cholesky's).
+    #[test]
+    fn band_cholesky_factors_exactly_and_finds_the_failing_column() {
+        let mut st = 0x2545_f491_4f6c_dd1d_u64;
+        let mut rnd = move || {
+            st ^= st << 13;
+            st ^= st >> 7;
+            st ^= st << 17;
+            (st >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        for &(n, bw) in &[
+            (1usize, 0usize),
+            (5, 1),
+            (9, 3),
+            (30, 12),
+            (13, 12),
+            (8, 12),
+        ] {
+            for trial in 0..4 {
+                // Dense symmetric band matrix, diagonal shifted per trial.
+                let mut a = vec![0.0; n * n];
+                for c in 0..n {
+                    for r in c.saturating_sub(bw)..=c {
+                        let v = if r == c { 0.0 } else { rnd() };
+                        a[r * n + c] = v;
+                        a[c * n + r] = v;
+                    }
+                }
+                let shift = [2.0 * bw as f64, 0.6 * bw as f64, 0.0, -0.5][trial];
+                for i in 0..n {
+                    a[i * n + i] = shift + 0.5 + rnd().abs();
+                }
+                let (mut colptr, mut rowval, mut nzval) = (vec![0], vec![], vec![]);
+                for c in 0..n {
+                    for r in c.saturating_sub(bw)..=c {
+                        rowval.push(r);
+                        nzval.push(a[r * n + c]);
+                    }
+                    colptr.push(rowval.len());
+                }
+                let mut ch = BandCholesky::new(n, &colptr, &rowval);
+                let got = ch.factors(&colptr, &rowval, &nzval, &vec![0.0; n]);
+                // Dense reference (same pivot threshold).
+                let mut l = a.clone();
+                let dmax = (0..n).map(|i| a[i * n + i].abs()).fold(0.0, f64::max);
+                let mut want = Ok(());
+                'outer: for j in 0..n {
+                    let mut d = l[j * n + j];
+                    for k in 0..j {
+                        d -= l[j * n + k] * l[j * n + k];
+                    }
+                    if !(d > 1e-14 * dmax) {
+                        want = Err(j);
+                        break 'outer;
+                    }
+                    l[j * n + j] = d.sqrt();
+                    for i in j + 1..n {
+                        let mut v = l[i * n + j];
+                        for k in 0..j {
+                            v -= l[i * n + k] * l[j * n + k];
+                        }
+                        l[i * n + j] = v / l[j * n + j];
+                    }
+                }
+                assert_eq!(got, want, "n {n} bw {bw} trial {trial}");
+                if want.is_ok() {
+                    for i in 0..n {
+                        for j in i.saturating_sub(bw)..=i {
+                            let x = ch.band[ch.at(i, j)];
+                            assert!((x - l[i * n + j]).abs() <= 1e-12 * (1.0 + x.abs()));
+                        }
+                    }
+                }
+            }
+        }
+    }
 }
 
 /// A banded Cholesky factorization used to test whether the QP Hessian is
@@ -193,6 +272,8 @@ pub(crate) struct BandCholesky {
     n: usize,
     bw: usize,
     band: Vec<f64>,
+    /// The pivot's column below the diagonal (`bw` entries).
+    col: Vec<f64>,
 }
 
 impl BandCholesky {
@@ -209,6 +290,7 @@ impl BandCholesky {
             n,
             bw,
             band: vec![0.0; n * (bw + 1)],
+            col: vec![0.0; bw],
         }
     }
 
@@ -243,27 +325,33 @@ impl BandCholesky {
             dmax = dmax.max(self.band[d].abs());
         }
         let tiny = 1e-14 * dmax.max(1e-300);
+        // Right-looking: pivot j, its column below scaled, then the rank-one
+        // update of the rows it reaches, each a contiguous axpy (entry
+        // (i, k) is at (i + 1)·bw + k).
+        let band = &mut self.band;
+        let col = &mut self.col;
         for j in 0..n {
-            let j0 = j.saturating_sub(bw);
-            let mut d = self.band[self.at(j, j)];
-            for k in j0..j {
-                let l = self.band[self.at(j, k)];
-                d -= l * l;
-            }
+            let dj = (j + 1) * bw + j;
+            let d = band[dj];
             if !(d > tiny) {
                 return Err(j);
             }
-            let d = d.sqrt();
-            let at = self.at(j, j);
-            self.band[at] = d;
-            for i in j + 1..(j + bw + 1).min(n) {
-                let i0 = i.saturating_sub(bw).max(j0);
-                let mut s = self.band[self.at(i, j)];
-                for k in i0..j {
-                    s -= self.band[self.at(i, k)] * self.band[self.at(j, k)];
+            let l = d.sqrt();
+            band[dj] = l;
+            let r = 1.0 / l;
+            let top = bw.min(n - 1 - j);
+            for k in 0..top {
+                let e = (j + k + 2) * bw + j;
+                let v = band[e] * r;
+                band[e] = v;
+                col[k] = v;
+            }
+            for k in 0..top {
+                let li = col[k];
+                let start = (j + k + 2) * bw + j + 1;
+                for (x, c) in band[start..start + k + 1].iter_mut().zip(&col[..k + 1]) {
+                    *x -= li * c;
                 }
-                let at = self.at(i, j);
-                self.band[at] = s / d;
             }
         }
         Ok(())

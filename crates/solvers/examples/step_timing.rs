@@ -74,7 +74,7 @@ fn main() {
     } else {
         PlannerSettings::default()
     };
-    let dt = 0.05;
+    let dt = 1.0 / 30.0; // as in benches/planner.rs
     let mut w = Window {
         dt,
         q_prev: q0.to_vec(),
@@ -94,7 +94,7 @@ fn main() {
         let t = k as f64 * dt;
         for (i, p) in w.targets.iter_mut().enumerate() {
             let a = t + i as f64 * dt;
-            *p = centre + Vector3::new(0.0, 0.05 * a.cos(), 0.05 * a.sin());
+            *p = centre + Vector3::new(0.0, 0.08 * a.cos(), 0.08 * a.sin());
         }
         let t0 = Instant::now();
         let rep = planner.plan(&w).unwrap();

@@ -299,7 +299,7 @@ pub struct StageIpm {
     psym_col: Vec<u32>,
     psym_src: Vec<u32>,
     psym_val: Vec<f64>,
-    /// Envelope: first column of each matrix row, and `hptr(i) − first(i)`
+    /// Envelope: first column of each matrix row, and the storage base
     /// (so that entry `(i, j)` is at `base(i) + j`).
     first: Vec<u32>,
     base: Vec<usize>,
@@ -311,6 +311,14 @@ pub struct StageIpm {
     h: Vec<f64>,
     /// Reciprocal diagonal of the factor.
     inv_diag: Vec<f64>,
+    /// Stage bandwidth `B` of the envelope (largest `i − first(i)` over the
+    /// rows within it), the rows beyond it (border rows, ascending), and a
+    /// gather buffer of `B + 1` entries for the right-looking factor.
+    band: usize,
+    /// Rows `0 … band_rows − 1` are stored as uniform band rows.
+    band_rows: usize,
+    border: Vec<u32>,
+    col: Vec<f64>,
     // Iterates and work vectors (rows in internal order).
     b: Vec<f64>,
     x: Vec<f64>,
@@ -381,6 +389,99 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
     s
 }
 
+/// Pivots `j0 … j1 − 1` of the right-looking Cholesky on uniform band
+/// storage with bandwidth `B` (entry `(i, k)` at `(i + 1)·B + k`, row `i`
+/// holding columns `i − B … i`; slots left of a row's envelope hold zeros
+/// and stay zero). Returns the next pivot, or `Err` at a pivot that is not
+/// positive and finite.
+///
+/// # Safety
+/// `h` holds at least `(j1 + B)·(B + 1)` entries in that layout and `inv`
+/// at least `j1`.
+#[inline(always)]
+unsafe fn band_kernel<const B: usize>(
+    h: *mut f64,
+    inv: *mut f64,
+    j0: usize,
+    j1: usize,
+    border: Border<'_>,
+) -> Result<usize, ()> {
+    let mut col = [0.0_f64; B];
+    for j in j0..j1 {
+        // p → (j, j); (j + off, j + c) is at p + off·B + c.
+        let p = h.add((j + 1) * B + j);
+        let piv = *p;
+        if !(piv > 0.0 && piv.is_finite()) {
+            return Err(());
+        }
+        let l = piv.sqrt();
+        *p = l;
+        let r = 1.0 / l;
+        *inv.add(j) = r;
+        // (Exclusive ranges: `a..=b` loops do not unroll as well.)
+        for k in 0..B {
+            let e = p.add((k + 1) * B);
+            let v = *e * r;
+            *e = v;
+            col[k] = v;
+        }
+        for k in 0..B {
+            let li = col[k];
+            // Row j + k + 1, columns j + 1 … j + k + 1.
+            let row = p.add((k + 1) * B + 1);
+            for c in 0..k + 1 {
+                *row.add(c) -= li * col[c];
+            }
+        }
+        border.update(h, j, r, &col);
+    }
+    Ok(j1)
+}
+
+/// The border rows of the envelope (all after the pivots' band rows) and
+/// the envelope's layout, for their part of a pivot's update.
+#[derive(Clone, Copy)]
+struct Border<'a> {
+    rows: &'a [u32],
+    first: &'a [u32],
+    base: &'a [usize],
+}
+
+impl Border<'_> {
+    /// Pivot `j` (reciprocal pivot `inv`, its band column below the
+    /// diagonal in `col`: `col[c − 1] = L[j + c][j]`): scale the border rows'
+    /// entries in column `j` and update them.
+    ///
+    /// # Safety
+    /// Every border row `i` lies beyond `j + col.len()` and its envelope
+    /// `first(i) … i` is stored at `base(i) + k` in `h`.
+    #[inline(always)]
+    unsafe fn update(&self, h: *mut f64, j: usize, inv: f64, col: &[f64]) {
+        for (a, &bi) in self.rows.iter().enumerate() {
+            let i = bi as usize;
+            if *self.first.get_unchecked(i) as usize > j {
+                continue;
+            }
+            let ri = h.add(*self.base.get_unchecked(i));
+            let li = *ri.add(j) * inv;
+            *ri.add(j) = li;
+            let seg = std::slice::from_raw_parts_mut(ri.add(j + 1), col.len());
+            for (x, c) in seg.iter_mut().zip(col) {
+                *x -= li * c;
+            }
+            // Earlier border rows k < i (already scaled for this pivot), then i.
+            for &bk in &self.rows[..=a] {
+                let k = bk as usize;
+                if *self.first.get_unchecked(k) as usize > j {
+                    continue;
+                }
+                let lk = *h.add(*self.base.get_unchecked(k) + j);
+                *ri.add(k) -= li * lk;
+            }
+        }
+    }
+}
+
 impl StageIpm {
     /// A backend; [`QpSolver::setup`] sizes it.
     pub fn new() -> Self {
@@ -422,7 +523,8 @@ impl StageIpm {
     /// register and its term added separately: reading it back inside the
     /// (vectorized) dot right after the store would stall on store
     /// forwarding.
-    fn factor(&mut self) -> bool {
+    #[cfg(test)]
+    fn factor_left(&mut self) -> bool {
         let n = self.n;
         assert!(self.first.len() == n && self.base.len() == n && self.inv_diag.len() == n);
         let h = self.h.as_mut_ptr();
@@ -475,6 +577,141 @@ impl StageIpm {
                 let l = piv.sqrt();
                 *ri.add(i) = l;
                 *inv.add(i) = 1.0 / l;
+            }
+        }
+        true
+    }
+
+    /// Right-looking envelope Cholesky in place. False when a pivot is not
+    /// positive and finite.
+    ///
+    /// Pivot by pivot: `L[j][j] = √H[j][j]`, the column below it scaled,
+    /// then the rank-one update `H[i][k] −= L[i][j]·L[k][j]` of the rows it
+    /// reaches. Band rows (`i ≤ j + B`, `B` the stage bandwidth) gather
+    /// their column entries into `col` (zero where the row's envelope starts
+    /// after `j`), so each row's update is one contiguous `axpy` of length
+    /// `i − j`: independent multiply-adds, no dependency chain (the
+    /// left-looking dot-product form was latency-bound). Border rows (the
+    /// globals' rows that reach further back) are updated entry by entry.
+    fn factor(&mut self) -> bool {
+        let n = self.n;
+        assert!(self.first.len() == n && self.base.len() == n && self.inv_diag.len() == n);
+        assert!(self.h.len() >= self.band_rows * (self.band + 1));
+        // The leading pivots whose band rows are all uniform band rows: a
+        // kernel with the bandwidth as a constant (straight-line code).
+        let j_kernel = if self.band > 0 {
+            self.band_rows.saturating_sub(self.band)
+        } else {
+            0
+        };
+        let h = self.h.as_mut_ptr();
+        let inv = self.inv_diag.as_mut_ptr();
+        let border = Border {
+            rows: &self.border,
+            first: &self.first,
+            base: &self.base,
+        };
+        macro_rules! kernel {
+            ($($b:literal)*) => {
+                match self.band {
+                    // SAFETY: rows 0 … band_rows − 1 are stored uniformly,
+                    // B + 1 slots each, entry (i, k) at (i + 1)·B + k
+                    // (`setup`), and the kernel only touches rows j … j + B <
+                    // band_rows at columns j … i (see `band_kernel`).
+                    $($b => unsafe { band_kernel::<$b>(h, inv, 0, j_kernel, border) },)*
+                    _ => Ok(0),
+                }
+            };
+        }
+        let done = match kernel!(1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16 17 18 19 20 21 22 23 24) {
+            Ok(j) => j,
+            Err(()) => return false,
+        };
+        self.factor_generic(done)
+    }
+
+    /// The right-looking factor's pivots `j0 … n − 1` (see [`factor`]),
+    /// for any envelope.
+    ///
+    /// [`factor`]: Self::factor
+    fn factor_generic(&mut self, j0: usize) -> bool {
+        let n = self.n;
+        let bw = self.band;
+        assert!(self.first.len() == n && self.base.len() == n && self.inv_diag.len() == n);
+        assert!(self.col.len() > bw);
+        let h = self.h.as_mut_ptr();
+        let col = self.col.as_mut_ptr();
+        // SAFETY: entry (i, k) with first(i) ≤ k ≤ i is at base(i) + k < h.len()
+        // (envelope built at setup). Band rows i ≤ j + B are touched only at
+        // columns k ∈ (j, i] when first(i) ≤ j; border rows are touched at
+        // columns in (j, j + B] (first(i) ≤ j) and at other border rows'
+        // indices, all inside row i's envelope. `col` has B + 1 entries.
+        unsafe {
+            for j in j0..n {
+                let d = h.add(*self.base.get_unchecked(j) + j);
+                let piv = *d;
+                if !(piv > 0.0 && piv.is_finite()) {
+                    return false;
+                }
+                let l = piv.sqrt();
+                *d = l;
+                let inv = 1.0 / l;
+                *self.inv_diag.get_unchecked_mut(j) = inv;
+                let top = bw.min(n - 1 - j);
+                for off in 1..=top {
+                    let i = j + off;
+                    let v = if (*self.first.get_unchecked(i) as usize) <= j {
+                        let e = h.add(*self.base.get_unchecked(i) + j);
+                        let v = *e * inv;
+                        *e = v;
+                        v
+                    } else {
+                        0.0
+                    };
+                    *col.add(off) = v;
+                }
+                // (Slices, so the compiler knows the row and `col` do not
+                // overlap and vectorizes the axpy.)
+                let cs: &[f64] = std::slice::from_raw_parts(col, bw + 1);
+                for off in 1..=top {
+                    let li = cs[off];
+                    if li != 0.0 {
+                        // H[i][j + c] −= L[i][j]·L[j + c][j], c = 1 … off.
+                        let ri = std::slice::from_raw_parts_mut(
+                            h.add(*self.base.get_unchecked(j + off) + j + 1),
+                            off,
+                        );
+                        for (x, c) in ri.iter_mut().zip(&cs[1..=off]) {
+                            *x -= li * c;
+                        }
+                    }
+                }
+                for &bi in &self.border {
+                    let i = bi as usize;
+                    if i <= j + bw || *self.first.get_unchecked(i) as usize > j {
+                        continue;
+                    }
+                    let ri = h.add(*self.base.get_unchecked(i));
+                    let li = *ri.add(j) * inv;
+                    *ri.add(j) = li;
+                    let cs: &[f64] = std::slice::from_raw_parts(col, bw + 1);
+                    let seg = std::slice::from_raw_parts_mut(ri.add(j + 1), top);
+                    for (x, c) in seg.iter_mut().zip(&cs[1..=top]) {
+                        *x -= li * c;
+                    }
+                    for &bk in &self.border {
+                        let k = bk as usize;
+                        if k > i {
+                            break;
+                        }
+                        if k <= j + bw || *self.first.get_unchecked(k) as usize > j {
+                            continue;
+                        }
+                        // L[k][j] is final (k ≤ i, scaled above in this loop).
+                        let lk = *h.add(*self.base.get_unchecked(k) + j);
+                        *ri.add(k) -= li * lk;
+                    }
+                }
             }
         }
         true
@@ -825,17 +1062,34 @@ impl QpSolver for StageIpm {
                 }
             }
         }
-        let mut hptr = vec![0usize; n + 1];
+        // Stage bandwidth B and border rows (rows reaching further back: the
+        // globals'), for the right-looking factor.
+        let band = (0..ns).map(|i| i - first[i] as usize).max().unwrap_or(0);
+        let border: Vec<u32> = (0..n)
+            .filter(|&i| i - first[i] as usize > band)
+            .map(|i| i as u32)
+            .collect();
+        // Storage: the leading rows before the first border row are band
+        // rows of B + 1 slots each (columns i − B … i, zeros left of the
+        // envelope), so entry (i, k) is at (i + 1)·B + k; each later row
+        // holds its envelope first(i) … i. Entry (i, k) is at base(i) + k.
+        let band_rows = border.first().map_or(n, |&b| b as usize);
+        let mut base = vec![0usize; n];
+        let mut hlen = 0usize;
         for i in 0..n {
-            hptr[i + 1] = hptr[i] + (i - first[i] as usize) + 1;
+            if i < band_rows {
+                base[i] = (i + 1) * band;
+                hlen = (i + 1) * (band + 1);
+            } else {
+                base[i] = hlen - first[i] as usize;
+                hlen += i - first[i] as usize + 1;
+            }
         }
-        let hlen = hptr[n];
         if hlen >= u32::MAX as usize {
             return Err(setup_err(
                 "normal matrix too large for 32-bit indices".into(),
             ));
         }
-        let base: Vec<usize> = (0..n).map(|i| hptr[i] - first[i] as usize).collect();
         let at = |i: u32, j: u32| -> u32 {
             let (i, j) = if j > i { (j, i) } else { (i, j) };
             (base[i as usize] + j as usize) as u32
@@ -949,6 +1203,10 @@ impl QpSolver for StageIpm {
             hp: vec![0.0; hlen],
             h: vec![0.0; hlen],
             inv_diag: vec![0.0; n],
+            band,
+            band_rows,
+            border,
+            col: vec![0.0; band + 1],
             b: vec![0.0; m],
             x: vec![0.0; n],
             s: vec![0.0; m],
@@ -1369,5 +1627,114 @@ impl QpSolver for StageIpm {
             status,
             iterations: it,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use sinew_core::qp::{CscMatrix, StageStructure};
+
+    /// CSC from (row, col, value) entries sorted by column then row.
+    fn csc(nrows: usize, ncols: usize, mut e: Vec<(usize, usize, f64)>) -> CscMatrix {
+        e.sort_by_key(|&(r, c, _)| (c, r));
+        let mut colptr = vec![0; ncols + 1];
+        for &(_, c, _) in &e {
+            colptr[c + 1] += 1;
+        }
+        for c in 0..ncols {
+            colptr[c + 1] += colptr[c];
+        }
+        CscMatrix {
+            nrows,
+            ncols,
+            colptr,
+            rowval: e.iter().map(|t| t.0).collect(),
+            nzval: e.iter().map(|t| t.2).collect(),
+        }
+    }
+
+    /// The right-looking factor equals the left-looking one, on envelopes
+    /// with stage rows of varying start, band globals and border globals.
+    #[test]
+    fn right_looking_factor_matches_left_looking() {
+        let mut st = 0x9e37_79b9_7f4a_7c15_u64;
+        let mut rnd = move || {
+            st ^= st << 13;
+            st ^= st >> 7;
+            st ^= st << 17;
+            (st >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        for &(t, nx, reach, globals) in &[(6, 3, 2, 0), (5, 2, 1, 2), (7, 4, 2, 1), (4, 6, 2, 3)] {
+            let ns = t * nx;
+            let n = ns + globals;
+            let mut pe = Vec::new();
+            for c in 0..n {
+                for r in 0..=c {
+                    let near = if c < ns {
+                        c / nx - r / nx <= reach
+                    } else {
+                        r % 3 != 1
+                    };
+                    // Sparse off-diagonals (diagonal-only couplings in
+                    // places), a dominant diagonal.
+                    if r == c {
+                        pe.push((r, c, 4.0 * n as f64));
+                    } else if near && (r + c) % 2 == 0 {
+                        pe.push((r, c, rnd()));
+                    }
+                }
+            }
+            // A few rows coupling neighbouring stages and a global.
+            let mut ae = Vec::new();
+            for k in 0..t - 1 {
+                ae.push((k, k * nx, rnd()));
+                ae.push((k, (k + 1) * nx + 1 % nx, rnd()));
+                if globals > 0 {
+                    ae.push((k, ns + k % globals, rnd()));
+                }
+            }
+            let m = t - 1;
+            let p = QpProblem {
+                p: csc(n, n, pe),
+                q: vec![0.0; n],
+                a: csc(m, n, ae),
+                b: vec![1.0; m],
+                cones: vec![Cone::Nonnegative(m)],
+                stages: Some(StageStructure {
+                    stages: t,
+                    nx,
+                    globals,
+                    reach,
+                }),
+            };
+            let mut ipm = StageIpm::new();
+            ipm.setup(&p, &QpSettings::default()).unwrap();
+            ipm.rows.load(&p.a.nzval);
+            for (&tg, &v) in ipm.ptgt.iter().zip(&p.p.nzval) {
+                ipm.hp[tg as usize] += v;
+            }
+            for w in ipm.w.iter_mut() {
+                *w = 1.0 + rnd();
+            }
+            ipm.assemble();
+            let h0 = ipm.h.clone();
+            assert!(ipm.factor_left());
+            let (left, left_inv) = (ipm.h.clone(), ipm.inv_diag.clone());
+            ipm.h.copy_from_slice(&h0);
+            assert!(ipm.factor());
+            for (k, (a, b)) in ipm.h.iter().zip(&left).enumerate() {
+                assert!(
+                    (a - b).abs() <= 1e-12 * (1.0 + b.abs()),
+                    "{t} {nx} {reach} {globals}: entry {k}: {a} vs {b}"
+                );
+            }
+            for (a, b) in ipm.inv_diag.iter().zip(&left_inv) {
+                assert!((a - b).abs() <= 1e-12 * b.abs());
+            }
+            if globals > 0 && reach == 2 {
+                assert!(!ipm.border.is_empty(), "the case has border rows");
+            }
+        }
     }
 }

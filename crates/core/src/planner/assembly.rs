@@ -11,10 +11,6 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
         rho: f64,
         with_curvature: bool,
     ) -> Result<(), (usize, crate::model::ModelError)> {
-        let exact = self.exact_now;
-        if exact {
-            tip_hessians(&self.model, self.layout, &self.traj, &mut self.tip_hess)?;
-        }
         let e = eval!(self, &self.traj, self.slack);
         self.grad.fill(0.0);
         for (c, &(s, t)) in self.costs.iter_mut().zip(&self.hess_range) {
@@ -58,13 +54,24 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
         for (k, v) in self.a_vals.iter().enumerate() {
             a[self.a_slot[k]] += v;
         }
-        if exact {
-            self.node_blocks(with_curvature);
-        } else if self.settings.hessian == HessianMode::Exact {
-            // A Gauss-Newton iteration of the exact mode: no node blocks.
+        if self.settings.hessian == HessianMode::Exact {
+            // A Gauss-Newton iteration unless `exact_blocks` follows.
             let (s, t) = (self.block_start, self.reg_start);
             self.hess[s..t].fill(0.0);
         }
+        Ok(())
+    }
+
+    /// After [`linearize`](Self::linearize) at the same iterate: the exact
+    /// Hessian's node blocks (tip Hessians, then every term's node-local
+    /// curvature; `with_curvature`: the constraints' with the present
+    /// multipliers).
+    pub(super) fn exact_blocks(
+        &mut self,
+        with_curvature: bool,
+    ) -> Result<(), (usize, crate::model::ModelError)> {
+        tip_hessians(&self.model, self.layout, &self.traj, &mut self.tip_hess)?;
+        self.node_blocks(with_curvature);
         Ok(())
     }
 
@@ -108,6 +115,28 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
         }
     }
 
+    /// After a QP with augmented rows: the QP's stationarity
+    /// `P δ + q + Aᵀz = 0` holds with `P = H + Σ c_r a_r a_rᵀ`; with the
+    /// model's own Hessian `H` it holds for `z_r + c_r·a_rᵀδ`, the
+    /// multipliers of the Newton step (`a_rᵀδ` is the linearized residual,
+    /// so without this the measured stationarity is only first order).
+    pub(super) fn correct_augmented_multipliers(&mut self) {
+        if !self.exact_now {
+            return;
+        }
+        let av = &self.qp.a.nzval;
+        for (r, w) in self.aug_ent_ptr.windows(2).enumerate() {
+            let c = self.aug_c[r];
+            if c > 0.0 {
+                let ad: f64 = self.aug_ent[w[0]..w[1]]
+                    .iter()
+                    .map(|&(k, col)| av[k] * self.x[col])
+                    .sum();
+                self.z[r] = (self.z[r] + c * ad).max(0.0);
+            }
+        }
+    }
+
     pub(super) fn assemble_hessian(&mut self) {
         let p = &mut self.qp.p.nzval;
         p.fill(0.0);
@@ -135,19 +164,24 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
         // curvature is negative are damped.
         self.shift = 0.0;
         if self.exact_now {
-            // Active linear rows (positive multiplier) add c·aᵣaᵣᵀ, c = the
-            // mean diagonal: an augmented-Lagrangian term that leaves the
-            // QP's step unchanged while the row stays active (its gradient
-            // lies along aᵣ, which the multiplier absorbs) but makes P
-            // positive definite where only the reduced Hessian is.
+            // Active linear rows (positive multiplier) add c·aᵣaᵣᵀ, c = 1e-2
+            // of the mean diagonal: an augmented-Lagrangian term that leaves
+            // the QP's step unchanged while the row stays active (its
+            // gradient lies along aᵣ, which the multiplier absorbs:
+            // `correct_augmented_multipliers`) but makes P positive definite
+            // where only the reduced Hessian is. (1e-3 was too weak: a cold
+            // start with many active rate limits then needed node shifts
+            // and converged linearly, 30 iterations without converging.)
             let zmax = self.z.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
-            let c = 1e-3 * self.hscale;
+            let c = 1e-2 * self.hscale;
             let p = &mut self.qp.p.nzval;
             let av = &self.qp.a.nzval;
             // Active: a positive multiplier and (at this linearization) a
             // slack within 1e-6 of the bound.
+            self.aug_c.fill(0.0);
             for (r, w) in self.aug_ptr.windows(2).enumerate() {
-                if self.z[r] > 1e-9 * zmax.max(1e-300) && self.qp.b[r] <= 1e-6 {
+                if w[0] < w[1] && self.z[r] > 1e-9 * zmax.max(1e-300) && self.qp.b[r] <= 1e-6 {
+                    self.aug_c[r] = c;
                     for &(slot, ki, kj) in &self.aug[w[0]..w[1]] {
                         let v = c * av[ki] * av[kj];
                         p[slot] += v;
@@ -184,12 +218,26 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
             let n = self.layout.n;
             // Remember where shifts were needed (a third of them) as the
             // first guess, so a step needs few refactorizations.
+            // But first without any shift: a remembered shift that is no
+            // longer needed would make the Hessian inexact and the local
+            // convergence linear.
             for t in self.node_shift.iter_mut() {
                 *t = if *t > 1e-6 * self.hscale {
                     *t / 3.0
                 } else {
                     0.0
                 };
+            }
+            self.diag_shift.fill(0.0);
+            if self.node_shift.iter().any(|&t| t > 0.0) {
+                let pm = &self.qp.p;
+                if self
+                    .chol
+                    .factors(&pm.colptr, &pm.rowval, &pm.nzval, &self.diag_shift)
+                    .is_ok()
+                {
+                    self.node_shift.fill(0.0);
+                }
             }
             for (j, &t) in self.node_shift.iter().enumerate() {
                 self.diag_shift[j * n..(j + 1) * n].fill(t);

@@ -85,6 +85,10 @@ pub struct Planner<M: KinematicModel, S: QpSolver> {
     // Constraints: per-term slot and row ranges.
     a_range: Vec<(usize, usize)>,
     row_range: Vec<(usize, usize)>,
+    /// Row ranges `(start, end, rows per node)` of the terms whose rows are
+    /// node-major over the free nodes: their multipliers shift with the
+    /// trajectory on a warm start.
+    node_rows: Vec<(usize, usize, usize)>,
     kinds: Vec<ConstraintKind>,
     /// Merit penalty per constraint term.
     nu: Vec<f64>,
@@ -108,6 +112,8 @@ pub struct Planner<M: KinematicModel, S: QpSolver> {
     x: Vec<f64>,
     z: Vec<f64>,
     z_prev: Vec<f64>,
+    /// `z` holds usable multipliers of the last plan (for a warm start).
+    z_valid: bool,
     x_zero: Vec<f64>,
     grad: Vec<f64>,
     tips: Vec<Vector3<f64>>,
@@ -125,6 +131,13 @@ pub struct Planner<M: KinematicModel, S: QpSolver> {
     /// that add `c·aᵣaᵣᵀ` for an active linear row (exact mode).
     aug_ptr: Vec<usize>,
     aug: Vec<(usize, usize, usize)>,
+    /// Per row, the range in `aug_ent` of its (A entry, column) pairs (rows
+    /// that are augmented).
+    aug_ent_ptr: Vec<usize>,
+    aug_ent: Vec<(usize, usize)>,
+    /// The weight `c` each row was augmented with at the last assembly
+    /// (0: not augmented).
+    aug_c: Vec<f64>,
     /// Per cone, the range in `soc_aug` of (P slot, A entry, A entry, row
     /// in cone, row in cone, counted twice) for second-order cones.
     soc_ptr: Vec<usize>,
@@ -259,6 +272,7 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
         let mut a_entries = Vec::new();
         let (mut a_range, mut row_range, mut kinds) = (Vec::new(), Vec::new(), Vec::new());
         let mut rows = 0;
+        let mut node_rows = Vec::new();
         for c in &constraints {
             let start_cone = cones.len();
             c.cones(&layout, conic, &mut cones);
@@ -270,6 +284,11 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
             a_range.push((start, a_entries.len()));
             row_range.push((rows, rows + m));
             kinds.push(c.kind());
+            if let Some(k) = c.rows_per_node(&layout, conic) {
+                if k > 0 && k * horizon == m {
+                    node_rows.push((rows, rows + m, k));
+                }
+            }
             rows += m;
         }
         // The planner's own row: σ + δσ ≥ 0.
@@ -282,6 +301,8 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
         // pattern has.
         let mut aug_ptr = vec![0usize];
         let mut aug = Vec::new();
+        let mut aug_ent_ptr = vec![0usize];
+        let mut aug_ent = Vec::new();
         let mut soc_ptr = vec![0usize];
         let mut soc_aug = Vec::new();
         if exact {
@@ -301,18 +322,26 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
             let mut row = 0;
             for cone in &cones {
                 for _ in 0..cone.dim() {
-                    if matches!(cone, Cone::Nonnegative(_) | Cone::Zero(_)) {
-                        let e = &by_row[row];
+                    // Only rows whose every pair has a P slot: then the
+                    // term is exactly c·aᵣaᵣᵀ (PSD), and its part of the
+                    // QP's stationarity can be moved into the row's
+                    // multiplier after the solve (`aug_ent`).
+                    let e = &by_row[row];
+                    let complete = e.iter().enumerate().all(|(i, &(ci, _))| {
+                        e[i..]
+                            .iter()
+                            .all(|&(cj, _)| pslot.contains_key(&(ci.min(cj), ci.max(cj))))
+                    });
+                    if matches!(cone, Cone::Nonnegative(_) | Cone::Zero(_)) && complete {
                         for (i, &(ci, ki)) in e.iter().enumerate() {
                             for &(cj, kj) in &e[i..] {
-                                let key = (ci.min(cj), ci.max(cj));
-                                if let Some(&slot) = pslot.get(&key) {
-                                    aug.push((slot, ki, kj));
-                                }
+                                aug.push((pslot[&(ci.min(cj), ci.max(cj))], ki, kj));
                             }
                         }
+                        aug_ent.extend(e.iter().map(|&(c, k)| (k, c)));
                     }
                     aug_ptr.push(aug.len());
+                    aug_ent_ptr.push(aug_ent.len());
                     row += 1;
                 }
             }
@@ -378,10 +407,14 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
             a_slot: a.slot,
             aug_ptr,
             aug,
+            aug_ent_ptr,
+            aug_ent,
+            aug_c: vec![0.0; rows],
             soc_ptr,
             soc_aug,
             a_range,
             row_range,
+            node_rows,
             nu: vec![0.0; kinds.len()],
             mu: 0.0,
             hscale: 1.0,
@@ -411,6 +444,7 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
             x: vec![0.0; nvar],
             z: vec![0.0; rows],
             z_prev: vec![0.0; rows],
+            z_valid: false,
             x_zero: vec![0.0; nvar],
             grad: vec![0.0; nvar],
             tips: vec![Vector3::zeros(); horizon + 1],

@@ -4,25 +4,80 @@ use super::*;
 use crate::terms::ConstraintKind;
 use std::time::Instant;
 
+/// Largest tip move [m] of the warm start's correction of node T.
+const WARM_TIP_CAP: f64 = 0.02;
+
 impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
     /// Plan one step. Returns an error only for an invalid window; numerical
     /// outcomes are in the report's status.
     pub fn plan(&mut self, window: &Window) -> Result<&PlanReport, WindowError> {
         let start = Instant::now();
         self.report.stationarity_history.clear();
+        let old_target = self.window.targets.get(self.layout.horizon).copied();
         self.load_window(window)?;
         let l = self.layout;
         let n = l.n;
         // First iterate.
         self.traj[..n].copy_from_slice(&self.window.q_prev);
         self.traj[n..2 * n].copy_from_slice(&self.window.q_current);
+        // Multipliers of the previous plan, shifted with it (warm steps).
+        let mut warm_z = false;
         if self.settings.warm_start == WarmStart::Shift && self.has_prev {
-            let t = l.horizon;
-            // new node j ← previous node j + 1 (j = 1 … T−1); node T ← previous node T.
-            self.traj[l.store(1)..l.store(t as isize)]
-                .copy_from_slice(&self.prev[l.store(2)..l.store(t as isize + 1)]);
-            let last = l.store(t as isize);
-            self.traj[last..last + n].copy_from_slice(&self.prev[last..last + n]);
+            let t = l.horizon as isize;
+            // New node j ← previous node j + 1 (j = 1 … T−1); node T ← the
+            // previous plan's last step extrapolated once more (constant
+            // rate), corrected so its tip follows the terminal target, and
+            // moved back onto the curvature limits.
+            self.traj[l.store(1)..l.store(t)]
+                .copy_from_slice(&self.prev[l.store(2)..l.store(t + 1)]);
+            let (last, before) = (l.store(t), l.store(t - 1));
+            for c in 0..n {
+                self.traj[last + c] = 2.0 * self.prev[last + c] - self.prev[before + c];
+            }
+            // Then the tip's step at node T is matched to the terminal
+            // target's: a damped least-squares correction with the last
+            // Jacobian of node T, the tip move capped at 2 cm (a guess only;
+            // a jumping target is the SQP's to follow).
+            if let Some(old) = old_target {
+                let jac = &self.jacs[l.horizon];
+                let mut want = self.window.targets[l.horizon] - old;
+                for d in 0..3 {
+                    for c in 0..n {
+                        want[d] -= jac[(d, c)] * (self.traj[last + c] - self.prev[last + c]);
+                    }
+                }
+                let len = want.norm();
+                if len > WARM_TIP_CAP {
+                    want *= WARM_TIP_CAP / len;
+                }
+                let mut jjt = nalgebra::Matrix3::<f64>::identity() * 1e-6;
+                for a in 0..3 {
+                    for b in 0..3 {
+                        jjt[(a, b)] += (0..n).map(|c| jac[(a, c)] * jac[(b, c)]).sum::<f64>();
+                    }
+                }
+                if let Some(y) = jjt.try_inverse().map(|m| m * want) {
+                    if y.iter().all(|v| v.is_finite()) {
+                        for c in 0..n {
+                            self.traj[last + c] +=
+                                jac[(0, c)] * y.x + jac[(1, c)] * y.y + jac[(2, c)] * y.z;
+                        }
+                    }
+                }
+            }
+            self.model
+                .project_to_curvature_limits(&mut self.traj[last..last + n]);
+            if self.z_valid {
+                // Node-major rows move with their node (node T keeps the
+                // previous node T's); the other rows keep theirs.
+                for &(r0, r1, k) in &self.node_rows {
+                    self.z.copy_within(r0 + k..r1, r0);
+                }
+                self.z_prev.copy_from_slice(&self.z);
+                warm_z = true;
+            } else {
+                self.z_prev.fill(0.0);
+            }
         } else {
             for j in 1..=l.horizon as isize {
                 let s = l.store(j);
@@ -41,7 +96,10 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
         let rho = self.settings.terminal_penalty;
         self.nu.fill(0.0);
         self.mu = self.settings.regularization;
-        let mut have_z = false;
+        // Multipliers for the KKT test and the Lagrangian's curvature: the
+        // shifted previous ones on a warm step, then each QP's.
+        let mut have_z = warm_z;
+        let mut exact_phase = false;
         let status;
         let mut iterations = 0;
         let mut qp_iterations = 0;
@@ -62,17 +120,6 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
             if iterations == 0 {
                 self.slack = self.elastic_slack();
             }
-            // Exact mode: Gauss-Newton steps in the global phase (robust,
-            // cheap, PSD), the exact Hessian once the relative stationarity
-            // is below 1e-3 (the local phase, where it converges
-            // quadratically and Gauss-Newton only linearly), and from the
-            // fifth iteration on in any case, as Gauss-Newton stalls where
-            // residuals stay large.
-            self.exact_now = self.settings.hessian == HessianMode::Exact
-                && self.accurate_multipliers
-                && have_z
-                && iterations >= 1
-                && (kkt.stationarity <= 1e-3 * kkt.scale || iterations >= 4);
             if let Err((node, error)) = self.linearize(rho, have_z) {
                 status = PlanStatus::ModelFailure { node, error };
                 break;
@@ -110,6 +157,29 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
             if iterations >= max_iter {
                 status = PlanStatus::IterationLimit;
                 break;
+            }
+            // Exact mode: on a warm step the exact Hessian from the first
+            // iteration (the shifted plan and multipliers are close to the
+            // new optimum, where it converges quadratically); from a cold
+            // start Gauss-Newton steps in the global phase (robust, cheap,
+            // PSD) until the relative stationarity is below 1e-3, and from
+            // the fifth iteration on in any case, as Gauss-Newton stalls
+            // where residuals stay large. Once exact, it stays exact.
+            if !exact_phase
+                && self.settings.hessian == HessianMode::Exact
+                && self.accurate_multipliers
+                && have_z
+            {
+                exact_phase = (iterations == 0 && warm_z)
+                    || (iterations >= 1 && kkt.stationarity <= 1e-3 * kkt.scale)
+                    || iterations >= 4;
+            }
+            self.exact_now = exact_phase;
+            if self.exact_now {
+                if let Err((node, error)) = self.exact_blocks(have_z) {
+                    status = PlanStatus::ModelFailure { node, error };
+                    break;
+                }
             }
             if let Some(budget) = self.settings.time_budget {
                 if start.elapsed() >= budget {
@@ -159,6 +229,7 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
                 };
                 break;
             }
+            self.correct_augmented_multipliers();
             have_z = true;
             // 4. Step acceptance (Levenberg-Marquardt trust region) on the
             //    exact-penalty merit φ = J + ρσ + Σ_t ν_t·viol_t.
@@ -295,7 +366,15 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
             self.slack = best_slack;
             kept_previous = true;
         }
-        self.finish(status, iterations, qp_iterations, kkt, kept_previous, start);
+        self.finish(
+            status,
+            iterations,
+            qp_iterations,
+            kkt,
+            kept_previous,
+            have_z,
+            start,
+        );
         Ok(&self.report)
     }
 
@@ -352,6 +431,7 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
         qp_iterations: u32,
         kkt: Kkt,
         kept_previous: bool,
+        have_z: bool,
         start: Instant,
     ) {
         let l = self.layout;
@@ -398,6 +478,14 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
         r.kept_previous = kept_previous;
         self.prev.copy_from_slice(&self.traj);
         self.has_prev = true;
+        // The last QP's multipliers warm-start the next step only if a QP
+        // was solved and they are finite.
+        self.z_valid = (iterations > 0 || have_z)
+            && !matches!(
+                status,
+                PlanStatus::QpFailure { .. } | PlanStatus::ModelFailure { .. }
+            )
+            && self.z.iter().all(|v| v.is_finite());
         self.z_prev.copy_from_slice(&self.z);
         r.solve_time = start.elapsed();
     }

@@ -44,6 +44,9 @@ impl<M: KinematicModel + ?Sized> ConstraintTerm<M> for TipHalfSpace {
     fn cones(&self, l: &Layout, _: bool, out: &mut Vec<Cone>) {
         out.push(Cone::Nonnegative(l.horizon));
     }
+    fn rows_per_node(&self, _: &Layout, _: bool) -> Option<usize> {
+        Some(1)
+    }
     fn jacobian_pattern(&self, l: &Layout, _: bool, out: &mut Vec<(usize, usize)>) {
         for j in 1..=l.horizon {
             out.extend((0..l.n).map(|c| (j - 1, l.var(j as isize, c).unwrap())));

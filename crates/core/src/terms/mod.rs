@@ -207,6 +207,15 @@ pub trait ConstraintTerm<M: KinematicModel + ?Sized> {
     fn reported_violation(&mut self, e: &Eval<M>, out: &mut Violation) {
         self.violation(e, out);
     }
+    /// If this term's rows are node-major over the free nodes `1 … T` with
+    /// the same number of rows at every node, that number (the planner then
+    /// shifts the rows' multipliers by one node with the trajectory when it
+    /// warm-starts a receding-horizon step). Default `None`: the rows'
+    /// multipliers are carried over as they are.
+    fn rows_per_node(&self, layout: &Layout, conic: bool) -> Option<usize> {
+        let _ = (layout, conic);
+        None
+    }
     /// Entries `(row, col)`, `row ≤ col`, of this term's contribution to the
     /// Hessian of the Lagrangian (its curvature weighted by its multipliers),
     /// in the order [`add_hessian`](Self::add_hessian) writes them. Default:

@@ -37,6 +37,9 @@ impl<M: KinematicModel + ?Sized> ConstraintTerm<M> for RateLimit {
     fn cones(&self, l: &Layout, _: bool, out: &mut Vec<Cone>) {
         out.push(Cone::Nonnegative(2 * l.horizon * self.limits.len()));
     }
+    fn rows_per_node(&self, _: &Layout, _: bool) -> Option<usize> {
+        Some(2 * self.limits.len())
+    }
     fn jacobian_pattern(&self, l: &Layout, _: bool, out: &mut Vec<(usize, usize)>) {
         let mut row = 0;
         for i in 0..l.horizon as isize {

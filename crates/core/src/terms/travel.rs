@@ -117,6 +117,9 @@ impl<M: KinematicModel + ?Sized> ConstraintTerm<M> for TravelLimit {
     fn cones(&self, l: &Layout, _: bool, out: &mut Vec<Cone>) {
         out.push(Cone::Nonnegative(2 * l.horizon * self.rows.len()));
     }
+    fn rows_per_node(&self, _: &Layout, _: bool) -> Option<usize> {
+        Some(2 * self.rows.len())
+    }
     fn jacobian_pattern(&self, l: &Layout, _: bool, out: &mut Vec<(usize, usize)>) {
         let mut row = 0;
         for j in 1..=l.horizon as isize {
