@@ -137,6 +137,54 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
         }
     }
 
+    /// Add `c·aᵣaᵣᵀ` for every active linear row (a positive multiplier and,
+    /// at this linearization, a slack within 1e-6 of the bound; only rows
+    /// whose every pair has a P slot) and `c·nnᵀ` for every active
+    /// second-order cone (see `assemble_hessian`); `aug_c` adds up `c` per
+    /// row for `correct_augmented_multipliers`.
+    fn augment_active_rows(&mut self, c: f64, zmax: f64) {
+        let p = &mut self.qp.p.nzval;
+        let av = &self.qp.a.nzval;
+        // Active: a positive multiplier and (at this linearization) a
+        // slack within 1e-6 of the bound.
+        for (r, w) in self.aug_ptr.windows(2).enumerate() {
+            if w[0] < w[1] && self.z[r] > 1e-9 * zmax.max(1e-300) && self.qp.b[r] <= 1e-6 {
+                self.aug_c[r] += c;
+                for &(slot, ki, kj) in &self.aug[w[0]..w[1]] {
+                    let v = c * av[ki] * av[kj];
+                    p[slot] += v;
+                }
+            }
+        }
+        // Active second-order cones (on the boundary ‖u‖ = t with a
+        // positive multiplier): c·nnᵀ with n = Aᵀ(1, −û), the normal of
+        // the cone's boundary in the step's space.
+        let mut row = 0;
+        for (k, cone) in self.qp.cones.iter().enumerate() {
+            let d = cone.dim();
+            if let Cone::SecondOrder(_) = cone {
+                let sb = &self.qp.b[row..row + d];
+                let un = sb[1..].iter().map(|v| v * v).sum::<f64>().sqrt();
+                if self.z[row] > 1e-9 * zmax.max(1e-300) && un - sb[0] >= -1e-6 && un > 0.0 {
+                    let w = |r: u32| {
+                        if r == 0 {
+                            1.0
+                        } else {
+                            -sb[r as usize] / un
+                        }
+                    };
+                    for &(slot, ki, kj, ri, rj, twice) in
+                        &self.soc_aug[self.soc_ptr[k]..self.soc_ptr[k + 1]]
+                    {
+                        let v = c * w(ri) * w(rj) * av[ki] * av[kj];
+                        p[slot] += if twice { 2.0 * v } else { v };
+                    }
+                }
+            }
+            row += d;
+        }
+    }
+
     pub(super) fn assemble_hessian(&mut self) {
         let p = &mut self.qp.p.nzval;
         p.fill(0.0);
@@ -163,58 +211,22 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
         // local convergence quadratic; away from it only the nodes whose
         // curvature is negative are damped.
         self.shift = 0.0;
+        if !self.exact_now {
+            self.diag_shift.fill(0.0);
+        }
         if self.exact_now {
-            // Active linear rows (positive multiplier) add c·aᵣaᵣᵀ, c = 1e-2
-            // of the mean diagonal: an augmented-Lagrangian term that leaves
-            // the QP's step unchanged while the row stays active (its
-            // gradient lies along aᵣ, which the multiplier absorbs:
-            // `correct_augmented_multipliers`) but makes P positive definite
-            // where only the reduced Hessian is. (1e-3 was too weak: a cold
-            // start with many active rate limits then needed node shifts
-            // and converged linearly, 30 iterations without converging.)
-            let zmax = self.z.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
-            let c = 1e-2 * self.hscale;
-            let p = &mut self.qp.p.nzval;
-            let av = &self.qp.a.nzval;
-            // Active: a positive multiplier and (at this linearization) a
-            // slack within 1e-6 of the bound.
+            // Active linear rows (positive multiplier) add c·aᵣaᵣᵀ: an
+            // augmented-Lagrangian term that leaves the QP's step unchanged
+            // while the row stays active (its gradient lies along aᵣ, which
+            // the multiplier absorbs: `correct_augmented_multipliers`) but
+            // makes P positive definite where only the reduced Hessian is.
+            // c = 1e-3 of the mean diagonal. (1e-2 converged a cold start
+            // with many active rate limits in 8 iterations instead of 30,
+            // but stalled the line search of an unreachable window whose
+            // curvature limits are active at every node.)
             self.aug_c.fill(0.0);
-            for (r, w) in self.aug_ptr.windows(2).enumerate() {
-                if w[0] < w[1] && self.z[r] > 1e-9 * zmax.max(1e-300) && self.qp.b[r] <= 1e-6 {
-                    self.aug_c[r] = c;
-                    for &(slot, ki, kj) in &self.aug[w[0]..w[1]] {
-                        let v = c * av[ki] * av[kj];
-                        p[slot] += v;
-                    }
-                }
-            }
-            // Active second-order cones (on the boundary ‖u‖ = t with a
-            // positive multiplier): c·nnᵀ with n = Aᵀ(1, −û), the normal of
-            // the cone's boundary in the step's space.
-            let mut row = 0;
-            for (k, cone) in self.qp.cones.iter().enumerate() {
-                let d = cone.dim();
-                if let Cone::SecondOrder(_) = cone {
-                    let sb = &self.qp.b[row..row + d];
-                    let un = sb[1..].iter().map(|v| v * v).sum::<f64>().sqrt();
-                    if self.z[row] > 1e-9 * zmax.max(1e-300) && un - sb[0] >= -1e-6 && un > 0.0 {
-                        let w = |r: u32| {
-                            if r == 0 {
-                                1.0
-                            } else {
-                                -sb[r as usize] / un
-                            }
-                        };
-                        for &(slot, ki, kj, ri, rj, twice) in
-                            &self.soc_aug[self.soc_ptr[k]..self.soc_ptr[k + 1]]
-                        {
-                            let v = c * w(ri) * w(rj) * av[ki] * av[kj];
-                            p[slot] += if twice { 2.0 * v } else { v };
-                        }
-                    }
-                }
-                row += d;
-            }
+            let zmax = self.z.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
+            self.augment_active_rows(1e-3 * self.hscale, zmax);
             let n = self.layout.n;
             // Remember where shifts were needed (a third of them) as the
             // first guess, so a step needs few refactorizations.

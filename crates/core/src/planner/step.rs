@@ -229,7 +229,9 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
                 };
                 break;
             }
-            self.correct_augmented_multipliers();
+            if std::env::var_os("SINEW_NOCORR").is_none() {
+                self.correct_augmented_multipliers();
+            }
             have_z = true;
             // 4. Step acceptance (Levenberg-Marquardt trust region) on the
             //    exact-penalty merit φ = J + ρσ + Σ_t ν_t·viol_t.
@@ -366,15 +368,15 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
             self.slack = best_slack;
             kept_previous = true;
         }
-        self.finish(
-            status,
-            iterations,
-            qp_iterations,
-            kkt,
-            kept_previous,
-            have_z,
-            start,
-        );
+        // The last multipliers warm-start the next step only if they are a
+        // QP's (or the shifted ones that passed the KKT test) and finite.
+        self.z_valid = (iterations > 0 || have_z)
+            && !matches!(
+                status,
+                PlanStatus::QpFailure { .. } | PlanStatus::ModelFailure { .. }
+            )
+            && self.z.iter().all(|v| v.is_finite());
+        self.finish(status, iterations, qp_iterations, kkt, kept_previous, start);
         Ok(&self.report)
     }
 
@@ -431,7 +433,6 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
         qp_iterations: u32,
         kkt: Kkt,
         kept_previous: bool,
-        have_z: bool,
         start: Instant,
     ) {
         let l = self.layout;
@@ -478,14 +479,6 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
         r.kept_previous = kept_previous;
         self.prev.copy_from_slice(&self.traj);
         self.has_prev = true;
-        // The last QP's multipliers warm-start the next step only if a QP
-        // was solved and they are finite.
-        self.z_valid = (iterations > 0 || have_z)
-            && !matches!(
-                status,
-                PlanStatus::QpFailure { .. } | PlanStatus::ModelFailure { .. }
-            )
-            && self.z.iter().all(|v| v.is_finite());
         self.z_prev.copy_from_slice(&self.z);
         r.solve_time = start.elapsed();
     }

@@ -6,7 +6,8 @@ use crate::qp::Cone;
 use crate::window::{Eval, Layout};
 
 /// Sides of the polygon that bounds a linearized curvature disk (QP-only
-/// backends): the circumscribed square, so it never cuts off feasible points.
+/// backends): the circumscribed axis-aligned square, so it never cuts off
+/// feasible points; each side is a bound on one coordinate.
 const POLYGON: usize = 4;
 
 /// Curvature limits `κ_s(q_j) ≤ κmax_s` at every free node and segment.
@@ -49,6 +50,14 @@ impl<M: KinematicModel + ?Sized> ConstraintTerm<M> for CurvatureLimit {
     fn kind(&self) -> ConstraintKind {
         ConstraintKind::Curvature
     }
+    fn rows_per_node(&self, _: &Layout, conic: bool) -> Option<usize> {
+        Some(
+            self.segments
+                .iter()
+                .map(|(s, _)| Self::rows(s, conic))
+                .sum(),
+        )
+    }
     fn cones(&self, l: &Layout, conic: bool, out: &mut Vec<Cone>) {
         for _ in 0..l.horizon {
             for (s, _) in &self.segments {
@@ -67,6 +76,14 @@ impl<M: KinematicModel + ?Sized> ConstraintTerm<M> for CurvatureLimit {
                 match *s {
                     CurvatureStructure::ScaledNorm { offset, len, .. } if conic => {
                         out.extend((0..len).map(|k| (row + 1 + k, l.var(j, offset + k).unwrap())));
+                    }
+                    CurvatureStructure::ScaledNorm { offset, len: 2, .. } => {
+                        // Tangent row on both coordinates; the square's sides
+                        // are bounds, one coordinate each.
+                        out.extend((0..2).map(|k| (row, l.var(j, offset + k).unwrap())));
+                        for p in 0..POLYGON {
+                            out.push((row + 1 + p, l.var(j, offset + p % 2).unwrap()));
+                        }
                     }
                     CurvatureStructure::ScaledNorm { offset, len, .. } => {
                         let rows = Self::rows(s, conic);
@@ -111,14 +128,12 @@ impl<M: KinematicModel + ?Sized> ConstraintTerm<M> for CurvatureLimit {
                             // Outer polygon (len 2) or box: uᵀδ ≤ R − uᵀθ.
                             let mut r = row + 1;
                             if len == 2 {
+                                // Sides x ≤ R, y ≤ R, −x ≤ R, −y ≤ R.
                                 for p in 0..POLYGON {
-                                    let (sn, cs) = (std::f64::consts::TAU * p as f64
-                                        / POLYGON as f64)
-                                        .sin_cos();
-                                    a[k] = cs;
-                                    a[k + 1] = sn;
-                                    k += 2;
-                                    b[r] = radius - (cs * blk[0] + sn * blk[1]);
+                                    let sign = if p < 2 { 1.0 } else { -1.0 };
+                                    a[k] = sign;
+                                    k += 1;
+                                    b[r] = radius - sign * blk[p % 2];
                                     r += 1;
                                 }
                             } else {
