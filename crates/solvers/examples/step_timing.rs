@@ -69,11 +69,14 @@ fn main() {
         solves: 0,
         iterations: 0,
     };
-    let settings = if rti {
+    let mut settings = if rti {
         PlannerSettings::default().with_rti(1)
     } else {
         PlannerSettings::default()
     };
+    if let Some(t) = std::env::var("QP_TOL").ok().and_then(|v| v.parse().ok()) {
+        settings.qp.tolerance = Some(t);
+    }
     let dt = 1.0 / 30.0; // as in benches/planner.rs
     let mut w = Window {
         dt,

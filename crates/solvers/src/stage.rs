@@ -438,6 +438,57 @@ unsafe fn band_kernel<const B: usize>(
     Ok(j1)
 }
 
+/// Forward substitution `y_i = (y_i − Σ_k L[i][i−k]·y_{i−k}) / L[i][i]` over
+/// uniform band rows `i0 … i1 − 1` (`i0 ≥ B`; layout of [`band_kernel`]),
+/// the dot product in four independent chains.
+///
+/// # Safety
+/// Rows `i0 … i1 − 1` are uniform band rows of `h`; `y` and `inv` hold at
+/// least `i1` entries.
+#[inline(always)]
+unsafe fn band_forward<const B: usize>(
+    h: *const f64,
+    inv: *const f64,
+    y: *mut f64,
+    i0: usize,
+    i1: usize,
+) {
+    for i in i0..i1 {
+        // Row i's columns i − B … i − 1 start at i·(B + 1).
+        let row = h.add(i * (B + 1));
+        let yb = y.add(i - B);
+        let mut acc = [0.0_f64; 4];
+        for k in 0..B {
+            acc[k % 4] += *row.add(k) * *yb.add(k);
+        }
+        *y.add(i) = (*y.add(i) - ((acc[0] + acc[1]) + (acc[2] + acc[3]))) * *inv.add(i);
+    }
+}
+
+/// Backward substitution over uniform band rows `i1 − 1 … i0`: `y_i /=
+/// L[i][i]`, then `y_{i−B … i−1} −= L[i][i−B … i−1]·y_i` (an axpy).
+///
+/// # Safety
+/// As for [`band_forward`].
+#[inline(always)]
+unsafe fn band_backward<const B: usize>(
+    h: *const f64,
+    inv: *const f64,
+    y: *mut f64,
+    i0: usize,
+    i1: usize,
+) {
+    for i in (i0..i1).rev() {
+        let row = h.add(i * (B + 1));
+        let yi = *y.add(i) * *inv.add(i);
+        *y.add(i) = yi;
+        let yb = y.add(i - B);
+        for k in 0..B {
+            *yb.add(k) -= *row.add(k) * yi;
+        }
+    }
+}
+
 /// The border rows of the envelope (all after the pivots' band rows) and
 /// the envelope's layout, for their part of a pivot's update.
 #[derive(Clone, Copy)]
@@ -721,40 +772,82 @@ impl StageIpm {
     fn back_solve(&self, y: &mut [f64]) {
         let n = self.n;
         assert!(y.len() == n && self.first.len() == n && self.base.len() == n);
+        assert!(self.inv_diag.len() == n && self.band_rows <= n);
         let h = self.h.as_ptr();
         let yp = y.as_mut_ptr();
-        // SAFETY: as in `factor`; y has length n and first(i) ≤ i < n.
+        // Rows lo … hi − 1 are uniform band rows with a full band before
+        // them: a kernel with the bandwidth as a constant.
+        let b = self.band;
+        let (lo, hi) = (b.min(self.band_rows), self.band_rows);
+        let kernel = b > 0 && lo < hi;
+        let inv = self.inv_diag.as_ptr();
+        // SAFETY: as in `factor`; y has length n and first(i) ≤ i < n. The
+        // kernels touch rows lo … hi − 1 (≥ B) at columns i − B … i.
         unsafe {
-            let mut prev = 0.0; // y[i − 1], kept in a register (see `factor`)
-            for i in 0..n {
+            let fwd_row = |i: usize| {
                 let fi = *self.first.get_unchecked(i) as usize;
                 let ri = h.add(*self.base.get_unchecked(i));
-                let mut v = *yp.add(i);
-                if fi < i {
-                    let (mut a0, mut a1) = (0.0, 0.0);
-                    let mut c = fi;
-                    while c + 2 < i {
-                        a0 += *ri.add(c) * *yp.add(c);
-                        a1 += *ri.add(c + 1) * *yp.add(c + 1);
-                        c += 2;
-                    }
-                    if c + 1 < i {
-                        a0 += *ri.add(c) * *yp.add(c);
-                    }
-                    v -= prev * *ri.add(i - 1) + (a0 + a1);
+                let (mut a0, mut a1) = (0.0, 0.0);
+                let mut c = fi;
+                while c + 1 < i {
+                    a0 += *ri.add(c) * *yp.add(c);
+                    a1 += *ri.add(c + 1) * *yp.add(c + 1);
+                    c += 2;
                 }
-                let yi = v * *self.inv_diag.get_unchecked(i);
-                *yp.add(i) = yi;
-                prev = yi;
-            }
-            for i in (0..n).rev() {
+                if c < i {
+                    a0 += *ri.add(c) * *yp.add(c);
+                }
+                *yp.add(i) = (*yp.add(i) - (a0 + a1)) * *inv.add(i);
+            };
+            let bwd_row = |i: usize| {
                 let fi = *self.first.get_unchecked(i) as usize;
                 let ri = h.add(*self.base.get_unchecked(i));
-                let yi = *yp.add(i) * *self.inv_diag.get_unchecked(i);
+                let yi = *yp.add(i) * *inv.add(i);
                 *yp.add(i) = yi;
                 for c in fi..i {
                     *yp.add(c) -= *ri.add(c) * yi;
                 }
+            };
+            let (k0, k1) = if kernel { (lo, hi) } else { (n, n) };
+            for i in 0..k0.min(n) {
+                fwd_row(i);
+            }
+            macro_rules! kernels {
+                ($($bw:literal)*) => {
+                    match b {
+                        $($bw => {
+                            band_forward::<$bw>(h, inv, yp, k0, k1);
+                            for i in k1..n {
+                                fwd_row(i);
+                            }
+                            for i in (k1..n).rev() {
+                                bwd_row(i);
+                            }
+                            band_backward::<$bw>(h, inv, yp, k0, k1);
+                        })*
+                        _ => {
+                            for i in k0..n {
+                                fwd_row(i);
+                            }
+                            for i in (k0..n).rev() {
+                                bwd_row(i);
+                            }
+                        }
+                    }
+                };
+            }
+            if kernel {
+                kernels!(1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16 17 18 19 20 21 22 23 24);
+            } else {
+                for i in k0..n {
+                    fwd_row(i);
+                }
+                for i in (k0..n).rev() {
+                    bwd_row(i);
+                }
+            }
+            for i in (0..k0.min(n)).rev() {
+                bwd_row(i);
             }
         }
     }
@@ -1657,7 +1750,7 @@ mod tests {
     /// The right-looking factor equals the left-looking one, on envelopes
     /// with stage rows of varying start, band globals and border globals.
     #[test]
-    fn right_looking_factor_matches_left_looking() {
+    fn right_looking_factor_matches_left_looking_and_solves() {
         let mut st = 0x9e37_79b9_7f4a_7c15_u64;
         let mut rnd = move || {
             st ^= st << 13;
@@ -1734,6 +1827,24 @@ mod tests {
             }
             if globals > 0 && reach == 2 {
                 assert!(!ipm.border.is_empty(), "the case has border rows");
+            }
+            // The solve with the factor: H y = r for the assembled H.
+            let r: Vec<f64> = (0..n).map(|_| rnd()).collect();
+            let mut y = r.clone();
+            ipm.back_solve(&mut y);
+            for i in 0..n {
+                let mut hy = 0.0;
+                for j in 0..n {
+                    let (a, b) = if i >= j { (i, j) } else { (j, i) };
+                    if b >= ipm.first[a] as usize {
+                        hy += h0[ipm.base[a] + b] * y[j];
+                    }
+                }
+                assert!(
+                    (hy - r[i]).abs() <= 1e-10,
+                    "{t} {nx} {reach} {globals}: row {i}: {hy} vs {}",
+                    r[i]
+                );
             }
         }
     }
