@@ -17,8 +17,10 @@ pub const MAX_TIME_BUDGET: Duration = Duration::from_secs(60);
 pub enum WarmStart {
     /// Every free node starts at `q_current`.
     Cold,
-    /// The previous plan shifted by one node (receding horizon); the last
-    /// node is repeated. Falls back to `Cold` on the first step.
+    /// The previous plan and its multipliers shifted by one node (receding
+    /// horizon); the new last node extrapolates the previous last step,
+    /// corrected so its tip follows the terminal target. Falls back to
+    /// `Cold` on the first step.
     Shift,
 }
 

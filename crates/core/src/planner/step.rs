@@ -189,6 +189,19 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
             }
             // 3. QP.
             self.assemble_hessian();
+            if iterations == 0 && self.exact_now && self.shift > 0.0 {
+                // The first iteration of a warm step tried the exact Hessian
+                // (see above), but it needs an inertia shift here: the
+                // shifted plan is not yet where Newton steps work, so this
+                // step starts the Gauss-Newton phase of a cold start.
+                exact_phase = false;
+                self.exact_now = false;
+                if let Err((node, error)) = self.linearize(rho, have_z) {
+                    status = PlanStatus::ModelFailure { node, error };
+                    break;
+                }
+                self.assemble_hessian();
+            }
             if !self.set_up {
                 if self.solver.setup(&self.qp, &self.settings.qp).is_err() {
                     status = PlanStatus::QpFailure {
@@ -229,9 +242,7 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
                 };
                 break;
             }
-            if std::env::var_os("SINEW_NOCORR").is_none() {
-                self.correct_augmented_multipliers();
-            }
+            self.correct_augmented_multipliers();
             have_z = true;
             // 4. Step acceptance (Levenberg-Marquardt trust region) on the
             //    exact-penalty merit φ = J + ρσ + Σ_t ν_t·viol_t.
