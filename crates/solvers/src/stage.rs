@@ -503,14 +503,18 @@ impl Border<'_> {
     /// diagonal in `col`: `col[c − 1] = L[j + c][j]`): scale the border rows'
     /// entries in column `j` and update them.
     ///
+    /// Border rows within `j + col.len()` are band rows for this pivot
+    /// (updated through `col` by the caller) and are skipped.
+    ///
     /// # Safety
-    /// Every border row `i` lies beyond `j + col.len()` and its envelope
-    /// `first(i) … i` is stored at `base(i) + k` in `h`.
+    /// Every border row's envelope `first(i) … i` is stored at `base(i) + k`
+    /// in `h`.
     #[inline(always)]
     unsafe fn update(&self, h: *mut f64, j: usize, inv: f64, col: &[f64]) {
+        let reach = j + col.len();
         for (a, &bi) in self.rows.iter().enumerate() {
             let i = bi as usize;
-            if *self.first.get_unchecked(i) as usize > j {
+            if i <= reach || *self.first.get_unchecked(i) as usize > j {
                 continue;
             }
             let ri = h.add(*self.base.get_unchecked(i));
@@ -523,7 +527,7 @@ impl Border<'_> {
             // Earlier border rows k < i (already scaled for this pivot), then i.
             for &bk in &self.rows[..=a] {
                 let k = bk as usize;
-                if *self.first.get_unchecked(k) as usize > j {
+                if k <= reach || *self.first.get_unchecked(k) as usize > j {
                     continue;
                 }
                 let lk = *h.add(*self.base.get_unchecked(k) + j);
@@ -692,6 +696,11 @@ impl StageIpm {
         assert!(self.col.len() > bw);
         let h = self.h.as_mut_ptr();
         let col = self.col.as_mut_ptr();
+        let border = Border {
+            rows: &self.border,
+            first: &self.first,
+            base: &self.base,
+        };
         // SAFETY: entry (i, k) with first(i) ≤ k ≤ i is at base(i) + k < h.len()
         // (envelope built at setup). Band rows i ≤ j + B are touched only at
         // columns k ∈ (j, i] when first(i) ≤ j; border rows are touched at
@@ -737,32 +746,7 @@ impl StageIpm {
                         }
                     }
                 }
-                for &bi in &self.border {
-                    let i = bi as usize;
-                    if i <= j + bw || *self.first.get_unchecked(i) as usize > j {
-                        continue;
-                    }
-                    let ri = h.add(*self.base.get_unchecked(i));
-                    let li = *ri.add(j) * inv;
-                    *ri.add(j) = li;
-                    let cs: &[f64] = std::slice::from_raw_parts(col, bw + 1);
-                    let seg = std::slice::from_raw_parts_mut(ri.add(j + 1), top);
-                    for (x, c) in seg.iter_mut().zip(&cs[1..=top]) {
-                        *x -= li * c;
-                    }
-                    for &bk in &self.border {
-                        let k = bk as usize;
-                        if k > i {
-                            break;
-                        }
-                        if k <= j + bw || *self.first.get_unchecked(k) as usize > j {
-                            continue;
-                        }
-                        // L[k][j] is final (k ≤ i, scaled above in this loop).
-                        let lk = *h.add(*self.base.get_unchecked(k) + j);
-                        *ri.add(k) -= li * lk;
-                    }
-                }
+                border.update(h, j, inv, &cs[1..=top]);
             }
         }
         true
@@ -836,16 +820,8 @@ impl StageIpm {
                     }
                 };
             }
-            if kernel {
-                kernels!(1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16 17 18 19 20 21 22 23 24);
-            } else {
-                for i in k0..n {
-                    fwd_row(i);
-                }
-                for i in (k0..n).rev() {
-                    bwd_row(i);
-                }
-            }
+            // (Without a kernel range k0 = k1 = n and the kernels do nothing.)
+            kernels!(1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16 17 18 19 20 21 22 23 24);
             for i in (0..k0.min(n)).rev() {
                 bwd_row(i);
             }

@@ -211,9 +211,7 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
         // local convergence quadratic; away from it only the nodes whose
         // curvature is negative are damped.
         self.shift = 0.0;
-        if !self.exact_now {
-            self.diag_shift.fill(0.0);
-        }
+        self.diag_shift.fill(0.0);
         if self.exact_now {
             // Active linear rows (positive multiplier) add c·aᵣaᵣᵀ: an
             // augmented-Lagrangian term that leaves the QP's step unchanged
@@ -240,7 +238,6 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
                     0.0
                 };
             }
-            self.diag_shift.fill(0.0);
             if self.node_shift.iter().any(|&t| t > 0.0) {
                 let pm = &self.qp.p;
                 if self

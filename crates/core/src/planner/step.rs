@@ -24,49 +24,11 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
         let mut warm_z = false;
         if self.settings.warm_start == WarmStart::Shift && self.has_prev {
             let t = l.horizon as isize;
-            // New node j ← previous node j + 1 (j = 1 … T−1); node T ← the
-            // previous plan's last step extrapolated once more (constant
-            // rate), corrected so its tip follows the terminal target, and
-            // moved back onto the curvature limits.
+            // New node j ← previous node j + 1 (j = 1 … T−1); node T
+            // extrapolated (`extrapolate_last_node`).
             self.traj[l.store(1)..l.store(t)]
                 .copy_from_slice(&self.prev[l.store(2)..l.store(t + 1)]);
-            let (last, before) = (l.store(t), l.store(t - 1));
-            for c in 0..n {
-                self.traj[last + c] = 2.0 * self.prev[last + c] - self.prev[before + c];
-            }
-            // Then the tip's step at node T is matched to the terminal
-            // target's: a damped least-squares correction with the last
-            // Jacobian of node T, the tip move capped at 2 cm (a guess only;
-            // a jumping target is the SQP's to follow).
-            if let Some(old) = old_target {
-                let jac = &self.jacs[l.horizon];
-                let mut want = self.window.targets[l.horizon] - old;
-                for d in 0..3 {
-                    for c in 0..n {
-                        want[d] -= jac[(d, c)] * (self.traj[last + c] - self.prev[last + c]);
-                    }
-                }
-                let len = want.norm();
-                if len > WARM_TIP_CAP {
-                    want *= WARM_TIP_CAP / len;
-                }
-                let mut jjt = nalgebra::Matrix3::<f64>::identity() * 1e-6;
-                for a in 0..3 {
-                    for b in 0..3 {
-                        jjt[(a, b)] += (0..n).map(|c| jac[(a, c)] * jac[(b, c)]).sum::<f64>();
-                    }
-                }
-                if let Some(y) = jjt.try_inverse().map(|m| m * want) {
-                    if y.iter().all(|v| v.is_finite()) {
-                        for c in 0..n {
-                            self.traj[last + c] +=
-                                jac[(0, c)] * y.x + jac[(1, c)] * y.y + jac[(2, c)] * y.z;
-                        }
-                    }
-                }
-            }
-            self.model
-                .project_to_curvature_limits(&mut self.traj[last..last + n]);
+            self.extrapolate_last_node(old_target);
             if self.z_valid {
                 // Node-major rows move with their node (node T keeps the
                 // previous node T's); the other rows keep theirs.
@@ -389,6 +351,50 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
             && self.z.iter().all(|v| v.is_finite());
         self.finish(status, iterations, qp_iterations, kkt, kept_previous, start);
         Ok(&self.report)
+    }
+
+    /// Warm start: node T ← the previous plan's last step extrapolated once
+    /// more (constant rate), its tip step then matched to the terminal
+    /// target's by a damped least-squares correction with the last Jacobian
+    /// of node T (the tip move capped at [`WARM_TIP_CAP`]: a guess only; a
+    /// jumping target is the SQP's to follow), and moved back onto the
+    /// curvature limits. `old_target`: the previous window's terminal target.
+    fn extrapolate_last_node(&mut self, old_target: Option<nalgebra::Vector3<f64>>) {
+        let l = self.layout;
+        let (n, t) = (l.n, l.horizon as isize);
+        let (last, before) = (l.store(t), l.store(t - 1));
+        for c in 0..n {
+            self.traj[last + c] = 2.0 * self.prev[last + c] - self.prev[before + c];
+        }
+        if let Some(old) = old_target {
+            let jac = &self.jacs[l.horizon];
+            let mut want = self.window.targets[l.horizon] - old;
+            for d in 0..3 {
+                for c in 0..n {
+                    want[d] -= jac[(d, c)] * (self.traj[last + c] - self.prev[last + c]);
+                }
+            }
+            let len = want.norm();
+            if len > WARM_TIP_CAP {
+                want *= WARM_TIP_CAP / len;
+            }
+            let mut jjt = nalgebra::Matrix3::<f64>::identity() * 1e-6;
+            for a in 0..3 {
+                for b in 0..3 {
+                    jjt[(a, b)] += (0..n).map(|c| jac[(a, c)] * jac[(b, c)]).sum::<f64>();
+                }
+            }
+            if let Some(y) = jjt.try_inverse().map(|m| m * want) {
+                if y.iter().all(|v| v.is_finite()) {
+                    for c in 0..n {
+                        self.traj[last + c] +=
+                            jac[(0, c)] * y.x + jac[(1, c)] * y.y + jac[(2, c)] * y.z;
+                    }
+                }
+            }
+        }
+        self.model
+            .project_to_curvature_limits(&mut self.traj[last..last + n]);
     }
 
     /// Exact feasibility of the present iterate (curvature, travel, rate).
