@@ -72,6 +72,12 @@ pub trait Estimator {
     /// predicted position at its time (for data association), once
     /// initialized.
     fn position_distance(&self, m: &TargetMeasurement) -> Option<f64>;
+    /// Whether the state has been confirmed by enough consistent
+    /// measurements to be acted on (a freshly initialized state may come from
+    /// an outlier). By default: once initialized.
+    fn confirmed(&self) -> bool {
+        self.state().is_some()
+    }
     /// Forget everything.
     fn reset(&mut self);
 }
@@ -95,6 +101,14 @@ pub struct EkfSettings {
     pub reinit_after: f64,
     /// This many rejections in a row also re-initialize (a real jump, not an outlier).
     pub max_consecutive_rejections: u32,
+    /// Fastest target a measurement may imply [m/s]: an update that would
+    /// leave the velocity above this is a jump no hand makes, and is rejected.
+    pub max_speed: f64,
+    /// A (re)initialized state is tentative until this many measurements
+    /// after it were accepted; while tentative, a measurement that fails the
+    /// gate or the speed limit re-initializes it (the first measurement may
+    /// have been the outlier), and [`Estimator::confirmed`] is `false`.
+    pub confirm_after: u32,
 }
 
 impl Default for EkfSettings {
@@ -107,6 +121,8 @@ impl Default for EkfSettings {
             gate_probability: 0.999,
             reinit_after: 1.0,
             max_consecutive_rejections: 8,
+            max_speed: 2.0,
+            confirm_after: 3,
         }
     }
 }
@@ -272,6 +288,8 @@ pub struct PoseEkf {
     /// Time of the last accepted measurement.
     last_accepted: f64,
     consecutive_rejections: u32,
+    /// Measurements accepted since the last (re)initialization.
+    accepted_since_init: u32,
     gate3: f64,
 }
 
@@ -284,6 +302,7 @@ impl PoseEkf {
             state: None,
             last_accepted: f64::NEG_INFINITY,
             consecutive_rejections: 0,
+            accepted_since_init: 0,
         }
     }
 
@@ -322,6 +341,12 @@ impl PoseEkf {
         });
         self.last_accepted = m.t;
         self.consecutive_rejections = 0;
+        self.accepted_since_init = 0;
+    }
+
+    /// Whether the state is still tentative (see [`EkfSettings::confirm_after`]).
+    pub fn tentative(&self) -> bool {
+        self.accepted_since_init < self.settings.confirm_after
     }
 
     /// Squared Mahalanobis distance of a measurement's position innovation at
@@ -415,7 +440,7 @@ impl Estimator for PoseEkf {
             return UpdateOutcome::Ignored;
         };
         let d2 = (rp.transpose() * sp_inv * rp)[(0, 0)];
-        let accepted = d2 <= self.gate3;
+        let mut accepted = d2 <= self.gate3;
         let orientation = m.orientation.and_then(|qm| {
             let rq = (s.orientation.inverse() * qm).scaled_axis();
             let so = s.covariance.fixed_view::<3, 3>(6, 6) + Matrix3::identity() * so2;
@@ -425,7 +450,7 @@ impl Estimator for PoseEkf {
             (d2q <= self.gate3).then_some(rq)
         });
         if accepted {
-            if let Some(rq) = orientation {
+            let (dx, cov) = if let Some(rq) = orientation {
                 let mut r = SVector::<f64, 6>::zeros();
                 r.fixed_rows_mut::<3>(0).copy_from(&rp);
                 r.fixed_rows_mut::<3>(3).copy_from(&rq);
@@ -446,8 +471,8 @@ impl Estimator for PoseEkf {
                 let k = ph * sinv;
                 let dx = k * r;
                 let ikh = M12::identity() - k * h;
-                s.covariance = ikh * s.covariance * ikh.transpose() + k * rr * k.transpose();
-                apply(s, &dx);
+                let cov = ikh * s.covariance * ikh.transpose() + k * rr * k.transpose();
+                (dx, cov)
             } else {
                 let ph = s.covariance.fixed_columns::<3>(0).into_owned();
                 let k = ph * sp_inv;
@@ -457,14 +482,26 @@ impl Estimator for PoseEkf {
                     h[(i, i)] = 1.0;
                 }
                 let ikh = M12::identity() - k * h;
-                s.covariance =
-                    ikh * s.covariance * ikh.transpose() + k * m.position_cov * k.transpose();
+                let cov = ikh * s.covariance * ikh.transpose() + k * m.position_cov * k.transpose();
+                (dx, cov)
+            };
+            // A jump no hand makes: the corrected velocity would exceed max_speed.
+            if (s.velocity + dx.fixed_rows::<3>(3)).norm() > self.settings.max_speed {
+                accepted = false;
+            } else {
+                s.covariance = cov;
                 apply(s, &dx);
             }
+        }
+        if !accepted && self.tentative() {
+            // The state rests on too few measurements to outvote this one.
+            self.initialize(m);
+            return UpdateOutcome::Initialized;
         }
         if accepted {
             self.last_accepted = m.t;
             self.consecutive_rejections = 0;
+            self.accepted_since_init = self.accepted_since_init.saturating_add(1);
             UpdateOutcome::Accepted { d2 }
         } else {
             self.consecutive_rejections += 1;
@@ -492,10 +529,15 @@ impl Estimator for PoseEkf {
         ))
     }
 
+    fn confirmed(&self) -> bool {
+        self.state.is_some() && !self.tentative()
+    }
+
     fn reset(&mut self) {
         self.state = None;
         self.last_accepted = f64::NEG_INFINITY;
         self.consecutive_rejections = 0;
+        self.accepted_since_init = 0;
     }
 }
 
@@ -571,5 +613,73 @@ mod tests {
                 .angle_to(&UnitQuaternion::from_scaled_axis(w * s.t))
                 < 0.01
         );
+    }
+
+    fn meas(t: f64, p: Vector3<f64>, sigma: f64) -> TargetMeasurement {
+        TargetMeasurement {
+            t,
+            position: p,
+            position_cov: Matrix3::identity() * sigma * sigma,
+            orientation: None,
+        }
+    }
+
+    /// A track started on an outlier is re-initialized by the next
+    /// consistent measurement instead of being dragged (and its velocity
+    /// corrupted) towards it, and is not confirmed before `confirm_after`
+    /// accepted measurements.
+    #[test]
+    fn an_outlying_first_measurement_does_not_start_a_runaway() {
+        let mut f = PoseEkf::new(EkfSettings::default());
+        let truth = Vector3::new(0.0, 0.44, 0.24);
+        let outlier = truth + Vector3::new(0.0, 0.10, -0.06);
+        assert_eq!(
+            f.update(&meas(0.0, outlier, 0.01)),
+            UpdateOutcome::Initialized
+        );
+        assert!(!f.confirmed());
+        // The true hand, 12 cm away one frame later: 3.5 m/s, not a hand.
+        assert_eq!(
+            f.update(&meas(1.0 / 30.0, truth, 0.01)),
+            UpdateOutcome::Initialized
+        );
+        for k in 2..4 {
+            assert!(!f.confirmed(), "confirmed after {} frames", k - 1);
+            let o = f.update(&meas(k as f64 / 30.0, truth, 0.01));
+            assert!(matches!(o, UpdateOutcome::Accepted { .. }), "{o:?}");
+        }
+        let o = f.update(&meas(4.0 / 30.0, truth, 0.01));
+        assert!(matches!(o, UpdateOutcome::Accepted { .. }), "{o:?}");
+        assert!(f.confirmed());
+        let s = f.state().unwrap();
+        assert!((s.position - truth).norm() < 0.01, "{}", s.position);
+        assert!(s.velocity.norm() < 0.3, "{}", s.velocity);
+    }
+
+    /// A confirmed track rejects a measurement whose update would imply a
+    /// speed above `max_speed`, even when the gate would pass it.
+    #[test]
+    fn a_jump_no_hand_makes_is_rejected_by_a_confirmed_track() {
+        let mut f = PoseEkf::new(EkfSettings {
+            gate_probability: 1.0 - 1e-12,
+            max_speed: 0.3,
+            ..EkfSettings::default()
+        });
+        for k in 0..5 {
+            f.update(&meas(k as f64 / 30.0, Vector3::zeros(), 0.02));
+        }
+        assert!(f.confirmed());
+        let jump = meas(5.0 / 30.0, Vector3::new(0.0, 0.0, 0.10), 0.02);
+        // Without the speed limit the gate passes it, and the velocity jumps.
+        let mut free = f.clone();
+        free.settings.max_speed = f64::INFINITY;
+        assert!(matches!(free.update(&jump), UpdateOutcome::Accepted { .. }));
+        let vfree = free.state().unwrap().velocity.norm();
+        assert!(vfree > f.settings.max_speed, "{vfree}");
+        assert!(
+            matches!(f.update(&jump), UpdateOutcome::Rejected { .. }),
+            "a 0.1 m jump in one frame was accepted"
+        );
+        assert!(f.state().unwrap().velocity.norm() < 0.3);
     }
 }

@@ -73,6 +73,8 @@ struct RawEstimator {
     gate_probability: Option<Spanned<f64>>,
     reinit_after: Option<Spanned<f64>>,
     max_consecutive_rejections: Option<Spanned<i64>>,
+    max_speed: Option<Spanned<f64>>,
+    confirm_after: Option<Spanned<i64>>,
 }
 
 /// Largest accepted value of a `[vision]` or `[estimator]` setting.
@@ -200,7 +202,22 @@ fn estimator(
                 )
             })?,
     };
+    let confirm_after = match &e.confirm_after {
+        None => d.confirm_after,
+        Some(s) => u32::try_from(*s.get_ref())
+            .ok()
+            .filter(|n| *n <= 1000)
+            .ok_or_else(|| {
+                loc.invalid(
+                    s.span(),
+                    "estimator.confirm_after",
+                    format!("must be a whole number in [0, 1000], got {}", s.get_ref()),
+                )
+            })?,
+    };
     Ok(sinew_core::estimator::EkfSettings {
+        max_speed: opt_positive(loc, &e.max_speed, "estimator.max_speed", d.max_speed, false)?,
+        confirm_after,
         accel_noise: opt_positive(
             loc,
             &e.accel_noise,

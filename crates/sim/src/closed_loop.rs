@@ -507,7 +507,7 @@ pub fn run_loop_with<M, S, E>(
         step_raw_t.clear();
         step_raw_p.clear();
         for f in &frames {
-            let r = pipeline.process(f, model, &q);
+            let r = pipeline.process_at(f, t, model, &q);
             if let Some(p) = r.raw {
                 step_raw_t.push(t_offset + r.t);
                 step_raw_p.push(p - offset);
@@ -531,7 +531,7 @@ pub fn run_loop_with<M, S, E>(
             };
         }
         let has_target = followed.is_some();
-        let holding = followed.is_none_or(|f| t - f.last_seen > limits.hold_after);
+        let holding = followed.is_none_or(|f| f.holding(t, &limits));
         if has_target {
             f_motion.push(t_offset + t, targets[0]);
             acc.filtered.push_with(|| (t_offset + t, targets[0]));

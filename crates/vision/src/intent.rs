@@ -91,11 +91,24 @@ impl<E: Estimator + Clone> IntentPipeline<E> {
         &self.vision
     }
 
-    /// Process a frame. `q` is the robot configuration at the frame's time
-    /// (used for a tip-mounted camera; a frame's own `q` takes precedence).
+    /// Process a frame as it is captured ([`process_at`](Self::process_at)
+    /// with `now = frame.t`: no latency).
     pub fn process<M: KinematicModel>(
         &mut self,
         frame: &Frame,
+        robot: &M,
+        q: &[f64],
+    ) -> FrameResult {
+        self.process_at(frame, frame.t, robot, q)
+    }
+
+    /// Process a frame captured at `frame.t` that arrived at `now` [s]. `q`
+    /// is the robot configuration at the frame's time (used for a
+    /// tip-mounted camera; a frame's own `q` takes precedence).
+    pub fn process_at<M: KinematicModel>(
+        &mut self,
+        frame: &Frame,
+        now: f64,
         robot: &M,
         q: &[f64],
     ) -> FrameResult {
@@ -128,7 +141,8 @@ impl<E: Estimator + Clone> IntentPipeline<E> {
                 _ => self.counts.unusable_hands += 1,
             }
         }
-        self.tracker.frame(frame.t, &self.hands, &mut self.outcomes);
+        self.tracker
+            .frame_at(frame.t, now, &self.hands, &mut self.outcomes);
         self.counts.rejected += self
             .outcomes
             .iter()

@@ -30,8 +30,12 @@ pub struct Track<E> {
     pub accepted: u32,
     /// Rejected measurements so far.
     pub rejected: u32,
-    /// Time of the last measurement associated with it [s].
+    /// Capture time of the last accepted measurement [s].
     pub last_seen: f64,
+    /// When that measurement arrived (was processed) [s]; `last_arrival −
+    /// last_seen` is the camera latency. The hold rule counts from here, so
+    /// a steady latency does not read as a lost hand.
+    pub last_arrival: f64,
     /// Running mean detection score.
     pub mean_score: f64,
     /// Filtered position right after the last accepted measurement [m,
@@ -45,9 +49,10 @@ impl<E: Estimator> Track<E> {
     /// - the forecast moves at most `max_hand_speed` from the filter's
     ///   present position;
     /// - it stays within `max_extrapolation` of the last accepted estimate;
-    /// - once no measurement was accepted for `hold_after`, every forecast
-    ///   is the held point (the limited forecast for `last_seen +
-    ///   hold_after`): the target stops and the robot comes to rest there.
+    /// - once no measurement has arrived and been accepted for `hold_after`
+    ///   (`now − last_arrival`), every forecast is the held point (the
+    ///   limited forecast for `last_arrival + hold_after`): the target stops
+    ///   and the robot comes to rest there.
     ///
     /// `None` before the filter is initialized.
     pub fn bounded_forecast(
@@ -57,9 +62,9 @@ impl<E: Estimator> Track<E> {
         lim: &ForecastLimits,
     ) -> Option<(Vector3<f64>, Matrix3<f64>)> {
         let state = self.filter.state()?;
-        let held = now - self.last_seen > lim.hold_after;
+        let held = self.holding(now, lim);
         let tq = if held {
-            self.last_seen + lim.hold_after
+            self.last_arrival + lim.hold_after
         } else {
             t
         };
@@ -81,8 +86,14 @@ impl<E: Estimator> Track<E> {
         p.iter().all(|v| v.is_finite()).then_some((p, cov))
     }
 
+    /// Whether the target is held at time `now` [s]: no measurement accepted
+    /// for `hold_after`, counted from its arrival.
+    pub fn holding(&self, now: f64, lim: &ForecastLimits) -> bool {
+        now - self.last_arrival > lim.hold_after
+    }
+
     /// The held point: the anchor moved by the filter's velocity (at most
-    /// `max_hand_speed`) for `hold_after`.
+    /// `max_hand_speed`) from its capture time to `last_arrival + hold_after`.
     fn held_point(&self, lim: &ForecastLimits) -> Option<Vector3<f64>> {
         let s = self.filter.state()?;
         let a = self.anchor.unwrap_or(s.position);
@@ -93,7 +104,8 @@ impl<E: Estimator> Track<E> {
         } else {
             v
         };
-        Some(a + v * lim.hold_after)
+        let span = (self.last_arrival - self.last_seen).max(0.0) + lim.hold_after;
+        Some(a + v * span)
     }
 }
 
@@ -104,8 +116,10 @@ impl<E: Estimator> Track<E> {
 /// most one hand per frame); a hand with no such track starts one. Tracks not
 /// seen for `reinit_after` are dropped.
 ///
-/// **The followed hand** (the planner's target) is the live track with the
-/// most accepted measurements; ties go to the higher mean detection score.
+/// **The followed hand** (the planner's target) is the confirmed live track
+/// ([`Estimator::confirmed`]: not resting on a fresh, possibly outlying,
+/// first measurement) with the most accepted measurements; ties go to the
+/// higher mean detection score. Without a confirmed track there is none.
 /// So a hand that has been followed keeps being followed while it is seen,
 /// and a briefly appearing second hand does not steal the target.
 #[derive(Debug, Clone)]
@@ -135,15 +149,29 @@ impl<E: Estimator + Clone> Tracker<E> {
         }
     }
 
-    /// Process one frame at time `t` with its detected hands. Writes, per
-    /// hand and in order, the track id it went to (`u32::MAX`: none, all
-    /// tracks taken) and the update outcome.
+    /// Process one frame captured at time `t` with its detected hands, as
+    /// it arrives (no latency: [`frame_at`](Self::frame_at) with `now = t`).
     pub fn frame(
         &mut self,
         t: f64,
         hands: &[HandMeasurement],
         out: &mut Vec<(u32, UpdateOutcome)>,
     ) {
+        self.frame_at(t, t, hands, out)
+    }
+
+    /// Process one frame captured at time `t` that arrived at `now` [s]
+    /// (`now ≥ t`; an earlier `now` counts as `t`). Writes, per hand and in
+    /// order, the track id it went to (`u32::MAX`: none, all tracks taken)
+    /// and the update outcome.
+    pub fn frame_at(
+        &mut self,
+        t: f64,
+        now: f64,
+        hands: &[HandMeasurement],
+        out: &mut Vec<(u32, UpdateOutcome)>,
+    ) {
+        let now = if now >= t { now } else { t };
         out.clear();
         let reinit = self.reinit_after;
         self.tracks.retain(|tr| t - tr.last_seen <= reinit);
@@ -166,6 +194,7 @@ impl<E: Estimator + Clone> Tracker<E> {
                         accepted: 0,
                         rejected: 0,
                         last_seen: t,
+                        last_arrival: now,
                         mean_score: h.score,
                         anchor: None,
                     });
@@ -184,6 +213,7 @@ impl<E: Estimator + Clone> Tracker<E> {
                 UpdateOutcome::Accepted { .. } | UpdateOutcome::Initialized => {
                     tr.accepted += 1;
                     tr.last_seen = t;
+                    tr.last_arrival = now;
                     tr.anchor = tr.filter.state().map(|s| s.position);
                     tr.mean_score += (h.score - tr.mean_score) / tr.accepted as f64;
                 }
@@ -199,11 +229,14 @@ impl<E: Estimator + Clone> Tracker<E> {
 
     /// The followed track (see the type's documentation).
     pub fn followed(&self) -> Option<&Track<E>> {
-        self.tracks.iter().max_by(|a, b| {
-            a.accepted
-                .cmp(&b.accepted)
-                .then(a.mean_score.total_cmp(&b.mean_score))
-        })
+        self.tracks
+            .iter()
+            .filter(|tr| tr.filter.confirmed())
+            .max_by(|a, b| {
+                a.accepted
+                    .cmp(&b.accepted)
+                    .then(a.mean_score.total_cmp(&b.mean_score))
+            })
     }
 }
 
@@ -246,7 +279,14 @@ mod tests {
             }
             tr.frame(t, &hands, &mut out);
             assert_eq!(out.len(), hands.len());
-            let followed = tr.followed().unwrap();
+            // A new track is followed once confirmed.
+            let Some(followed) = tr.followed() else {
+                assert!(
+                    k < EkfSettings::default().confirm_after as usize,
+                    "frame {k}"
+                );
+                continue;
+            };
             assert!(followed.right);
             assert!(
                 (followed.filter.state().unwrap().position - a).norm() < 0.02,
@@ -318,5 +358,45 @@ mod tests {
         let h = held.unwrap();
         // Held where the hand would be 0.3 s after it was last seen.
         assert!((h - (anchor + v * lim.hold_after)).norm() < 0.01, "{h}");
+    }
+
+    /// A steady camera latency longer than `hold_after` is not a lost hand:
+    /// the hold counts from a measurement's arrival, not its capture.
+    #[test]
+    fn a_steady_latency_does_not_hold_the_target() {
+        let settings = EkfSettings::default();
+        let mut tr = Tracker::new(PoseEkf::new(settings), settings.reinit_after, 4);
+        let lim = ForecastLimits::default();
+        let latency = lim.hold_after + 0.05;
+        let mut out = Vec::new();
+        let v = Vector3::new(0.0, 0.15, 0.0);
+        for k in 0..60 {
+            let t = k as f64 / 30.0;
+            let m = HandMeasurement {
+                measurement: TargetMeasurement {
+                    t,
+                    position: v * t,
+                    position_cov: Matrix3::identity() * 1e-6,
+                    orientation: None,
+                },
+                right: true,
+                score: 0.9,
+            };
+            let now = t + latency;
+            tr.frame_at(t, now, &[m], &mut out);
+            if let Some(track) = tr.followed() {
+                assert!(!track.holding(now, &lim), "held at frame {k}");
+                if k > 20 {
+                    // The forecast for `now` compensates the latency.
+                    let (p, _) = track.bounded_forecast(now, now, &lim).unwrap();
+                    assert!((p - v * now).norm() < 1e-3, "{p}");
+                }
+            }
+        }
+        // Measurements stop arriving: held once `hold_after` has passed.
+        let track = tr.followed().unwrap();
+        let last = track.last_arrival;
+        assert!(!track.holding(last + lim.hold_after - 1e-3, &lim));
+        assert!(track.holding(last + lim.hold_after + 1e-3, &lim));
     }
 }
