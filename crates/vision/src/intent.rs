@@ -3,6 +3,7 @@
 
 use crate::camera::{camera_pose, palm_from_landmarks, to_world, CameraConfig, VisionSettings};
 use crate::frame::Frame;
+use crate::noise::PixelNoiseEstimator;
 use crate::tracker::{HandMeasurement, Tracker};
 use nalgebra::Vector3;
 use sinew_core::estimator::{EkfSettings, Estimator, PoseEkf, TargetState, UpdateOutcome};
@@ -46,6 +47,7 @@ pub struct IntentPipeline<E: Estimator + Clone = PoseEkf> {
     hands: Vec<HandMeasurement>,
     raw: Vec<Vector3<f64>>,
     outcomes: Vec<(u32, UpdateOutcome)>,
+    noise: PixelNoiseEstimator,
 }
 
 impl IntentPipeline<PoseEkf> {
@@ -78,6 +80,7 @@ impl<E: Estimator + Clone> IntentPipeline<E> {
             hands: Vec::with_capacity(4),
             raw: Vec::with_capacity(4),
             outcomes: Vec::with_capacity(4),
+            noise: PixelNoiseEstimator::default(),
         }
     }
 
@@ -86,9 +89,17 @@ impl<E: Estimator + Clone> IntentPipeline<E> {
         &self.camera
     }
 
-    /// The palm measurement and forecast settings.
+    /// The palm measurement and forecast settings (as configured).
     pub fn vision(&self) -> &VisionSettings {
         &self.vision
+    }
+
+    /// The landmark noise the measurement covariance uses now [px]: the
+    /// configured `pixel_noise`, or the online estimate from the stream
+    /// (see [`crate::noise`]) when that is larger.
+    pub fn effective_pixel_noise(&mut self) -> f64 {
+        let est = self.noise.sigma().unwrap_or(0.0);
+        self.vision.pixel_noise.max(est)
     }
 
     /// Process a frame as it is captured ([`process_at`](Self::process_at)
@@ -122,12 +133,26 @@ impl<E: Estimator + Clone> IntentPipeline<E> {
             .filter(|fq| fq.len() == robot.dof())
             .unwrap_or(q);
         let pose = camera_pose(&self.camera, robot, q);
+        let single = match frame.hands.as_slice() {
+            [h] => Some(h),
+            _ => None,
+        };
+        self.noise.push(
+            frame.t,
+            single,
+            self.camera.intrinsics.width,
+            self.camera.intrinsics.height,
+        );
+        let vision = VisionSettings {
+            pixel_noise: self.effective_pixel_noise(),
+            ..self.vision
+        };
         self.hands.clear();
         self.raw.clear();
         for h in &frame.hands {
             match (
                 pose,
-                palm_from_landmarks(h, &self.camera.intrinsics, &self.vision),
+                palm_from_landmarks(h, &self.camera.intrinsics, &vision),
             ) {
                 (Some(world_from_camera), Ok(obs)) => {
                     let m = to_world(&obs, &world_from_camera, frame.t);

@@ -8,7 +8,9 @@
 //!   depth from hand width and palm orientation (Eq. 11), the transform into
 //!   the world frame for a tip-mounted or fixed camera (Eq. 12);
 //! - [`tracker`]: several hands, one [`Estimator`](sinew_core::estimator::Estimator) each;
-//! - [`intent`]: the pipeline frame → measurement → tracker → followed target.
+//! - [`intent`]: the pipeline frame → measurement → tracker → followed target;
+//! - [`noise`]: an online estimate of the landmark noise, which widens the
+//!   measurement covariance when the camera is noisier than configured.
 //!
 //! Depends only on `sinew-core` (the estimator and model traits); file
 //! formats are in `sinew-io`.
@@ -19,6 +21,7 @@
 pub mod camera;
 pub mod frame;
 pub mod intent;
+pub mod noise;
 pub mod tracker;
 
 pub use camera::{CameraConfig, CameraMount, Intrinsics, VisionSettings};
