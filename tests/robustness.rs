@@ -614,8 +614,9 @@ fn a_stalled_camera_holds_still_and_is_counted() {
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     let s = &v["scenarios"][0];
     let hold = s["hold_steps"].as_u64().unwrap();
-    // 2 s at 30 Hz less the 0.3 s `hold_after` (± a frame of latency).
-    assert!((48..=54).contains(&hold), "{hold} hold steps: {s}");
+    // 2 s at 30 Hz less the 0.3 s `hold_after`, plus the frames that confirm
+    // the hand again (`confirm_after`, 6) (± a frame of latency).
+    assert!((54..=60).contains(&hold), "{hold} hold steps: {s}");
     assert!(s["hold_motion_cm"].as_f64().unwrap() < 1.0, "{s}");
     assert!(s["tracking_true_error_cm"]["max"].as_f64().is_some(), "{s}");
     assert_eq!(s["violations"], 0);

@@ -168,3 +168,86 @@ fn a_mismatched_plant_is_still_followed_within_limits() {
     );
     assert!(max < 0.02 * 60.0 + 1.0, "max error {max} cm");
 }
+
+/// Issue 13: every step's planning status is counted in the JSON and the
+/// table (iteration-limit and failed steps used to be invisible).
+#[test]
+fn plan_statuses_are_counted() {
+    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/examples/paper.toml"))
+        .unwrap()
+        .replace("rti_iterations = 0 ", "rti_iterations = 1 ");
+    let dir = std::env::temp_dir().join(format!("sinew-statuses-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("rti.toml");
+    std::fs::write(&path, text).unwrap();
+    let run = |json: bool| {
+        let mut args = vec![
+            "simulate".to_string(),
+            path.display().to_string(),
+            "--scenario".into(),
+            "circle-yz".into(),
+            "--duration-scale".into(),
+            "0.3".into(),
+        ];
+        if json {
+            args.push("--json".into());
+        }
+        let o = Command::new(env!("CARGO_BIN_EXE_sinew"))
+            .args(&args)
+            .output()
+            .expect("run sinew");
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        String::from_utf8_lossy(&o.stdout).into_owned()
+    };
+    let v: serde_json::Value = serde_json::from_str(&run(true)).unwrap();
+    let s = &v["scenarios"][0];
+    let st = s["statuses"].as_object().unwrap();
+    let total: u64 = st.values().map(|n| n.as_u64().unwrap()).sum();
+    assert_eq!(total, s["steps"].as_u64().unwrap(), "{st:?}");
+    // One SQP iteration per step does not converge every step.
+    let capped = st["iteration-limit"].as_u64().unwrap();
+    assert!(capped > 0, "{st:?}");
+    assert_eq!(st["terminal-relaxed"], s["relaxed_steps"]);
+    let table = run(false);
+    assert!(table.contains("iter-cap"), "{table}");
+    let row = table.lines().find(|l| l.starts_with("circle-yz")).unwrap();
+    assert!(
+        row.split_whitespace().any(|c| c == capped.to_string()),
+        "{row}"
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// Issue 14: a steady 0.3 s camera latency is not a lost hand. The hold rule
+/// counted from a frame's capture time, so every other step held the target
+/// (87–449 hold steps per scenario); it counts from the frame's arrival now.
+#[test]
+fn a_long_latency_does_not_hold_the_target() {
+    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/examples/paper.toml"))
+        .unwrap()
+        .replace("latency = 0.03 ", "latency = 0.3 ");
+    let dir = std::env::temp_dir().join(format!("sinew-latency-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("latency.toml");
+    std::fs::write(&path, text).unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_sinew"))
+        .args([
+            "simulate",
+            &path.display().to_string(),
+            "--json",
+            "--duration-scale",
+            "0.3",
+        ])
+        .args(["--scenario", "circle-xy"])
+        .output()
+        .expect("run sinew");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let s = &v["scenarios"][0];
+    // (The only steps without a target are the first ones after the
+    // warm-up, before the first frames, 0.3 s late, confirm the hand.)
+    assert_eq!(s["hold_steps"], s["steps_without_target"], "{s}");
+    assert!(s["hold_steps"].as_u64().unwrap() <= 3, "{s}");
+    assert_eq!(s["violations"], 0);
+    std::fs::remove_dir_all(&dir).ok();
+}

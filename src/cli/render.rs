@@ -27,6 +27,7 @@ pub fn scenario_json(r: &sinew::sim::ScenarioResult) -> serde_json::Value {
         "avg_angular_velocity_deg_s": r.avg_angular_velocity_deg_s,
         "violations": r.violations,
         "relaxed_steps": r.relaxed_steps,
+        "statuses": r.statuses.entries().iter().map(|(k, n)| ((*k).to_string(), json!(n))).collect::<serde_json::Map<_, _>>(),
         "deadline_misses": r.deadline_misses,
         "worst_deadline_ratio": r.worst_deadline_ratio,
         "steps_without_target": r.steps_without_target,
@@ -34,6 +35,8 @@ pub fn scenario_json(r: &sinew::sim::ScenarioResult) -> serde_json::Value {
         "hold_motion_cm": r.hold_motion_cm,
         "tracking_true_error_cm": trio(r.tracking_true_error_cm),
         "dropped_frames": r.dropped_frames,
+        "out_of_view_frames": r.out_of_view_frames.map(|(o, _)| o),
+        "palm_outside_image_frames": r.out_of_view_frames.map(|(_, c)| c),
         "filter": filter,
     })
 }

@@ -140,7 +140,7 @@ pub(crate) fn print_tables(results: &[sinew::sim::ScenarioResult]) -> CliResult 
     outln!();
     outln!("Table II — tracking (errors after the warm-up, tip vs target at the same time)");
     outln!(
-        "{:<18} {:>6} {:>22} {:>20} {:>20} {:>7} {:>8} {:>5} {:>7} {:>7} {:>7}",
+        "{:<18} {:>6} {:>22} {:>20} {:>20} {:>7} {:>8} {:>5} {:>7} {:>8} {:>6} {:>7} {:>7}",
         "scenario",
         "steps",
         "plan µs med/p99/max",
@@ -150,12 +150,14 @@ pub(crate) fn print_tables(results: &[sinew::sim::ScenarioResult]) -> CliResult 
         "ang °/s",
         "viol",
         "relaxed",
+        "iter-cap",
+        "failed",
         "misses",
         "dropped"
     );
     for r in results {
         outln!(
-            "{:<18} {:>6} {:>22} {:>20} {:>20} {:>7} {:>8} {:>5} {:>7} {:>7} {:>7}",
+            "{:<18} {:>6} {:>22} {:>20} {:>20} {:>7} {:>8} {:>5} {:>7} {:>8} {:>6} {:>7} {:>7}",
             r.name,
             r.steps,
             format!(
@@ -168,6 +170,8 @@ pub(crate) fn print_tables(results: &[sinew::sim::ScenarioResult]) -> CliResult 
             opt2(r.avg_angular_velocity_deg_s),
             r.violations,
             r.relaxed_steps,
+            r.statuses.iteration_limit,
+            r.statuses.failed(),
             r.deadline_misses,
             r.dropped_frames
         );

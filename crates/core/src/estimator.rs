@@ -122,7 +122,7 @@ impl Default for EkfSettings {
             reinit_after: 1.0,
             max_consecutive_rejections: 8,
             max_speed: 2.0,
-            confirm_after: 3,
+            confirm_after: 6,
         }
     }
 }
@@ -643,12 +643,13 @@ mod tests {
             f.update(&meas(1.0 / 30.0, truth, 0.01)),
             UpdateOutcome::Initialized
         );
-        for k in 2..4 {
+        let n = EkfSettings::default().confirm_after as usize;
+        for k in 2..1 + n {
             assert!(!f.confirmed(), "confirmed after {} frames", k - 1);
             let o = f.update(&meas(k as f64 / 30.0, truth, 0.01));
             assert!(matches!(o, UpdateOutcome::Accepted { .. }), "{o:?}");
         }
-        let o = f.update(&meas(4.0 / 30.0, truth, 0.01));
+        let o = f.update(&meas((1 + n) as f64 / 30.0, truth, 0.01));
         assert!(matches!(o, UpdateOutcome::Accepted { .. }), "{o:?}");
         assert!(f.confirmed());
         let s = f.state().unwrap();
@@ -663,6 +664,7 @@ mod tests {
         let mut f = PoseEkf::new(EkfSettings {
             gate_probability: 1.0 - 1e-12,
             max_speed: 0.3,
+            confirm_after: 3,
             ..EkfSettings::default()
         });
         for k in 0..5 {

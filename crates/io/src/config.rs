@@ -647,13 +647,24 @@ impl Config {
         let loc = Locator::new(file, text);
         let raw: RawFile = loc.parse()?;
         let simulation = crate::scenario::simulation(&loc, &raw.simulation)?;
+        let camera = raw.camera.as_ref().map(|c| camera(&loc, c)).transpose()?;
+        // A scenario without a `camera` key uses the configured mount.
+        let world_camera = camera
+            .as_ref()
+            .filter(|c| c.mount == CameraMount::World)
+            .map(|c| c.pose);
         Ok(Config {
             robot_name: raw.robot.name.clone().unwrap_or_else(|| "robot".into()),
             robot: robot(&loc, &raw.robot)?,
-            camera: raw.camera.as_ref().map(|c| camera(&loc, c)).transpose()?,
             vision: vision(&loc, &raw.vision)?,
             estimator: estimator(&loc, &raw.estimator)?,
-            scenarios: crate::scenario::scenarios(&loc, &raw.scenario, simulation.control_rate)?,
+            scenarios: crate::scenario::scenarios(
+                &loc,
+                &raw.scenario,
+                simulation.control_rate,
+                world_camera,
+            )?,
+            camera,
             simulation,
         })
     }

@@ -17,6 +17,13 @@ pub trait FrameSource {
     fn poll(&mut self, t: f64, world_from_camera: &Isometry3<f64>, q: &[f64], out: &mut Vec<Frame>);
     /// Frames lost so far (no detection, or unreadable).
     fn dropped(&self) -> usize;
+    /// Frames so far in which the hand was out of the camera's view (not
+    /// detected), and of those, the ones with the palm centre outside the
+    /// image; `None` when the source cannot know (a recording, a live
+    /// camera).
+    fn out_of_view(&self) -> Option<(usize, usize)> {
+        None
+    }
 }
 
 /// Where configuration commands go.
@@ -33,6 +40,9 @@ impl<T: FrameSource + ?Sized> FrameSource for &mut T {
     }
     fn dropped(&self) -> usize {
         (**self).dropped()
+    }
+    fn out_of_view(&self) -> Option<(usize, usize)> {
+        (**self).out_of_view()
     }
 }
 

@@ -295,6 +295,9 @@ pub(crate) struct RawScenario {
     period: Option<f64>,
 }
 
+/// The scenario kinds.
+const KINDS: &[&str] = &["depth", "circle", "figure8"];
+
 /// An accepted range of a number and how to say it.
 type Bound = (f64, f64, &'static str);
 const POSITIVE: Bound = (f64::MIN_POSITIVE, 1e9, "a finite number > 0, at most 1e9");
@@ -465,16 +468,53 @@ fn vec3(
     }
 }
 
+/// The keys of a `[[scenario]]` that only some kinds take: (key, set?,
+/// the kinds it applies to).
+fn kind_keys(r: &RawScenario) -> [(&'static str, bool, &'static [&'static str]); 10] {
+    const MOVING: &[&str] = &["circle", "figure8"];
+    const DEPTH: &[&str] = &["depth"];
+    [
+        ("plane", r.plane.is_some(), MOVING),
+        ("centre", r.centre.is_some(), MOVING),
+        ("speed", r.speed.is_some(), MOVING),
+        ("radius", r.radius.is_some(), &["circle"]),
+        ("size", r.size.is_some(), &["figure8"]),
+        ("directions", r.directions.is_some(), DEPTH),
+        ("bend", r.bend.is_some(), DEPTH),
+        ("distance", r.distance.is_some(), DEPTH),
+        ("amplitude", r.amplitude.is_some(), DEPTH),
+        ("period", r.period.is_some(), DEPTH),
+    ]
+}
+
+/// Parse the `[[scenario]]` tables. `world_camera`: the `[camera]` pose
+/// when it is world-mounted (the camera of a scenario without a `camera`
+/// key; otherwise that is the tip camera).
 pub(crate) fn scenarios(
     loc: &Locator,
     raw: &[Spanned<RawScenario>],
     control_rate: f64,
+    world_camera: Option<Isometry3<f64>>,
 ) -> Result<Vec<Scenario>, ConfigError> {
     let mut out: Vec<Scenario> = Vec::new();
     for (i, rs) in raw.iter().enumerate() {
         let span = rs.span();
         let r = rs.get_ref();
         let key = |k: &str| format!("scenario[{i}].{k}");
+        // A key the kind does not use is a mistake, not something to ignore.
+        for (k, set, kinds) in kind_keys(r) {
+            if set && !kinds.contains(&r.kind.as_str()) && KINDS.contains(&r.kind.as_str()) {
+                return Err(loc.invalid(
+                    span.clone(),
+                    key(k),
+                    format!(
+                        "does not apply to a {:?} scenario (only to {})",
+                        r.kind,
+                        kinds.join(", ")
+                    ),
+                ));
+            }
+        }
         let pos = |v: Option<f64>, k: &str, d: f64| bounded(loc, &span, key(k), v, d, POSITIVE);
         if r.name.is_empty() || r.name == "all" || out.iter().any(|s| s.name == r.name) {
             return Err(loc.invalid(
@@ -552,7 +592,18 @@ pub(crate) fn scenarios(
             }
         };
         let camera = match r.camera.as_deref() {
-            None | Some("tip") if r.camera_position.is_none() => ScenarioCamera::Tip,
+            None if r.camera_position.is_none() && r.camera_rpy.is_none() => match world_camera {
+                Some(pose) => ScenarioCamera::World(pose),
+                None => ScenarioCamera::Tip,
+            },
+            Some("tip") if world_camera.is_some() => return Err(loc.invalid(
+                span.clone(),
+                key("camera"),
+                "[camera] is world-mounted (mount = \"world\"); a tip scenario needs a tip camera",
+            )),
+            Some("tip") if r.camera_position.is_none() && r.camera_rpy.is_none() => {
+                ScenarioCamera::Tip
+            }
             Some("world") | None => {
                 let p = vec3(
                     loc,
@@ -577,13 +628,15 @@ pub(crate) fn scenarios(
                     UnitQuaternion::from_euler_angles(rpy.x, rpy.y, rpy.z),
                 ))
             }
-            Some("tip") => {
-                return Err(loc.invalid(
-                    span.clone(),
-                    key("camera_position"),
-                    "a tip camera takes its pose from [camera]; remove camera_position",
-                ))
-            }
+            Some("tip") => return Err(loc.invalid(
+                span.clone(),
+                key(if r.camera_position.is_some() {
+                    "camera_position"
+                } else {
+                    "camera_rpy"
+                }),
+                "a tip camera takes its pose from [camera]; remove camera_position and camera_rpy",
+            )),
             Some(c) => {
                 return Err(loc.invalid(
                     span.clone(),

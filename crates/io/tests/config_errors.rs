@@ -99,6 +99,14 @@ fn bad_files_are_rejected_with_location_key_and_reason() {
         (format!("{}\n[simulation]\ncontrol_rate = 1000.0\n\n[[scenario]]\nname = \"a\"\nkind = \"depth\"\ndirections = 64\nduration = 1e6\n", file(SEGMENT)), 18, vec!["scenario[0].duration", "control steps", "1e8"]),
         (format!("{}\n[simulation]\nlatency = 1e6\n", file(SEGMENT)), 12, vec!["simulation.latency", "[0, 10] s"]),
         (format!("{}\n[simulation]\ndeadline_ms = 1e30\n", file(SEGMENT)), 12, vec!["simulation.deadline_ms", "(0, 60000] ms"]),
+        // Issue 13: a key the scenario's kind does not use is an error, not ignored.
+        (format!("{}\n[[scenario]]\nname = \"a\"\nkind = \"figure8\"\nradius = 0.1\nduration = 1.0\n", file(SEGMENT)), 14, vec!["scenario[0].radius", "does not apply to a \"figure8\""]),
+        (format!("{}\n[[scenario]]\nname = \"a\"\nkind = \"depth\"\nspeed = 0.3\nduration = 1.0\n", file(SEGMENT)), 14, vec!["scenario[0].speed", "does not apply to a \"depth\""]),
+        (format!("{}\n[[scenario]]\nname = \"a\"\nkind = \"depth\"\nradius = 0.1\nduration = 1.0\n", file(SEGMENT)), 14, vec!["scenario[0].radius"]),
+        (format!("{}\n[[scenario]]\nname = \"a\"\nkind = \"circle\"\nsize = 0.1\nduration = 1.0\n", file(SEGMENT)), 14, vec!["scenario[0].size", "only to figure8"]),
+        (format!("{}\n[[scenario]]\nname = \"a\"\nkind = \"circle\"\nbend = 0.3\nduration = 1.0\n", file(SEGMENT)), 14, vec!["scenario[0].bend", "only to depth"]),
+        (format!("{}\n[[scenario]]\nname = \"a\"\nkind = \"circle\"\ncamera = \"tip\"\ncamera_rpy = [0.0, 0.0, 0.0]\nduration = 1.0\n", file(SEGMENT)), 15, vec!["scenario[0].camera_rpy", "tip camera"]),
+        (format!("{}{}\n[[scenario]]\nname = \"a\"\nkind = \"circle\"\ncamera = \"tip\"\nduration = 1.0\n", file(SEGMENT), camera.replace("\"tip\"", "\"world\"")), 23, vec!["scenario[0].camera", "world-mounted"]),
     ];
     for (i, (text, line, fragments)) in cases.iter().enumerate() {
         let err = Config::from_str(text, Path::new("bad.toml"))
@@ -147,4 +155,46 @@ fn the_paper_preset_matches_the_paper_example() {
     assert_eq!(from_file, from_code);
     assert_eq!(c.robot.pcc().convention(), preset.convention());
     assert_eq!(c.robot.pcc().base(), preset.base());
+}
+
+/// Issue 13: a scenario without a `camera` key uses the configured mount; a
+/// world-mounted `[camera]` used to be replaced by the tip camera.
+#[test]
+fn a_scenario_without_camera_uses_the_configured_mount() {
+    use sinew_io::scenario::ScenarioCamera;
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../examples/paper.toml"
+    ))
+    .unwrap();
+    let world = text
+        .replace("mount = \"tip\"", "mount = \"world\"")
+        .replace("position = [0.0, 0.0, 0.01]", "position = [0.9, 0.0, 0.4]")
+        .replace("camera = \"tip\"\n", "");
+    let c = Config::from_str(&world, Path::new("world.toml")).unwrap();
+    let eight = c
+        .scenarios
+        .iter()
+        .find(|s| s.name == "eight-direction")
+        .unwrap();
+    match eight.camera {
+        ScenarioCamera::World(pose) => {
+            assert!(
+                (pose.translation.vector - nalgebra::Vector3::new(0.9, 0.0, 0.4)).norm() < 1e-12
+            )
+        }
+        ScenarioCamera::Tip => panic!("the world-mounted [camera] was replaced by a tip camera"),
+    }
+    // With the tip mount it stays the tip camera.
+    let c = Config::from_str(
+        &text.replace("camera = \"tip\"\n", ""),
+        Path::new("tip.toml"),
+    )
+    .unwrap();
+    let eight = c
+        .scenarios
+        .iter()
+        .find(|s| s.name == "eight-direction")
+        .unwrap();
+    assert_eq!(eight.camera, ScenarioCamera::Tip);
 }

@@ -85,6 +85,59 @@ pub trait StepSink {
     }
 }
 
+/// Planning steps counted by [`PlanStatus`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct StatusCounts {
+    /// `converged`.
+    pub converged: usize,
+    /// `terminal-relaxed`.
+    pub terminal_relaxed: usize,
+    /// `iteration-limit`.
+    pub iteration_limit: usize,
+    /// `time-limit`.
+    pub time_limit: usize,
+    /// `qp-failure` (the previous plan was kept).
+    pub qp_failure: usize,
+    /// `model-failure`.
+    pub model_failure: usize,
+    /// `invalid-window`.
+    pub invalid_window: usize,
+}
+
+impl StatusCounts {
+    /// Count one step.
+    pub fn add(&mut self, status: &PlanStatus) {
+        *match status {
+            PlanStatus::Converged => &mut self.converged,
+            PlanStatus::TerminalRelaxed => &mut self.terminal_relaxed,
+            PlanStatus::IterationLimit => &mut self.iteration_limit,
+            PlanStatus::TimeLimit => &mut self.time_limit,
+            PlanStatus::QpFailure { .. } => &mut self.qp_failure,
+            PlanStatus::ModelFailure { .. } => &mut self.model_failure,
+            PlanStatus::InvalidWindow => &mut self.invalid_window,
+        } += 1;
+    }
+
+    /// (status name as [`PlanStatus::as_str`] gives it, steps), every status.
+    pub fn entries(&self) -> [(&'static str, usize); 7] {
+        [
+            ("converged", self.converged),
+            ("terminal-relaxed", self.terminal_relaxed),
+            ("iteration-limit", self.iteration_limit),
+            ("time-limit", self.time_limit),
+            ("qp-failure", self.qp_failure),
+            ("model-failure", self.model_failure),
+            ("invalid-window", self.invalid_window),
+        ]
+    }
+
+    /// Steps whose plan failed (QP, model or window): the previous plan or
+    /// none was used.
+    pub fn failed(&self) -> usize {
+        self.qp_failure + self.model_failure + self.invalid_window
+    }
+}
+
 /// Per-step figures collected over one or more runs of the loop, in
 /// constant memory: running statistics, a quantile histogram of the
 /// planning times, at most [`PLOT_SAMPLES`](crate::metrics::PLOT_SAMPLES) evenly spaced samples per plotted
@@ -108,6 +161,8 @@ pub struct Accumulator {
     pub violations: usize,
     /// Steps whose plan relaxed the terminal constraint.
     pub relaxed_steps: usize,
+    /// Steps by planning status.
+    pub statuses: StatusCounts,
     /// Steps whose planning exceeded the deadline.
     pub deadline_misses: usize,
     /// Largest planning time as a multiple of the deadline.
@@ -117,6 +172,9 @@ pub struct Accumulator {
     pub steps_without_target: usize,
     /// Camera frames without a detection.
     pub dropped_frames: usize,
+    /// Camera frames with the hand out of view, and of those the frames with
+    /// the palm centre outside the image (`None`: the source cannot tell).
+    pub out_of_view_frames: Option<(usize, usize)>,
     /// Gate rejections in the filter.
     pub rejected: usize,
     /// Steps after the warm-up holding: no followed hand, or none measured
@@ -184,6 +242,8 @@ pub struct ScenarioResult {
     pub violations: usize,
     /// Steps whose plan relaxed the terminal constraint.
     pub relaxed_steps: usize,
+    /// Steps by planning status (iteration-limit and failed steps included).
+    pub statuses: StatusCounts,
     /// Steps whose planning exceeded the deadline.
     pub deadline_misses: usize,
     /// Largest planning time as a multiple of the deadline.
@@ -192,6 +252,11 @@ pub struct ScenarioResult {
     pub steps_without_target: usize,
     /// Camera frames without a detection.
     pub dropped_frames: usize,
+    /// Camera frames with the hand out of view (the synthetic camera's
+    /// detection model: not detected; counted in `dropped_frames` too), and
+    /// of those the frames with the palm centre outside the image; `None`
+    /// when the source cannot tell.
+    pub out_of_view_frames: Option<(usize, usize)>,
     /// Gate rejections in the filter.
     pub rejected: usize,
     /// Steps after the warm-up holding (no followed hand, or none measured
@@ -262,10 +327,12 @@ impl Accumulator {
             avg_angular_velocity_deg_s: self.ang.mean(),
             violations: self.violations,
             relaxed_steps: self.relaxed_steps,
+            statuses: self.statuses,
             deadline_misses: self.deadline_misses,
             worst_deadline_ratio: self.worst_deadline_ratio,
             steps_without_target: self.steps_without_target,
             dropped_frames: self.dropped_frames,
+            out_of_view_frames: self.out_of_view_frames,
             rejected: self.rejected,
             hold_steps: self.hold_steps,
             hold_motion_cm: self.hold_motion.map(|m| m * 100.0),
@@ -593,6 +660,7 @@ pub fn run_loop_with<M, S, E>(
         }
         acc.violations += violated as usize;
         acc.relaxed_steps += (status == PlanStatus::TerminalRelaxed) as usize;
+        acc.statuses.add(&status);
         acc.deadline_misses += (plan_time.as_secs_f64() > settings.deadline) as usize;
         acc.worst_deadline_ratio = acc
             .worst_deadline_ratio
@@ -685,5 +753,10 @@ pub fn run_loop_with<M, S, E>(
         acc.run_stats.push((a, b));
     }
     acc.dropped_frames += source.dropped();
+    if let Some((o, c)) = source.out_of_view() {
+        let (ao, ac) = acc.out_of_view_frames.get_or_insert((0, 0));
+        *ao += o;
+        *ac += c;
+    }
     acc.rejected += pipeline.counts.rejected - rejected_before;
 }

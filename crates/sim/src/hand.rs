@@ -69,9 +69,13 @@ pub struct SyntheticHand {
     path: PalmPath,
     camera: SyntheticCamera,
     latency: f64,
-    queue: VecDeque<(f64, Frame)>,
+    queue: VecDeque<(f64, Frame, FrameFate)>,
     stall: Option<(f64, f64)>,
     dropped: usize,
+    /// Frames with the hand out of view (not detected).
+    out_of_view: usize,
+    /// Of those, frames with the palm centre outside the image.
+    centre_outside: usize,
     /// Frames that carried an injected outlier.
     pub outliers: usize,
 }
@@ -87,6 +91,8 @@ impl SyntheticHand {
             stall: None,
             dropped: 0,
             outliers: 0,
+            out_of_view: 0,
+            centre_outside: 0,
         }
     }
 
@@ -117,19 +123,26 @@ impl FrameSource for SyntheticHand {
         if !stalled {
             let cam_palm = world_from_camera.inverse() * self.path.pose(t);
             let (frame, fate) = self.camera.frame(t, &cam_palm, Some(q.to_vec()));
-            match fate {
-                FrameFate::Dropped => self.dropped += 1,
-                FrameFate::Outlier => self.outliers += 1,
-                FrameFate::Detected => {}
-            }
-            self.queue.push_back((t + self.latency, frame));
+            self.queue.push_back((t + self.latency, frame, fate));
         }
+        // (Counted as frames arrive, as a recording of the run sees them.)
         while self
             .queue
             .front()
-            .is_some_and(|(arrival, _)| *arrival <= t + 1e-9)
+            .is_some_and(|(arrival, _, _)| *arrival <= t + 1e-9)
         {
-            if let Some((_, f)) = self.queue.pop_front() {
+            if let Some((_, f, fate)) = self.queue.pop_front() {
+                match fate {
+                    FrameFate::Dropped => self.dropped += 1,
+                    FrameFate::Outlier => self.outliers += 1,
+                    FrameFate::OutOfView { centre_outside } => {
+                        // (A frame without a detection, as a recording sees it.)
+                        self.dropped += 1;
+                        self.out_of_view += 1;
+                        self.centre_outside += centre_outside as usize;
+                    }
+                    FrameFate::Detected => {}
+                }
                 out.push(f);
             }
         }
@@ -137,5 +150,9 @@ impl FrameSource for SyntheticHand {
 
     fn dropped(&self) -> usize {
         self.dropped
+    }
+
+    fn out_of_view(&self) -> Option<(usize, usize)> {
+        Some((self.out_of_view, self.centre_outside))
     }
 }

@@ -26,8 +26,9 @@ pub mod synth;
 
 pub use closed_loop::{
     run_loop, run_loop_observed, run_loop_with, Accumulator, GroundTruth, LoopHooks, LoopObserver,
-    LoopSettings, NoObserver, ScenarioResult, StepLog, StepSink, StepView,
+    LoopSettings, NoObserver, ScenarioResult, StatusCounts, StepLog, StepSink, StepView,
 };
 pub use scenarios::{
-    run, run_observed, run_with, run_with_sink, scenario_camera, simulation_planner, SimError,
+    noise_seed, run, run_observed, run_with, run_with_sink, scenario_camera, simulation_planner,
+    SimError,
 };

@@ -298,6 +298,19 @@ pub fn run_with_sink(
     )
 }
 
+/// The camera-noise seed of one run of a scenario: independent streams for
+/// every scenario and run (the scenario's name is hashed in, so a scenario
+/// draws the same noise whether it runs alone or with others, and two
+/// scenarios never share a stream).
+pub fn noise_seed(seed: u64, scenario: &str, run_index: usize) -> u64 {
+    // FNV-1a of the name: stable across platforms and Rust versions.
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in scenario.bytes() {
+        h = (h ^ b as u64).wrapping_mul(0x0100_0000_01b3);
+    }
+    seed.wrapping_mul(1000).wrapping_add(run_index as u64) ^ h
+}
+
 /// [`run`] with a step sink ([`run_with_sink`]) and an observer
 /// ([`run_observed`]).
 #[allow(clippy::too_many_arguments)]
@@ -343,7 +356,7 @@ pub fn run_with(
                 s.camera.intrinsics.clone(),
                 sim.noise,
                 cfg.vision.nominal_hand_width,
-                seed.wrapping_mul(1000).wrapping_add(run_index as u64),
+                noise_seed(seed, &sc.name, run_index),
             ),
             sim.latency,
         )

@@ -77,6 +77,55 @@ pub enum FrameFate {
     Dropped,
     /// An outlier was injected.
     Outlier,
+    /// The hand was not in view (see [`visible`]): no detection.
+    OutOfView {
+        /// The palm centre itself was outside the image.
+        centre_outside: bool,
+    },
+}
+
+/// Fewest pixels between the index and little-finger knuckles for a
+/// detection (MediaPipe's palm detector misses smaller hands).
+pub const MIN_HAND_WIDTH_PX: f64 = 15.0;
+/// Largest angle between the palm's normal and the line of sight for a
+/// detection [rad] (75°: a palm seen edge-on is not detected).
+pub const MAX_PALM_OBLIQUITY: f64 = 75.0 * std::f64::consts::PI / 180.0;
+/// Nearest palm depth for a detection [m] (closer, the hand fills the image).
+pub const MIN_PALM_DEPTH: f64 = 0.08;
+
+/// The synthetic camera's detection model: whether a hand at
+/// `camera_from_palm` whose landmarks render to `lm` (normalized image
+/// coordinates) is detected. `Err(centre_outside)` when not: the palm centre
+/// is outside the image, or more than one of the five palm landmarks is (the
+/// palm detector needs most of the palm; fingers may be cut off),
+/// the hand is smaller than [`MIN_HAND_WIDTH_PX`], seen more obliquely than
+/// [`MAX_PALM_OBLIQUITY`] or nearer than [`MIN_PALM_DEPTH`].
+pub fn visible(
+    intr: &Intrinsics,
+    camera_from_palm: &Isometry3<f64>,
+    lm: &[[f64; 3]; LANDMARKS],
+) -> Result<(), bool> {
+    let inside = |p: &[f64; 3]| (0.0..=1.0).contains(&p[0]) && (0.0..=1.0).contains(&p[1]);
+    let (mut cu, mut cv) = (0.0, 0.0);
+    for &i in &PALM {
+        cu += lm[i][0] / PALM.len() as f64;
+        cv += lm[i][1] / PALM.len() as f64;
+    }
+    if !inside(&[cu, cv, 0.0]) {
+        return Err(true);
+    }
+    if PALM.iter().filter(|&&i| !inside(&lm[i])).count() > 1 {
+        return Err(false);
+    }
+    let (w, h) = (intr.width as f64, intr.height as f64);
+    let width_px = ((lm[5][0] - lm[17][0]) * w).hypot((lm[5][1] - lm[17][1]) * h);
+    let centre = camera_from_palm.translation.vector;
+    let normal = camera_from_palm.rotation * nalgebra::Vector3::z();
+    let cos = normal.dot(&centre).abs() / centre.norm().max(1e-12);
+    if width_px < MIN_HAND_WIDTH_PX || cos < MAX_PALM_OBLIQUITY.cos() || centre.z < MIN_PALM_DEPTH {
+        return Err(false);
+    }
+    Ok(())
 }
 
 /// A seeded source of noisy landmark frames.
@@ -146,6 +195,9 @@ impl SyntheticCamera {
         ) else {
             return (frame, FrameFate::Dropped);
         };
+        if let Err(centre_outside) = visible(&self.intrinsics, camera_from_palm, &lm) {
+            return (frame, FrameFate::OutOfView { centre_outside });
+        }
         for p in lm.iter_mut() {
             p[0] += self.noise.pixel_std * self.gauss() / w as f64;
             p[1] += self.noise.pixel_std * self.gauss() / h as f64;

@@ -125,6 +125,8 @@ fn palm_position_is_recovered_through_a_tip_mounted_camera() {
 fn ekf_is_consistent_and_beats_the_raw_measurements() {
     let settings = EkfSettings {
         accel_noise: 0.5,
+        // (This truth's velocity random-walks past any hand's speed.)
+        max_speed: f64::INFINITY,
         ..EkfSettings::default()
     };
     let (runs, steps, dt): (usize, usize, f64) = (50, 200, 1.0 / 30.0);
@@ -295,4 +297,80 @@ fn malformed_lines_are_skipped_counted_and_reported() {
         assert_eq!(*line, el);
         assert!(reason.contains(er), "line {line}: {reason:?} lacks {er:?}");
     }
+}
+
+/// Issue 13: the synthetic camera has a field of view and a detection model.
+/// Table: palm pose (camera ← palm) → detected, or why not.
+#[test]
+fn the_synthetic_camera_detects_only_hands_in_view() {
+    use sinew_sim::synth::{visible, FrameFate};
+    let intr = intrinsics([0.0; 5]);
+    let face = UnitQuaternion::from_euler_angles(std::f64::consts::PI, 0.0, 0.0);
+    let at = |x: f64, y: f64, z: f64, rot: UnitQuaternion<f64>| {
+        Isometry3::from_parts(Translation3::new(x, y, z), rot)
+    };
+    let edge_on = face * UnitQuaternion::from_euler_angles(0.0, 1.45, 0.0);
+    // (pose, expected: Ok, or Err(centre outside))
+    let cases = [
+        (at(0.0, 0.0, 0.5, face), Ok(())),
+        (at(0.6, 0.0, 0.5, face), Err(true)), // far right: centre outside
+        (at(0.0, -0.5, 0.5, face), Err(true)), // above the image
+        (at(0.335, 0.0, 0.5, face), Err(false)), // two palm landmarks out
+        (at(0.0, 0.0, 0.5, edge_on), Err(false)), // seen edge-on (83°)
+        (at(0.0, 0.0, 9.0, face), Err(false)), // 12 px wide: too far
+    ];
+    for (i, (pose, want)) in cases.iter().enumerate() {
+        let lm = render(&intr, pose, 0.08).expect("in front of the camera");
+        assert_eq!(visible(&intr, pose, &lm), *want, "case {i}");
+        let mut cam = SyntheticCamera::new(
+            intr.clone(),
+            NoiseModel {
+                drop_probability: 0.0,
+                outlier_probability: 0.0,
+                ..NoiseModel::default()
+            },
+            0.08,
+            1,
+        );
+        let (frame, fate) = cam.frame(0.0, pose, None);
+        match want {
+            Ok(()) => assert_eq!(
+                (frame.hands.len(), fate),
+                (1, FrameFate::Detected),
+                "case {i}"
+            ),
+            Err(c) => {
+                assert!(
+                    frame.hands.is_empty(),
+                    "case {i}: a hand out of view was detected"
+                );
+                assert_eq!(
+                    fate,
+                    FrameFate::OutOfView { centre_outside: *c },
+                    "case {i}"
+                );
+            }
+        }
+    }
+}
+
+/// Issue 13: every scenario and run draws its own noise; a scenario draws
+/// the same noise alone as with others.
+#[test]
+fn noise_streams_are_independent_per_scenario() {
+    use sinew_sim::noise_seed;
+    let names = [
+        "circle-yz",
+        "circle-xy",
+        "vertical-plane",
+        "horizontal-plane",
+    ];
+    let mut seeds: Vec<u64> = names.iter().map(|n| noise_seed(1, n, 0)).collect();
+    seeds.push(noise_seed(1, "circle-yz", 1));
+    seeds.push(noise_seed(2, "circle-yz", 0));
+    let mut unique = seeds.clone();
+    unique.sort_unstable();
+    unique.dedup();
+    assert_eq!(unique.len(), seeds.len(), "{seeds:?}");
+    assert_eq!(noise_seed(1, "circle-yz", 0), seeds[0], "deterministic");
 }

@@ -14,7 +14,8 @@ use sinew_core::KinematicModel;
 pub struct FrameResult {
     /// Time [s].
     pub t: f64,
-    /// Raw measured position of the followed hand this frame [m, world].
+    /// Raw measured position of the followed hand this frame (before one is
+    /// confirmed: of the hand being confirmed) [m, world].
     pub raw: Option<Vector3<f64>>,
     /// Whether that measurement was rejected by the gate.
     pub rejected: bool,
@@ -175,7 +176,8 @@ impl<E: Estimator + Clone> IntentPipeline<E> {
             .count();
         let followed = self.tracker.followed();
         let (mut raw, mut rejected) = (None, false);
-        if let Some(tr) = followed {
+        // (The raw measurement of the hand being confirmed, too.)
+        if let Some(tr) = self.tracker.leading() {
             if let Some(k) = self.outcomes.iter().position(|(id, _)| *id == tr.id) {
                 raw = self.raw.get(k).copied();
                 rejected = matches!(self.outcomes[k].1, UpdateOutcome::Rejected { .. });

@@ -229,6 +229,23 @@ impl<E: Estimator + Clone> Tracker<E> {
 
     /// The followed track (see the type's documentation).
     pub fn followed(&self) -> Option<&Track<E>> {
+        self.best(true)
+    }
+
+    /// The track that would be followed once confirmed: the followed one, or
+    /// else the unconfirmed track with the most accepted measurements.
+    pub fn leading(&self) -> Option<&Track<E>> {
+        self.best(true).or_else(|| self.best(false))
+    }
+
+    fn best(&self, confirmed: bool) -> Option<&Track<E>> {
+        if !confirmed {
+            return self.tracks.iter().max_by(|a, b| {
+                a.accepted
+                    .cmp(&b.accepted)
+                    .then(a.mean_score.total_cmp(&b.mean_score))
+            });
+        }
         self.tracks
             .iter()
             .filter(|tr| tr.filter.confirmed())
