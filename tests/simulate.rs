@@ -251,3 +251,21 @@ fn a_long_latency_does_not_hold_the_target() {
     assert_eq!(s["violations"], 0);
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// Issues 13/14: no runaway. With the old estimator behaviour (a new track
+/// followed from its first measurement, no speed limit: `confirm_after = 0`,
+/// `max_speed = 1000`) seed 49 runs the eight-direction target off at a
+/// direction change (27.6 cm from the true palm at this length: a track
+/// started on a depth outlier takes a 0.6–5 m/s velocity from the next
+/// measurements); seed 20 was the issue's case (84.6 cm with the noise
+/// streams of then). The tip now stays within a few cm of the true palm.
+#[test]
+fn the_runaway_seeds_stay_near_the_true_palm() {
+    for seed in ["20", "49"] {
+        let v = simulate(&["--scenario", "eight-direction", "--seed", seed]);
+        let s = &v["scenarios"][0];
+        let max = s["tracking_true_error_cm"]["max"].as_f64().unwrap();
+        assert!(max <= 5.0, "seed {seed}: {max} cm from the true palm");
+        assert_eq!(s["violations"], 0, "seed {seed}");
+    }
+}
