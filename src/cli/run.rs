@@ -342,6 +342,32 @@ fn chain_json(chain: &Option<VirtualChain>) -> serde_json::Value {
     }
 }
 
+/// Deliver SIGINT/SIGTERM to a thread that only waits, and block them in
+/// this thread (and so in every thread it starts later). A signal handled
+/// in a thread blocked in `poll` makes that call fail with EINTR, which the
+/// serial port reports as an I/O error: a SIGTERM meant to ease the robot
+/// to rest ended the run as a bus fault (torque off at once) instead.
+#[cfg(unix)]
+fn route_stop_signals() {
+    std::thread::Builder::new()
+        .name("signals".into())
+        .spawn(|| loop {
+            std::thread::park();
+        })
+        .ok();
+    // SAFETY: plain libc calls on a local, initialized signal set.
+    unsafe {
+        let mut set: libc::sigset_t = std::mem::zeroed();
+        libc::sigemptyset(&mut set);
+        libc::sigaddset(&mut set, libc::SIGINT);
+        libc::sigaddset(&mut set, libc::SIGTERM);
+        libc::pthread_sigmask(libc::SIG_BLOCK, &set, std::ptr::null_mut());
+    }
+}
+
+#[cfg(not(unix))]
+fn route_stop_signals() {}
+
 pub fn run(a: &RunArgs) -> CliResult {
     // First of all: a Ctrl-C / SIGTERM from now on stops the run the safe way.
     let stop = Arc::new(AtomicBool::new(false));
@@ -349,6 +375,7 @@ pub fn run(a: &RunArgs) -> CliResult {
         signal_hook::flag::register(sig, stop.clone())
             .map_err(|e| format!("signal handler: {e}"))?;
     }
+    route_stop_signals();
     let (cfg, hw) = load_hw(&a.config)?;
     let camera = cfg.camera.clone().ok_or_else(|| {
         format!(
