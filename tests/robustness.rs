@@ -620,6 +620,48 @@ fn a_stalled_camera_holds_still_and_is_counted() {
     assert!(s["hold_motion_cm"].as_f64().unwrap() < 1.0, "{s}");
     assert!(s["tracking_true_error_cm"]["max"].as_f64().is_some(), "{s}");
     assert_eq!(s["violations"], 0);
+    // The hand moved ~17 cm during the stall: the robot approaches it at
+    // `acquire_speed` (0.3 m/s, ≥ 0.4 s) instead of jumping there, and once
+    // it has, it tracks within 5 cm again (the catch-up read 13.6 cm).
+    assert!(s["longest_acquire_s"].as_f64().unwrap() >= 0.4, "{s}");
+    assert!(
+        s["tracking_true_error_cm"]["max"].as_f64().unwrap() < 5.0,
+        "{s}"
+    );
+    let csv_dir = std::env::temp_dir().join(format!("sinew-stall-{}", std::process::id()));
+    let o = sinew(&[
+        "simulate",
+        f.to_str().unwrap(),
+        "--scenario",
+        "circle-xy",
+        "--out",
+        csv_dir.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let csv = std::fs::read_to_string(csv_dir.join("circle-xy.csv")).unwrap();
+    let tips: Vec<[f64; 4]> = csv
+        .lines()
+        .skip(1)
+        .map(|l| {
+            let c: Vec<f64> = l.split(',').take(4).map(|x| x.parse().unwrap()).collect();
+            [c[0], c[1], c[2], c[3]]
+        })
+        .collect();
+    // The tip moves at most about as fast as the hand (0.15 m/s) plus the
+    // approach (0.3 m/s), with a margin for the plan catching up on its lag
+    // (0.60 m/s measured; before, the 17 cm gap was closed in 0.2 s).
+    let fastest = tips
+        .windows(2)
+        .map(|w| {
+            let d = ((w[1][1] - w[0][1]).powi(2)
+                + (w[1][2] - w[0][2]).powi(2)
+                + (w[1][3] - w[0][3]).powi(2))
+            .sqrt();
+            d / (w[1][0] - w[0][0])
+        })
+        .fold(0.0, f64::max);
+    assert!(fastest < 0.65, "the tip moved at {fastest} m/s");
+    std::fs::remove_dir_all(&csv_dir).ok();
     // Without the stall: no hold.
     let o = sinew(&[
         "simulate",
@@ -630,4 +672,48 @@ fn a_stalled_camera_holds_still_and_is_counted() {
     ]);
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(v["scenarios"][0]["hold_steps"], 0, "{v}");
+}
+
+/// 20 px landmark noise (ten times the configured 2 px): the online noise
+/// estimate puts the depth σ at ~17 % of the depth, beyond `[vision]
+/// max_relative_depth_std`, so no hand is followed and the robot holds
+/// still (it tracked at 10–15 cm off the true palm before).
+#[test]
+fn a_hand_measured_too_uncertainly_is_not_followed() {
+    let f = paper_with("px20", "pixel_noise = 2.0", "pixel_noise = 20.0");
+    let o = sinew(&[
+        "simulate",
+        f.to_str().unwrap(),
+        "--scenario",
+        "circle-xy",
+        "--duration-scale",
+        "0.5",
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let s = &v["scenarios"][0];
+    assert!(s["uncertain_hands"].as_u64().unwrap() > 100, "{s}");
+    assert!(s["tracking_true_error_cm"].is_null(), "{s}");
+    assert_eq!(s["hold_steps"], s["steps_without_target"], "{s}");
+    assert!(s["hold_motion_cm"].as_f64().unwrap() < 1.0, "{s}");
+    assert_eq!(s["violations"], 0);
+    // At 4 px the same hand is followed (σ 4 %).
+    let f = paper_with("px4", "pixel_noise = 2.0", "pixel_noise = 4.0");
+    let o = sinew(&[
+        "simulate",
+        f.to_str().unwrap(),
+        "--scenario",
+        "circle-xy",
+        "--duration-scale",
+        "0.5",
+        "--json",
+    ]);
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let s = &v["scenarios"][0];
+    assert_eq!(s["uncertain_hands"], 0, "{s}");
+    assert!(
+        s["tracking_true_error_cm"]["max"].as_f64().unwrap() < 5.0,
+        "{s}"
+    );
 }

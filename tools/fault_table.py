@@ -40,9 +40,19 @@ FAULTS = [
         None,
     ),
 ]
+# circle-yz's centre moved to (0, 0.45, 0.6) m: 0.67–0.83 m from the base,
+# beyond the 0.6 m robot, and 0.9 m in front of its camera at x = 0.9 m, in
+# view and near enough to be measured (3.4 cm depth σ).
 UNREACHABLE = (
-    "unreachable circle 1.5 m away",
-    # circle-yz's centre moved to x = -1.5 m (in front of its camera at x = 0.9 m).
+    "unreachable circle (0.67–0.83 m from the base)",
+    [("centre = [0.25, 0.0, 0.40]\nradius = 0.08\nspeed = 0.15             # m/s",
+      "centre = [0.0, 0.45, 0.60]\nradius = 0.08\nspeed = 0.15             # m/s")],
+    "circle-yz",
+)
+# The old unreachable case: a circle 2.4 m in front of the camera. Its depth
+# σ (16 cm) is beyond `[vision] max_depth_std`: the robot holds.
+TOO_FAR = (
+    "hand 2.4 m from the camera",
     [("centre = [0.25, 0.0, 0.40]\nradius = 0.08\nspeed = 0.15             # m/s",
       "centre = [-1.5, 0.0, 0.40]\nradius = 0.08\nspeed = 0.15             # m/s")],
     "circle-yz",
@@ -83,7 +93,7 @@ def main():
     base = open(BASE).read()
     rows, failures = [], []
     with tempfile.TemporaryDirectory() as tmp:
-        for name, edits, scen in FAULTS + [UNREACHABLE]:
+        for name, edits, scen in FAULTS + [TOO_FAR, UNREACHABLE]:
             for s in run(a.sinew, edit(base, edits), a.seed, scen, tmp):
                 track = (s.get("tracking_true_error_cm") or {}).get("max")
                 true_max = (s.get("true_error_cm") or {}).get("max")

@@ -160,6 +160,8 @@ pub fn run(config: &Path, landmarks: &Path, as_json: bool, out: Option<&Path>) -
             "empty_frames": counts.empty_frames,
             "rejected": counts.rejected,
             "unusable_hands": counts.unusable_hands,
+            "uncertain_hands": counts.uncertain_hands,
+            "calibrating_hands": counts.calibrating_hands,
             "skipped_lines": skipped,
             "tracks": pipeline.tracker.tracks.len(),
         });

@@ -510,10 +510,7 @@ impl EstimatorHandle {
                 "landmark frames need a [camera] section in the robot file",
             ));
         };
-        let had_estimate = p
-            .tracker
-            .followed()
-            .is_some_and(|t| t.filter.state().is_some());
+        let had_estimate = p.followed().is_some_and(|t| t.filter.state().is_some());
         let straight = vec![0.0; n];
         let before = p.counts.rejected;
         let r = p.process(&frame, &self.robot, q.unwrap_or(&straight));
@@ -576,7 +573,7 @@ impl EstimatorHandle {
         if self.frames {
             self.pipeline
                 .as_ref()
-                .and_then(|p| p.tracker.followed())
+                .and_then(|p| p.followed())
                 .and_then(|t| t.filter.state())
         } else {
             self.ekf.state()
@@ -588,7 +585,7 @@ impl EstimatorHandle {
         if self.frames {
             self.pipeline
                 .as_ref()
-                .and_then(|p| p.tracker.followed())
+                .and_then(|p| p.followed())
                 .and_then(|tr| tr.filter.forecast(t))
         } else {
             self.ekf.forecast(t)

@@ -61,6 +61,9 @@ struct RawVision {
     max_hand_speed: Option<Spanned<f64>>,
     hold_after: Option<Spanned<f64>>,
     max_extrapolation: Option<Spanned<f64>>,
+    max_depth_std: Option<Spanned<f64>>,
+    max_relative_depth_std: Option<Spanned<f64>>,
+    acquire_speed: Option<Spanned<f64>>,
 }
 
 #[derive(Deserialize)]
@@ -142,6 +145,20 @@ fn vision(loc: &Locator, raw: &Option<RawVision>) -> Result<VisionSettings, Conf
             d.hand_width_noise,
             true,
         )?,
+        max_depth_std: opt_positive(
+            loc,
+            &v.max_depth_std,
+            "vision.max_depth_std",
+            d.max_depth_std,
+            false,
+        )?,
+        max_relative_depth_std: opt_positive(
+            loc,
+            &v.max_relative_depth_std,
+            "vision.max_relative_depth_std",
+            d.max_relative_depth_std,
+            false,
+        )?,
         forecast: sinew_vision::camera::ForecastLimits {
             max_hand_speed: opt_positive(
                 loc,
@@ -163,6 +180,13 @@ fn vision(loc: &Locator, raw: &Option<RawVision>) -> Result<VisionSettings, Conf
                 "vision.max_extrapolation",
                 d.forecast.max_extrapolation,
                 true,
+            )?,
+            acquire_speed: opt_positive(
+                loc,
+                &v.acquire_speed,
+                "vision.acquire_speed",
+                d.forecast.acquire_speed,
+                false,
             )?,
         },
     })

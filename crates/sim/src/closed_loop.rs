@@ -20,6 +20,7 @@ use sinew_io::landmarks::Frame;
 use sinew_io::ports::{CommandSink, FrameSource};
 use sinew_vision::camera::camera_pose;
 use sinew_vision::intent::IntentPipeline;
+use sinew_vision::Approach;
 use std::time::Duration;
 
 /// What the simulator knows and a live run does not: the true target, the
@@ -177,13 +178,21 @@ pub struct Accumulator {
     pub out_of_view_frames: Option<(usize, usize)>,
     /// Gate rejections in the filter.
     pub rejected: usize,
+    /// Hands measured too uncertainly to follow (`[vision] max_depth_std`).
+    pub uncertain_hands: usize,
     /// Steps after the warm-up holding: no followed hand, or none measured
     /// for `hold_after` (the target is held still).
     pub hold_steps: usize,
     /// Largest tip displacement from where a hold began, over every hold
     /// [m] (`None`: no hold).
     pub hold_motion: Option<f64>,
-    /// Tip error against the true target over the steps not holding [cm].
+    /// Steps after the warm-up approaching a hand followed again (see
+    /// [`sinew_vision::Approach`]; not holding, not in the tracking error).
+    pub acquire_steps: usize,
+    /// Longest approach [s] (`None`: none).
+    pub longest_acquire: Option<f64>,
+    /// Tip error against the true target over the steps neither holding
+    /// nor approaching [cm].
     tracking_true_errors: RunningStats,
 }
 
@@ -229,7 +238,8 @@ pub struct ScenarioResult {
     /// with 0.5 % bins, the maximum exact).
     pub plan_time_us: [f64; 3],
     /// Tip error against the filtered target: mean, RMS, max [cm] over the
-    /// steps after the warm-up with a followed hand (`None`: no such step).
+    /// steps after the warm-up with a followed hand, not approaching it
+    /// (`None`: no such step).
     pub error_cm: Option<[f64; 3]>,
     /// Tip error against the true target: mean, RMS, max [cm] (`None`: no
     /// ground truth, as in a live run).
@@ -259,15 +269,22 @@ pub struct ScenarioResult {
     pub out_of_view_frames: Option<(usize, usize)>,
     /// Gate rejections in the filter.
     pub rejected: usize,
+    /// Hands measured too uncertainly to follow (`[vision] max_depth_std`).
+    pub uncertain_hands: usize,
     /// Steps after the warm-up holding (no followed hand, or none measured
     /// for `[vision] hold_after`: the target is held still).
     pub hold_steps: usize,
     /// Largest tip displacement from where a hold began [cm] (`None`: no
     /// hold).
     pub hold_motion_cm: Option<f64>,
+    /// Steps after the warm-up approaching a hand followed again after a
+    /// hold (the gap closed at `[vision] acquire_speed`).
+    pub acquire_steps: usize,
+    /// Longest approach [s] (`None`: none).
+    pub longest_acquire_s: Option<f64>,
     /// Tip error against the true target over the steps after the warm-up
-    /// not holding: mean, RMS, max [cm] (`None`: no ground truth or no such
-    /// step).
+    /// neither holding nor approaching: mean, RMS, max [cm] (`None`: no
+    /// ground truth or no such step).
     pub tracking_true_error_cm: Option<[f64; 3]>,
     /// Raw and filtered target statistics (Table I).
     pub filter: Option<(MotionStats, MotionStats)>,
@@ -334,8 +351,11 @@ impl Accumulator {
             dropped_frames: self.dropped_frames,
             out_of_view_frames: self.out_of_view_frames,
             rejected: self.rejected,
+            uncertain_hands: self.uncertain_hands,
             hold_steps: self.hold_steps,
             hold_motion_cm: self.hold_motion.map(|m| m * 100.0),
+            acquire_steps: self.acquire_steps,
+            longest_acquire_s: self.longest_acquire,
             tracking_true_error_cm: self.tracking_true_errors.mean_rms_max(),
             // Table I within runs only (a jump between directions is not motion).
             filter: combine(&self.run_stats),
@@ -554,8 +574,11 @@ pub fn run_loop_with<M, S, E>(
     let t_offset = settings.time_offset;
     let offset = settings.target_offset;
     let rejected_before = pipeline.counts.rejected;
+    let uncertain_before = pipeline.counts.uncertain_hands;
     observer.run_started(settings, &q_prev, steps);
     let mut steps_run = 0;
+    let mut acquire_run = 0usize;
+    let mut approach = Approach::new(pipeline.vision().forecast.acquire_speed);
     for k in 0..steps {
         let t = k as f64 * dt;
         if !hooks.before_step(k, t) {
@@ -590,7 +613,7 @@ pub fn run_loop_with<M, S, E>(
         // (Bounded: a hand that is not measured is not extrapolated far or
         // fast, and after `hold_after` the target holds.)
         let limits = pipeline.vision().forecast;
-        let followed = pipeline.tracker.followed();
+        let followed = pipeline.followed();
         for (i, tg) in targets.iter_mut().enumerate() {
             *tg = match followed.and_then(|f| f.bounded_forecast(t, t + i as f64 * dt, &limits)) {
                 Some((p, _)) => p - offset,
@@ -603,6 +626,9 @@ pub fn run_loop_with<M, S, E>(
             f_motion.push(t_offset + t, targets[0]);
             acc.filtered.push_with(|| (t_offset + t, targets[0]));
         }
+        // A hand followed again after a hold is approached, not jumped to
+        // (the filtered-target statistics above are of the forecast itself).
+        let acquiring = approach.shape(!holding, &tip_nominal, &mut targets, dt);
         let w = window(settings, &q_prev, &q, &targets);
         let (status, plan_time, planned) = match planner.plan(&w) {
             Ok(r) => (r.status, r.solve_time, true),
@@ -673,16 +699,26 @@ pub fn run_loop_with<M, S, E>(
         if t + dt >= settings.warmup {
             // Without a followed hand the target is the tip itself: no
             // error against a target can be measured (counted instead).
-            if has_target {
+            // (While approaching, the target is the approach's reference,
+            // not the hand's forecast: counted in `acquire_steps` instead.)
+            if has_target && !acquiring {
                 acc.errors.push((tip - targets[1]).norm() * 100.0);
-            } else {
+            } else if !has_target {
                 acc.steps_without_target += 1;
             }
             if let Some(tn) = truth_next {
                 acc.true_errors.push((tip - tn).norm() * 100.0);
-                if !holding {
+                if !holding && !acquiring {
                     acc.tracking_true_errors.push((tip - tn).norm() * 100.0);
                 }
+            }
+            if acquiring {
+                acc.acquire_steps += 1;
+                acquire_run += 1;
+                let len = acquire_run as f64 * dt;
+                acc.longest_acquire = Some(acc.longest_acquire.map_or(len, |l: f64| l.max(len)));
+            } else {
+                acquire_run = 0;
             }
             if holding {
                 acc.hold_steps += 1;
@@ -759,4 +795,5 @@ pub fn run_loop_with<M, S, E>(
         *ac += c;
     }
     acc.rejected += pipeline.counts.rejected - rejected_before;
+    acc.uncertain_hands += pipeline.counts.uncertain_hands - uncertain_before;
 }

@@ -67,6 +67,17 @@ pub struct VisionSettings {
     /// spread), for the depth variance. (A wrong nominal width is a bias,
     /// not noise: it scales the depth.)
     pub hand_width_noise: f64,
+    /// Largest depth standard deviation of a palm measurement that is
+    /// followed [m]: a hand whose measurement is more uncertain than this
+    /// along the optical axis (heavy landmark noise, or too far away) is
+    /// not used, so the robot holds rather than track it (`[vision]
+    /// max_depth_std`).
+    pub max_depth_std: f64,
+    /// Largest relative depth standard deviation (σ_z / z) of a palm
+    /// measurement that is followed: landmark noise large against the
+    /// hand's size in the image, at any distance (`[vision]
+    /// max_relative_depth_std`).
+    pub max_relative_depth_std: f64,
     /// Runaway limits of the target forecast (see
     /// `Track::bounded_forecast` in the tracker module).
     pub forecast: ForecastLimits,
@@ -85,6 +96,10 @@ pub struct ForecastLimits {
     pub hold_after: f64,
     /// Largest distance of any forecast from the last accepted estimate [m].
     pub max_extrapolation: f64,
+    /// Speed at which the target closes the gap between the tip and a hand
+    /// that is followed again after a hold or a (re)confirmation [m/s]
+    /// (see `Approach`): the robot approaches, it does not jump.
+    pub acquire_speed: f64,
 }
 
 impl Default for ForecastLimits {
@@ -93,6 +108,7 @@ impl Default for ForecastLimits {
             max_hand_speed: 1.5,
             hold_after: 0.3,
             max_extrapolation: 0.3,
+            acquire_speed: 0.3,
         }
     }
 }
@@ -103,6 +119,8 @@ impl Default for VisionSettings {
             nominal_hand_width: 0.08,
             pixel_noise: 2.0,
             hand_width_noise: 0.03,
+            max_depth_std: 0.05,
+            max_relative_depth_std: 0.06,
             forecast: ForecastLimits::default(),
         }
     }
@@ -227,6 +245,22 @@ pub fn palm_from_landmarks(
         orientation: UnitQuaternion::from_rotation_matrix(&rot),
         width_px,
     })
+}
+
+impl PalmObservation {
+    /// Standard deviation of the measured depth (the camera-frame z
+    /// coordinate) [m].
+    pub fn depth_std(&self) -> f64 {
+        self.covariance[(2, 2)].max(0.0).sqrt()
+    }
+
+    /// Whether the measurement is certain enough to follow: depth standard
+    /// deviation within `vs.max_depth_std` and `vs.max_relative_depth_std`
+    /// of the depth.
+    pub fn certain_enough(&self, vs: &VisionSettings) -> bool {
+        let s = self.depth_std();
+        s <= vs.max_depth_std && s <= vs.max_relative_depth_std * self.position.z
+    }
 }
 
 /// Pose world ← camera at robot configuration `q` (ignored for a world mount).

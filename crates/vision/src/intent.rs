@@ -9,6 +9,10 @@ use nalgebra::Vector3;
 use sinew_core::estimator::{EkfSettings, Estimator, PoseEkf, TargetState, UpdateOutcome};
 use sinew_core::KinematicModel;
 
+/// Frames after which a stream without a landmark-noise estimate is
+/// followed with the configured `pixel_noise` (one second at 30 Hz).
+pub const MAX_CALIBRATION_FRAMES: usize = 30;
+
 /// What one frame gave.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FrameResult {
@@ -34,6 +38,14 @@ pub struct IntentCounts {
     pub rejected: usize,
     /// Hands that gave no measurement (zero width, degenerate palm, camera pose unknown).
     pub unusable_hands: usize,
+    /// Hands measured with a depth standard deviation above `[vision]
+    /// max_depth_std` or `max_relative_depth_std` (heavy landmark noise,
+    /// or too far), not followed.
+    pub uncertain_hands: usize,
+    /// Hands measured before the landmark noise was estimated (the first
+    /// [`crate::noise::MIN_PAIRS`] frame pairs of a stream), with the
+    /// configured `pixel_noise`; nothing is followed until then.
+    pub calibrating_hands: usize,
 }
 
 /// Landmarks → filtered target, for one camera, with one estimator `E` per
@@ -49,6 +61,11 @@ pub struct IntentPipeline<E: Estimator + Clone = PoseEkf> {
     raw: Vec<Vector3<f64>>,
     outcomes: Vec<(u32, UpdateOutcome)>,
     noise: PixelNoiseEstimator,
+    /// The landmark noise has been estimated (or could not be, see
+    /// [`MAX_CALIBRATION_FRAMES`]).
+    calibrated: bool,
+    /// The latest frame with measured hands had none certain enough.
+    uncertain: bool,
 }
 
 impl IntentPipeline<PoseEkf> {
@@ -82,7 +99,20 @@ impl<E: Estimator + Clone> IntentPipeline<E> {
             raw: Vec::with_capacity(4),
             outcomes: Vec::with_capacity(4),
             noise: PixelNoiseEstimator::default(),
+            calibrated: false,
+            uncertain: false,
         }
+    }
+
+    /// The hand to follow: the tracker's followed track
+    /// ([`Tracker::followed`]), once the landmark noise is estimated and
+    /// unless the latest measured hands were all too uncertain
+    /// ([`VisionSettings::max_depth_std`]); `None`: hold.
+    pub fn followed(&self) -> Option<&crate::tracker::Track<E>> {
+        if !self.calibrated || self.uncertain {
+            return None;
+        }
+        self.tracker.followed()
     }
 
     /// The camera.
@@ -144,18 +174,31 @@ impl<E: Estimator + Clone> IntentPipeline<E> {
             self.camera.intrinsics.width,
             self.camera.intrinsics.height,
         );
+        // Until the landmark noise is known, no hand is followed (see
+        // `followed`): whether its measurement is certain enough cannot be
+        // told yet.
+        // (A stream that never shows one hand alone cannot be calibrated:
+        // after `MAX_CALIBRATION_FRAMES` the configured noise is used.)
+        let calibrated =
+            self.noise.sigma().is_some() || self.counts.frames > MAX_CALIBRATION_FRAMES;
         let vision = VisionSettings {
             pixel_noise: self.effective_pixel_noise(),
             ..self.vision
         };
         self.hands.clear();
         self.raw.clear();
+        let mut uncertain = 0;
         for h in &frame.hands {
             match (
                 pose,
                 palm_from_landmarks(h, &self.camera.intrinsics, &vision),
             ) {
+                (Some(_), Ok(obs)) if calibrated && !obs.certain_enough(&self.vision) => {
+                    self.counts.uncertain_hands += 1;
+                    uncertain += 1;
+                }
                 (Some(world_from_camera), Ok(obs)) => {
+                    self.counts.calibrating_hands += !calibrated as usize;
                     let m = to_world(&obs, &world_from_camera, frame.t);
                     self.raw.push(m.position);
                     self.hands.push(HandMeasurement {
@@ -167,6 +210,12 @@ impl<E: Estimator + Clone> IntentPipeline<E> {
                 _ => self.counts.unusable_hands += 1,
             }
         }
+        self.calibrated = calibrated;
+        // A frame whose every measured hand was too uncertain stops the
+        // following until a certain one arrives.
+        if uncertain > 0 || !self.hands.is_empty() {
+            self.uncertain = self.hands.is_empty();
+        }
         self.tracker
             .frame_at(frame.t, now, &self.hands, &mut self.outcomes);
         self.counts.rejected += self
@@ -174,7 +223,7 @@ impl<E: Estimator + Clone> IntentPipeline<E> {
             .iter()
             .filter(|(_, o)| matches!(o, UpdateOutcome::Rejected { .. }))
             .count();
-        let followed = self.tracker.followed();
+        let followed = self.followed();
         let (mut raw, mut rejected) = (None, false);
         // (The raw measurement of the hand being confirmed, too.)
         if let Some(tr) = self.tracker.leading() {

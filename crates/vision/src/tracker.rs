@@ -41,9 +41,37 @@ pub struct Track<E> {
     /// Filtered position right after the last accepted measurement [m,
     /// world] (the anchor of [`bounded_forecast`](Self::bounded_forecast)).
     pub anchor: Option<Vector3<f64>>,
+    /// The outcomes of the last [`RECENT`] measurements, newest in bit 0
+    /// (1: accepted), and how many of those bits are filled.
+    pub recent: (u16, u8),
 }
 
+/// Measurements over which a track's recent acceptance is counted.
+pub const RECENT: u8 = 8;
+/// A followed track must have accepted at least this many of its last
+/// [`RECENT`] measurements: a track that rejects most of what it is given
+/// no longer explains the hand (it was drawn off by outliers), and the
+/// robot holds until it is re-acquired. (With 30 % random outliers a
+/// healthy track falls below this in ~1 % of frames.)
+pub const MIN_RECENT_ACCEPTED: u32 = 3;
+
 impl<E: Estimator> Track<E> {
+    /// Whether the track explains its recent measurements: fewer than
+    /// [`RECENT`] seen, or at least [`MIN_RECENT_ACCEPTED`] of the last
+    /// [`RECENT`] accepted.
+    pub fn reliable(&self) -> bool {
+        let (bits, n) = self.recent;
+        n < RECENT || (bits & ((1u16 << RECENT) - 1)).count_ones() >= MIN_RECENT_ACCEPTED
+    }
+
+    fn note(&mut self, accepted: bool) {
+        let (bits, n) = self.recent;
+        self.recent = (
+            (bits << 1) | accepted as u16,
+            n.saturating_add(1).min(RECENT),
+        );
+    }
+
     /// The filter's forecast for time `t` with the runaway limits applied,
     /// `now` being the present time [s]:
     /// - the forecast moves at most `max_hand_speed` from the filter's
@@ -118,8 +146,10 @@ impl<E: Estimator> Track<E> {
 ///
 /// **The followed hand** (the planner's target) is the confirmed live track
 /// ([`Estimator::confirmed`]: not resting on a fresh, possibly outlying,
-/// first measurement) with the most accepted measurements; ties go to the
-/// higher mean detection score. Without a confirmed track there is none.
+/// first measurement) and reliable ([`Track::reliable`]: it accepted at
+/// least [`MIN_RECENT_ACCEPTED`] of its last [`RECENT`] measurements) with
+/// the most accepted measurements; ties go to the higher mean detection
+/// score. Without such a track there is none (the robot holds).
 /// So a hand that has been followed keeps being followed while it is seen,
 /// and a briefly appearing second hand does not steal the target.
 #[derive(Debug, Clone)]
@@ -197,6 +227,7 @@ impl<E: Estimator + Clone> Tracker<E> {
                         last_arrival: now,
                         mean_score: h.score,
                         anchor: None,
+                        recent: (0, 0),
                     });
                     self.next_id += 1;
                     self.tracks.len() - 1
@@ -218,6 +249,13 @@ impl<E: Estimator + Clone> Tracker<E> {
                     tr.mean_score += (h.score - tr.mean_score) / tr.accepted as f64;
                 }
                 UpdateOutcome::Rejected { .. } => tr.rejected += 1,
+                UpdateOutcome::Ignored => {}
+            }
+            match outcome {
+                UpdateOutcome::Accepted { .. } => tr.note(true),
+                UpdateOutcome::Rejected { .. } => tr.note(false),
+                // A (re)initialized filter starts a new history.
+                UpdateOutcome::Initialized => tr.recent = (1, 1),
                 UpdateOutcome::Ignored => {}
             }
             out.push((tr.id, outcome));
@@ -248,7 +286,7 @@ impl<E: Estimator + Clone> Tracker<E> {
         }
         self.tracks
             .iter()
-            .filter(|tr| tr.filter.confirmed())
+            .filter(|tr| tr.filter.confirmed() && tr.reliable())
             .max_by(|a, b| {
                 a.accepted
                     .cmp(&b.accepted)
@@ -317,6 +355,58 @@ mod tests {
         // A hand lost for longer than reinit_after is dropped.
         tr.frame(5.0, &[], &mut out);
         assert!(tr.tracks.is_empty());
+    }
+
+    /// A confirmed track that rejects most of its recent measurements (as
+    /// one drawn off by outliers does) is not followed until it accepts
+    /// again; a track that rejects an occasional outlier still is.
+    #[test]
+    fn a_track_that_rejects_most_of_its_measurements_is_not_followed() {
+        let s = EkfSettings::default();
+        let mut tr = Tracker::new(PoseEkf::new(s), 10.0, 4);
+        let cov = Matrix3::identity() * 1e-6;
+        let hand = |t: f64, p: Vector3<f64>| HandMeasurement {
+            measurement: TargetMeasurement {
+                t,
+                position: p,
+                position_cov: cov,
+                orientation: None,
+            },
+            right: true,
+            score: 0.9,
+        };
+        let a = Vector3::new(0.3, 0.0, 0.4);
+        let far = a + Vector3::new(0.0, 0.0, 0.2);
+        let mut out = Vec::new();
+        let mut k = 0;
+        let mut step = |tr: &mut Tracker<PoseEkf>, p: Vector3<f64>| {
+            tr.frame(k as f64 / 30.0, &[hand(k as f64 / 30.0, p)], &mut out);
+            k += 1;
+        };
+        for _ in 0..20 {
+            step(&mut tr, a);
+        }
+        assert!(tr.followed().is_some());
+        // One outlier in four: still followed.
+        for i in 0..16 {
+            step(&mut tr, if i % 4 == 3 { far } else { a });
+            assert!(tr.followed().is_some(), "outlier frame {i}");
+        }
+        // Six of eight rejected (the gate holds them off): no longer followed.
+        for i in 0..8 {
+            step(&mut tr, if i % 4 == 0 { a } else { far });
+        }
+        assert!(!tr.tracks[0].reliable());
+        assert!(
+            tr.followed().is_none(),
+            "an unreliable track is not followed"
+        );
+        // Accepting again makes it reliable.
+        for _ in 0..2 {
+            step(&mut tr, a);
+        }
+        assert!(tr.tracks[0].reliable());
+        assert!(tr.followed().is_some());
     }
 
     /// A fast hand that vanishes: its forecast does not run away (it
