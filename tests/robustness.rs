@@ -53,65 +53,59 @@ fn paper_with(name: &str, from: &str, to: &str) -> PathBuf {
 #[test]
 fn configs_out_of_range_are_rejected_by_check_and_simulate_alike() {
     let cases = [
-        // (name, from, to, key, line)
+        // (name, from, to, key); the error names the line of `from`
         (
             "duration_1e300",
             "duration = 4.0",
             "duration = 1e300",
             "`scenario[0].duration`",
-            106,
         ),
         (
             "duration_1e9",
             "duration = 4.0",
             "duration = 1e9",
             "`scenario[0].duration`",
-            106,
         ),
         (
             "rate_1e300",
             "control_rate = 30.0",
             "control_rate = 1e300",
             "`simulation.control_rate`",
-            69,
         ),
         (
             "rate_1e8",
             "control_rate = 30.0",
             "control_rate = 1e8",
             "`simulation.control_rate`",
-            69,
         ),
         (
             "steps",
             "duration = 4.0",
             "duration = 999999.0",
             "control steps",
-            106,
         ),
         (
             "stall_one_number",
             "latency = 0.03 ",
             "camera_stall = [1.0]\nlatency = 0.03 ",
             "`simulation.camera_stall`: must be [start, length]",
-            76,
         ),
         (
             "stall_negative",
             "latency = 0.03 ",
             "camera_stall = [-1.0, 2.0]\nlatency = 0.03 ",
             "start must be a time in [0, 1e6] s",
-            76,
         ),
         (
             "stall_huge",
             "latency = 0.03 ",
             "camera_stall = [1.0, 1e300]\nlatency = 0.03 ",
             "length must be a time in [0, 1e6] s",
-            76,
         ),
     ];
-    for (name, from, to, key, line) in cases {
+    let base = std::fs::read_to_string(Path::new(ROOT).join("examples/paper.toml")).unwrap();
+    for (name, from, to, key) in cases {
+        let line = 1 + base[..base.find(from).unwrap()].matches('\n').count();
         let f = paper_with(name, from, to);
         let path = f.to_str().unwrap();
         let at = format!("{name}.toml:{line}:");

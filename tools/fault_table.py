@@ -7,7 +7,10 @@ examples/paper.toml under one fault at a time, seed 1, every scenario.
 Rules checked (exit 1 when one fails):
   - 0 violations in every case;
   - while the robot tracks (a hand followed and measured within
-    `[vision] hold_after`), the tip is within 5 cm of the true palm;
+    `[vision] hold_after`, and not being approached after a hold), the tip
+    is within 5 cm of the true palm;
+  - an approach (the target closing the gap to a hand followed again at
+    `[vision] acquire_speed`) ends within 1.5 s;
   - while it holds (no hand confirmed, or none measured for `hold_after`),
     the tip moves less than 1 cm from where the hold began;
   - an unreachable target (a circle 1.5 m from the base, beyond the 0.6 m
@@ -108,6 +111,9 @@ def main():
                         verdict.append("no terminal-relaxed step")
                 elif track is not None and track > 5.0:
                     verdict.append(f"tracking error {track:.1f} cm > 5 cm")
+                acq = s.get("longest_acquire_s")
+                if acq is not None and acq > 1.5:
+                    verdict.append(f"an approach took {acq:.2f} s")
                 if hold is not None and hold >= 1.0 and not unreachable:
                     verdict.append(f"tip moved {hold:.2f} cm while holding")
                 mode = "tracks"
@@ -118,6 +124,7 @@ def main():
                 rows.append(
                     f"| {name} | {s['name']} | {mode} | {fmt(track)} | {fmt(true_max)} | "
                     f"{fmt((s.get('error_cm') or {}).get('max'))} | {s['hold_steps']} | {fmt(hold)} | "
+                    f"{s['acquire_steps']} / {fmt(acq)} | "
                     f"{s['relaxed_steps']} | {viol} | {'; '.join(verdict) or 'ok'} |"
                 )
                 if verdict:
@@ -125,8 +132,8 @@ def main():
     head = (
         f"| fault (seed {a.seed}) | scenario | robot | max err vs true palm while tracking [cm] | "
         "max err vs true palm, all steps [cm] | max err vs filtered [cm] | hold steps | "
-        "tip motion while holding [cm] | relaxed steps | violations | verdict |\n"
-        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"
+        "tip motion while holding [cm] | approach steps / longest [s] | relaxed steps | violations | verdict |\n"
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"
     )
     table = head + "\n" + "\n".join(rows)
     print(table)

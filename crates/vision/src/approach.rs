@@ -72,7 +72,7 @@ impl Approach {
         if self.armed {
             self.armed = false;
             let g = first - tip;
-            self.gap = if g.iter().all(|v| v.is_finite()) {
+            self.gap = if g.iter().all(|v| v.is_finite()) && g.norm() > CLOSED {
                 g
             } else {
                 Vector3::zeros()
@@ -84,7 +84,7 @@ impl Approach {
         let closes = self.speed.is_finite() && self.speed > 0.0;
         for (i, tg) in targets.iter_mut().enumerate() {
             let left = if closes {
-                shrink(&self.gap, self.speed * i as f64 * dt)
+                shrink(&self.gap, self.speed, i as f64 * dt)
             } else {
                 Vector3::zeros()
             };
@@ -92,7 +92,7 @@ impl Approach {
         }
         let approaching = self.active();
         self.gap = if closes && dt > 0.0 {
-            shrink(&self.gap, self.speed * dt)
+            shrink(&self.gap, self.speed, dt)
         } else {
             Vector3::zeros()
         };
@@ -100,13 +100,32 @@ impl Approach {
     }
 }
 
-/// `g` shortened by `by` ≥ 0 (zero once `by ≥ |g|`, or within 1 nm of it).
-fn shrink(g: &Vector3<f64>, by: f64) -> Vector3<f64> {
+/// The last part of an approach slows down with this time constant [s], so
+/// the target's speed relative to the hand goes to zero smoothly (a robot
+/// lags a target that stops approaching abruptly).
+pub const TAIL: f64 = 0.05;
+/// A gap shorter than this is closed [m].
+pub const CLOSED: f64 = 1e-3;
+
+/// The gap `g` after `tau` seconds of closing at `speed`: at `speed` while
+/// longer than `speed·TAIL`, then decaying with time constant [`TAIL`];
+/// zero once shorter than [`CLOSED`].
+fn shrink(g: &Vector3<f64>, speed: f64, tau: f64) -> Vector3<f64> {
     let n = g.norm();
-    if n <= by + 1e-9 || !(n > 0.0) {
+    if !(n > CLOSED) || !(speed > 0.0) || !speed.is_finite() {
+        return Vector3::zeros();
+    }
+    let knee = speed * TAIL;
+    let linear_time = (n - knee).max(0.0) / speed;
+    let left = if tau <= linear_time {
+        n - speed * tau
+    } else {
+        n.min(knee) * (-(tau - linear_time) / TAIL).exp()
+    };
+    if left < CLOSED {
         Vector3::zeros()
     } else {
-        g * ((n - by) / n)
+        g * (left / n)
     }
 }
 
@@ -119,7 +138,8 @@ mod tests {
         let dt = 0.1;
         let mut a = Approach::new(0.5);
         let tip = Vector3::zeros();
-        // The hand is 0.2 m away and still: 0.4 s to close at 0.5 m/s.
+        // The hand is 0.2 m away and still: 0.35 s at 0.5 m/s to the last
+        // 2.5 cm (0.5 m/s · TAIL), then 0.16 s of slowing down to 1 mm.
         let hand = Vector3::new(0.2, 0.0, 0.0);
         let mut ref_prev: Option<Vector3<f64>> = None;
         let mut approaching_steps = 0;
@@ -139,11 +159,11 @@ mod tests {
             if k == 0 {
                 assert_eq!(tg[0], tip, "the approach starts at the tip");
             }
-            if k >= 4 {
+            if k >= 6 {
                 assert_eq!(tg, [hand; 4], "step {k}: gap closed");
             }
         }
-        assert_eq!(approaching_steps, 4);
+        assert_eq!(approaching_steps, 6);
     }
 
     #[test]
@@ -164,7 +184,8 @@ mod tests {
                 assert!(step.norm() <= (0.3 + 0.3) * dt + 1e-12, "step {k}");
             }
             prev = Some(tg[0]);
-            if k as f64 * dt >= 0.1 / 0.3 + dt {
+            // 0.28 s at 0.3 m/s, then 0.14 s of slowing down.
+            if k as f64 * dt >= 0.45 {
                 assert!((tg[0] - hand).norm() < 1e-12, "step {k}: caught up");
             }
         }
@@ -174,9 +195,9 @@ mod tests {
     fn a_hold_rearms_the_approach() {
         let mut a = Approach::new(1.0);
         let tip = Vector3::zeros();
-        let mut tg = [Vector3::new(0.01, 0.0, 0.0); 2];
+        let mut tg = [Vector3::new(0.002, 0.0, 0.0); 2];
         assert!(a.shape(true, &tip, &mut tg, 0.1));
-        let mut tg = [Vector3::new(0.01, 0.0, 0.0); 2];
+        let mut tg = [Vector3::new(0.002, 0.0, 0.0); 2];
         assert!(!a.shape(true, &tip, &mut tg, 0.1), "closed within a step");
         // Hold: targets untouched.
         let mut tg = [Vector3::new(0.5, 0.0, 0.0); 2];
