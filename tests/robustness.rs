@@ -711,3 +711,45 @@ fn a_hand_measured_too_uncertainly_is_not_followed() {
         "{s}"
     );
 }
+
+/// 0.3 s latency with the tip camera: without the visibility cost the late
+/// target's overshoot turns the camera until the palm leaves the image
+/// (and the robot loses the hand); with `[simulation.weights] visibility`
+/// (paper.toml: 3.0) the palm centre stays in the image in every frame.
+#[test]
+fn the_visibility_cost_keeps_the_palm_in_the_tip_cameras_image() {
+    let run = |name: &str, visibility: &str| {
+        let base = std::fs::read_to_string(Path::new(ROOT).join("examples/paper.toml")).unwrap();
+        assert!(base.contains("visibility = 3.0"));
+        let edited = base
+            .replacen("latency = 0.03 ", "latency = 0.3 ", 1)
+            .replacen("visibility = 3.0", visibility, 1);
+        let f = tmp("configs").join(format!("{name}.toml"));
+        std::fs::write(&f, edited).unwrap();
+        let o = sinew(&[
+            "simulate",
+            f.to_str().unwrap(),
+            "--scenario",
+            "eight-direction",
+            "--duration-scale",
+            "0.5",
+            "--json",
+        ]);
+        assert!(o.status.success(), "{}", text(&o.stderr));
+        let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        v["scenarios"][0].clone()
+    };
+    let off = run("vis_off", "visibility = 0.0");
+    assert!(
+        off["palm_outside_image_frames"].as_u64().unwrap() > 0,
+        "{off}"
+    );
+    let on = run("vis_on", "visibility = 3.0");
+    assert_eq!(on["palm_outside_image_frames"], 0, "{on}");
+    assert_eq!(on["out_of_view_frames"], 0, "{on}");
+    assert!(
+        on["tracking_true_error_cm"]["max"].as_f64().unwrap() < 5.0,
+        "{on}"
+    );
+    assert_eq!(on["violations"], 0);
+}

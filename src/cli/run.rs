@@ -523,6 +523,7 @@ pub fn run(a: &RunArgs) -> CliResult {
         terminal_tolerance: sim.terminal_tolerance,
         target_offset: axis * hw.safety.standoff,
         time_offset: 0.0,
+        look: None,
     };
     let mut pipeline = IntentPipeline::new(camera, cfg.vision, cfg.estimator);
     let mut acc = Accumulator::default();

@@ -182,6 +182,9 @@ pub struct SimWeights {
     pub lambda_align: f64,
     /// λ2.
     pub lambda_vel: f64,
+    /// Weight of the visibility cost for a tip camera (0: off): the camera
+    /// is kept facing the palm ([`sinew_core::terms::Visibility`]).
+    pub visibility: f64,
 }
 
 /// The `[simulation]` section.
@@ -236,6 +239,7 @@ impl Default for SimulationConfig {
                 vel: 1.0,
                 lambda_align: 1e3,
                 lambda_vel: 0.1,
+                visibility: 0.0,
             },
             terminal_tolerance: 0.01,
         }
@@ -271,6 +275,7 @@ pub(crate) struct RawSimWeights {
     vel: Option<f64>,
     lambda_align: Option<f64>,
     lambda_vel: Option<f64>,
+    visibility: Option<f64>,
 }
 
 #[derive(Deserialize)]
@@ -444,6 +449,7 @@ pub(crate) fn simulation(
             s.weights.lambda_align,
         )?;
         s.weights.lambda_vel = nonneg(w.lambda_vel, "weights.lambda_vel", s.weights.lambda_vel)?;
+        s.weights.visibility = nonneg(w.visibility, "weights.visibility", s.weights.visibility)?;
     }
     Ok(s)
 }

@@ -17,8 +17,8 @@ use sinew_io::landmarks::Frame;
 use sinew_io::ports::{CommandSink, FrameSource};
 use sinew_models::Robot;
 use sinew_sim::{
-    run_loop_observed, scenario_camera, simulation_planner, Accumulator, GroundTruth, LoopObserver,
-    LoopSettings, ScenarioResult, StepView,
+    run_loop_observed, scenario_camera, simulation_planner_for, Accumulator, GroundTruth,
+    LoopObserver, LoopSettings, ScenarioResult, StepView,
 };
 use sinew_vision::intent::IntentPipeline;
 use std::path::Path;
@@ -224,6 +224,7 @@ fn settings(r: &RunRecord) -> LoopSettings {
         terminal_tolerance: r.terminal_tolerance,
         target_offset: Vector3::from(r.target_offset),
         time_offset: r.time_offset,
+        look: None,
     }
 }
 
@@ -261,7 +262,7 @@ pub fn replay(
             })?,
         };
         observer.scenario(name);
-        let mut planner = simulation_planner(&cfg, &solver)?;
+        let (mut planner, look) = simulation_planner_for(&cfg, &solver, Some(&camera))?;
         let mut acc = Accumulator::default();
         for run in rec.runs.iter().filter(|r| r.scenario == name) {
             let steps: Vec<&StepRecord> = rec.run_steps(run.run).collect();
@@ -298,7 +299,10 @@ pub fn replay(
             let has_truth = simulated || truth.truth.iter().any(|t| t.is_some());
             let truth_ref: Option<&dyn GroundTruth> = has_truth.then_some(&truth);
             run_loop_observed(
-                &settings(run),
+                &LoopSettings {
+                    look: look.clone(),
+                    ..settings(run)
+                },
                 &mut planner,
                 &mut pipeline,
                 &mut source,

@@ -14,6 +14,7 @@ use sinew_core::estimator::Estimator;
 use sinew_core::estimator::TargetState;
 use sinew_core::planner::{PlanReport, PlanStatus, Planner};
 use sinew_core::qp::QpSolver;
+use sinew_core::terms::LookOffset;
 use sinew_core::window::Window;
 use sinew_core::KinematicModel;
 use sinew_io::landmarks::Frame;
@@ -51,6 +52,10 @@ pub struct LoopSettings {
     pub target_offset: Vector3<f64>,
     /// Time of this run's first step in the combined log [s].
     pub time_offset: f64,
+    /// The planner's visibility term, if it has one: set to `target_offset`
+    /// at the start of the run, so the camera faces the palm, not the
+    /// tip's target.
+    pub look: Option<LookOffset>,
 }
 
 /// One logged control step.
@@ -576,6 +581,9 @@ pub fn run_loop_with<M, S, E>(
     let rejected_before = pipeline.counts.rejected;
     let uncertain_before = pipeline.counts.uncertain_hands;
     observer.run_started(settings, &q_prev, steps);
+    if let Some(look) = &settings.look {
+        look.set(settings.target_offset);
+    }
     let mut steps_run = 0;
     let mut acquire_run = 0usize;
     let mut approach = Approach::new(pipeline.vision().forecast.acquire_speed);

@@ -30,5 +30,5 @@ pub use closed_loop::{
 };
 pub use scenarios::{
     noise_seed, run, run_observed, run_with, run_with_sink, scenario_camera, simulation_planner,
-    SimError,
+    simulation_planner_for, SimError,
 };

@@ -13,6 +13,7 @@ use crate::synth::SyntheticCamera;
 use nalgebra::{Isometry3, UnitQuaternion, Vector3};
 use sinew_core::planner::{Planner, PlannerSettings, WarmStart};
 use sinew_core::qp::QpSolver;
+use sinew_core::terms::{LookOffset, Visibility};
 use sinew_core::window::{Weights, Window};
 use sinew_core::KinematicModel;
 use sinew_io::config::Config;
@@ -136,13 +137,25 @@ pub fn scenario_camera(cfg: &Config, sc: &Scenario) -> Result<CameraConfig, SimE
     })
 }
 
+/// The planner a simulation runs: the configuration's robot and any backend.
+pub type SimPlanner = Planner<Robot, Box<dyn QpSolver>>;
+
 /// The simulation's planner: the configuration's robot, the backend named
 /// `solver`, `[simulation]` horizon, weights and RTI setting, shifted warm
 /// start, no wall-clock budget (a simulation is deterministic for a seed).
-pub fn simulation_planner(
+pub fn simulation_planner(cfg: &Config, solver: &str) -> Result<SimPlanner, SimError> {
+    Ok(simulation_planner_for(cfg, solver, None)?.0)
+}
+
+/// [`simulation_planner`] for a scenario's `camera`: with `[simulation.weights]
+/// visibility` > 0 and a tip-mounted camera, the planner also keeps the
+/// camera facing the palm ([`Visibility`]); the returned handle is the
+/// offset palm − target the loop sets ([`LoopSettings::look`]).
+pub fn simulation_planner_for(
     cfg: &Config,
     solver: &str,
-) -> Result<Planner<Robot, Box<dyn QpSolver>>, SimError> {
+    camera: Option<&CameraConfig>,
+) -> Result<(SimPlanner, Option<LookOffset>), SimError> {
     let sim = &cfg.simulation;
     let backend: Box<dyn QpSolver> = sinew_solvers::by_name(solver).ok_or_else(|| {
         SimError::Config(format!(
@@ -152,13 +165,21 @@ pub fn simulation_planner(
     })?;
     let mut settings = PlannerSettings::default().with_warm_start(WarmStart::Shift);
     settings.rti_iterations = sim.rti_iterations;
-    Ok(Planner::paper(
-        cfg.robot.clone(),
-        backend,
-        sim.horizon,
-        settings,
-        &weights(cfg.robot.dof(), sim),
-    )?)
+    let terms = sinew_core::terms::paper(&cfg.robot, &weights(cfg.robot.dof(), sim))
+        .map_err(sinew_core::planner::PlannerError::from)?;
+    let mut builder = Planner::builder(cfg.robot.clone(), backend)
+        .horizon(sim.horizon)
+        .settings(settings)
+        .terms(terms);
+    let mut look = None;
+    if let Some(cam) = camera.filter(|c| c.mount == CameraMount::Tip) {
+        let offset = LookOffset::default();
+        if let Some(v) = Visibility::new(sim.weights.visibility, cam.pose, offset.clone()) {
+            builder = builder.cost(Box::new(v));
+            look = Some(offset);
+        }
+    }
+    Ok((builder.build()?, look))
 }
 
 /// Start pose, camera and palm path of one run (`direction` for `Depth`).
@@ -340,7 +361,8 @@ pub fn run_with(
     let total = runs * steps_per_run;
     // (No wall-clock budget here: a simulation is deterministic for a seed;
     // deadline misses are counted instead. A live loop sets one.)
-    let mut planner = simulation_planner(cfg, solver)?;
+    let (mut planner, look) =
+        simulation_planner_for(cfg, solver, Some(&scenario_camera(cfg, sc)?))?;
     let plant_model = cfg.robot.scaled(sim.model_mismatch);
     let mut acc = match sink {
         Some(s) => Accumulator::with_sink(s),
@@ -376,6 +398,7 @@ pub fn run_with(
             terminal_tolerance: sim.terminal_tolerance,
             target_offset: s.axis * s.standoff,
             time_offset: run_index as f64 * steps_per_run as f64 * dt,
+            look: look.clone(),
         };
         run_loop_observed(
             &settings,

@@ -126,6 +126,7 @@ fn the_loop_runs_with_parts_defined_by_the_caller() {
         terminal_tolerance: 0.03,
         target_offset: Vector3::zeros(),
         time_offset: 0.0,
+        look: None,
     };
     let mut acc = Accumulator::default();
     let steps = 90;

@@ -18,6 +18,7 @@ mod rate;
 mod stencil;
 mod terminal;
 mod travel;
+mod visibility;
 
 pub use alignment::Alignment;
 pub use curvature::CurvatureLimit;
@@ -26,6 +27,7 @@ pub use rate::RateLimit;
 pub use stencil::Stencil;
 pub use terminal::Terminal;
 pub use travel::TravelLimit;
+pub use visibility::{LookOffset, Visibility};
 
 /// A least-squares cost term.
 pub trait CostTerm<M: KinematicModel + ?Sized> {

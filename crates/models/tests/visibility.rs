@@ -1,0 +1,166 @@
+//! The visibility cost on the paper's robot: its gradient against central
+//! differences of its value, its Gauss-Newton Hessian positive
+//! semidefinite, and its value zero exactly when the camera faces the point.
+
+use nalgebra::{Isometry3, Vector3};
+use proptest::prelude::*;
+use sinew_core::terms::{CostTerm, LookOffset, Visibility};
+use sinew_core::window::{Eval, Layout, Window};
+use sinew_core::{Jacobian6, KinematicModel};
+use sinew_models::{evenly_spaced, Convention, RobotSpec, SegmentSpec, TendonPccRobot};
+use std::f64::consts::FRAC_PI_4;
+
+fn paper() -> TendonPccRobot {
+    let seg = SegmentSpec {
+        length: 0.2,
+        tendons: evenly_spaced(4, 0.012, FRAC_PI_4),
+        kappa_max: 7.5,
+        tendon_travel: 0.04,
+        max_bending_rate: 1.5,
+    };
+    TendonPccRobot::new(RobotSpec {
+        segments: vec![seg.clone(), seg.clone(), seg],
+        base: Isometry3::identity(),
+        convention: Convention::TorsionFree,
+    })
+    .unwrap()
+}
+
+struct Setup {
+    robot: TendonPccRobot,
+    layout: Layout,
+    window: Window,
+}
+
+impl Setup {
+    fn new(horizon: usize, target: Vector3<f64>) -> Self {
+        let robot = paper();
+        let n = robot.dof();
+        Setup {
+            layout: Layout { n, horizon },
+            window: Window {
+                dt: 1.0 / 30.0,
+                q_prev: vec![0.0; n],
+                q_current: vec![0.0; n],
+                targets: (0..=horizon)
+                    .map(|i| target + Vector3::new(0.0, 0.01 * i as f64, 0.0))
+                    .collect(),
+                terminal_tolerance: 0.03,
+            },
+            robot,
+        }
+    }
+
+    /// Value, gradient and Gauss-Newton Hessian entries of `term` at `traj`.
+    fn eval(&self, term: &mut Visibility, traj: &[f64]) -> (f64, Vec<f64>, Vec<f64>) {
+        let l = self.layout;
+        let mut tips = Vec::new();
+        let mut jacs = Vec::new();
+        for i in 0..=l.horizon {
+            let s = l.store(i as isize);
+            let mut j = Jacobian6::zeros(l.n);
+            let p = self
+                .robot
+                .tip_pose_jacobian(&traj[s..s + l.n], &mut j)
+                .unwrap();
+            tips.push(p.translation.vector);
+            jacs.push(j);
+        }
+        let e = Eval {
+            model: &self.robot,
+            layout: l,
+            window: &self.window,
+            traj,
+            slack: 0.0,
+            tips: &tips,
+            jacs: &jacs,
+            tip_hessians: &[],
+        };
+        let mut pattern = Vec::new();
+        CostTerm::<TendonPccRobot>::hessian_pattern(term, &l, &mut pattern);
+        let mut grad = vec![0.0; l.nvar()];
+        let mut hess = vec![f64::NAN; pattern.len()];
+        let v = term.value(&e);
+        term.linearize(&e, &mut grad, &mut hess);
+        assert!(
+            hess.iter().all(|h| h.is_finite()),
+            "unwritten Hessian entry"
+        );
+        (v, grad, hess)
+    }
+}
+
+fn camera() -> Isometry3<f64> {
+    Isometry3::translation(0.0, 0.0, 0.01)
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(64))]
+    /// ∂J/∂q against central differences (h = 1e-6): relative 1e-6.
+    #[test]
+    fn the_gradient_matches_finite_differences(
+        q in proptest::collection::vec(-4.0f64..4.0, 6),
+        dq in proptest::collection::vec(-0.5f64..0.5, 6),
+        tx in -0.3f64..0.3, ty in -0.3f64..0.3,
+    ) {
+        let s = Setup::new(3, Vector3::new(tx, ty, 0.9));
+        let off = LookOffset::default();
+        off.set(Vector3::new(0.02, -0.01, 0.05));
+        let mut term = Visibility::new(2.0, camera(), off).unwrap();
+        let l = s.layout;
+        let mut traj = vec![0.0; l.traj_len()];
+        for i in -1..=l.horizon as isize {
+            let st = l.store(i);
+            for c in 0..l.n {
+                traj[st + c] = q[c] + 0.1 * i as f64 * dq[c];
+            }
+        }
+        let (_, grad, hess) = s.eval(&mut term, &traj);
+        let h = 1e-6;
+        for j in 1..=l.horizon as isize {
+            for c in 0..l.n {
+                let st = l.store(j) + c;
+                let (mut xp, mut xm) = (traj.clone(), traj.clone());
+                xp[st] += h;
+                xm[st] -= h;
+                let fd = (s.eval(&mut term, &xp).0 - s.eval(&mut term, &xm).0) / (2.0 * h);
+                let g = grad[l.var(j, c).unwrap()];
+                prop_assert!((fd - g).abs() < 1e-6 * (1.0 + fd.abs()), "node {j} coord {c}: {g} vs fd {fd}");
+            }
+        }
+        // Each node block is a Gram matrix: its diagonal is ≥ 0.
+        let mut k = 0;
+        for _ in 1..=l.horizon {
+            for b in 0..l.n {
+                for a in 0..=b {
+                    if a == b {
+                        prop_assert!(hess[k] >= 0.0);
+                    }
+                    k += 1;
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn the_cost_is_zero_when_the_camera_faces_the_point_and_grows_with_the_angle() {
+    // Straight robot: the tip (and camera) at (0, 0, 0.61) looking along +z.
+    let s = Setup::new(1, Vector3::new(0.0, 0.0, 0.9));
+    let l = s.layout;
+    let traj = vec![0.0; l.traj_len()];
+    let mut term = Visibility::new(1.0, camera(), LookOffset::default()).unwrap();
+    let (v, _, _) = s.eval(&mut term, &traj);
+    // Node 1's point is 1 cm off the axis at 0.29 m: 2(1 − cos α).
+    let alpha = (0.01f64 / 0.29).atan();
+    assert!((v - 2.0 * (1.0 - alpha.cos())).abs() < 1e-12, "{v}");
+    let off = LookOffset::default();
+    off.set(Vector3::new(0.0, -0.01, 0.0));
+    let mut term = Visibility::new(1.0, camera(), off).unwrap();
+    assert!(s.eval(&mut term, &traj).0 < 1e-20, "facing the point");
+    // Behind the camera is the worst: 2(1 − cos π) = 4.
+    let s = Setup::new(1, Vector3::new(0.0, 0.0, 0.2));
+    assert!((s.eval(&mut term, &traj).0 - 4.0).abs() < 1e-9);
+    assert!(Visibility::new(0.0, camera(), LookOffset::default()).is_none());
+    assert!(Visibility::new(f64::NAN, camera(), LookOffset::default()).is_none());
+}
