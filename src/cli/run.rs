@@ -13,6 +13,7 @@ use nalgebra::Vector3;
 use serde_json::json;
 use sinew::core::planner::{PlanStatus, Planner, PlannerSettings, WarmStart};
 use sinew::core::qp::QpSolver;
+use sinew::core::terms::{LookOffset, Visibility};
 use sinew::core::window::Weights;
 use sinew::core::KinematicModel;
 use sinew::hardware::driver::{BusError, TendonDriver};
@@ -25,7 +26,7 @@ use sinew::io::ports::CommandSink;
 use sinew::models::Robot;
 use sinew::sim::metrics::LogHistogram;
 use sinew::sim::{run_loop_with, Accumulator, LoopHooks, LoopSettings, NoObserver, StepLog};
-use sinew::vision::camera::camera_pose;
+use sinew::vision::camera::{camera_pose, CameraMount};
 use sinew::vision::intent::IntentPipeline;
 use std::cell::Cell;
 use std::io::Write;
@@ -429,14 +430,22 @@ pub fn run(a: &RunArgs) -> CliResult {
         // rest of the step, so a time-capped plan is still on time.
         .with_time_budget(Duration::from_secs_f64(0.6 * sim.deadline));
     settings.rti_iterations = sim.rti_iterations;
-    let mut planner = Planner::paper(
-        robot.clone(),
-        backend,
-        sim.horizon,
-        settings,
-        &weights(n, sim),
-    )
-    .map_err(|e| format!("planner: {e}"))?;
+    let terms = sinew::core::terms::paper(&robot, &weights(n, sim))
+        .map_err(|e| format!("planner: {e}"))?;
+    let mut builder = Planner::builder(robot.clone(), backend)
+        .horizon(sim.horizon)
+        .settings(settings)
+        .terms(terms);
+    // A tip camera is kept facing the hand with `[simulation.weights] visibility`.
+    let mut look = None;
+    if camera.mount == CameraMount::Tip {
+        let offset = LookOffset::default();
+        if let Some(v) = Visibility::new(sim.weights.visibility, camera.pose, offset.clone()) {
+            builder = builder.cost(Box::new(v));
+            look = Some(offset);
+        }
+    }
+    let mut planner = builder.build().map_err(|e| format!("planner: {e}"))?;
     let straight = vec![0.0; n];
     let axis = camera_pose(&camera, &robot, &straight)
         .map(|w| w.rotation * Vector3::z())
@@ -523,7 +532,7 @@ pub fn run(a: &RunArgs) -> CliResult {
         terminal_tolerance: sim.terminal_tolerance,
         target_offset: axis * hw.safety.standoff,
         time_offset: 0.0,
-        look: None,
+        look,
     };
     let mut pipeline = IntentPipeline::new(camera, cfg.vision, cfg.estimator);
     let mut acc = Accumulator::default();
