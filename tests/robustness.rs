@@ -753,3 +753,24 @@ fn the_visibility_cost_keeps_the_palm_in_the_tip_cameras_image() {
     );
     assert_eq!(on["violations"], 0);
 }
+
+/// `examples/fast.toml`'s fast tip-camera scenario: with its visibility
+/// cost the palm centre never leaves the image (without it, 14 frames in
+/// this quarter-length run; 504 in the full one).
+#[test]
+fn the_fast_tip_camera_scenario_keeps_the_palm_in_view() {
+    let o = sinew(&[
+        "simulate",
+        &format!("{ROOT}/examples/fast.toml"),
+        "--scenario",
+        "eight-direction-fast",
+        "--duration-scale",
+        "0.25",
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let s = &v["scenarios"][0];
+    assert_eq!(s["palm_outside_image_frames"], 0, "{s}");
+    assert_eq!(s["violations"], 0, "{s}");
+}

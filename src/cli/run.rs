@@ -430,8 +430,8 @@ pub fn run(a: &RunArgs) -> CliResult {
         // rest of the step, so a time-capped plan is still on time.
         .with_time_budget(Duration::from_secs_f64(0.6 * sim.deadline));
     settings.rti_iterations = sim.rti_iterations;
-    let terms = sinew::core::terms::paper(&robot, &weights(n, sim))
-        .map_err(|e| format!("planner: {e}"))?;
+    let terms =
+        sinew::core::terms::paper(&robot, &weights(n, sim)).map_err(|e| format!("planner: {e}"))?;
     let mut builder = Planner::builder(robot.clone(), backend)
         .horizon(sim.horizon)
         .settings(settings)
