@@ -11,10 +11,8 @@ use super::hardware::{check_motors, load_hw, open};
 use super::CliResult;
 use nalgebra::Vector3;
 use serde_json::json;
-use sinew::core::planner::{PlanStatus, Planner, PlannerSettings, WarmStart};
+use sinew::core::planner::{PlanStatus, PlannerSettings, WarmStart};
 use sinew::core::qp::QpSolver;
-use sinew::core::terms::{LookOffset, Visibility};
-use sinew::core::window::Weights;
 use sinew::core::KinematicModel;
 use sinew::hardware::driver::{BusError, TendonDriver};
 use sinew::hardware::dxl::DynamixelDriver;
@@ -26,7 +24,7 @@ use sinew::io::ports::CommandSink;
 use sinew::models::Robot;
 use sinew::sim::metrics::LogHistogram;
 use sinew::sim::{run_loop_with, Accumulator, LoopHooks, LoopSettings, NoObserver, StepLog};
-use sinew::vision::camera::{camera_pose, CameraMount};
+use sinew::vision::camera::camera_pose;
 use sinew::vision::intent::IntentPipeline;
 use std::cell::Cell;
 use std::io::Write;
@@ -76,11 +74,6 @@ pub struct RunArgs {
     /// `planner@T+D` (the planner fails from T for D seconds).
     #[arg(long)]
     pub fault: Vec<String>,
-}
-
-fn weights(n: usize, sim: &sinew::io::scenario::SimulationConfig) -> Weights {
-    let w = &sim.weights;
-    Weights::uniform(n, w.accel, w.align, w.vel, w.lambda_align, w.lambda_vel)
 }
 
 /// A planner-failure window `planner@T+D` [s].
@@ -430,22 +423,10 @@ pub fn run(a: &RunArgs) -> CliResult {
         // rest of the step, so a time-capped plan is still on time.
         .with_time_budget(Duration::from_secs_f64(0.6 * sim.deadline));
     settings.rti_iterations = sim.rti_iterations;
-    let terms =
-        sinew::core::terms::paper(&robot, &weights(n, sim)).map_err(|e| format!("planner: {e}"))?;
-    let mut builder = Planner::builder(robot.clone(), backend)
-        .horizon(sim.horizon)
-        .settings(settings)
-        .terms(terms);
     // A tip camera is kept facing the hand with `[simulation.weights] visibility`.
-    let mut look = None;
-    if camera.mount == CameraMount::Tip {
-        let offset = LookOffset::default();
-        if let Some(v) = Visibility::new(sim.weights.visibility, camera.pose, offset.clone()) {
-            builder = builder.cost(Box::new(v));
-            look = Some(offset);
-        }
-    }
-    let mut planner = builder.build().map_err(|e| format!("planner: {e}"))?;
+    let (mut planner, look) =
+        sinew::sim::configured_planner(&robot, backend, sim, settings, Some(&camera))
+            .map_err(|e| e.to_string())?;
     let straight = vec![0.0; n];
     let axis = camera_pose(&camera, &robot, &straight)
         .map(|w| w.rotation * Vector3::z())

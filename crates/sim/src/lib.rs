@@ -29,6 +29,6 @@ pub use closed_loop::{
     LoopSettings, NoObserver, ScenarioResult, StatusCounts, StepLog, StepSink, StepView,
 };
 pub use scenarios::{
-    noise_seed, run, run_observed, run_with, run_with_sink, scenario_camera, simulation_planner,
-    simulation_planner_for, SimError,
+    configured_planner, noise_seed, run, run_observed, run_with, run_with_sink, scenario_camera,
+    simulation_planner, simulation_planner_for, SimError,
 };

@@ -165,9 +165,24 @@ pub fn simulation_planner_for(
     })?;
     let mut settings = PlannerSettings::default().with_warm_start(WarmStart::Shift);
     settings.rti_iterations = sim.rti_iterations;
-    let terms = sinew_core::terms::paper(&cfg.robot, &weights(cfg.robot.dof(), sim))
+    configured_planner(&cfg.robot, backend, sim, settings, camera)
+}
+
+/// The planner `[simulation]` describes for `robot` on `backend` with
+/// `settings`: the paper's terms with its weights and horizon, plus, for a
+/// tip-mounted `camera` and `weights.visibility` > 0, the [`Visibility`]
+/// cost and the handle of its offset palm − target
+/// ([`LoopSettings::look`]). Shared by `simulate`, replay and `sinew run`.
+pub fn configured_planner(
+    robot: &Robot,
+    backend: Box<dyn QpSolver>,
+    sim: &SimulationConfig,
+    settings: PlannerSettings,
+    camera: Option<&CameraConfig>,
+) -> Result<(SimPlanner, Option<LookOffset>), SimError> {
+    let terms = sinew_core::terms::paper(robot, &weights(robot.dof(), sim))
         .map_err(sinew_core::planner::PlannerError::from)?;
-    let mut builder = Planner::builder(cfg.robot.clone(), backend)
+    let mut builder = Planner::builder(robot.clone(), backend)
         .horizon(sim.horizon)
         .settings(settings)
         .terms(terms);
