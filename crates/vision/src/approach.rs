@@ -81,22 +81,17 @@ impl Approach {
         if !self.active() {
             return false;
         }
-        let closes = self.speed.is_finite() && self.speed > 0.0;
+        // (`shrink` closes every gap at once for a non-positive or
+        // non-finite speed.)
         for (i, tg) in targets.iter_mut().enumerate() {
-            let left = if closes {
-                shrink(&self.gap, self.speed, i as f64 * dt)
-            } else {
-                Vector3::zeros()
-            };
-            *tg -= left;
+            *tg -= shrink(&self.gap, self.speed, i as f64 * dt);
         }
-        let approaching = self.active();
-        self.gap = if closes && dt > 0.0 {
+        self.gap = if dt > 0.0 {
             shrink(&self.gap, self.speed, dt)
         } else {
             Vector3::zeros()
         };
-        approaching
+        true
     }
 }
 

@@ -179,10 +179,11 @@ impl<E: Estimator + Clone> IntentPipeline<E> {
         // told yet.
         // (A stream that never shows one hand alone cannot be calibrated:
         // after `MAX_CALIBRATION_FRAMES` the configured noise is used.)
-        let calibrated =
-            self.noise.sigma().is_some() || self.counts.frames > MAX_CALIBRATION_FRAMES;
+        // (One median of the noise buffer per frame.)
+        let sigma = self.noise.sigma();
+        let calibrated = sigma.is_some() || self.counts.frames > MAX_CALIBRATION_FRAMES;
         let vision = VisionSettings {
-            pixel_noise: self.effective_pixel_noise(),
+            pixel_noise: self.vision.pixel_noise.max(sigma.unwrap_or(0.0)),
             ..self.vision
         };
         self.hands.clear();
