@@ -39,12 +39,38 @@ fn assert_error(name: &str, o: &Output, fragments: &[&str]) {
     }
 }
 
-fn paper_with(name: &str, from: &str, to: &str) -> PathBuf {
-    let base = std::fs::read_to_string(Path::new(ROOT).join("examples/paper.toml")).unwrap();
-    assert!(base.contains(from), "{from:?}");
+/// `examples/paper.toml` with each `(from, to)` replaced once, written as
+/// `NAME.toml` in the configs folder.
+fn paper_edited(name: &str, edits: &[(&str, &str)]) -> PathBuf {
+    let mut text = std::fs::read_to_string(Path::new(ROOT).join("examples/paper.toml")).unwrap();
+    for (from, to) in edits {
+        assert!(text.contains(from), "{from:?}");
+        text = text.replacen(from, to, 1);
+    }
     let f = tmp("configs").join(format!("{name}.toml"));
-    std::fs::write(&f, base.replacen(from, to, 1)).unwrap();
+    std::fs::write(&f, text).unwrap();
     f
+}
+
+fn paper_with(name: &str, from: &str, to: &str) -> PathBuf {
+    paper_edited(name, &[(from, to)])
+}
+
+/// `sinew simulate CONFIG --scenario SCENARIO --duration-scale SCALE
+/// --json`, which must succeed: that scenario's JSON.
+fn simulate_scenario(config: &str, scenario: &str, scale: &str) -> serde_json::Value {
+    let o = sinew(&[
+        "simulate",
+        config,
+        "--scenario",
+        scenario,
+        "--duration-scale",
+        scale,
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    v["scenarios"][0].clone()
 }
 
 /// Panics and aborts of the configs family: out-of-range durations and
@@ -562,18 +588,7 @@ fn simulate_without_any_detection_reports_no_target_not_zero_error() {
         "drop_probability = 0.02",
         "drop_probability = 1.0",
     );
-    let o = sinew(&[
-        "simulate",
-        f.to_str().unwrap(),
-        "--scenario",
-        "circle-yz",
-        "--duration-scale",
-        "0.25",
-        "--json",
-    ]);
-    assert!(o.status.success(), "{}", text(&o.stderr));
-    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
-    let s = &v["scenarios"][0];
+    let s = &simulate_scenario(f.to_str().unwrap(), "circle-yz", "0.25");
     assert!(s["error_cm"].is_null(), "{s}");
     let steps = s["steps"].as_u64().unwrap();
     let without = s["steps_without_target"].as_u64().unwrap();
@@ -597,16 +612,7 @@ fn a_stalled_camera_holds_still_and_is_counted() {
         "latency = 0.03 ",
         "camera_stall = [2.0, 2.0]\nlatency = 0.03 ",
     );
-    let o = sinew(&[
-        "simulate",
-        f.to_str().unwrap(),
-        "--scenario",
-        "circle-xy",
-        "--json",
-    ]);
-    assert!(o.status.success(), "{}", text(&o.stderr));
-    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
-    let s = &v["scenarios"][0];
+    let s = &simulate_scenario(f.to_str().unwrap(), "circle-xy", "1");
     let hold = s["hold_steps"].as_u64().unwrap();
     // 2 s at 30 Hz less the 0.3 s `hold_after`, plus the frames that confirm
     // the hand again (`confirm_after`, 6) (± a frame of latency).
@@ -657,15 +663,8 @@ fn a_stalled_camera_holds_still_and_is_counted() {
     assert!(fastest < 0.65, "the tip moved at {fastest} m/s");
     std::fs::remove_dir_all(&csv_dir).ok();
     // Without the stall: no hold.
-    let o = sinew(&[
-        "simulate",
-        &format!("{ROOT}/examples/paper.toml"),
-        "--scenario",
-        "circle-xy",
-        "--json",
-    ]);
-    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
-    assert_eq!(v["scenarios"][0]["hold_steps"], 0, "{v}");
+    let s = simulate_scenario(&format!("{ROOT}/examples/paper.toml"), "circle-xy", "1");
+    assert_eq!(s["hold_steps"], 0, "{s}");
 }
 
 /// 20 px landmark noise (ten times the configured 2 px): the online noise
@@ -675,18 +674,7 @@ fn a_stalled_camera_holds_still_and_is_counted() {
 #[test]
 fn a_hand_measured_too_uncertainly_is_not_followed() {
     let f = paper_with("px20", "pixel_noise = 2.0", "pixel_noise = 20.0");
-    let o = sinew(&[
-        "simulate",
-        f.to_str().unwrap(),
-        "--scenario",
-        "circle-xy",
-        "--duration-scale",
-        "0.5",
-        "--json",
-    ]);
-    assert!(o.status.success(), "{}", text(&o.stderr));
-    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
-    let s = &v["scenarios"][0];
+    let s = &simulate_scenario(f.to_str().unwrap(), "circle-xy", "0.5");
     assert!(s["uncertain_hands"].as_u64().unwrap() > 100, "{s}");
     assert!(s["tracking_true_error_cm"].is_null(), "{s}");
     assert_eq!(s["hold_steps"], s["steps_without_target"], "{s}");
@@ -694,17 +682,7 @@ fn a_hand_measured_too_uncertainly_is_not_followed() {
     assert_eq!(s["violations"], 0);
     // At 4 px the same hand is followed (σ 4 %).
     let f = paper_with("px4", "pixel_noise = 2.0", "pixel_noise = 4.0");
-    let o = sinew(&[
-        "simulate",
-        f.to_str().unwrap(),
-        "--scenario",
-        "circle-xy",
-        "--duration-scale",
-        "0.5",
-        "--json",
-    ]);
-    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
-    let s = &v["scenarios"][0];
+    let s = &simulate_scenario(f.to_str().unwrap(), "circle-xy", "0.5");
     assert_eq!(s["uncertain_hands"], 0, "{s}");
     assert!(
         s["tracking_true_error_cm"]["max"].as_f64().unwrap() < 5.0,
@@ -719,25 +697,14 @@ fn a_hand_measured_too_uncertainly_is_not_followed() {
 #[test]
 fn the_visibility_cost_keeps_the_palm_in_the_tip_cameras_image() {
     let run = |name: &str, visibility: &str| {
-        let base = std::fs::read_to_string(Path::new(ROOT).join("examples/paper.toml")).unwrap();
-        assert!(base.contains("visibility = 3.0"));
-        let edited = base
-            .replacen("latency = 0.03 ", "latency = 0.3 ", 1)
-            .replacen("visibility = 3.0", visibility, 1);
-        let f = tmp("configs").join(format!("{name}.toml"));
-        std::fs::write(&f, edited).unwrap();
-        let o = sinew(&[
-            "simulate",
-            f.to_str().unwrap(),
-            "--scenario",
-            "eight-direction",
-            "--duration-scale",
-            "0.5",
-            "--json",
-        ]);
-        assert!(o.status.success(), "{}", text(&o.stderr));
-        let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
-        v["scenarios"][0].clone()
+        let f = paper_edited(
+            name,
+            &[
+                ("latency = 0.03 ", "latency = 0.3 "),
+                ("visibility = 3.0", visibility),
+            ],
+        );
+        simulate_scenario(f.to_str().unwrap(), "eight-direction", "0.5")
     };
     let off = run("vis_off", "visibility = 0.0");
     assert!(
@@ -759,18 +726,11 @@ fn the_visibility_cost_keeps_the_palm_in_the_tip_cameras_image() {
 /// this quarter-length run; 504 in the full one).
 #[test]
 fn the_fast_tip_camera_scenario_keeps_the_palm_in_view() {
-    let o = sinew(&[
-        "simulate",
+    let s = &simulate_scenario(
         &format!("{ROOT}/examples/fast.toml"),
-        "--scenario",
         "eight-direction-fast",
-        "--duration-scale",
         "0.25",
-        "--json",
-    ]);
-    assert!(o.status.success(), "{}", text(&o.stderr));
-    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
-    let s = &v["scenarios"][0];
+    );
     assert_eq!(s["palm_outside_image_frames"], 0, "{s}");
     assert_eq!(s["violations"], 0, "{s}");
 }

@@ -169,17 +169,34 @@ fn a_mismatched_plant_is_still_followed_within_limits() {
     assert!(max < 0.02 * 60.0 + 1.0, "max error {max} cm");
 }
 
+/// `examples/paper.toml` with every `from` replaced by `to`, written as
+/// `FILE` in a fresh temp folder `DIR<pid>`: (folder, file).
+fn paper_edited(
+    dir: &str,
+    file: &str,
+    from: &str,
+    to: &str,
+) -> (std::path::PathBuf, std::path::PathBuf) {
+    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/examples/paper.toml"))
+        .unwrap()
+        .replace(from, to);
+    let dir = std::env::temp_dir().join(format!("{dir}{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join(file);
+    std::fs::write(&path, text).unwrap();
+    (dir, path)
+}
+
 /// Issue 13: every step's planning status is counted in the JSON and the
 /// table (iteration-limit and failed steps used to be invisible).
 #[test]
 fn plan_statuses_are_counted() {
-    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/examples/paper.toml"))
-        .unwrap()
-        .replace("rti_iterations = 0 ", "rti_iterations = 1 ");
-    let dir = std::env::temp_dir().join(format!("sinew-statuses-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let path = dir.join("rti.toml");
-    std::fs::write(&path, text).unwrap();
+    let (dir, path) = paper_edited(
+        "sinew-statuses-",
+        "rti.toml",
+        "rti_iterations = 0 ",
+        "rti_iterations = 1 ",
+    );
     let run = |json: bool| {
         let mut args = vec![
             "simulate".to_string(),
@@ -223,13 +240,12 @@ fn plan_statuses_are_counted() {
 /// (87–449 hold steps per scenario); it counts from the frame's arrival now.
 #[test]
 fn a_long_latency_does_not_hold_the_target() {
-    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/examples/paper.toml"))
-        .unwrap()
-        .replace("latency = 0.03 ", "latency = 0.3 ");
-    let dir = std::env::temp_dir().join(format!("sinew-latency-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let path = dir.join("latency.toml");
-    std::fs::write(&path, text).unwrap();
+    let (dir, path) = paper_edited(
+        "sinew-latency-",
+        "latency.toml",
+        "latency = 0.03 ",
+        "latency = 0.3 ",
+    );
     let o = Command::new(env!("CARGO_BIN_EXE_sinew"))
         .args([
             "simulate",
