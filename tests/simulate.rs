@@ -75,6 +75,10 @@ fn the_same_seed_gives_identical_metrics() {
             s.as_object_mut().unwrap().remove("plan_time_us");
             s.as_object_mut().unwrap().remove("deadline_misses");
             s.as_object_mut().unwrap().remove("worst_deadline_ratio");
+            s.as_object_mut()
+                .unwrap()
+                .remove("worst_cpu_deadline_ratio");
+            s.as_object_mut().unwrap().remove("preempted_misses");
         }
         v
     };

@@ -30,6 +30,8 @@ pub fn scenario_json(r: &sinew::sim::ScenarioResult) -> serde_json::Value {
         "statuses": r.statuses.entries().iter().map(|(k, n)| ((*k).to_string(), json!(n))).collect::<serde_json::Map<_, _>>(),
         "deadline_misses": r.deadline_misses,
         "worst_deadline_ratio": r.worst_deadline_ratio,
+        "worst_cpu_deadline_ratio": r.worst_cpu_deadline_ratio,
+        "preempted_misses": r.preempted_misses,
         "steps_without_target": r.steps_without_target,
         "uncertain_hands": r.uncertain_hands,
         "hold_steps": r.hold_steps,

@@ -4,13 +4,17 @@
 //! - no step violates a limit,
 //! - memory is flat: resident memory at the end within 10 % of what it was
 //!   after the first 10⁴ steps,
-//! - no step's planning took more than 2× its deadline.
+//! - no step's planning took more than 2× its deadline in CPU time of the
+//!   loop's thread (wall clock where the platform has no thread CPU clock).
 //!
 //! Prints the figures; exits 1 when one does not hold (Linux: memory from
-//! /proc/self/status). Planning times are wall-clock: on a machine shared
-//! beyond its cores a preempted step overruns its deadline however fast the
-//! planner is; `--no-deadline-gate` still prints the deadline figures but
-//! does not fail on them (CI on a shared machine).
+//! /proc/self/status). The deadline is gated on CPU time because wall-clock
+//! time also counts the time the thread was not running: on a machine
+//! shared beyond its cores (a CI VM whose host is busy) a preempted step
+//! overruns its deadline however fast the planner is. Both figures are
+//! printed, with the wall-clock misses whose CPU time was within the
+//! deadline counted as preempted. `--no-deadline-gate` prints the deadline
+//! figures without failing on them.
 
 use sinew_io::config::Config;
 use std::path::Path;
@@ -98,13 +102,16 @@ fn main() -> ExitCode {
         "soak {path} ({}): {} steps in {seconds:.0} s",
         sc.name, r.steps
     );
+    let cpu_ratio = r.worst_cpu_deadline_ratio;
     println!(
-        "  violations {}, relaxed {}, deadline misses {}, worst plan time {:.2}× the {:.1} ms deadline",
+        "  violations {}, relaxed {}, deadline misses {} ({} of them preempted: CPU time within the deadline), worst plan time {:.2}× the {:.1} ms deadline (wall clock), {} in CPU time",
         r.violations,
         r.relaxed_steps,
         r.deadline_misses,
+        r.preempted_misses,
         r.worst_deadline_ratio,
-        cfg.simulation.deadline * 1e3
+        cfg.simulation.deadline * 1e3,
+        cpu_ratio.map_or("not measured".to_string(), |c| format!("{c:.2}×")),
     );
     println!(
         "  plan µs median/p99/max {:.0}/{:.0}/{:.0}; error cm mean/rms/max {} (vs true {})",
@@ -127,11 +134,16 @@ fn main() -> ExitCode {
         println!("FAIL: memory grew by {:.1} % (> 10 %)", growth * 100.0);
         ok = false;
     }
-    if r.worst_deadline_ratio > 2.0 {
+    // CPU time where it can be measured, wall clock otherwise.
+    let (gated_ratio, clock) = match cpu_ratio {
+        Some(c) => (c, "CPU time"),
+        None => (r.worst_deadline_ratio, "wall clock"),
+    };
+    let deadline_holds = gated_ratio <= 2.0;
+    if !deadline_holds {
         println!(
-            "{}: a step took {:.2}× its deadline (> 2×)",
+            "{}: a step took {gated_ratio:.2}× its deadline in {clock} (> 2×)",
             if gate_deadline { "FAIL" } else { "NOT GATED" },
-            r.worst_deadline_ratio
         );
         ok &= !gate_deadline;
     }
@@ -142,7 +154,7 @@ fn main() -> ExitCode {
     if ok {
         println!(
             "soak: {}",
-            if gate_deadline || r.worst_deadline_ratio <= 2.0 {
+            if deadline_holds {
                 "all figures hold"
             } else {
                 "violations and memory hold; the deadline figure does not (not gated)"

@@ -173,6 +173,13 @@ pub struct Accumulator {
     pub deadline_misses: usize,
     /// Largest planning time as a multiple of the deadline.
     pub worst_deadline_ratio: f64,
+    /// Largest planning CPU time of the loop's thread as a multiple of the
+    /// deadline (`None`: no per-thread CPU clock here). Apart from the
+    /// wall-clock figure, it leaves out time the thread was not running.
+    pub worst_cpu_deadline_ratio: Option<f64>,
+    /// Deadline misses (wall clock) whose step's CPU time was within the
+    /// deadline: the thread was preempted, the planner was not slow.
+    pub preempted_misses: usize,
     /// Steps after the warm-up without a followed hand (the robot held;
     /// not in `error_cm`).
     pub steps_without_target: usize,
@@ -263,6 +270,13 @@ pub struct ScenarioResult {
     pub deadline_misses: usize,
     /// Largest planning time as a multiple of the deadline.
     pub worst_deadline_ratio: f64,
+    /// Largest planning CPU time of the loop's thread as a multiple of the
+    /// deadline (`None`: no per-thread CPU clock here). Apart from the
+    /// wall-clock figure, it leaves out time the thread was not running.
+    pub worst_cpu_deadline_ratio: Option<f64>,
+    /// Deadline misses (wall clock) whose step's CPU time was within the
+    /// deadline: the thread was preempted, the planner was not slow.
+    pub preempted_misses: usize,
     /// Steps after the warm-up without a followed hand.
     pub steps_without_target: usize,
     /// Camera frames without a detection.
@@ -352,6 +366,8 @@ impl Accumulator {
             statuses: self.statuses,
             deadline_misses: self.deadline_misses,
             worst_deadline_ratio: self.worst_deadline_ratio,
+            worst_cpu_deadline_ratio: self.worst_cpu_deadline_ratio,
+            preempted_misses: self.preempted_misses,
             steps_without_target: self.steps_without_target,
             dropped_frames: self.dropped_frames,
             out_of_view_frames: self.out_of_view_frames,
@@ -638,10 +654,14 @@ pub fn run_loop_with<M, S, E>(
         // (the filtered-target statistics above are of the forecast itself).
         let acquiring = approach.shape(!holding, &tip_nominal, &mut targets, dt);
         let w = window(settings, &q_prev, &q, &targets);
+        let cpu_before = crate::cpu_time::thread_cpu_time();
         let (status, plan_time, planned) = match planner.plan(&w) {
             Ok(r) => (r.status, r.solve_time, true),
             Err(_) => (PlanStatus::InvalidWindow, Duration::ZERO, false),
         };
+        let plan_cpu = cpu_before
+            .zip(crate::cpu_time::thread_cpu_time())
+            .map(|(a, b)| b.saturating_sub(a).as_secs_f64());
         let model = planner.model();
         // Command node 1 with first-order lead for the actuator lag,
         // projected back into the curvature limits.
@@ -695,7 +715,16 @@ pub fn run_loop_with<M, S, E>(
         acc.violations += violated as usize;
         acc.relaxed_steps += (status == PlanStatus::TerminalRelaxed) as usize;
         acc.statuses.add(&status);
-        acc.deadline_misses += (plan_time.as_secs_f64() > settings.deadline) as usize;
+        let missed = plan_time.as_secs_f64() > settings.deadline;
+        acc.deadline_misses += missed as usize;
+        if let Some(c) = plan_cpu {
+            acc.worst_cpu_deadline_ratio = Some(
+                acc.worst_cpu_deadline_ratio
+                    .unwrap_or(0.0)
+                    .max(c / settings.deadline),
+            );
+            acc.preempted_misses += (missed && c <= settings.deadline) as usize;
+        }
         acc.worst_deadline_ratio = acc
             .worst_deadline_ratio
             .max(plan_time.as_secs_f64() / settings.deadline);

@@ -18,6 +18,7 @@
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
 pub mod closed_loop;
+pub mod cpu_time;
 pub mod hand;
 pub mod metrics;
 pub mod plant;
