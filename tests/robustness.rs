@@ -734,3 +734,32 @@ fn the_fast_tip_camera_scenario_keeps_the_palm_in_view() {
     assert_eq!(s["palm_outside_image_frames"], 0, "{s}");
     assert_eq!(s["violations"], 0, "{s}");
 }
+
+/// 30 % outliers, tip camera, seed 9 (the fault table's family): a young
+/// track built on an outlier and the true hand used to be confirmed on
+/// innovations inconsistent with its covariance, drifted off and drew the
+/// tip 9.5 cm from the palm. With the NIS test at confirmation it tracks
+/// within the fault table's 5 cm.
+#[test]
+fn outliers_do_not_get_a_drifting_track_confirmed() {
+    let cfg = paper_with(
+        "outliers-30",
+        "outlier_probability = 0.01",
+        "outlier_probability = 0.3",
+    );
+    let o = sinew(&[
+        "simulate",
+        cfg.to_str().unwrap(),
+        "--scenario",
+        "eight-direction",
+        "--seed",
+        "9",
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let s = &v["scenarios"][0];
+    assert_eq!(s["violations"], 0);
+    let max = s["tracking_true_error_cm"]["max"].as_f64().unwrap();
+    assert!(max < 5.0, "tracking error {max} cm vs the true palm");
+}

@@ -105,9 +105,15 @@ pub struct EkfSettings {
     /// leave the velocity above this is a jump no hand makes, and is rejected.
     pub max_speed: f64,
     /// A (re)initialized state is tentative until this many measurements
-    /// after it were accepted; while tentative, a measurement that fails the
-    /// gate or the speed limit re-initializes it (the first measurement may
-    /// have been the outlier), and [`Estimator::confirmed`] is `false`.
+    /// after it were accepted and the last of their innovations (up to
+    /// [`NIS_WINDOW`]) are consistent with the filter's covariance: the sum
+    /// of their squared Mahalanobis distances (normalized innovation
+    /// squared, NIS) is within the chi-square quantile of `gate_probability`
+    /// for 3 degrees of freedom each. While tentative, a measurement that
+    /// fails the gate or the speed limit re-initializes it (the first
+    /// measurement may have been the outlier), and [`Estimator::confirmed`]
+    /// is `false`. Once confirmed, a state stays confirmed until it is
+    /// re-initialized.
     pub confirm_after: u32,
 }
 
@@ -126,6 +132,10 @@ impl Default for EkfSettings {
         }
     }
 }
+
+/// Innovations a tentative state's consistency test looks back over at most
+/// (see [`EkfSettings::confirm_after`]).
+pub const NIS_WINDOW: usize = 16;
 
 /// Quantile of the chi-square distribution with `dof` degrees of freedom:
 /// the `x` with `P(χ² ≤ x) = p` (bisection on the regularized incomplete
@@ -290,6 +300,16 @@ pub struct PoseEkf {
     consecutive_rejections: u32,
     /// Measurements accepted since the last (re)initialization.
     accepted_since_init: u32,
+    /// Latched once the state was confirmed (until the next (re)initialization).
+    confirmed: bool,
+    /// Squared Mahalanobis distances of the last accepted innovations since
+    /// the last (re)initialization (a ring whose newest entry is before
+    /// `nis_next`; `accepted_since_init` of its entries are filled).
+    nis: [f64; NIS_WINDOW],
+    nis_next: usize,
+    /// `nis_quantile[w]`: chi-square quantile of `gate_probability` for `3w`
+    /// degrees of freedom.
+    nis_quantile: [f64; NIS_WINDOW + 1],
     gate3: f64,
 }
 
@@ -303,6 +323,12 @@ impl PoseEkf {
             last_accepted: f64::NEG_INFINITY,
             consecutive_rejections: 0,
             accepted_since_init: 0,
+            confirmed: false,
+            nis: [0.0; NIS_WINDOW],
+            nis_next: 0,
+            nis_quantile: std::array::from_fn(|w| {
+                chi_square_quantile((3 * w).max(1), settings.gate_probability)
+            }),
         }
     }
 
@@ -342,11 +368,29 @@ impl PoseEkf {
         self.last_accepted = m.t;
         self.consecutive_rejections = 0;
         self.accepted_since_init = 0;
+        self.confirmed = self.settings.confirm_after == 0;
+        self.nis_next = 0;
     }
 
     /// Whether the state is still tentative (see [`EkfSettings::confirm_after`]).
     pub fn tentative(&self) -> bool {
-        self.accepted_since_init < self.settings.confirm_after
+        !self.confirmed
+    }
+
+    /// Record an accepted innovation's `d2` and confirm the state once
+    /// enough consistent measurements are in.
+    fn note_accepted(&mut self, d2: f64) {
+        self.accepted_since_init = self.accepted_since_init.saturating_add(1);
+        self.nis[self.nis_next] = d2;
+        self.nis_next = (self.nis_next + 1) % NIS_WINDOW;
+        if !self.confirmed && self.accepted_since_init >= self.settings.confirm_after {
+            // The last `w` innovations, `w = min(confirm_after, NIS_WINDOW)`.
+            let w = (self.settings.confirm_after as usize).min(NIS_WINDOW);
+            let sum: f64 = (1..=w)
+                .map(|k| self.nis[(self.nis_next + NIS_WINDOW - k) % NIS_WINDOW])
+                .sum();
+            self.confirmed = w == 0 || sum <= self.nis_quantile[w];
+        }
     }
 
     /// Squared Mahalanobis distance of a measurement's position innovation at
@@ -501,7 +545,7 @@ impl Estimator for PoseEkf {
         if accepted {
             self.last_accepted = m.t;
             self.consecutive_rejections = 0;
-            self.accepted_since_init = self.accepted_since_init.saturating_add(1);
+            self.note_accepted(d2);
             UpdateOutcome::Accepted { d2 }
         } else {
             self.consecutive_rejections += 1;
@@ -538,6 +582,8 @@ impl Estimator for PoseEkf {
         self.last_accepted = f64::NEG_INFINITY;
         self.consecutive_rejections = 0;
         self.accepted_since_init = 0;
+        self.confirmed = false;
+        self.nis_next = 0;
     }
 }
 
@@ -683,5 +729,40 @@ mod tests {
             "a 0.1 m jump in one frame was accepted"
         );
         assert!(f.state().unwrap().velocity.norm() < 0.3);
+    }
+
+    /// A young track whose innovations are inconsistent with its covariance
+    /// (each passes the gate, their sum does not pass the chi-square test)
+    /// is not confirmed after `confirm_after` accepted measurements (as it
+    /// was before the NIS test: seed 9's runaway with 30 % outliers), and is
+    /// once consistent measurements follow.
+    #[test]
+    fn a_track_with_inconsistent_innovations_is_not_confirmed() {
+        let mut f = PoseEkf::new(EkfSettings::default());
+        let n = EkfSettings::default().confirm_after as usize;
+        // Scattered ±2.6 cm about the hand, stated σ 1 cm.
+        for k in 0..=n {
+            let x = if k % 2 == 0 { 0.026 } else { -0.026 };
+            let o = f.update(&meas(k as f64 / 30.0, Vector3::new(x, 0.0, 0.0), 0.01));
+            assert!(
+                k == 0 || matches!(o, UpdateOutcome::Accepted { .. }),
+                "{k}: {o:?}"
+            );
+        }
+        assert!(!f.confirmed(), "confirmed on inconsistent innovations");
+        let mut confirmed_at = None;
+        for k in n + 1..n + 1 + 2 * n {
+            f.update(&meas(k as f64 / 30.0, Vector3::zeros(), 0.01));
+            if f.confirmed() {
+                confirmed_at = Some(k);
+                break;
+            }
+        }
+        assert!(
+            confirmed_at.is_some(),
+            "never confirmed on consistent measurements"
+        );
+        let s = f.state().unwrap();
+        assert!(s.position.norm() < 0.01, "{}", s.position);
     }
 }
