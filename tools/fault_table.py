@@ -13,8 +13,8 @@ Rules checked (exit 1 when one fails):
     `[vision] acquire_speed`) ends within 1.5 s;
   - while it holds (no hand confirmed, or none measured for `hold_after`),
     the tip moves less than 1 cm from where the hold began;
-  - an unreachable target (a circle 1.5 m from the base, beyond the 0.6 m
-    robot) is not chased: the plans end `terminal-relaxed`, and the tip stays
+  - an unreachable target (a circle 0.67–0.83 m from the base, beyond the
+    0.6 m robot) is not chased: the plans end `terminal-relaxed`, and the tip stays
     within 5 cm of where it came to rest at the workspace's edge (its
     largest distance from the final tip over the second half of the run).
 Standard library only; prints a Markdown table.
