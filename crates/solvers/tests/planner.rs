@@ -426,3 +426,81 @@ fn convergence_is_quadratic_with_the_exact_hessian() {
         r.iterations
     );
 }
+
+/// Closed-loop windows of `examples/fast.toml`'s circle-yz-fast (0.3 m/s,
+/// seed 1, accel_noise 0.3: steps 0–40, dumped from `sinew simulate`): the
+/// target 2/3 s ahead is often beyond the bending-rate limits, so the
+/// terminal ball is relaxed. Replayed through one warm-started planner,
+/// every step converges or ends `terminal-relaxed` within the tolerances.
+/// Before, 8 of the 41 ended at the 30-iteration cap: the line search
+/// halved each step until the price the QP paid for meeting rows violated
+/// below φ's dead zone fell under φ's rounding noise (1/128 of a step per
+/// iteration), and the relaxed terminal curvature was clipped (linear
+/// convergence).
+#[test]
+fn relaxed_closed_loop_windows_converge_within_the_cap() {
+    let text = include_str!("data/fast_circle_windows.jsonl");
+    // The weights of examples/fast.toml (accel 1e-7; its visibility term
+    // is for tip cameras only).
+    let weights = sinew_core::window::Weights::uniform(6, 1e-7, 1.0, 1.0, 1e3, 1e-1);
+    let mut p = Planner::paper(
+        paper_robot(),
+        sinew_solvers::StageIpm::new(),
+        20,
+        PlannerSettings::default(),
+        &weights,
+    )
+    .unwrap();
+    let (mut total, mut relaxed) = (0, 0);
+    for (k, line) in text.lines().enumerate() {
+        let v: serde_json::Value = serde_json::from_str(line).unwrap();
+        let vec = |key: &str| -> Vec<f64> {
+            v[key]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|x| x.as_f64().unwrap())
+                .collect()
+        };
+        let targets = v["targets"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|t| {
+                let a: Vec<f64> = t
+                    .as_array()
+                    .unwrap()
+                    .iter()
+                    .map(|x| x.as_f64().unwrap())
+                    .collect();
+                Vector3::new(a[0], a[1], a[2])
+            })
+            .collect();
+        let w = Window {
+            dt: v["dt"].as_f64().unwrap(),
+            q_prev: vec("q_prev"),
+            q_current: vec("q_current"),
+            targets,
+            terminal_tolerance: v["eps"].as_f64().unwrap(),
+        };
+        let r = p.plan(&w).unwrap();
+        assert!(
+            matches!(
+                r.status,
+                PlanStatus::Converged | PlanStatus::TerminalRelaxed
+            ),
+            "window {k}: {:?} after {} iterations, stationarity {:?}",
+            r.status,
+            r.iterations,
+            r.stationarity_history
+        );
+        total += r.iterations;
+        relaxed += (r.status == PlanStatus::TerminalRelaxed) as usize;
+    }
+    assert!(
+        relaxed >= 3,
+        "the windows exercise the relaxed case ({relaxed})"
+    );
+    // 265 SQP iterations here (439 before, 240 of them in the 8 capped steps).
+    assert!(total <= 330, "{total} SQP iterations for 41 windows");
+}

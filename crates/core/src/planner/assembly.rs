@@ -3,6 +3,11 @@
 
 use super::*;
 
+/// Times the augmentation of the active rows is raised tenfold (from
+/// 1e-3 of the mean diagonal) when the exact Hessian does not factor,
+/// before a diagonal shift is added (see `assemble_hessian`).
+const AUG_ESCALATIONS: usize = 3;
+
 impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
     /// Linearize every term at `traj`; write q (= gradient), A and b; in
     /// exact-Hessian mode also the convexified node blocks.
@@ -238,7 +243,11 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
                     0.0
                 };
             }
-            if self.node_shift.iter().any(|&t| t > 0.0) {
+            // Without a shift, then with a stronger augmentation of the
+            // active rows (exact: the step is unchanged while the active
+            // set holds), before any diagonal shift.
+            let mut c_aug = 1e-3 * self.hscale;
+            for escalation in 0..=AUG_ESCALATIONS {
                 let pm = &self.qp.p;
                 if self
                     .chol
@@ -246,6 +255,11 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
                     .is_ok()
                 {
                     self.node_shift.fill(0.0);
+                    break;
+                }
+                if escalation < AUG_ESCALATIONS {
+                    self.augment_active_rows(9.0 * c_aug, zmax);
+                    c_aug *= 10.0;
                 }
             }
             for (j, &t) in self.node_shift.iter().enumerate() {

@@ -248,6 +248,11 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
             // ten-fold after a full step the model predicted well, rises
             // after a shortened one, and a step no length of which lowers φ
             // is rejected (μ raised, the QP solved again).
+            // The most φ's model may rise by for restoring dead-zone-level
+            // violations (every row at `tol_feasibility`, priced at ρ or ν).
+            let restoration = (rho + self.nu.iter().sum::<f64>())
+                * self.settings.tol_feasibility
+                * self.qp.b.len() as f64;
             let mut alpha = 1.0;
             let mut accepted = None;
             for _ in 0..if self.settings.globalization { 12 } else { 1 } {
@@ -295,12 +300,18 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
                 };
                 let actual = phi0 - (j1 + rho * slack + v1);
                 // Below the rounding noise of φ the test means nothing:
-                // accept a step that does not increase φ beyond it.
+                // accept a step that does not increase φ beyond it, or
+                // beyond what the model itself predicts for restoring
+                // violations inside φ's dead zone (rows violated by less
+                // than `tol_feasibility` count 0 in φ, yet the QP pays
+                // ρ·δσ or ν·δ to meet them: a full step then "increases" φ
+                // by that price, and halving it until the increase is
+                // below the noise crept at 1/128 of a step per iteration).
                 let noise = 1e-10 * (1.0 + phi0.abs());
                 let good = if predicted > noise {
                     actual >= 1e-4 * alpha * predicted
                 } else {
-                    actual >= -noise
+                    actual >= alpha * predicted.max(-restoration).min(0.0) - noise
                 };
                 if good {
                     let ratio = if predicted > noise {

@@ -145,7 +145,7 @@ impl<M: KinematicModel + ?Sized> ConstraintTerm<M> for Terminal {
             return false;
         };
         if conic {
-            blocks.add_contribution(t, e.slack > 0.0, |b| {
+            blocks.add_contribution(t, false, |b| {
                 NodeBlocks::add_tip_curvature_to(b, [-z[1], -z[2], -z[3]], h);
             });
             return true;
@@ -168,10 +168,13 @@ impl<M: KinematicModel + ?Sized> ConstraintTerm<M> for Terminal {
         let lambda = z[0] / norm;
         let jac = &e.jacs[t];
         let n = l.n;
-        // While the slack is positive the multiplier sits at the penalty ρ
-        // and the exact curvature ρ·ê·∇²p only slows the iteration: then
-        // its positive part is used (exact again once σ = 0).
-        blocks.add_contribution(t, e.slack > 0.0, |b| {
+        // Exact also while the slack is positive (the multiplier then sits
+        // at the penalty ρ): σ absorbs the constraint, so the reduced
+        // Hessian is the whole q-block and is positive semidefinite at a
+        // minimum; the inertia correction handles it away from one.
+        // (Clipping this contribution to its positive part made relaxed
+        // windows converge linearly.)
+        blocks.add_contribution(t, false, |b| {
             NodeBlocks::add_tip_curvature_to(b, [w.x, w.y, w.z], h);
             // λ·Jᵀ(I − êêᵀ)J/‖e‖ is the norm's curvature; the active
             // constraint pins the step along Jᵀê, where we add λ·JᵀêêᵀJ/‖e‖
