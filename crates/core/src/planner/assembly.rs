@@ -247,6 +247,7 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
             // active rows (exact: the step is unchanged while the active
             // set holds), before any diagonal shift.
             let mut c_aug = 1e-3 * self.hscale;
+            let mut factored = false;
             for escalation in 0..=AUG_ESCALATIONS {
                 let pm = &self.qp.p;
                 if self
@@ -255,6 +256,7 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
                     .is_ok()
                 {
                     self.node_shift.fill(0.0);
+                    factored = true;
                     break;
                 }
                 if escalation < AUG_ESCALATIONS {
@@ -266,7 +268,13 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
                 self.diag_shift[j * n..(j + 1) * n].fill(t);
             }
             let cap = 1e8 * self.hscale;
-            for _ in 0..40 * self.layout.horizon {
+            // (None when P already factored without a shift.)
+            let tries = if factored {
+                0
+            } else {
+                40 * self.layout.horizon
+            };
+            for _ in 0..tries {
                 let pm = &self.qp.p;
                 match self
                     .chol
