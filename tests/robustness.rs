@@ -59,15 +59,16 @@ fn paper_with(name: &str, from: &str, to: &str) -> PathBuf {
 /// `sinew simulate CONFIG --scenario SCENARIO --duration-scale SCALE
 /// --json`, which must succeed: that scenario's JSON.
 fn simulate_scenario(config: &str, scenario: &str, scale: &str) -> serde_json::Value {
-    let o = sinew(&[
-        "simulate",
-        config,
-        "--scenario",
-        scenario,
-        "--duration-scale",
-        scale,
-        "--json",
-    ]);
+    simulate_scenario_with(config, scenario, &["--duration-scale", scale])
+}
+
+/// `sinew simulate CONFIG --scenario SCENARIO EXTRA… --json`, which must
+/// succeed: that scenario's JSON.
+fn simulate_scenario_with(config: &str, scenario: &str, extra: &[&str]) -> serde_json::Value {
+    let mut args = vec!["simulate", config, "--scenario", scenario];
+    args.extend_from_slice(extra);
+    args.push("--json");
+    let o = sinew(&args);
     assert!(o.status.success(), "{}", text(&o.stderr));
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     v["scenarios"][0].clone()
@@ -747,18 +748,7 @@ fn outliers_do_not_get_a_drifting_track_confirmed() {
         "outlier_probability = 0.01",
         "outlier_probability = 0.3",
     );
-    let o = sinew(&[
-        "simulate",
-        cfg.to_str().unwrap(),
-        "--scenario",
-        "eight-direction",
-        "--seed",
-        "9",
-        "--json",
-    ]);
-    assert!(o.status.success(), "{}", text(&o.stderr));
-    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
-    let s = &v["scenarios"][0];
+    let s = &simulate_scenario_with(cfg.to_str().unwrap(), "eight-direction", &["--seed", "9"]);
     assert_eq!(s["violations"], 0);
     let max = s["tracking_true_error_cm"]["max"].as_f64().unwrap();
     assert!(max < 5.0, "tracking error {max} cm vs the true palm");

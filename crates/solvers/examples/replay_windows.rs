@@ -4,10 +4,12 @@
 //! stationarity history: a way to study closed-loop convergence offline.
 //! `cargo run --release -p sinew-solvers --example replay_windows -- FILE [backend] [accel]`.
 
-use nalgebra::Vector3;
 use sinew_core::planner::{Planner, PlannerSettings};
-use sinew_core::window::{Weights, Window};
+use sinew_core::window::Weights;
 use sinew_models::TendonPccRobot;
+
+#[path = "../tests/common/window_lines.rs"]
+mod window_lines;
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
@@ -21,35 +23,7 @@ fn main() {
     let (mut total_it, mut limits) = (0, 0);
     let verbose = std::env::var_os("VERBOSE").is_some();
     for (k, line) in text.lines().enumerate() {
-        let v: serde_json::Value = serde_json::from_str(line).expect("json line");
-        let vec = |key: &str| -> Vec<f64> {
-            v[key]
-                .as_array()
-                .unwrap()
-                .iter()
-                .map(|x| x.as_f64().unwrap())
-                .collect()
-        };
-        let targets: Vec<Vector3<f64>> = v["targets"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|t| {
-                let a = t.as_array().unwrap();
-                Vector3::new(
-                    a[0].as_f64().unwrap(),
-                    a[1].as_f64().unwrap(),
-                    a[2].as_f64().unwrap(),
-                )
-            })
-            .collect();
-        let w = Window {
-            dt: v["dt"].as_f64().unwrap(),
-            q_prev: vec("q_prev"),
-            q_current: vec("q_current"),
-            targets,
-            terminal_tolerance: v["eps"].as_f64().unwrap(),
-        };
+        let w = window_lines::parse_window_line(line);
         let p = planner.get_or_insert_with(|| {
             Planner::paper(
                 TendonPccRobot::paper(),

@@ -453,36 +453,7 @@ fn relaxed_closed_loop_windows_converge_within_the_cap() {
     .unwrap();
     let (mut total, mut relaxed) = (0, 0);
     for (k, line) in text.lines().enumerate() {
-        let v: serde_json::Value = serde_json::from_str(line).unwrap();
-        let vec = |key: &str| -> Vec<f64> {
-            v[key]
-                .as_array()
-                .unwrap()
-                .iter()
-                .map(|x| x.as_f64().unwrap())
-                .collect()
-        };
-        let targets = v["targets"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|t| {
-                let a: Vec<f64> = t
-                    .as_array()
-                    .unwrap()
-                    .iter()
-                    .map(|x| x.as_f64().unwrap())
-                    .collect();
-                Vector3::new(a[0], a[1], a[2])
-            })
-            .collect();
-        let w = Window {
-            dt: v["dt"].as_f64().unwrap(),
-            q_prev: vec("q_prev"),
-            q_current: vec("q_current"),
-            targets,
-            terminal_tolerance: v["eps"].as_f64().unwrap(),
-        };
+        let w = window_lines::parse_window_line(line);
         let r = p.plan(&w).unwrap();
         assert!(
             matches!(

@@ -1,6 +1,8 @@
 //! Shared fixtures for the planner tests: the paper's robot and windows.
 #![allow(dead_code)]
 
+pub mod window_lines;
+
 use nalgebra::Vector3;
 use sinew_core::window::{Weights, Window};
 use sinew_core::KinematicModel;
