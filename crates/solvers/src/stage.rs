@@ -63,8 +63,15 @@
 //!   of the normal matrix before factoring (fixed for the solve, relative to
 //!   the cost scale; a regularization relative to each diagonal entry was
 //!   tried and rejected: on rows with huge weights `z/s` it perturbs the
-//!   step in the free directions of the same variables). A pivot that is
-//!   not positive and finite after it ends the solve with
+//!   step in the free directions of the same variables). Where a pivot is
+//!   not positive and finite, δ is raised a hundredfold and the weights
+//!   `z/s` are capped at `1e14·(1 + ‖P‖∞)` (then ×1e-2 per retry), up to
+//!   three times: late in a solve a few pairs can run off-centre (`s` near
+//!   1e-14 with `z` near 1e6 while `μ` is 1e-2; seen on the terminal rows of
+//!   fast closed-loop windows), and weights near 1e20 leave the normal
+//!   matrix beyond double precision. Both only make the Newton step
+//!   inexact: the residuals are recomputed exactly every iteration. A pivot
+//!   that still breaks down ends the solve with
 //!   [`QpStatus::NumericalError`] — or [`QpStatus::AlmostSolved`] when the
 //!   present iterate meets the tolerances ×1e3; it is never replaced.
 //! * **Centring**: Mehrotra's `σ = (μ_aff/μ)³`, with the target `σμ` kept
@@ -127,6 +134,9 @@ const WARM_MAX_RESIDUAL: f64 = 0.05;
 const REDUCED: f64 = 1e3;
 /// Relative floor of warm-started slacks and multipliers (see the module docs).
 const WARM_FLOOR: f64 = 1e-6;
+/// Times the regularization is raised (×100 each) when a factorization
+/// breaks down, before the solve ends with [`QpStatus::NumericalError`].
+const DELTA_RAISES: usize = 3;
 
 /// Rows of `A` grouped by their number of nonzeros, in the solver's internal
 /// row order (equality rows first, then inequality rows). Row indices are
@@ -333,6 +343,8 @@ pub struct StageIpm {
     w: Vec<f64>,
     inv_s: Vec<f64>,
     inv_z: Vec<f64>,
+    /// `‖P‖∞` of the present solve.
+    pnorm: f64,
     e: Vec<f64>,
     rhs: Vec<f64>,
     tmp_m: Vec<f64>,
@@ -567,6 +579,31 @@ impl StageIpm {
         for &d in &self.diag {
             self.h[d as usize] += self.delta;
         }
+    }
+
+    /// [`assemble`](Self::assemble) and [`factor`](Self::factor); where a
+    /// pivot breaks down, the regularization δ is raised a hundredfold and
+    /// the inequality weights capped (see the module docs), and the matrix
+    /// refactored, up to [`DELTA_RAISES`] times (δ stays raised for the rest
+    /// of the solve). False when it still breaks down.
+    fn assemble_and_factor(&mut self) -> bool {
+        self.assemble();
+        if self.factor() {
+            return true;
+        }
+        let mut cap = 1e14 * (1.0 + self.pnorm);
+        for _ in 0..DELTA_RAISES {
+            self.delta *= 100.0;
+            for w in &mut self.w[self.me..] {
+                *w = w.min(cap);
+            }
+            cap *= 1e-2;
+            self.assemble();
+            if self.factor() {
+                return true;
+            }
+        }
+        false
     }
 
     /// Row-envelope Cholesky in place. False when a pivot is not positive
@@ -1289,6 +1326,7 @@ impl QpSolver for StageIpm {
             w: vec![0.0; m],
             inv_s: vec![0.0; m],
             inv_z: vec![0.0; m],
+            pnorm: 0.0,
             e: vec![0.0; m],
             rhs: vec![0.0; n],
             tmp_m: vec![0.0; m],
@@ -1367,6 +1405,7 @@ impl QpSolver for StageIpm {
         }
         self.tmp_m = norm2;
         self.delta = 1e-12 * (1.0 + pnorm);
+        self.pnorm = pnorm;
         let warm = warm.filter(|(wx, wz)| fin(wx) && fin(wz));
         let numerical_error = |x: &mut [f64], z: &mut [f64]| {
             x.fill(0.0);
@@ -1440,8 +1479,7 @@ impl QpSolver for StageIpm {
             // w_eq (equality); s = b − Ax and z = −s shifted into the interior.
             self.w[..me].copy_from_slice(&self.w_eq);
             self.w[me..].fill(1.0);
-            self.assemble();
-            if !self.factor() {
+            if !self.assemble_and_factor() {
                 return numerical_error(x, z);
             }
             for r in 0..m {
@@ -1617,8 +1655,7 @@ impl QpSolver for StageIpm {
                     *w = z / s;
                 }
             }
-            self.assemble();
-            if !self.factor() {
+            if !self.assemble_and_factor() {
                 // The present iterate may still meet reduced tolerances.
                 let red = REDUCED * self.tol;
                 status = if pres <= red * pscale && dres <= red * dscale && gap <= red * oscale {

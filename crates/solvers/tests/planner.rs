@@ -475,3 +475,43 @@ fn relaxed_closed_loop_windows_converge_within_the_cap() {
     // 265 SQP iterations here (439 before, 240 of them in the 8 capped steps).
     assert!(total <= 330, "{total} SQP iterations for 41 windows");
 }
+
+/// Targets far outside the workspace (1–10 m away, six directions), planned
+/// cold with the default backend and settings: every window ends in
+/// `terminal-relaxed` within the default iteration cap, every limit met.
+/// (Before the node blocks were convexified by eigenvalue clipping where the
+/// inertia correction needed a large shift, 7 of these 24 ended at the
+/// iteration limit and 1 in a QP failure.)
+#[test]
+fn far_unreachable_targets_end_relaxed_within_the_cap() {
+    let dirs = [
+        Vector3::new(1.0, 0.0, 0.0),
+        Vector3::new(0.0, 1.0, 0.0),
+        Vector3::new(0.0, 0.0, 1.0),
+        Vector3::new(-1.0, 0.0, 0.0),
+        Vector3::new(0.6, 0.6, 0.5),
+        Vector3::new(0.0, -0.7, -0.7),
+    ];
+    let mut failures = Vec::new();
+    for d in [10.0, 3.0, 1.5, 1.0] {
+        for u in dirs {
+            let w = fixed_target_window(&Q0, 20, 0.05, u.normalize() * d);
+            let settings = PlannerSettings::default().with_warm_start(WarmStart::Cold);
+            let mut p = planner(sinew_solvers::StageIpm::new(), 20, settings);
+            let rep = p.plan(&w).unwrap().clone();
+            let mv = rep.max_violation;
+            let ok = rep.status == PlanStatus::TerminalRelaxed
+                && mv.curvature <= 1e-7
+                && mv.travel <= 1e-9
+                && mv.rate <= 1e-7
+                && rep.terminal_slack > 0.0;
+            if !ok {
+                failures.push(format!(
+                    "{d} m along {u:?}: {:?} after {} iterations, {mv:?}",
+                    rep.status, rep.iterations
+                ));
+            }
+        }
+    }
+    assert!(failures.is_empty(), "{failures:#?}");
+}

@@ -7,6 +7,10 @@ use super::*;
 /// 1e-3 of the mean diagonal) when the exact Hessian does not factor,
 /// before a diagonal shift is added (see `assemble_hessian`).
 const AUG_ESCALATIONS: usize = 3;
+/// A node shift above this multiple of the mean diagonal switches the
+/// inertia correction to eigenvalue clipping of the node blocks (see
+/// `assemble_hessian`).
+const BLOCK_MODIFY_SHIFT: f64 = 1.0;
 
 impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
     /// Linearize every term at `traj`; write q (= gradient), A and b; in
@@ -190,6 +194,37 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
         }
     }
 
+    /// Replace the block of free node `j` (1 … T) of the exact Hessian, if
+    /// indefinite, by the nearest positive-semidefinite one (negative
+    /// eigenvalues clipped to zero), adding the change to P; `block_delta`
+    /// keeps it for the model's predicted reduction. Returns whether it
+    /// changed.
+    fn modify_node_block(&mut self, j: usize) -> bool {
+        let n = self.layout.n;
+        let nn = n * n;
+        let tri = n * (n + 1) / 2;
+        let b = self.blocks.block(j);
+        let (a, work) = self.block_work.split_at_mut(nn);
+        a.copy_from_slice(b);
+        if !crate::linalg::clip_eigenvalues(a, n, 0.0, work) {
+            return false;
+        }
+        self.block_modified = true;
+        let d = &mut self.block_delta[(j - 1) * nn..j * nn];
+        let mut k = self.block_start + (j - 1) * tri;
+        for col in 0..n {
+            for row in 0..=col {
+                self.qp.p.nzval[self.p_slot[k]] +=
+                    a[row * n + col] - b[row * n + col] - d[row * n + col];
+                k += 1;
+            }
+        }
+        for (o, (x, y)) in d.iter_mut().zip(a.iter().zip(b)) {
+            *o = x - y;
+        }
+        true
+    }
+
     pub(super) fn assemble_hessian(&mut self) {
         let p = &mut self.qp.p.nzval;
         p.fill(0.0);
@@ -210,13 +245,23 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
         p[last] += self.settings.terminal_penalty;
         // Exact Hessian: a localized inertia correction. A banded Cholesky
         // of P tests positive definiteness; where it fails, the node owning
-        // the failing column gets a shift τ_j (1e-8·scale, then ×10) on its
+        // the failing column gets a shift τ_j (1e-4·scale, then ×10) on its
         // diagonal, until P factors. Near a solution where the Lagrangian
         // Hessian is positive definite no shift is added, which keeps the
         // local convergence quadratic; away from it only the nodes whose
         // curvature is negative are damped.
+        // A node shift above BLOCK_MODIFY_SHIFT × the mean diagonal (large
+        // residuals, as for a target metres outside the workspace) would
+        // reduce the steps to tiny gradient steps: the shifts are then
+        // dropped and every node block's negative eigenvalues clipped to
+        // zero instead (the nearest PSD block; the shift loop resumes on the
+        // convexified P if needed). Unreachable windows 1–10 m away ended at
+        // the iteration cap in 7 of 24 cases with shifts alone; 0 with this.
+        // (In closed loop, paper.toml seed 1, 99 % of the inertia tests need
+        // no shift above 0.1× the mean diagonal.)
         self.shift = 0.0;
         self.diag_shift.fill(0.0);
+        self.block_modified = false;
         if self.exact_now {
             // Active linear rows (positive multiplier) add c·aᵣaᵣᵀ: an
             // augmented-Lagrangian term that leaves the QP's step unchanged
@@ -264,6 +309,7 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
                     c_aug *= 10.0;
                 }
             }
+            self.block_delta.fill(0.0);
             for (j, &t) in self.node_shift.iter().enumerate() {
                 self.diag_shift[j * n..(j + 1) * n].fill(t);
             }
@@ -283,16 +329,29 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
                     Ok(()) => break,
                     Err(col) => {
                         let node = (col / n).min(self.layout.horizon - 1);
-                        let t = &mut self.node_shift[node];
-                        *t = if *t == 0.0 {
+                        let old = self.node_shift[node];
+                        let t = if old == 0.0 {
                             1e-4 * self.hscale
                         } else {
-                            *t * 10.0
+                            old * 10.0
                         };
-                        if *t > cap {
+                        self.node_shift[node] = t;
+                        if t > BLOCK_MODIFY_SHIFT * self.hscale && !self.block_modified {
+                            // Negative curvature this strong (large
+                            // residuals: a far target) would make shifted
+                            // steps crawl: convexify the node blocks
+                            // instead and start the shifts again.
+                            self.node_shift.fill(0.0);
+                            self.diag_shift.fill(0.0);
+                            for j in 1..=self.layout.horizon {
+                                self.modify_node_block(j);
+                            }
+                            self.block_modified = true;
+                            continue;
+                        }
+                        if t > cap {
                             break;
                         }
-                        let t = *t;
                         self.diag_shift[node * n..(node + 1) * n].fill(t);
                     }
                 }

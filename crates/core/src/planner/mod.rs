@@ -154,6 +154,11 @@ pub struct Planner<M: KinematicModel, S: QpSolver> {
     /// Inertia-correction shift per free node, and per variable.
     node_shift: Vec<f64>,
     diag_shift: Vec<f64>,
+    /// Change of each node block (`n × n`, nodes 1 … T) by the eigenvalue
+    /// modification at the last assembly, and its work buffer.
+    block_delta: Vec<f64>,
+    block_work: Vec<f64>,
+    block_modified: bool,
     report: PlanReport,
 }
 
@@ -464,6 +469,9 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
             shift: 0.0,
             node_shift: vec![0.0; horizon],
             diag_shift: vec![0.0; nvar],
+            block_delta: vec![0.0; n * n * horizon],
+            block_work: vec![0.0; 3 * n * n],
+            block_modified: false,
             report: PlanReport {
                 status: PlanStatus::Converged,
                 iterations: 0,

@@ -151,7 +151,7 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
             }
             // 3. QP.
             self.assemble_hessian();
-            if iterations == 0 && self.exact_now && self.shift > 0.0 {
+            if iterations == 0 && self.exact_now && (self.shift > 0.0 || self.block_modified) {
                 // The first iteration of a warm step tried the exact Hessian
                 // (see above), but it needs an inertia shift here: the
                 // shifted plan is not yet where Newton steps work, so this
@@ -230,16 +230,31 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
             self.qp.p.sym_upper_mul_add(&self.x, &mut self.hd);
             let dd: f64 = self.x.iter().map(|v| v * v).sum();
             // The model's own curvature: P less the LM damping μ, the
-            // inertia shift τ and the slack's damping.
+            // eigenvalue clipping of the node blocks, the inertia shift τ and
+            // the slack's damping.
             let dsd: f64 = self
                 .x
                 .iter()
                 .zip(&self.diag_shift)
                 .map(|(d, t)| t * d * d)
                 .sum();
+            let mut dbd = 0.0;
+            if self.block_modified {
+                let nn = n * n;
+                for j in 1..=l.horizon as isize {
+                    let v = l.var(j, 0).unwrap();
+                    let d = &self.block_delta[(j as usize - 1) * nn..j as usize * nn];
+                    for r in 0..n {
+                        for c in 0..n {
+                            dbd += self.x[v + r] * d[r * n + c] * self.x[v + c];
+                        }
+                    }
+                }
+            }
             let dhd: f64 = self.x.iter().zip(&self.hd).map(|(a, b)| a * b).sum::<f64>()
                 - self.mu * dd
                 - dsd
+                - dbd
                 - (self.settings.terminal_penalty - self.mu) * dslack * dslack;
             let gd: f64 = self.grad.iter().zip(&self.x).map(|(g, d)| g * d).sum();
             let predicted = -(gd + 0.5 * dhd) + v0;
