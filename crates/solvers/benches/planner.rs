@@ -5,7 +5,10 @@
 //!   SQP run to convergence (default settings);
 //! - `rti/<backend>/T`: the same with one SQP iteration per step
 //!   (real-time iteration);
-//! - `cold/<backend>/20`: a step from scratch (every node at q_current).
+//! - `cold/<backend>/20`: a step from scratch (every node at q_current);
+//! - `warm-unreachable-<d>/stage/20`: `warm` with the circle's centre moved
+//!   out of the 0.6 m robot's reach, `d` = 1.5 m or 10 m from the base (every
+//!   step ends `terminal-relaxed`).
 //!
 //! Each benchmark first runs 20 steps so the loop is in its steady state.
 
@@ -33,8 +36,12 @@ struct Loop<S: QpSolver> {
 
 impl<S: QpSolver> Loop<S> {
     fn new(solver: S, horizon: usize, settings: PlannerSettings) -> Self {
+        Self::around(solver, horizon, settings, Vector3::new(0.25, 0.0, 0.40))
+    }
+
+    /// The loop with the target circle around `centre` [m].
+    fn around(solver: S, horizon: usize, settings: PlannerSettings, centre: Vector3<f64>) -> Self {
         let r = robot();
-        let centre = Vector3::new(0.25, 0.0, 0.40);
         let window = Window {
             dt: DT,
             q_prev: Q0.to_vec(),
@@ -123,6 +130,24 @@ fn bench(c: &mut Criterion) {
                 make(),
                 20,
                 PlannerSettings::default().with_warm_start(WarmStart::Cold),
+            );
+            for _ in 0..20 {
+                l.step();
+            }
+            b.iter(|| l.step())
+        });
+    }
+    for (label, centre) in [
+        ("1.5", Vector3::new(0.0, 1.06, 1.06)),
+        ("10", Vector3::new(10.0, 0.0, 0.4)),
+    ] {
+        let id = BenchmarkId::new(format!("warm-unreachable-{label}/stage"), 20);
+        g.bench_with_input(id, &20, |b, _| {
+            let mut l = Loop::around(
+                sinew_solvers::StageIpm::new(),
+                20,
+                PlannerSettings::default(),
+                centre,
             );
             for _ in 0..20 {
                 l.step();

@@ -515,3 +515,39 @@ fn far_unreachable_targets_end_relaxed_within_the_cap() {
     }
     assert!(failures.is_empty(), "{failures:#?}");
 }
+
+/// A receding-horizon loop (warm starts, default settings and backend)
+/// following a target circle out of reach, 1.5 m and 10 m from the base:
+/// every step ends `terminal-relaxed` within the cap, every limit met (the
+/// loop of the `warm-unreachable-*` benchmarks).
+#[test]
+fn receding_horizon_on_an_unreachable_circle_stays_relaxed() {
+    for centre in [Vector3::new(0.0, 1.06, 1.06), Vector3::new(10.0, 0.0, 0.4)] {
+        let dt = 1.0 / 30.0;
+        let mut p = planner(
+            sinew_solvers::StageIpm::new(),
+            20,
+            PlannerSettings::default(),
+        );
+        let mut w = fixed_target_window(&Q0, 20, dt, centre);
+        for k in 0..60 {
+            for (i, t) in w.targets.iter_mut().enumerate() {
+                let a = (k + i) as f64 * dt;
+                *t = centre + Vector3::new(0.0, 0.08 * a.cos(), 0.08 * a.sin());
+            }
+            let rep = p.plan(&w).unwrap().clone();
+            let mv = rep.max_violation;
+            assert!(
+                rep.status == PlanStatus::TerminalRelaxed
+                    && mv.curvature <= 1e-7
+                    && mv.travel <= 1e-9
+                    && mv.rate <= 1e-7,
+                "centre {centre:?}, step {k}: {:?} after {} iterations, {mv:?}",
+                rep.status,
+                rep.iterations
+            );
+            w.q_prev.copy_from_slice(&w.q_current);
+            w.q_current.copy_from_slice(p.node(1));
+        }
+    }
+}
