@@ -32,38 +32,55 @@ const SERIES_LIMIT: f64 = 1.0;
 /// Terms kept in each series: the first dropped term is below 1e-20 for s < 1.
 const SERIES_TERMS: usize = 12;
 
-/// Evaluate `Σ_k (−s)^k / (2k + m)!` for k = 0.. (m = 1: a, m = 2: b, m = 3: c).
-fn series(s: f64, m: u32) -> f64 {
-    // Horner from the last term: coefficient ratio between consecutive terms.
-    let mut acc = 0.0;
-    let m = f64::from(m);
-    for k in (0..SERIES_TERMS).rev() {
-        // term_{k+1} / term_k = −s / ((2k+m+1)(2k+m+2))
-        let k = k as f64;
-        acc = 1.0 - s * acc / ((2.0 * k + m + 1.0) * (2.0 * k + m + 2.0));
-    }
-    // acc now equals Σ_k (−s)^k · m!/(2k+m)!; divide by m!.
-    acc / factorial(m as u32)
-}
+/// `COEF[m − 1][k] = (−1)^k / (2k + m)!` for `k = 0 … SERIES_TERMS` (one more
+/// than the value series use, for the derivatives), computed at compile time:
+/// the series are then Horner polynomials without divisions.
+const COEF: [[f64; SERIES_TERMS + 1]; 3] = [
+    series_coefficients(1),
+    series_coefficients(2),
+    series_coefficients(3),
+];
 
-/// Derivative with respect to `s` of [`series`]: `Σ_{k≥1} k (−1)^k s^{k−1}/(2k+m)!`.
-fn series_ds(s: f64, m: u32) -> f64 {
-    let mut sum = 0.0;
-    let mut pow = 1.0; // s^{k-1}
-    let mut fact = factorial(m); // (2k+m)! built incrementally
-    let mut sign = -1.0;
-    for k in 1..=SERIES_TERMS {
+const fn series_coefficients(m: u32) -> [f64; SERIES_TERMS + 1] {
+    let mut out = [0.0; SERIES_TERMS + 1];
+    let mut fact = 1.0; // (2k + m)!
+    let mut i = 2;
+    while i <= m {
+        fact *= i as f64;
+        i += 1;
+    }
+    let mut sign = 1.0;
+    let mut k = 0;
+    while k <= SERIES_TERMS {
+        out[k] = sign / fact;
         let kk = (2 * k) as f64 + m as f64;
-        fact *= kk * (kk - 1.0);
-        sum += sign * k as f64 * pow / fact;
-        pow *= s;
+        fact *= (kk + 1.0) * (kk + 2.0);
         sign = -sign;
+        k += 1;
     }
-    sum
+    out
 }
 
-fn factorial(m: u32) -> f64 {
-    (1..=m).map(f64::from).product::<f64>().max(1.0)
+/// Evaluate `Σ_{k<SERIES_TERMS} (−s)^k / (2k + m)!` (m = 1: a, m = 2: b,
+/// m = 3: c), by Horner.
+fn series(s: f64, m: u32) -> f64 {
+    let c = &COEF[m as usize - 1];
+    let mut acc = c[SERIES_TERMS - 1];
+    for k in (0..SERIES_TERMS - 1).rev() {
+        acc = acc * s + c[k];
+    }
+    acc
+}
+
+/// Derivative with respect to `s` of [`series`]:
+/// `Σ_{k=1}^{SERIES_TERMS} k (−1)^k s^{k−1}/(2k+m)!`, by Horner.
+fn series_ds(s: f64, m: u32) -> f64 {
+    let c = &COEF[m as usize - 1];
+    let mut acc = SERIES_TERMS as f64 * c[SERIES_TERMS];
+    for k in (1..SERIES_TERMS).rev() {
+        acc = acc * s + k as f64 * c[k];
+    }
+    acc
 }
 
 /// The scalar functions of `s = φ²` that PCC kinematics needs, with their
@@ -95,9 +112,12 @@ impl ArcFunctions {
             }
         } else {
             let phi = s.sqrt();
-            let (sin, cos) = phi.sin_cos();
+            // One sin_cos of φ/2 gives all three (sin φ = 2 sin·cos of the
+            // half angle, 1 − cos φ = 2 sin² of it, free of cancellation).
+            let (half, half_cos) = (0.5 * phi).sin_cos();
+            let sin = 2.0 * half * half_cos;
+            let cos = 1.0 - 2.0 * half * half;
             let a = sin / phi;
-            let half = (0.5 * phi).sin();
             let b = 2.0 * half * half / s;
             ArcFunctions {
                 a,

@@ -76,6 +76,7 @@ fn main() {
     };
     if let Some(t) = std::env::var("QP_TOL").ok().and_then(|v| v.parse().ok()) {
         settings.qp.tolerance = Some(t);
+        settings.rti_qp_tolerance = None;
     }
     let dt = 1.0 / 30.0; // as in benches/planner.rs
     let mut w = Window {

@@ -60,9 +60,10 @@ pub struct PlannerSettings {
     pub tol_complementarity: f64,
     /// Wall-clock budget of one step (`None`: unlimited).
     pub time_budget: Option<Duration>,
-    /// Smallest Levenberg damping μ added to the Gauss-Newton Hessian
-    /// diagonal; μ grows ×10 after a shortened line-search step and shrinks ÷4
-    /// after a full one (never below this value).
+    /// Smallest Levenberg damping μ added to the Hessian diagonal; μ falls
+    /// ÷10 after a full line-search step the model predicted well, doubles
+    /// after a shortened one and grows ×10 after a rejected one (never below
+    /// this value).
     pub regularization: f64,
     /// L1 penalty ρ on the terminal slack [objective units per m].
     pub terminal_penalty: f64,
@@ -74,6 +75,13 @@ pub struct PlannerSettings {
     pub warm_start: WarmStart,
     /// Settings passed to the QP backend.
     pub qp: QpSettings,
+    /// QP tolerance in real-time-iteration mode (replaces `qp.tolerance`
+    /// when `rti_iterations` is set; `None`: `qp.tolerance` applies). An RTI
+    /// step stops before the SQP converges, so a QP solved far below the
+    /// SQP's own error buys nothing: 1e-6 (the default) takes 3.9
+    /// interior-point iterations per QP against 6.0 at 1e-10 (stage
+    /// backend, paper robot, T_w = 20).
+    pub rti_qp_tolerance: Option<f64>,
 }
 
 impl Default for PlannerSettings {
@@ -96,6 +104,7 @@ impl Default for PlannerSettings {
                 tolerance: Some(1e-10),
                 ..QpSettings::default()
             },
+            rti_qp_tolerance: Some(1e-6),
         }
     }
 }
@@ -173,6 +182,24 @@ impl PlannerSettings {
         self.qp = qp;
         self
     }
+    /// Set the QP tolerance of real-time-iteration mode (`None`: use
+    /// `qp.tolerance` there too).
+    pub fn with_rti_qp_tolerance(mut self, tolerance: Option<f64>) -> Self {
+        self.rti_qp_tolerance = tolerance;
+        self
+    }
+
+    /// The settings the QP backend is set up with: `qp`, with
+    /// `rti_qp_tolerance` as the tolerance in real-time-iteration mode.
+    pub fn qp_settings(&self) -> QpSettings {
+        match (self.rti_iterations, self.rti_qp_tolerance) {
+            (Some(_), Some(t)) => QpSettings {
+                tolerance: Some(t),
+                ..self.qp
+            },
+            _ => self.qp,
+        }
+    }
 
     /// Check every field (including the upper bounds [`MAX_ITERATIONS`],
     /// [`MAX_QP_ITERATIONS`] and [`MAX_TIME_BUDGET`] that keep a step's time
@@ -215,6 +242,11 @@ impl PlannerSettings {
         if let Some(t) = self.qp.tolerance {
             if !(t.is_finite() && t > 0.0) {
                 return bad("qp.tolerance", "must be a finite number > 0");
+            }
+        }
+        if let Some(t) = self.rti_qp_tolerance {
+            if !(t.is_finite() && t > 0.0) {
+                return bad("rti_qp_tolerance", "must be a finite number > 0");
             }
         }
         if self.qp.max_iter == Some(0) {

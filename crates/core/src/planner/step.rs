@@ -165,7 +165,7 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
                 self.assemble_hessian();
             }
             if !self.set_up {
-                if self.solver.setup(&self.qp, &self.settings.qp).is_err() {
+                if self.solver.setup(&self.qp, &self.settings.qp_settings()).is_err() {
                     status = PlanStatus::QpFailure {
                         cause: QpFailureCause::Setup,
                     };
@@ -205,6 +205,15 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
                 break;
             }
             self.correct_augmented_multipliers();
+            if std::env::var_os("SINEW_DEBUG_STEP").is_some() {
+                let norms: Vec<String> = (1..=l.horizon as isize)
+                    .map(|j| {
+                        let v = l.var(j, 0).unwrap();
+                        format!("{:.0e}", self.x[v..v + n].iter().map(|a| a * a).sum::<f64>().sqrt())
+                    })
+                    .collect();
+                eprintln!("qp{iterations} exact {} shift {:.1e} mod {} mu {:.1e} {}", self.exact_now, self.shift, self.block_modified, self.mu, norms.join(" "));
+            }
             have_z = true;
             // 4. Step acceptance (Levenberg-Marquardt trust region) on the
             //    exact-penalty merit φ = J + ρσ + Σ_t ν_t·viol_t.
@@ -343,6 +352,9 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
                     break;
                 }
                 alpha *= 0.5;
+            }
+            if std::env::var_os("SINEW_DEBUG_STEP").is_some() {
+                eprintln!("   alpha {:?} pred {predicted:.3e}", accepted.map(|_| alpha));
             }
             match accepted {
                 Some(slack) => {
