@@ -41,8 +41,10 @@ const COEF: [[f64; SERIES_TERMS + 1]; 3] = [
     series_coefficients(3),
 ];
 
-const fn series_coefficients(m: u32) -> [f64; SERIES_TERMS + 1] {
-    let mut out = [0.0; SERIES_TERMS + 1];
+/// `[(−1)^k / (2k + m)!; k = 0 … N−1]` (for the series of this module and of
+/// `second_order`).
+pub(crate) const fn series_coefficients<const N: usize>(m: u32) -> [f64; N] {
+    let mut out = [0.0; N];
     let mut fact = 1.0; // (2k + m)!
     let mut i = 2;
     while i <= m {
@@ -51,7 +53,7 @@ const fn series_coefficients(m: u32) -> [f64; SERIES_TERMS + 1] {
     }
     let mut sign = 1.0;
     let mut k = 0;
-    while k <= SERIES_TERMS {
+    while k < N {
         out[k] = sign / fact;
         let kk = (2 * k) as f64 + m as f64;
         fact *= (kk + 1.0) * (kk + 2.0);

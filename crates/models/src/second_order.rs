@@ -51,20 +51,21 @@ const SERIES_LIMIT: f64 = 1.0;
 /// `k(k−1)s^{k−2}/(2k+m)!` at k = 14, is below 1e-27.
 const SERIES_TERMS: usize = 13;
 
-/// `d²/ds² Σ_k (−s)^k / (2k + m)!  =  Σ_{k≥2} k(k−1)(−1)^k s^{k−2} / (2k+m)!`.
+/// `(−1)^k / (2k + m)!` for `k = 0 … SERIES_TERMS` and m = 1, 2 (compile time).
+const COEF2: [[f64; SERIES_TERMS + 1]; 2] = [
+    crate::pcc::series_coefficients(1),
+    crate::pcc::series_coefficients(2),
+];
+
+/// `d²/ds² Σ_k (−s)^k / (2k + m)!  =  Σ_{k≥2} k(k−1)(−1)^k s^{k−2} / (2k+m)!`
+/// (k ≤ SERIES_TERMS), by Horner.
 fn series_d2s(s: f64, m: u32) -> f64 {
-    let mut sum = 0.0;
-    let mut pow = 1.0; // s^{k−2}
-    let mut fact: f64 = (1..=m + 2).map(f64::from).product(); // (2k+m)! at k = 1
-    let mut sign = 1.0; // (−1)^k at k = 2
-    for k in 2..=SERIES_TERMS {
-        let kk = (2 * k) as f64 + f64::from(m);
-        fact *= kk * (kk - 1.0);
-        sum += sign * (k * (k - 1)) as f64 * pow / fact;
-        pow *= s;
-        sign = -sign;
+    let c = &COEF2[m as usize - 1];
+    let mut acc = (SERIES_TERMS * (SERIES_TERMS - 1)) as f64 * c[SERIES_TERMS];
+    for k in (2..SERIES_TERMS).rev() {
+        acc = acc * s + (k * (k - 1)) as f64 * c[k];
     }
-    sum
+    acc
 }
 
 /// The functions of `s = φ²` a segment's second derivatives need.
