@@ -165,7 +165,11 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
                 self.assemble_hessian();
             }
             if !self.set_up {
-                if self.solver.setup(&self.qp, &self.settings.qp_settings()).is_err() {
+                if self
+                    .solver
+                    .setup(&self.qp, &self.settings.qp_settings())
+                    .is_err()
+                {
                     status = PlanStatus::QpFailure {
                         cause: QpFailureCause::Setup,
                     };
@@ -209,10 +213,20 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
                 let norms: Vec<String> = (1..=l.horizon as isize)
                     .map(|j| {
                         let v = l.var(j, 0).unwrap();
-                        format!("{:.0e}", self.x[v..v + n].iter().map(|a| a * a).sum::<f64>().sqrt())
+                        format!(
+                            "{:.0e}",
+                            self.x[v..v + n].iter().map(|a| a * a).sum::<f64>().sqrt()
+                        )
                     })
                     .collect();
-                eprintln!("qp{iterations} exact {} shift {:.1e} mod {} mu {:.1e} {}", self.exact_now, self.shift, self.block_modified, self.mu, norms.join(" "));
+                eprintln!(
+                    "qp{iterations} exact {} shift {:.1e} mod {} mu {:.1e} {}",
+                    self.exact_now,
+                    self.shift,
+                    self.block_modified,
+                    self.mu,
+                    norms.join(" ")
+                );
             }
             have_z = true;
             // 4. Step acceptance (Levenberg-Marquardt trust region) on the
@@ -354,7 +368,10 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
                 alpha *= 0.5;
             }
             if std::env::var_os("SINEW_DEBUG_STEP").is_some() {
-                eprintln!("   alpha {:?} pred {predicted:.3e}", accepted.map(|_| alpha));
+                eprintln!(
+                    "   alpha {:?} pred {predicted:.3e}",
+                    accepted.map(|_| alpha)
+                );
             }
             match accepted {
                 Some(slack) => {
