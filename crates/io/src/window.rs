@@ -95,7 +95,8 @@ pub struct SolverOptions {
     pub terminal_penalty: Option<f64>,
     /// QP backend iteration cap.
     pub qp_max_iter: Option<u32>,
-    /// QP backend tolerance.
+    /// QP backend tolerance (in both modes; without it real-time iteration
+    /// solves its QPs to `PlannerSettings::rti_qp_tolerance`).
     pub qp_tolerance: Option<f64>,
     /// QP Hessian: `exact` (default) or `gauss-newton`.
     pub hessian: Option<String>,
@@ -183,7 +184,9 @@ impl SolverOptions {
             s.qp.max_iter = self.qp_max_iter;
         }
         if self.qp_tolerance.is_some() {
+            // An explicit tolerance holds in real-time-iteration mode too.
             s.qp.tolerance = self.qp_tolerance;
+            s.rti_qp_tolerance = None;
         }
         s.validate().map_err(|e| match e {
             sinew_core::planner::PlannerError::Settings { field, reason } => {
@@ -306,5 +309,35 @@ impl WindowFile {
             source,
         })?;
         WindowFile::from_str(&text, path, dof)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::SolverOptions;
+
+    #[test]
+    fn an_explicit_qp_tolerance_holds_in_rti_mode() {
+        let rti = SolverOptions {
+            rti_iterations: Some(1),
+            ..SolverOptions::default()
+        };
+        // Real-time iteration alone: its own loose QP tolerance.
+        assert_eq!(rti.settings().unwrap().qp_settings().tolerance, Some(1e-6));
+        // Converged mode: the planner's accurate default.
+        let converged = SolverOptions::default();
+        assert_eq!(
+            converged.settings().unwrap().qp_settings().tolerance,
+            Some(1e-10)
+        );
+        // A tolerance the user sets is the one the backend gets, in both.
+        for rti_iterations in [None, Some(1)] {
+            let o = SolverOptions {
+                rti_iterations,
+                qp_tolerance: Some(1e-8),
+                ..SolverOptions::default()
+            };
+            assert_eq!(o.settings().unwrap().qp_settings().tolerance, Some(1e-8));
+        }
     }
 }

@@ -1,7 +1,7 @@
 //! Planning-step benchmarks on the paper's robot (3 segments, 6 coordinates).
 //!
 //! - `warm/<backend>/T`: one receding-horizon step with the previous plan
-//!   shifted as warm start, the target moving on a 0.05 m circle at 0.05 m/s (centre (0.25, 0, 0.40) m),
+//!   shifted as warm start, the target moving on a 0.08 m circle at 0.08 m/s (centre (0.25, 0, 0.40) m),
 //!   SQP run to convergence (default settings);
 //! - `rti/<backend>/T`: the same with one SQP iteration per step
 //!   (real-time iteration);
@@ -67,7 +67,7 @@ impl<S: QpSolver> Loop<S> {
     }
 
     fn targets(&mut self) {
-        let w = 1.0; // rad/s: 0.05 m/s on a 0.05 m circle
+        let w = 1.0; // rad/s: 0.08 m/s on a 0.08 m circle
         for (i, p) in self.window.targets.iter_mut().enumerate() {
             let a = w * (self.t + i as f64 * DT);
             *p = self.centre + Vector3::new(0.0, 0.08 * a.cos(), 0.08 * a.sin());

@@ -73,7 +73,8 @@
 //!   inexact: the residuals are recomputed exactly every iteration. A pivot
 //!   that still breaks down ends the solve with
 //!   [`QpStatus::NumericalError`] — or [`QpStatus::AlmostSolved`] when the
-//!   present iterate meets the tolerances ×1e3; it is never replaced.
+//!   present iterate meets the tolerances ×1e3 (at most 1e-6, and at least
+//!   the tolerance itself); it is never replaced.
 //! * **Centring**: Mehrotra's `σ = (μ_aff/μ)³`, with the target `σμ` kept
 //!   above a tenth of the complementarity the tolerance asks for: driving
 //!   `s∘z` further only inflates `z/s` and the rounding error of the step.
@@ -97,7 +98,7 @@
 //!   `sᵀz ≤ ε(1 + min(|f_p|, |f_d|))` and `|f_p − f_d| ≤ ε(1 + min(|f_p|, |f_d|))`
 //!   — `Solved` only then.
 //! * **Infeasibility** (certificates checked on the iterates and on the
-//!   last step, `ε_inf = max(ε, 1e-8)`): primal infeasible when `y`
+//!   last step, `ε_inf = 1e-8` whatever the tolerance): primal infeasible when `y`
 //!   (= `z` or `dz`) has `y ∈ K*`, `bᵀy < 0` and `‖Aᵀy‖∞ ≤ ε_inf·(−bᵀy)` —
 //!   this proves no feasible point has `‖x‖₁ < 1/ε_inf`; dual infeasible
 //!   (unbounded) when `v` (= `dx` or `x`) has `qᵀv < 0`,
@@ -135,8 +136,12 @@ const REDUCED: f64 = 1e3;
 /// Relative floor of warm-started slacks and multipliers (see the module docs).
 const WARM_FLOOR: f64 = 1e-6;
 /// Times the regularization is raised (×100 each) when a factorization
-/// breaks down, before the solve ends with [`QpStatus::NumericalError`].
+/// breaks down, before the solve ends with [`QpStatus::NumericalError`] (or
+/// [`QpStatus::AlmostSolved`], see the module docs).
 const DELTA_RAISES: usize = 3;
+/// Threshold of the infeasibility certificates (independent of the
+/// tolerance, so a loose tolerance does not make them easier to claim).
+const TOL_INF: f64 = 1e-8;
 
 /// Rows of `A` grouped by their number of nonzeros, in the solver's internal
 /// row order (equality rows first, then inequality rows). Row indices are
@@ -1336,7 +1341,7 @@ impl QpSolver for StageIpm {
             tmp_n: vec![0.0; n],
             max_iter: settings.max_iter.unwrap_or(50),
             tol,
-            tol_inf: tol.max(1e-8),
+            tol_inf: TOL_INF,
             time_limit: settings.time_limit,
             delta: 0.0,
             w_eq: vec![0.0; me],
@@ -1657,7 +1662,10 @@ impl QpSolver for StageIpm {
             }
             if !self.assemble_and_factor() {
                 // The present iterate may still meet reduced tolerances.
-                let red = REDUCED * self.tol;
+                // (×1e3, but never looser than 1e-6: with a loose
+                // tolerance, e.g. real-time iteration's 1e-6, only the
+                // tolerance itself.)
+                let red = (REDUCED * self.tol).min(1e-6).max(self.tol);
                 status = if pres <= red * pscale && dres <= red * dscale && gap <= red * oscale {
                     QpStatus::AlmostSolved
                 } else {

@@ -14,7 +14,8 @@ const BLOCK_MODIFY_SHIFT: f64 = 1.0;
 
 impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
     /// Linearize every term at `traj`; write q (= gradient), A and b; in
-    /// exact-Hessian mode also the convexified node blocks.
+    /// exact-Hessian mode the node-block slots are zeroed (a Gauss-Newton
+    /// iteration unless `exact_blocks` fills them).
     pub(super) fn linearize(
         &mut self,
         rho: f64,
@@ -197,8 +198,9 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
     /// Replace the block of free node `j` (1 … T) of the exact Hessian, if
     /// indefinite, by the nearest positive-semidefinite one (negative
     /// eigenvalues clipped to zero), adding the change to P; `block_delta`
-    /// keeps it for the model's predicted reduction. Returns whether it
-    /// changed.
+    /// keeps it for the model's predicted reduction (it was cleared for
+    /// this assembly; each node is modified at most once). Returns whether
+    /// it changed.
     fn modify_node_block(&mut self, j: usize) -> bool {
         let n = self.layout.n;
         let nn = n * n;
@@ -214,8 +216,7 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
         let mut k = self.block_start + (j - 1) * tri;
         for col in 0..n {
             for row in 0..=col {
-                self.qp.p.nzval[self.p_slot[k]] +=
-                    a[row * n + col] - b[row * n + col] - d[row * n + col];
+                self.qp.p.nzval[self.p_slot[k]] += a[row * n + col] - b[row * n + col];
                 k += 1;
             }
         }
@@ -320,6 +321,7 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
             } else {
                 40 * self.layout.horizon
             };
+            let mut clipped = false;
             for _ in 0..tries {
                 let pm = &self.qp.p;
                 match self
@@ -336,17 +338,17 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
                             old * 10.0
                         };
                         self.node_shift[node] = t;
-                        if t > BLOCK_MODIFY_SHIFT * self.hscale && !self.block_modified {
+                        if t > BLOCK_MODIFY_SHIFT * self.hscale && !clipped {
                             // Negative curvature this strong (large
                             // residuals: a far target) would make shifted
                             // steps crawl: convexify the node blocks
                             // instead and start the shifts again.
+                            clipped = true;
                             self.node_shift.fill(0.0);
                             self.diag_shift.fill(0.0);
                             for j in 1..=self.layout.horizon {
                                 self.modify_node_block(j);
                             }
-                            self.block_modified = true;
                             continue;
                         }
                         if t > cap {

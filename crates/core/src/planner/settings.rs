@@ -32,9 +32,12 @@ pub enum HessianMode {
     /// linearly when residuals do not vanish at the optimum.
     GaussNewton,
     /// The Hessian of the Lagrangian with the model's exact second
-    /// derivatives (residual- and multiplier-weighted tip curvature), each
-    /// node's block convexified by eigenvalue clipping so every QP stays
-    /// convex: quadratic local convergence where the clipping is inactive.
+    /// derivatives (residual- and multiplier-weighted tip curvature), made
+    /// positive definite where a Cholesky test fails: by augmenting active
+    /// rows, then by diagonal shifts of the nodes that need them, or — where
+    /// a shift would exceed the mean diagonal — by clipping the negative
+    /// eigenvalues of every node block (see the README's *Convexity*):
+    /// quadratic local convergence where no correction is needed.
     Exact,
 }
 
@@ -76,11 +79,12 @@ pub struct PlannerSettings {
     /// Settings passed to the QP backend.
     pub qp: QpSettings,
     /// QP tolerance in real-time-iteration mode (replaces `qp.tolerance`
-    /// when `rti_iterations` is set; `None`: `qp.tolerance` applies). An RTI
-    /// step stops before the SQP converges, so a QP solved far below the
-    /// SQP's own error buys nothing: 1e-6 (the default) takes 3.9
-    /// interior-point iterations per QP against 6.0 at 1e-10 (stage
-    /// backend, paper robot, T_w = 20).
+    /// when `rti_iterations` is set; `None`: `qp.tolerance` applies, and
+    /// WINDOW.json / the C and Python options set `None` whenever they set
+    /// a QP tolerance). An RTI step stops before the SQP converges, so a QP
+    /// solved far below the SQP's own error buys nothing: 1e-6 (the
+    /// default) takes 3.8 interior-point iterations per QP against 6.0 at
+    /// 1e-10 (stage backend, paper robot, T_w = 20).
     pub rti_qp_tolerance: Option<f64>,
 }
 

@@ -153,7 +153,8 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
             self.assemble_hessian();
             if iterations == 0 && self.exact_now && (self.shift > 0.0 || self.block_modified) {
                 // The first iteration of a warm step tried the exact Hessian
-                // (see above), but it needs an inertia shift here: the
+                // (see above), but it needs an inertia correction (a shift
+                // or clipped node blocks) here: the
                 // shifted plan is not yet where Newton steps work, so this
                 // step starts the Gauss-Newton phase of a cold start.
                 exact_phase = false;
@@ -209,25 +210,6 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
                 break;
             }
             self.correct_augmented_multipliers();
-            if std::env::var_os("SINEW_DEBUG_STEP").is_some() {
-                let norms: Vec<String> = (1..=l.horizon as isize)
-                    .map(|j| {
-                        let v = l.var(j, 0).unwrap();
-                        format!(
-                            "{:.0e}",
-                            self.x[v..v + n].iter().map(|a| a * a).sum::<f64>().sqrt()
-                        )
-                    })
-                    .collect();
-                eprintln!(
-                    "qp{iterations} exact {} shift {:.1e} mod {} mu {:.1e} {}",
-                    self.exact_now,
-                    self.shift,
-                    self.block_modified,
-                    self.mu,
-                    norms.join(" ")
-                );
-            }
             have_z = true;
             // 4. Step acceptance (Levenberg-Marquardt trust region) on the
             //    exact-penalty merit φ = J + ρσ + Σ_t ν_t·viol_t.
@@ -366,12 +348,6 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
                     break;
                 }
                 alpha *= 0.5;
-            }
-            if std::env::var_os("SINEW_DEBUG_STEP").is_some() {
-                eprintln!(
-                    "   alpha {:?} pred {predicted:.3e}",
-                    accepted.map(|_| alpha)
-                );
             }
             match accepted {
                 Some(slack) => {
