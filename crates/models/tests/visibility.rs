@@ -4,7 +4,7 @@
 
 use nalgebra::{Isometry3, Vector3};
 use proptest::prelude::*;
-use sinew_core::terms::{CostTerm, LookOffset, Visibility};
+use sinew_core::terms::{CostTerm, LookOffset, NodeBlocks, Visibility};
 use sinew_core::window::{Eval, Layout, Window};
 use sinew_core::{Jacobian6, KinematicModel};
 use sinew_models::{evenly_spaced, Convention, RobotSpec, SegmentSpec, TendonPccRobot};
@@ -49,6 +49,41 @@ impl Setup {
             },
             robot,
         }
+    }
+
+    /// The exact node blocks of `term` at `traj` (`None`: not given).
+    fn node_blocks(&self, term: &mut Visibility, traj: &[f64]) -> Option<NodeBlocks> {
+        let l = self.layout;
+        let (tips, jacs) = self.kinematics(traj);
+        let e = Eval {
+            model: &self.robot,
+            layout: l,
+            window: &self.window,
+            traj,
+            slack: 0.0,
+            tips: &tips,
+            jacs: &jacs,
+            tip_hessians: &[],
+        };
+        let mut blocks = NodeBlocks::new(l.n, l.horizon);
+        CostTerm::<TendonPccRobot>::node_hessian(term, &e, &mut blocks).then_some(blocks)
+    }
+
+    fn kinematics(&self, traj: &[f64]) -> (Vec<Vector3<f64>>, Vec<Jacobian6>) {
+        let l = self.layout;
+        let mut tips = Vec::new();
+        let mut jacs = Vec::new();
+        for i in 0..=l.horizon {
+            let s = l.store(i as isize);
+            let mut j = Jacobian6::zeros(l.n);
+            let p = self
+                .robot
+                .tip_pose_jacobian(&traj[s..s + l.n], &mut j)
+                .unwrap();
+            tips.push(p.translation.vector);
+            jacs.push(j);
+        }
+        (tips, jacs)
     }
 
     /// Value, gradient and Gauss-Newton Hessian entries of `term` at `traj`.
@@ -97,6 +132,51 @@ fn camera() -> Isometry3<f64> {
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(64))]
     /// ∂J/∂q against central differences (h = 1e-6): relative 1e-6.
+    /// The exact node blocks (`node_hessian`, forward differences of the
+    /// analytic node gradient) against central differences of the gradient
+    /// `linearize` returns (h = 1e-5): relative 1e-5; the blocks are
+    /// symmetric, and they differ from the Gauss-Newton blocks by the
+    /// residual curvature (not checked to vanish: it does not).
+    #[test]
+    fn the_exact_node_blocks_match_differences_of_the_gradient(
+        q in proptest::collection::vec(-2.0f64..2.0, 6),
+        tx in -0.3f64..0.3, ty in -0.3f64..0.3,
+    ) {
+        let s = Setup::new(2, Vector3::new(tx, ty, 0.9));
+        let off = LookOffset::default();
+        off.set(Vector3::new(0.02, -0.01, 0.05));
+        let mut term = Visibility::new(2.0, camera(), off).unwrap();
+        let l = s.layout;
+        let mut traj = vec![0.0; l.traj_len()];
+        for i in -1..=l.horizon as isize {
+            let st = l.store(i);
+            for c in 0..l.n {
+                traj[st + c] = q[c] + 0.05 * i as f64;
+            }
+        }
+        let blocks = s.node_blocks(&mut term, &traj).expect("blocks");
+        let h = 1e-5;
+        let n = l.n;
+        for j in 1..=l.horizon as isize {
+            let b = blocks.block(j as usize);
+            let scale = b.iter().fold(1.0_f64, |m, v| m.max(v.abs()));
+            for c in 0..n {
+                let st = l.store(j) + c;
+                let (mut xp, mut xm) = (traj.clone(), traj.clone());
+                xp[st] += h;
+                xm[st] -= h;
+                let (gp, gm) = (s.eval(&mut term, &xp).1, s.eval(&mut term, &xm).1);
+                for r in 0..n {
+                    let v = l.var(j, r).unwrap();
+                    let fd = (gp[v] - gm[v]) / (2.0 * h);
+                    let got = b[r * n + c];
+                    prop_assert!((got - fd).abs() < 1e-5 * scale, "node {j} ({r},{c}): {got} vs fd {fd}");
+                    prop_assert!((got - b[c * n + r]).abs() <= 1e-12 * scale);
+                }
+            }
+        }
+    }
+
     #[test]
     fn the_gradient_matches_finite_differences(
         q in proptest::collection::vec(-4.0f64..4.0, 6),

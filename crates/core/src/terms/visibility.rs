@@ -1,10 +1,13 @@
 //! Keep the hand in a tip camera's view (a cost for eye-in-hand robots).
 
-use super::{node_block, CostTerm};
-use crate::model::KinematicModel;
+use super::{node_block, CostTerm, NodeBlocks};
+use crate::model::{Jacobian6, KinematicModel, Pose};
 use crate::window::{Eval, Layout};
 use nalgebra::{Isometry3, Matrix3, Vector3};
 use std::sync::{Arc, Mutex};
+
+/// Step of the forward differences in `node_hessian`, relative to `1 + |q_c|`.
+const FD_STEP: f64 = 1e-7;
 
 /// Where the camera should look, relative to the window's targets: the
 /// point looked at by node `j` is `targets[j] + offset` [m, world]. Shared
@@ -41,9 +44,15 @@ impl LookOffset {
 /// from the tip camera to the point looked at (`targets[j] + offset`), in
 /// the camera frame, and `e_z` the optical axis; the term is
 /// `2w(1 − cos α_j)` with `α_j` the angle between the axis and the hand,
-/// zero only when the camera faces it. Gauss-Newton Hessian (its
-/// residual curvature is left out, so with this term on, the
-/// exact-Hessian SQP converges linearly where the term is active).
+/// zero only when the camera faces it. [`linearize`](CostTerm::linearize)
+/// writes the Gauss-Newton Hessian; for the exact-Hessian planner
+/// [`node_hessian`](CostTerm::node_hessian) gives the full one (with the
+/// residual curvature) by forward differences of the analytic node gradient
+/// (step `1e-7·(1 + |q_c|)` rad: relative error about 1e-7, so the SQP's
+/// convergence stays fast; n + 1 pose-Jacobian evaluations per node, no
+/// allocation after the first call): the model's trait has no second
+/// derivatives of the tip orientation, which the direction to the hand
+/// depends on.
 #[derive(Debug, Clone)]
 pub struct Visibility {
     weight: f64,
@@ -51,6 +60,14 @@ pub struct Visibility {
     offset: LookOffset,
     /// ∂r/∂q of one node, 3 × n, column-major (grown once).
     cols: Vec<Vector3<f64>>,
+    /// Work of `node_hessian` (grown once): a perturbed node, its Jacobian,
+    /// and the node gradients at `q ± h e_c`.
+    q_work: Vec<f64>,
+    jac_work: Option<Jacobian6>,
+    g_plus: Vec<f64>,
+    g_minus: Vec<f64>,
+    /// The node blocks before they are added (`T·n²`; all or nothing).
+    acc: Vec<f64>,
 }
 
 impl Visibility {
@@ -63,6 +80,11 @@ impl Visibility {
             tip_from_camera,
             offset,
             cols: Vec::new(),
+            q_work: Vec::new(),
+            jac_work: None,
+            g_plus: Vec::new(),
+            g_minus: Vec::new(),
+            acc: Vec::new(),
         })
     }
 
@@ -75,8 +97,16 @@ impl Visibility {
         offset: &Vector3<f64>,
     ) -> Option<(Vector3<f64>, Matrix3<f64>, Vector3<f64>)> {
         let tip = e.model.tip_pose(e.node(j as isize)).ok()?;
+        self.residual_at(&tip, e.window.targets.get(j)? + offset)
+    }
+
+    /// [`residual`](Self::residual) for a tip pose and the point looked at.
+    fn residual_at(
+        &self,
+        tip: &Pose,
+        point: Vector3<f64>,
+    ) -> Option<(Vector3<f64>, Matrix3<f64>, Vector3<f64>)> {
         let cam = tip * self.tip_from_camera;
-        let point = e.window.targets.get(j)? + offset;
         let d = point - cam.translation.vector;
         let b = cam.rotation.inverse() * d;
         let nb = b.norm();
@@ -91,6 +121,48 @@ impl Visibility {
             * cam.rotation.to_rotation_matrix().matrix().transpose()
             * (-s / nb);
         Some((r, m, point - tip.translation.vector))
+    }
+}
+
+/// `∂r/∂q_c = M (J_v,c + J_ω,c × a)` for every column `c` of `jac`.
+fn residual_columns(
+    cols: &mut [Vector3<f64>],
+    m: &Matrix3<f64>,
+    a: &Vector3<f64>,
+    jac: &Jacobian6,
+) {
+    for (c, col) in cols.iter_mut().enumerate() {
+        let jv = Vector3::new(jac[(0, c)], jac[(1, c)], jac[(2, c)]);
+        let jw = Vector3::new(jac[(3, c)], jac[(4, c)], jac[(5, c)]);
+        *col = m * (jv + jw.cross(a));
+    }
+}
+
+impl Visibility {
+    /// Gradient `2 Σ r·∂r/∂q` of one node's term at configuration `q`
+    /// looking at `point`, into `g` (zero where the direction is
+    /// degenerate); false if the model fails at `q`.
+    fn node_gradient<M: KinematicModel + ?Sized>(
+        &mut self,
+        model: &M,
+        q: &[f64],
+        point: Vector3<f64>,
+        g: &mut [f64],
+    ) -> bool {
+        let n = q.len();
+        let jac = self.jac_work.get_or_insert_with(|| Jacobian6::zeros(n));
+        let Ok(tip) = model.tip_pose_jacobian(q, jac) else {
+            return false;
+        };
+        g.fill(0.0);
+        if let Some((r, m, a)) = self.residual_at(&tip, point) {
+            let jac = self.jac_work.as_ref().expect("set above");
+            residual_columns(&mut self.cols, &m, &a, jac);
+            for (gc, col) in g.iter_mut().zip(&self.cols) {
+                *gc = 2.0 * r.dot(col);
+            }
+        }
+        true
     }
 }
 
@@ -130,12 +202,7 @@ impl<M: KinematicModel + ?Sized> CostTerm<M> for Visibility {
                 k += len;
                 continue;
             };
-            let jac = &e.jacs[j];
-            for (c, col) in self.cols.iter_mut().enumerate() {
-                let jv = Vector3::new(jac[(0, c)], jac[(1, c)], jac[(2, c)]);
-                let jw = Vector3::new(jac[(3, c)], jac[(4, c)], jac[(5, c)]);
-                *col = m * (jv + jw.cross(&a));
-            }
+            residual_columns(&mut self.cols, &m, &a, &e.jacs[j]);
             for bcol in 0..l.n {
                 let vb = l.var(j as isize, bcol).unwrap();
                 grad[vb] += 2.0 * r.dot(&self.cols[bcol]);
@@ -145,5 +212,74 @@ impl<M: KinematicModel + ?Sized> CostTerm<M> for Visibility {
                 }
             }
         }
+    }
+
+    fn node_hessian(&mut self, e: &Eval<M>, blocks: &mut NodeBlocks) -> bool {
+        let l = e.layout;
+        let n = l.n;
+        if self.cols.len() != n {
+            self.cols.resize(n, Vector3::zeros());
+        }
+        if self.q_work.len() != n {
+            self.q_work.resize(n, 0.0);
+            self.g_plus.resize(n, 0.0);
+            self.g_minus.resize(n, 0.0);
+            self.jac_work = Some(Jacobian6::zeros(n));
+        }
+        if self.acc.len() != n * n * l.horizon {
+            self.acc.resize(n * n * l.horizon, 0.0);
+        }
+        let off = self.offset.get();
+        let (mut q, mut gp, mut gm, mut acc) = (
+            std::mem::take(&mut self.q_work),
+            std::mem::take(&mut self.g_plus),
+            std::mem::take(&mut self.g_minus),
+            std::mem::take(&mut self.acc),
+        );
+        acc.fill(0.0);
+        let mut ok = true;
+        'nodes: for j in 1..=l.horizon {
+            let Some(target) = e.window.targets.get(j) else {
+                ok = false;
+                break;
+            };
+            let point = target + off;
+            q.copy_from_slice(e.node(j as isize));
+            let b = &mut acc[(j - 1) * n * n..j * n * n];
+            if !self.node_gradient(e.model, &q, point, &mut gm) {
+                ok = false;
+                break;
+            }
+            for c in 0..n {
+                let q0 = q[c];
+                let h = FD_STEP * (1.0 + q0.abs());
+                q[c] = q0 + h;
+                let up = self.node_gradient(e.model, &q, point, &mut gp);
+                q[c] = q0;
+                if !up {
+                    ok = false;
+                    break 'nodes;
+                }
+                // Column c, symmetrized as it is added: ½(H + Hᵀ).
+                for r in 0..n {
+                    let v = 0.5 * (gp[r] - gm[r]) / h;
+                    b[r * n + c] += v;
+                    b[c * n + r] += v;
+                }
+            }
+        }
+        if ok {
+            for j in 1..=l.horizon {
+                for (o, v) in blocks
+                    .block_mut(j)
+                    .iter_mut()
+                    .zip(&acc[(j - 1) * n * n..j * n * n])
+                {
+                    *o += v;
+                }
+            }
+        }
+        (self.q_work, self.g_plus, self.g_minus, self.acc) = (q, gp, gm, acc);
+        ok
     }
 }
