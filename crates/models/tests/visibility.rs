@@ -54,22 +54,15 @@ impl Setup {
     /// The exact node blocks of `term` at `traj` (`None`: not given).
     fn node_blocks(&self, term: &mut Visibility, traj: &[f64]) -> Option<NodeBlocks> {
         let l = self.layout;
-        let (tips, jacs) = self.kinematics(traj);
-        let e = Eval {
-            model: &self.robot,
-            layout: l,
-            window: &self.window,
-            traj,
-            slack: 0.0,
-            tips: &tips,
-            jacs: &jacs,
-            tip_hessians: &[],
-        };
-        let mut blocks = NodeBlocks::new(l.n, l.horizon);
-        CostTerm::<TendonPccRobot>::node_hessian(term, &e, &mut blocks).then_some(blocks)
+        self.with_eval(traj, |e| {
+            let mut blocks = NodeBlocks::new(l.n, l.horizon);
+            CostTerm::<TendonPccRobot>::node_hessian(term, e, &mut blocks).then_some(blocks)
+        })
     }
 
-    fn kinematics(&self, traj: &[f64]) -> (Vec<Vector3<f64>>, Vec<Jacobian6>) {
+    /// Run `f` on the evaluation context at `traj` (tips and Jacobians of
+    /// every node).
+    fn with_eval<R>(&self, traj: &[f64], f: impl FnOnce(&Eval<TendonPccRobot>) -> R) -> R {
         let l = self.layout;
         let mut tips = Vec::new();
         let mut jacs = Vec::new();
@@ -83,45 +76,34 @@ impl Setup {
             tips.push(p.translation.vector);
             jacs.push(j);
         }
-        (tips, jacs)
+        f(&Eval {
+            model: &self.robot,
+            layout: l,
+            window: &self.window,
+            traj,
+            slack: 0.0,
+            tips: &tips,
+            jacs: &jacs,
+            tip_hessians: &[],
+        })
     }
 
     /// Value, gradient and Gauss-Newton Hessian entries of `term` at `traj`.
     fn eval(&self, term: &mut Visibility, traj: &[f64]) -> (f64, Vec<f64>, Vec<f64>) {
         let l = self.layout;
-        let mut tips = Vec::new();
-        let mut jacs = Vec::new();
-        for i in 0..=l.horizon {
-            let s = l.store(i as isize);
-            let mut j = Jacobian6::zeros(l.n);
-            let p = self
-                .robot
-                .tip_pose_jacobian(&traj[s..s + l.n], &mut j)
-                .unwrap();
-            tips.push(p.translation.vector);
-            jacs.push(j);
-        }
-        let e = Eval {
-            model: &self.robot,
-            layout: l,
-            window: &self.window,
-            traj,
-            slack: 0.0,
-            tips: &tips,
-            jacs: &jacs,
-            tip_hessians: &[],
-        };
-        let mut pattern = Vec::new();
-        CostTerm::<TendonPccRobot>::hessian_pattern(term, &l, &mut pattern);
-        let mut grad = vec![0.0; l.nvar()];
-        let mut hess = vec![f64::NAN; pattern.len()];
-        let v = term.value(&e);
-        term.linearize(&e, &mut grad, &mut hess);
-        assert!(
-            hess.iter().all(|h| h.is_finite()),
-            "unwritten Hessian entry"
-        );
-        (v, grad, hess)
+        self.with_eval(traj, |e| {
+            let mut pattern = Vec::new();
+            CostTerm::<TendonPccRobot>::hessian_pattern(term, &l, &mut pattern);
+            let mut grad = vec![0.0; l.nvar()];
+            let mut hess = vec![f64::NAN; pattern.len()];
+            let v = term.value(e);
+            term.linearize(e, &mut grad, &mut hess);
+            assert!(
+                hess.iter().all(|h| h.is_finite()),
+                "unwritten Hessian entry"
+            );
+            (v, grad, hess)
+        })
     }
 }
 
@@ -131,12 +113,10 @@ fn camera() -> Isometry3<f64> {
 
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(64))]
-    /// ∂J/∂q against central differences (h = 1e-6): relative 1e-6.
     /// The exact node blocks (`node_hessian`, forward differences of the
     /// analytic node gradient) against central differences of the gradient
     /// `linearize` returns (h = 1e-5): relative 1e-5; the blocks are
-    /// symmetric, and they differ from the Gauss-Newton blocks by the
-    /// residual curvature (not checked to vanish: it does not).
+    /// symmetric.
     #[test]
     fn the_exact_node_blocks_match_differences_of_the_gradient(
         q in proptest::collection::vec(-2.0f64..2.0, 6),
@@ -177,6 +157,7 @@ proptest! {
         }
     }
 
+    /// ∂J/∂q against central differences (h = 1e-6): relative 1e-6.
     #[test]
     fn the_gradient_matches_finite_differences(
         q in proptest::collection::vec(-4.0f64..4.0, 6),

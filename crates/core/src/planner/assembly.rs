@@ -198,9 +198,9 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
     /// Replace the block of free node `j` (1 … T) of the exact Hessian, if
     /// indefinite, by the nearest positive-semidefinite one (negative
     /// eigenvalues clipped to zero), adding the change to P; `block_delta`
-    /// keeps it for the model's predicted reduction (it was cleared for
-    /// this assembly; each node is modified at most once). Returns whether
-    /// it changed.
+    /// keeps it for the model's predicted reduction (the caller clears it
+    /// first; each node is modified at most once per assembly, and it is
+    /// read only while `block_modified`). Returns whether it changed.
     fn modify_node_block(&mut self, j: usize) -> bool {
         let n = self.layout.n;
         let nn = n * n;
@@ -310,7 +310,6 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
                     c_aug *= 10.0;
                 }
             }
-            self.block_delta.fill(0.0);
             for (j, &t) in self.node_shift.iter().enumerate() {
                 self.diag_shift[j * n..(j + 1) * n].fill(t);
             }
@@ -344,6 +343,7 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
                             // steps crawl: convexify the node blocks
                             // instead and start the shifts again.
                             clipped = true;
+                            self.block_delta.fill(0.0);
                             self.node_shift.fill(0.0);
                             self.diag_shift.fill(0.0);
                             for j in 1..=self.layout.horizon {

@@ -141,22 +141,20 @@ fn residual_columns(
 impl Visibility {
     /// Gradient `2 Σ r·∂r/∂q` of one node's term at configuration `q`
     /// looking at `point`, into `g` (zero where the direction is
-    /// degenerate); false if the model fails at `q`.
+    /// degenerate; `jac` is work); false if the model fails at `q`.
     fn node_gradient<M: KinematicModel + ?Sized>(
         &mut self,
         model: &M,
         q: &[f64],
         point: Vector3<f64>,
+        jac: &mut Jacobian6,
         g: &mut [f64],
     ) -> bool {
-        let n = q.len();
-        let jac = self.jac_work.get_or_insert_with(|| Jacobian6::zeros(n));
         let Ok(tip) = model.tip_pose_jacobian(q, jac) else {
             return false;
         };
         g.fill(0.0);
         if let Some((r, m, a)) = self.residual_at(&tip, point) {
-            let jac = self.jac_work.as_ref().expect("set above");
             residual_columns(&mut self.cols, &m, &a, jac);
             for (gc, col) in g.iter_mut().zip(&self.cols) {
                 *gc = 2.0 * r.dot(col);
@@ -224,7 +222,6 @@ impl<M: KinematicModel + ?Sized> CostTerm<M> for Visibility {
             self.q_work.resize(n, 0.0);
             self.g_plus.resize(n, 0.0);
             self.g_minus.resize(n, 0.0);
-            self.jac_work = Some(Jacobian6::zeros(n));
         }
         if self.acc.len() != n * n * l.horizon {
             self.acc.resize(n * n * l.horizon, 0.0);
@@ -236,6 +233,10 @@ impl<M: KinematicModel + ?Sized> CostTerm<M> for Visibility {
             std::mem::take(&mut self.g_minus),
             std::mem::take(&mut self.acc),
         );
+        let mut jac = match self.jac_work.take() {
+            Some(j) if j.ncols() == n => j,
+            _ => Jacobian6::zeros(n),
+        };
         acc.fill(0.0);
         let mut ok = true;
         'nodes: for j in 1..=l.horizon {
@@ -246,7 +247,7 @@ impl<M: KinematicModel + ?Sized> CostTerm<M> for Visibility {
             let point = target + off;
             q.copy_from_slice(e.node(j as isize));
             let b = &mut acc[(j - 1) * n * n..j * n * n];
-            if !self.node_gradient(e.model, &q, point, &mut gm) {
+            if !self.node_gradient(e.model, &q, point, &mut jac, &mut gm) {
                 ok = false;
                 break;
             }
@@ -254,7 +255,7 @@ impl<M: KinematicModel + ?Sized> CostTerm<M> for Visibility {
                 let q0 = q[c];
                 let h = FD_STEP * (1.0 + q0.abs());
                 q[c] = q0 + h;
-                let up = self.node_gradient(e.model, &q, point, &mut gp);
+                let up = self.node_gradient(e.model, &q, point, &mut jac, &mut gp);
                 q[c] = q0;
                 if !up {
                     ok = false;
@@ -280,6 +281,7 @@ impl<M: KinematicModel + ?Sized> CostTerm<M> for Visibility {
             }
         }
         (self.q_work, self.g_plus, self.g_minus, self.acc) = (q, gp, gm, acc);
+        self.jac_work = Some(jac);
         ok
     }
 }
