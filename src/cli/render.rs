@@ -39,6 +39,8 @@ pub fn scenario_json(r: &sinew::sim::ScenarioResult) -> serde_json::Value {
         "acquire_steps": r.acquire_steps,
         "longest_acquire_s": r.longest_acquire_s,
         "tracking_true_error_cm": trio(r.tracking_true_error_cm),
+        "sqp_iterations": r.sqp_iterations.map(|v| json!({"mean": v[0], "max": v[1]})),
+        "qp_iterations": r.qp_iterations.map(|v| json!({"mean": v[0], "max": v[1]})),
         "dropped_frames": r.dropped_frames,
         "out_of_view_frames": r.out_of_view_frames.map(|(o, _)| o),
         "palm_outside_image_frames": r.out_of_view_frames.map(|(_, c)| c),

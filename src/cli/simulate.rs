@@ -140,10 +140,11 @@ pub(crate) fn print_tables(results: &[sinew::sim::ScenarioResult]) -> CliResult 
     outln!();
     outln!("Table II — tracking (errors after the warm-up, tip vs target at the same time)");
     outln!(
-        "{:<18} {:>6} {:>22} {:>20} {:>20} {:>7} {:>8} {:>5} {:>7} {:>8} {:>6} {:>7} {:>7}",
+        "{:<18} {:>6} {:>22} {:>10} {:>20} {:>20} {:>7} {:>8} {:>5} {:>7} {:>8} {:>6} {:>7} {:>7}",
         "scenario",
         "steps",
         "plan µs med/p99/max",
+        "SQP it",
         "err cm mean/rms/max",
         "true cm mean/rms/max",
         "rel %",
@@ -157,13 +158,15 @@ pub(crate) fn print_tables(results: &[sinew::sim::ScenarioResult]) -> CliResult 
     );
     for r in results {
         outln!(
-            "{:<18} {:>6} {:>22} {:>20} {:>20} {:>7} {:>8} {:>5} {:>7} {:>8} {:>6} {:>7} {:>7}",
+            "{:<18} {:>6} {:>22} {:>10} {:>20} {:>20} {:>7} {:>8} {:>5} {:>7} {:>8} {:>6} {:>7} {:>7}",
             r.name,
             r.steps,
             format!(
                 "{:.0}/{:.0}/{:.0}",
                 r.plan_time_us[0], r.plan_time_us[1], r.plan_time_us[2]
             ),
+            r.sqp_iterations
+                .map_or("–".to_string(), |[m, x]| format!("{m:.1}/{x:.0}")),
             trio(r.error_cm),
             trio(r.true_error_cm),
             opt2(r.relative_error_pct),

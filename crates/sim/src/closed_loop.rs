@@ -206,6 +206,11 @@ pub struct Accumulator {
     /// Tip error against the true target over the steps neither holding
     /// nor approaching [cm].
     tracking_true_errors: RunningStats,
+    /// SQP iterations per planned step.
+    sqp_iterations: RunningStats,
+    /// QP (interior-point) iterations per planned step, summed over its SQP
+    /// iterations.
+    qp_iterations: RunningStats,
 }
 
 impl std::fmt::Debug for Accumulator {
@@ -305,6 +310,12 @@ pub struct ScenarioResult {
     /// neither holding nor approaching: mean, RMS, max [cm] (`None`: no
     /// ground truth or no such step).
     pub tracking_true_error_cm: Option<[f64; 3]>,
+    /// SQP iterations per planned step: mean and max (`None`: no step was
+    /// planned).
+    pub sqp_iterations: Option<[f64; 2]>,
+    /// QP iterations per planned step, summed over its SQP iterations:
+    /// mean and max (`None`: no step was planned).
+    pub qp_iterations: Option<[f64; 2]>,
     /// Raw and filtered target statistics (Table I).
     pub filter: Option<(MotionStats, MotionStats)>,
     /// Raw target samples (t, p) for plots: at most [`PLOT_SAMPLES`](crate::metrics::PLOT_SAMPLES),
@@ -378,6 +389,8 @@ impl Accumulator {
             acquire_steps: self.acquire_steps,
             longest_acquire_s: self.longest_acquire,
             tracking_true_error_cm: self.tracking_true_errors.mean_rms_max(),
+            sqp_iterations: self.sqp_iterations.mean_rms_max().map(|[m, _, x]| [m, x]),
+            qp_iterations: self.qp_iterations.mean_rms_max().map(|[m, _, x]| [m, x]),
             // Table I within runs only (a jump between directions is not motion).
             filter: combine(&self.run_stats),
             raw: self.raw.into_items(),
@@ -656,7 +669,11 @@ pub fn run_loop_with<M, S, E>(
         let w = window(settings, &q_prev, &q, &targets);
         let cpu_before = crate::cpu_time::thread_cpu_time();
         let (status, plan_time, planned) = match planner.plan(&w) {
-            Ok(r) => (r.status, r.solve_time, true),
+            Ok(r) => {
+                acc.sqp_iterations.push(r.iterations as f64);
+                acc.qp_iterations.push(f64::from(r.qp_iterations));
+                (r.status, r.solve_time, true)
+            }
             Err(_) => (PlanStatus::InvalidWindow, Duration::ZERO, false),
         };
         let plan_cpu = cpu_before

@@ -40,9 +40,10 @@ fn main() {
         limits += limit as usize;
         if verbose || limit {
             println!(
-                "{k} {:?} it {} hist {:?}",
+                "{k} {:?} it {} J {:.9e} hist {:?}",
                 r.status,
                 r.iterations,
+                r.objective,
                 r.stationarity_history
                     .iter()
                     .map(|v| format!("{v:.0e}"))

@@ -476,6 +476,41 @@ fn relaxed_closed_loop_windows_converge_within_the_cap() {
     assert!(total <= 330, "{total} SQP iterations for 41 windows");
 }
 
+/// Closed-loop windows of `examples/paper.toml`'s circle-yz (seed 1, steps
+/// 60–119, dumped from `sinew simulate`): the filter's forecast moves along
+/// the whole window from one frame to the next (2–17 mm per node, mostly
+/// the depth noise of the hand width). The warm start moves every node's
+/// tip with its target's change; moving only the last node, these 60 steps
+/// took 383 SQP iterations (most shifted plans began with an indefinite
+/// Hessian and fell back to Gauss-Newton iterations), now 302.
+#[test]
+fn warm_steps_follow_a_moving_forecast() {
+    let text = include_str!("data/paper_circle_yz_windows.jsonl");
+    let weights = sinew_core::window::Weights::uniform(6, 1e-7, 1.0, 1.0, 1e3, 1e-1);
+    let mut p = Planner::paper(
+        paper_robot(),
+        sinew_solvers::StageIpm::new(),
+        20,
+        PlannerSettings::default(),
+        &weights,
+    )
+    .unwrap();
+    let mut total = 0;
+    for (k, line) in text.lines().enumerate() {
+        let w = window_lines::parse_window_line(line);
+        let r = p.plan(&w).unwrap();
+        assert_eq!(
+            r.status,
+            PlanStatus::Converged,
+            "window {k}: {:?} after {} iterations",
+            r.status,
+            r.iterations
+        );
+        total += r.iterations;
+    }
+    assert!(total <= 340, "{total} SQP iterations for 60 windows");
+}
+
 /// Targets far outside the workspace (1–10 m away, six directions), planned
 /// cold with the default backend and settings: every window ends in
 /// `terminal-relaxed` within the default iteration cap, every limit met.

@@ -107,6 +107,8 @@ pub struct Planner<M: KinematicModel, S: QpSolver> {
     trial: Vec<f64>,
     best: Vec<f64>,
     prev: Vec<f64>,
+    /// The previous window's targets (the warm start follows their change).
+    old_targets: Vec<Vector3<f64>>,
     has_prev: bool,
     slack: f64,
     x: Vec<f64>,
@@ -444,6 +446,7 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
             trial: vec![0.0; traj_len],
             best: vec![0.0; traj_len],
             prev: vec![0.0; traj_len],
+            old_targets: vec![Vector3::zeros(); horizon + 1],
             has_prev: false,
             slack: 0.0,
             x: vec![0.0; nvar],

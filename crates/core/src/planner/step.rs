@@ -13,7 +13,9 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
     pub fn plan(&mut self, window: &Window) -> Result<&PlanReport, WindowError> {
         let start = Instant::now();
         self.report.stationarity_history.clear();
-        let old_target = self.window.targets.get(self.layout.horizon).copied();
+        if self.old_targets.len() == self.window.targets.len() {
+            self.old_targets.copy_from_slice(&self.window.targets);
+        }
         self.load_window(window)?;
         let l = self.layout;
         let n = l.n;
@@ -25,10 +27,11 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
         if self.settings.warm_start == WarmStart::Shift && self.has_prev {
             let t = l.horizon as isize;
             // New node j ← previous node j + 1 (j = 1 … T−1); node T
-            // extrapolated (`extrapolate_last_node`).
+            // extrapolated, every node then following its target's change
+            // (`warm_follow_targets`).
             self.traj[l.store(1)..l.store(t)]
                 .copy_from_slice(&self.prev[l.store(2)..l.store(t + 1)]);
-            self.extrapolate_last_node(old_target);
+            self.warm_follow_targets();
             if self.z_valid {
                 // Node-major rows move with their node (node T keeps the
                 // previous node T's); the other rows keep theirs.
@@ -384,25 +387,33 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
         Ok(&self.report)
     }
 
-    /// Warm start: node T ← the previous plan's last step extrapolated once
-    /// more (constant rate), its tip step then matched to the terminal
-    /// target's by a damped least-squares correction with the last Jacobian
-    /// of node T (the tip move capped at [`WARM_TIP_CAP`]: a guess only; a
-    /// jumping target is the SQP's to follow), and moved back onto the
-    /// curvature limits. `old_target`: the previous window's terminal target.
-    fn extrapolate_last_node(&mut self, old_target: Option<nalgebra::Vector3<f64>>) {
+    /// Warm start after the shift: node T ← the previous plan's last step
+    /// extrapolated once more (constant rate); then every node's tip step
+    /// is matched to its target's change since the previous window (new
+    /// target j − old target j + 1, or T for node T, less the
+    /// extrapolation's own tip move) by a damped least-squares correction
+    /// with the previous plan's Jacobian of the node it came from (the tip
+    /// move capped at [`WARM_TIP_CAP`]: a guess only; a jumping target is
+    /// the SQP's to follow), and moved back onto the curvature limits. A
+    /// forecast that moved (a new measurement, the depth noise of a hand
+    /// width) thus moves the whole shifted plan with it, not only its end.
+    fn warm_follow_targets(&mut self) {
         let l = self.layout;
         let (n, t) = (l.n, l.horizon as isize);
         let (last, before) = (l.store(t), l.store(t - 1));
         for c in 0..n {
             self.traj[last + c] = 2.0 * self.prev[last + c] - self.prev[before + c];
         }
-        if let Some(old) = old_target {
-            let jac = &self.jacs[l.horizon];
-            let mut want = self.window.targets[l.horizon] - old;
-            for d in 0..3 {
-                for c in 0..n {
-                    want[d] -= jac[(d, c)] * (self.traj[last + c] - self.prev[last + c]);
+        for j in 1..=t {
+            let s = l.store(j);
+            let src = (j + 1).min(t) as usize;
+            let jac = &self.jacs[src];
+            let mut want = self.window.targets[j as usize] - self.old_targets[src];
+            if j == t {
+                for d in 0..3 {
+                    for c in 0..n {
+                        want[d] -= jac[(d, c)] * (self.traj[last + c] - self.prev[last + c]);
+                    }
                 }
             }
             let len = want.norm();
@@ -418,14 +429,14 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
             if let Some(y) = jjt.try_inverse().map(|m| m * want) {
                 if y.iter().all(|v| v.is_finite()) {
                     for c in 0..n {
-                        self.traj[last + c] +=
+                        self.traj[s + c] +=
                             jac[(0, c)] * y.x + jac[(1, c)] * y.y + jac[(2, c)] * y.z;
                     }
                 }
             }
+            self.model
+                .project_to_curvature_limits(&mut self.traj[s..s + n]);
         }
-        self.model
-            .project_to_curvature_limits(&mut self.traj[last..last + n]);
     }
 
     /// Exact feasibility of the present iterate (curvature, travel, rate).
