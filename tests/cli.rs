@@ -500,3 +500,60 @@ fn run_view_without_the_feature_says_how_to_build_it() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(err.contains("not a TCP port"), "{err}");
 }
+
+/// The 24 windows of `tests/data/windows_ipopt.json` (IPOPT optimum at tol
+/// 1e-12; 8 curvature-active, 1 whose terminal ball is out of reach) through
+/// `sinew plan` with every built-in backend: each ends with the status the
+/// fixture expects, and the backends' objectives agree to 1e-8. (With exact
+/// cones in the exact-Hessian SQP, clarabel ended cases 5 and 11 in a QP
+/// failure after 58–99 iterations and case 20 at the iteration limit.)
+#[test]
+fn every_backend_reaches_the_fixture_windows_optimum() {
+    let text = std::fs::read_to_string(
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/windows_ipopt.json"),
+    )
+    .unwrap();
+    let fx: serde_json::Value = serde_json::from_str(&text).unwrap();
+    let robot = &fx["robot"];
+    let dir = tmp("fixture");
+    let mut toml = format!("[robot]\nconvention = {}\n", robot["convention"]);
+    for _ in 0..robot["segments"].as_u64().unwrap() {
+        toml += &format!(
+            "\n[[robot.segments]]\nlength = {}\nkappa_max = {}\ntendon_travel = 1.0\nmax_bending_rate = {}\ntendon_radius = 0.012\ntendon_count = 4\n",
+            robot["length"], robot["kappa_max"], robot["max_bending_rate"]
+        );
+    }
+    let robot_path = dir.join("robot.toml");
+    std::fs::write(&robot_path, toml).unwrap();
+    let mut failures = Vec::new();
+    for (k, case) in fx["cases"].as_array().unwrap().iter().enumerate() {
+        let w = dir.join(format!("w{k}.json"));
+        std::fs::write(&w, case["window"].to_string()).unwrap();
+        let mut objectives = Vec::new();
+        for solver in ["stage", "banded", "clarabel"] {
+            let o = sinew(&[
+                "plan",
+                robot_path.to_str().unwrap(),
+                w.to_str().unwrap(),
+                "--solver",
+                solver,
+                "--json",
+            ]);
+            let v: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
+            if v["status"] != case["expect"] {
+                failures.push(format!(
+                    "case {k} {solver}: {} (expected {})",
+                    v["status"], case["expect"]
+                ));
+            }
+            objectives.push((solver, v["objective"].as_f64().unwrap()));
+        }
+        let j0 = objectives[0].1;
+        for (solver, j) in &objectives[1..] {
+            if (j - j0).abs() > 1e-8 * j0.abs() {
+                failures.push(format!("case {k}: {solver} J {j:.12e} vs stage {j0:.12e}"));
+            }
+        }
+    }
+    assert!(failures.is_empty(), "{failures:#?}");
+}

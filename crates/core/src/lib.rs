@@ -28,7 +28,7 @@
 //! | 14 | forecast over the window | [`Estimator::forecast`](estimator::Estimator::forecast) |
 //! | 15 | decision variables `q_0 … q_T` | [`window::Layout`]: nodes 1 … T free (node 0 = `q_k`, node −1 = `q_{k−1}` fixed) plus the terminal slack |
 //! | 16 | smoothness, alignment, continuity costs | [`terms::Stencil`], [`terms::Alignment`] (exact definition in the README) |
-//! | 17 | curvature and terminal constraints | [`terms::CurvatureLimit`] (an exact SOC, or its tangent for QP-only backends), [`terms::Terminal`] relaxed by an L1-penalized slack (unreachable targets stay solvable); plus tendon travel and rate limits the paper omits |
+//! | 17 | curvature and terminal constraints | [`terms::CurvatureLimit`] (an exact SOC with a conic backend in Gauss-Newton mode, else its tangent), [`terms::Terminal`] relaxed by an L1-penalized slack (unreachable targets stay solvable); plus tendon travel and rate limits the paper omits |
 //! | 18 | SQP iteration | [`planner::Planner::plan`]: trust region on an exact-penalty merit, KKT stopping test, RTI mode |
 //! | 19 | linearized constraints | `ConstraintTerm::linearize` of each term |
 //!

@@ -1,6 +1,8 @@
 //! Where a planning step spends its time: QP backend vs the rest (sinew's
 //! own assembly, kinematics and step control). Run in release:
 //! `cargo run --release -p sinew-solvers --example step_timing [-- clarabel|osqp [T [rti]]]`.
+//! Env: `STEPS` (200), `VERBOSE`, `DIMS` (QP sizes), `QP_TOL`, `COLD` (every
+//! step from scratch).
 
 use nalgebra::Vector3;
 use sinew_core::planner::{Planner, PlannerSettings};
@@ -74,6 +76,9 @@ fn main() {
     } else {
         PlannerSettings::default()
     };
+    if std::env::var_os("COLD").is_some() {
+        settings = settings.with_warm_start(sinew_core::planner::WarmStart::Cold);
+    }
     if let Some(t) = std::env::var("QP_TOL").ok().and_then(|v| v.parse().ok()) {
         settings.qp.tolerance = Some(t);
         settings.rti_qp_tolerance = None;

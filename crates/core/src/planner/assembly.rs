@@ -149,9 +149,9 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
 
     /// Add `c·aᵣaᵣᵀ` for every active linear row (a positive multiplier and,
     /// at this linearization, a slack within 1e-6 of the bound; only rows
-    /// whose every pair has a P slot) and `c·nnᵀ` for every active
-    /// second-order cone (see `assemble_hessian`); `aug_c` adds up `c` per
-    /// row for `correct_augmented_multipliers`.
+    /// whose every pair has a P slot; see `assemble_hessian`); `aug_c` adds
+    /// up `c` per row for `correct_augmented_multipliers`. (The exact
+    /// Hessian is only used with linearized cones: see `Planner::new`.)
     fn augment_active_rows(&mut self, c: f64, zmax: f64) {
         let p = &mut self.qp.p.nzval;
         let av = &self.qp.a.nzval;
@@ -165,33 +165,6 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
                     p[slot] += v;
                 }
             }
-        }
-        // Active second-order cones (on the boundary ‖u‖ = t with a
-        // positive multiplier): c·nnᵀ with n = Aᵀ(1, −û), the normal of
-        // the cone's boundary in the step's space.
-        let mut row = 0;
-        for (k, cone) in self.qp.cones.iter().enumerate() {
-            let d = cone.dim();
-            if let Cone::SecondOrder(_) = cone {
-                let sb = &self.qp.b[row..row + d];
-                let un = sb[1..].iter().map(|v| v * v).sum::<f64>().sqrt();
-                if self.z[row] > 1e-9 * zmax.max(1e-300) && un - sb[0] >= -1e-6 && un > 0.0 {
-                    let w = |r: u32| {
-                        if r == 0 {
-                            1.0
-                        } else {
-                            -sb[r as usize] / un
-                        }
-                    };
-                    for &(slot, ki, kj, ri, rj, twice) in
-                        &self.soc_aug[self.soc_ptr[k]..self.soc_ptr[k + 1]]
-                    {
-                        let v = c * w(ri) * w(rj) * av[ki] * av[kj];
-                        p[slot] += if twice { 2.0 * v } else { v };
-                    }
-                }
-            }
-            row += d;
         }
     }
 

@@ -140,10 +140,6 @@ pub struct Planner<M: KinematicModel, S: QpSolver> {
     /// The weight `c` each row was augmented with at the last assembly
     /// (0: not augmented).
     aug_c: Vec<f64>,
-    /// Per cone, the range in `soc_aug` of (P slot, A entry, A entry, row
-    /// in cone, row in cone, counted twice) for second-order cones.
-    soc_ptr: Vec<usize>,
-    soc_aug: Vec<(usize, usize, usize, u32, u32, bool)>,
     /// Whether this iteration uses the exact Hessian (exact mode, once the
     /// iterate is in the local phase).
     exact_now: bool,
@@ -247,7 +243,19 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
         let n = model.dof();
         let layout = Layout { n, horizon };
         let nvar = layout.nvar();
-        let conic = solver.capabilities().second_order_cones;
+        // Second-order cones stay exact in the QP only with Gauss-Newton
+        // Hessians. With the exact Hessian the QP's P must stay positive
+        // semidefinite for the backend, while the Lagrangian's curvature
+        // along an active cone's surface comes from the cone itself: P
+        // alone can be indefinite there, and convexifying it (shifts,
+        // clipped node blocks) makes the Newton steps inexact. Every
+        // backend then linearizes the norm (its tangent row, whose
+        // curvature `λ/‖θ‖(I − θ̂θ̂ᵀ)` enters P). Clarabel with exact cones
+        // ended 2 of the 24 fixture windows in a QP failure after 58–99
+        // SQP iterations of linear convergence, and 1 at the iteration
+        // cap; linearized, it converges on all 24 to 4e-14 of IPOPT.
+        let conic = solver.capabilities().second_order_cones
+            && settings.hessian == HessianMode::GaussNewton;
         let accurate_multipliers = solver.capabilities().accurate_multipliers;
 
         let mut entries = Vec::new();
@@ -310,8 +318,6 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
         let mut aug = Vec::new();
         let mut aug_ent_ptr = vec![0usize];
         let mut aug_ent = Vec::new();
-        let mut soc_ptr = vec![0usize];
-        let mut soc_aug = Vec::new();
         if exact {
             use std::collections::HashMap;
             let mut pslot = HashMap::new();
@@ -351,30 +357,6 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
                     aug_ent_ptr.push(aug_ent.len());
                     row += 1;
                 }
-            }
-            // Second-order cones: all pairs of entries across the cone's rows
-            // (weighted per iteration by the boundary normal).
-            let mut row = 0;
-            for cone in &cones {
-                let d = cone.dim();
-                if let Cone::SecondOrder(_) = cone {
-                    let entries: Vec<(usize, usize, usize)> = (row..row + d)
-                        .flat_map(|r| by_row[r].iter().map(move |&(c, k)| (r - row, c, k)))
-                        .collect();
-                    for (i, &(ri, ci, ki)) in entries.iter().enumerate() {
-                        for &(rj, cj, kj) in &entries[i..] {
-                            let key = (ci.min(cj), ci.max(cj));
-                            if let Some(&slot) = pslot.get(&key) {
-                                // Off-diagonal pairs of one column appear twice
-                                // in nnᵀ: count both orders there.
-                                let twice = ci == cj && (ri != rj || ki != kj);
-                                soc_aug.push((slot, ki, kj, ri as u32, rj as u32, twice));
-                            }
-                        }
-                    }
-                }
-                soc_ptr.push(soc_aug.len());
-                row += d;
             }
         }
         let traj_len = layout.traj_len();
@@ -417,8 +399,6 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
             aug_ent_ptr,
             aug_ent,
             aug_c: vec![0.0; rows],
-            soc_ptr,
-            soc_aug,
             a_range,
             row_range,
             node_rows,
