@@ -2,7 +2,8 @@
 //! `q_current`, `targets`, `eps`) through one warm-started planner of the
 //! paper robot and prints each step's status, SQP iterations and
 //! stationarity history: a way to study closed-loop convergence offline.
-//! `cargo run --release -p sinew-solvers --example replay_windows -- FILE [backend] [accel]`.
+//! `cargo run --release -p sinew-solvers --example replay_windows -- FILE [backend] [accel]`
+//! (env `VERBOSE`: every step; `COLD`: every window from scratch).
 
 use sinew_core::planner::{Planner, PlannerSettings};
 use sinew_core::window::Weights;
@@ -21,6 +22,7 @@ fn main() {
     let mut planner: Option<Planner<TendonPccRobot, _>> = None;
     let mut solver = Some(solver);
     let (mut total_it, mut limits) = (0, 0);
+    let mut times = Vec::new();
     let verbose = std::env::var_os("VERBOSE").is_some();
     for (k, line) in text.lines().enumerate() {
         let w = window_lines::parse_window_line(line);
@@ -29,12 +31,17 @@ fn main() {
                 TendonPccRobot::paper(),
                 solver.take().unwrap(),
                 w.targets.len() - 1,
-                PlannerSettings::default(),
+                if std::env::var_os("COLD").is_some() {
+                    PlannerSettings::default().with_warm_start(sinew_core::planner::WarmStart::Cold)
+                } else {
+                    PlannerSettings::default()
+                },
                 &weights,
             )
             .unwrap()
         });
         let r = p.plan(&w).unwrap();
+        times.push(r.solve_time.as_secs_f64() * 1e6);
         total_it += r.iterations;
         let limit = !matches!(r.status, sinew_core::planner::PlanStatus::Converged);
         limits += limit as usize;
@@ -51,5 +58,8 @@ fn main() {
             );
         }
     }
-    println!("total SQP iterations {total_it}, not converged {limits}");
+    times.sort_by(f64::total_cmp);
+    let mean = times.iter().sum::<f64>() / times.len().max(1) as f64;
+    let median = times.get(times.len() / 2).copied().unwrap_or(f64::NAN);
+    println!("total SQP iterations {total_it}, not converged {limits}; step µs mean {mean:.0} median {median:.0}");
 }
