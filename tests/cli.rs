@@ -504,7 +504,8 @@ fn run_view_without_the_feature_says_how_to_build_it() {
 /// The 24 windows of `tests/data/windows_ipopt.json` (IPOPT optimum at tol
 /// 1e-12; 8 curvature-active, 1 whose terminal ball is out of reach) through
 /// `sinew plan` with every built-in backend: each ends with the status the
-/// fixture expects, and the backends' objectives agree to 1e-8. (With exact
+/// fixture expects, the backends' objectives agree to 1e-8, and the stage
+/// objective matches the fixture's IPOPT optimum (to 2e-6: its bias). (With exact
 /// cones in the exact-Hessian SQP, clarabel ended cases 5 and 11 in a QP
 /// failure after 58–99 iterations and case 20 at the iteration limit.)
 #[test]
@@ -539,6 +540,10 @@ fn every_backend_reaches_the_fixture_windows_optimum() {
                 solver,
                 "--json",
             ]);
+            if !o.status.success() {
+                failures.push(format!("case {k} {solver}: {o:?}"));
+                continue;
+            }
             let v: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
             if v["status"] != case["expect"] {
                 failures.push(format!(
@@ -548,12 +553,24 @@ fn every_backend_reaches_the_fixture_windows_optimum() {
             }
             objectives.push((solver, v["objective"].as_f64().unwrap()));
         }
-        let j0 = objectives[0].1;
+        let Some(&(_, j0)) = objectives.first() else {
+            continue;
+        };
         for (solver, j) in &objectives[1..] {
             if (j - j0).abs() > 1e-8 * j0.abs() {
                 failures.push(format!("case {k}: {solver} J {j:.12e} vs stage {j0:.12e}"));
             }
         }
+        // The fixture's IPOPT objective was found with bounds relaxed by
+        // 1e-8 per row (IPOPT's default), which lowers it by up to ~1e-6
+        // relative where limits are active (`tools/nlp_check.py`'s
+        // `fixture bias`); sinew's plans meet the limits exactly.
+        if let Some(jf) = case["objective"].as_f64() {
+            if (j0 - jf).abs() > 2e-6 * jf.abs() {
+                failures.push(format!("case {k}: stage J {j0:.12e} vs fixture {jf:.12e}"));
+            }
+        }
     }
+    let _ = std::fs::remove_dir_all(&dir);
     assert!(failures.is_empty(), "{failures:#?}");
 }

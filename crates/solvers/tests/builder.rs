@@ -133,7 +133,7 @@ fn a_user_constraint_is_enforced_and_reported_by_name() {
         r.iterations,
         r.kkt
     );
-    // The same with the exact-cone reference backend.
+    // The same with the independent reference backend (Clarabel).
     let mut banded = Planner::builder(robot.clone(), ClarabelQp::new())
         .horizon(horizon)
         .terms(terms::paper(&robot, &weights(6)).unwrap())

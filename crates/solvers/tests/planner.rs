@@ -4,7 +4,7 @@
 mod common;
 use common::*;
 use nalgebra::Vector3;
-use sinew_core::planner::{PlanStatus, Planner, PlannerSettings, WarmStart};
+use sinew_core::planner::{HessianMode, PlanStatus, Planner, PlannerSettings, WarmStart};
 use sinew_core::qp::{Cone, QpSolver};
 use sinew_core::window::Window;
 use sinew_core::KinematicModel;
@@ -330,6 +330,55 @@ fn agree_with_clarabel<S: QpSolver>(make: impl Fn() -> S) {
             "{name}: slack"
         );
     }
+}
+
+/// In Gauss-Newton mode a conic backend keeps the curvature limits as exact
+/// second-order cones (with the exact Hessian every backend linearizes them):
+/// Clarabel's plans then agree with the stage backend's (linearized) ones.
+#[test]
+fn gauss_newton_clarabel_keeps_exact_cones_and_agrees_with_stage() {
+    let gn = || {
+        settings()
+            .with_hessian(HessianMode::GaussNewton)
+            .with_max_iter(300)
+    };
+    for (name, w) in windows() {
+        let mut a = planner(ClarabelQp::new(), 20, gn());
+        let mut b = planner(sinew_solvers::StageIpm::new(), 20, gn());
+        let ra = a.plan(&w).unwrap().clone();
+        let rb = b.plan(&w).unwrap().clone();
+        assert!(
+            a.qp()
+                .cones
+                .iter()
+                .any(|c| matches!(c, Cone::SecondOrder(_))),
+            "{name}: no second-order cone in clarabel's QP"
+        );
+        assert!(
+            !b.qp()
+                .cones
+                .iter()
+                .any(|c| matches!(c, Cone::SecondOrder(_))),
+            "{name}: a cone in stage's QP"
+        );
+        let rel = (ra.objective - rb.objective).abs() / ra.objective.abs().max(1e-12);
+        assert!(
+            rel <= 1e-4 && ra.max_violation.curvature <= 1e-6,
+            "{name}: clarabel {:.9e} ({:?}), stage {:.9e} ({:?}), rel {rel:.2e}, {:?}",
+            ra.objective,
+            ra.status,
+            rb.objective,
+            rb.status,
+            ra.max_violation
+        );
+    }
+    // With the exact Hessian (the default) clarabel's QP has no cone.
+    let a = planner(ClarabelQp::new(), 20, settings());
+    assert!(!a
+        .qp()
+        .cones
+        .iter()
+        .any(|c| matches!(c, Cone::SecondOrder(_))));
 }
 
 #[cfg(feature = "osqp")]

@@ -244,7 +244,8 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
         let layout = Layout { n, horizon };
         let nvar = layout.nvar();
         // Second-order cones stay exact in the QP only with Gauss-Newton
-        // Hessians. With the exact Hessian the QP's P must stay positive
+        // Hessians (also those of a backend whose multipliers are too
+        // inaccurate for the exact Hessian). With the exact Hessian the QP's P must stay positive
         // semidefinite for the backend, while the Lagrangian's curvature
         // along an active cone's surface comes from the cone itself: P
         // alone can be indefinite there, and convexifying it (shifts,
@@ -254,8 +255,9 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
         // ended 2 of the 24 fixture windows in a QP failure after 58–99
         // SQP iterations of linear convergence, and 1 at the iteration
         // cap; linearized, it converges on all 24 to 4e-14 of IPOPT.
-        let conic = solver.capabilities().second_order_cones
-            && settings.hessian == HessianMode::GaussNewton;
+        let caps = solver.capabilities();
+        let conic = caps.second_order_cones
+            && !(settings.hessian == HessianMode::Exact && caps.accurate_multipliers);
         let accurate_multipliers = solver.capabilities().accurate_multipliers;
 
         let mut entries = Vec::new();

@@ -18,9 +18,10 @@ pub enum WarmStart {
     /// Every free node starts at `q_current`.
     Cold,
     /// The previous plan and its multipliers shifted by one node (receding
-    /// horizon); the new last node extrapolates the previous last step,
-    /// corrected so its tip follows the terminal target. Falls back to
-    /// `Cold` on the first step.
+    /// horizon); the new last node extrapolates the previous last step, and
+    /// every node is corrected so its tip follows its target's change since
+    /// the previous window (at most 2 cm). Falls back to `Cold` on the
+    /// first step.
     Shift,
 }
 

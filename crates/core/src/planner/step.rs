@@ -4,7 +4,7 @@ use super::*;
 use crate::terms::ConstraintKind;
 use std::time::Instant;
 
-/// Largest tip move [m] of the warm start's correction of node T.
+/// Largest tip move [m] of the warm start's correction of each node.
 const WARM_TIP_CAP: f64 = 0.02;
 
 impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
@@ -13,9 +13,6 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
     pub fn plan(&mut self, window: &Window) -> Result<&PlanReport, WindowError> {
         let start = Instant::now();
         self.report.stationarity_history.clear();
-        if self.old_targets.len() == self.window.targets.len() {
-            self.old_targets.copy_from_slice(&self.window.targets);
-        }
         self.load_window(window)?;
         let l = self.layout;
         let n = l.n;
@@ -397,6 +394,8 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
     /// the SQP's to follow), and moved back onto the curvature limits. A
     /// forecast that moved (a new measurement, the depth noise of a hand
     /// width) thus moves the whole shifted plan with it, not only its end.
+    /// (After a step that kept its best feasible iterate, the Jacobians are
+    /// those of its last linearization: a guess only, like the rest.)
     fn warm_follow_targets(&mut self) {
         let l = self.layout;
         let (n, t) = (l.n, l.horizon as isize);
@@ -537,6 +536,10 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
         r.kkt = kkt;
         r.kept_previous = kept_previous;
         self.prev.copy_from_slice(&self.traj);
+        // The targets this plan was made for (the next warm start follows
+        // their change; `self.window` may be overwritten in between, e.g. by
+        // `evaluate_objective`).
+        self.old_targets.copy_from_slice(&self.window.targets);
         self.has_prev = true;
         self.z_prev.copy_from_slice(&self.z);
         r.solve_time = start.elapsed();

@@ -185,9 +185,10 @@ impl<M: KinematicModel + ?Sized> ConstraintTerm<M> for CurvatureLimit {
             }
         }
     }
-    /// QP-only backends: `λ ∇²‖θ‖ = (λ/‖θ‖)(I − θ̂θ̂ᵀ)` for the linearized
-    /// norm (λ the tangent row's multiplier), so the SQP converges as fast as
-    /// with the exact cone.
+    /// Linearized norm (every backend in the exact-Hessian mode): `λ ∇²‖θ‖ =
+    /// (λ/‖θ‖)(I − θ̂θ̂ᵀ)` (λ the tangent row's multiplier), the curvature of
+    /// the limit in the Lagrangian's Hessian, so the SQP converges
+    /// quadratically with an active limit.
     fn add_hessian(&mut self, e: &Eval<M>, conic: bool, z: &[f64], hess: &mut [f64]) {
         if conic {
             return;

@@ -128,7 +128,9 @@ impl<M: KinematicModel + ?Sized> ConstraintTerm<M> for Terminal {
         }
     }
     /// Exact curvature at node T. Conic rows `s = (ε + σ, e(q_T))`: the
-    /// cone is exact in the QP, so only `−Σ_d z_{1+d} ∇²p_d`. QP-only rows
+    /// cone is exact in the QP, so only `−Σ_d z_{1+d} ∇²p_d` (the planner's
+    /// exact-Hessian mode linearizes every cone, so it asks for this only
+    /// through other drivers of the term). QP-only rows
     /// `ε + σ − uᵀe(q_T)` (the tangent row stands for `ε + σ − ‖e‖`):
     /// `z₀ ∇²‖e‖ + Σ_{r≥1} z_r u_rᵀ∇²p`, with
     /// `∇²‖e‖ = Jᵀ(I − êêᵀ)J/‖e‖ + Σ_d ê_d ∇²p_d`.
