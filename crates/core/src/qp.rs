@@ -317,6 +317,14 @@ pub trait QpSolver {
         x: &mut [f64],
         z: &mut [f64],
     ) -> Result<QpInfo, QpError>;
+
+    /// Change the convergence tolerance of the next solves (relative, > 0
+    /// and finite) without a new setup; returns whether the backend did.
+    /// Default: not supported (`false`, the setup's tolerance stays).
+    fn set_tolerance(&mut self, tolerance: f64) -> bool {
+        let _ = tolerance;
+        false
+    }
 }
 
 /// Forward [`QpSolver`] through a pointer type.
@@ -334,6 +342,9 @@ macro_rules! forward_qp_solver {
             }
             fn solve(&mut self, problem: &QpProblem, warm: Option<(&[f64], &[f64])>, x: &mut [f64], z: &mut [f64]) -> Result<QpInfo, QpError> {
                 (**self).solve(problem, warm, x, z)
+            }
+            fn set_tolerance(&mut self, tolerance: f64) -> bool {
+                (**self).set_tolerance(tolerance)
             }
         }
     )*};

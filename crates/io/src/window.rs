@@ -95,8 +95,10 @@ pub struct SolverOptions {
     pub terminal_penalty: Option<f64>,
     /// QP backend iteration cap.
     pub qp_max_iter: Option<u32>,
-    /// QP backend tolerance (in both modes; without it real-time iteration
-    /// solves its QPs to `PlannerSettings::rti_qp_tolerance`).
+    /// QP backend tolerance (in both modes and every phase; without it
+    /// real-time iteration solves its QPs to
+    /// `PlannerSettings::rti_qp_tolerance`, and the exact-Hessian SQP's
+    /// global phase to `PlannerSettings::global_qp_tolerance`).
     pub qp_tolerance: Option<f64>,
     /// QP Hessian: `exact` (default) or `gauss-newton`.
     pub hessian: Option<String>,
@@ -184,9 +186,11 @@ impl SolverOptions {
             s.qp.max_iter = self.qp_max_iter;
         }
         if self.qp_tolerance.is_some() {
-            // An explicit tolerance holds in real-time-iteration mode too.
+            // An explicit tolerance holds in real-time-iteration mode and
+            // in the exact-Hessian SQP's global phase too.
             s.qp.tolerance = self.qp_tolerance;
             s.rti_qp_tolerance = None;
+            s.global_qp_tolerance = None;
         }
         s.validate().map_err(|e| match e {
             sinew_core::planner::PlannerError::Settings { field, reason } => {
@@ -338,6 +342,12 @@ mod tests {
                 ..SolverOptions::default()
             };
             assert_eq!(o.settings().unwrap().qp_settings().tolerance, Some(1e-8));
+            // ... and in the exact-Hessian SQP's global phase.
+            assert_eq!(o.settings().unwrap().global_qp_tolerance, None);
         }
+        assert_eq!(
+            converged.settings().unwrap().global_qp_tolerance,
+            Some(1e-6)
+        );
     }
 }

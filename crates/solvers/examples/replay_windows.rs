@@ -21,7 +21,7 @@ fn main() {
     let weights = Weights::uniform(6, accel, 1.0, 1.0, 1e3, 1e-1);
     let mut planner: Option<Planner<TendonPccRobot, _>> = None;
     let mut solver = Some(solver);
-    let (mut total_it, mut limits) = (0, 0);
+    let (mut total_it, mut limits, mut total_qp) = (0, 0, 0u64);
     let mut times = Vec::new();
     let verbose = std::env::var_os("VERBOSE").is_some();
     for (k, line) in text.lines().enumerate() {
@@ -43,6 +43,7 @@ fn main() {
         let r = p.plan(&w).unwrap();
         times.push(r.solve_time.as_secs_f64() * 1e6);
         total_it += r.iterations;
+        total_qp += u64::from(r.qp_iterations);
         let limit = !matches!(r.status, sinew_core::planner::PlanStatus::Converged);
         limits += limit as usize;
         if verbose || limit {
@@ -61,5 +62,5 @@ fn main() {
     times.sort_by(f64::total_cmp);
     let mean = times.iter().sum::<f64>() / times.len().max(1) as f64;
     let median = times.get(times.len() / 2).copied().unwrap_or(f64::NAN);
-    println!("total SQP iterations {total_it}, not converged {limits}; step µs mean {mean:.0} median {median:.0}");
+    println!("total SQP iterations {total_it} (QP iterations {total_qp}), not converged {limits}; step µs mean {mean:.0} median {median:.0}");
 }

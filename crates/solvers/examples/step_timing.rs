@@ -45,6 +45,9 @@ impl<S: QpSolver> QpSolver for Timed<S> {
         }
         r
     }
+    fn set_tolerance(&mut self, tolerance: f64) -> bool {
+        self.inner.set_tolerance(tolerance)
+    }
 }
 
 fn main() {

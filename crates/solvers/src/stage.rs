@@ -1025,6 +1025,14 @@ impl QpSolver for StageIpm {
         "stage"
     }
 
+    fn set_tolerance(&mut self, tolerance: f64) -> bool {
+        if !(tolerance > 0.0 && tolerance.is_finite()) {
+            return false;
+        }
+        self.tol = tolerance;
+        true
+    }
+
     fn setup(&mut self, p: &QpProblem, settings: &QpSettings) -> Result<(), QpError> {
         self.ready = false;
         let st = p

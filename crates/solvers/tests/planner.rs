@@ -332,6 +332,50 @@ fn agree_with_clarabel<S: QpSolver>(make: impl Fn() -> S) {
     }
 }
 
+/// The exact-Hessian SQP solves the QPs of its global (Gauss-Newton) phase to
+/// `global_qp_tolerance` (1e-6) with a backend that can change its tolerance
+/// (stage): cold windows then take fewer interior-point iterations for the
+/// same SQP iterations and the same optimum.
+#[test]
+fn the_global_phase_qps_are_solved_looser_for_the_same_optimum() {
+    for (name, w) in windows() {
+        let mut a = planner(sinew_solvers::StageIpm::new(), 20, settings());
+        let mut b = planner(
+            sinew_solvers::StageIpm::new(),
+            20,
+            settings().with_global_qp_tolerance(None),
+        );
+        let ra = a.plan(&w).unwrap().clone();
+        let rb = b.plan(&w).unwrap().clone();
+        assert_eq!(ra.status, rb.status, "{name}");
+        let rel = (ra.objective - rb.objective).abs() / ra.objective.abs().max(1e-12);
+        assert!(rel <= 1e-9, "{name}: objectives differ by {rel:e}");
+        assert!(
+            ra.qp_iterations <= rb.qp_iterations,
+            "{name}: {} QP iterations with the global tolerance, {} without",
+            ra.qp_iterations,
+            rb.qp_iterations
+        );
+    }
+    // Over the set, strictly fewer.
+    let total = |s: PlannerSettings| -> u32 {
+        windows()
+            .iter()
+            .map(|(_, w)| {
+                planner(sinew_solvers::StageIpm::new(), 20, s.clone())
+                    .plan(w)
+                    .unwrap()
+                    .qp_iterations
+            })
+            .sum()
+    };
+    let (with, without) = (
+        total(settings()),
+        total(settings().with_global_qp_tolerance(None)),
+    );
+    assert!(with < without, "{with} vs {without} QP iterations");
+}
+
 /// In Gauss-Newton mode a conic backend keeps the curvature limits as exact
 /// second-order cones (with the exact Hessian every backend linearizes them):
 /// Clarabel's plans then agree with the stage backend's (linearized) ones.

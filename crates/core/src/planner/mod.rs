@@ -109,6 +109,9 @@ pub struct Planner<M: KinematicModel, S: QpSolver> {
     prev: Vec<f64>,
     /// The previous window's targets (the warm start follows their change).
     old_targets: Vec<Vector3<f64>>,
+    /// The QP tolerance the backend solves to now (the setup's, or the
+    /// global phase's; NaN: the backend's own default).
+    qp_tol_now: f64,
     has_prev: bool,
     slack: f64,
     x: Vec<f64>,
@@ -429,6 +432,7 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
             best: vec![0.0; traj_len],
             prev: vec![0.0; traj_len],
             old_targets: vec![Vector3::zeros(); horizon + 1],
+            qp_tol_now: f64::NAN,
             has_prev: false,
             slack: 0.0,
             x: vec![0.0; nvar],

@@ -87,6 +87,21 @@ pub struct PlannerSettings {
     /// default) takes 3.8 interior-point iterations per QP against 6.0 at
     /// 1e-10 (stage backend, paper robot, T_w = 20).
     pub rti_qp_tolerance: Option<f64>,
+    /// QP tolerance of the exact-Hessian SQP's global phase (its
+    /// Gauss-Newton iterations from a cold start or a poor warm one, see
+    /// [`HessianMode::Exact`]), with a backend that can change its
+    /// tolerance between solves ([`QpSolver::set_tolerance`]; the stage
+    /// backend can); the exact-Hessian iterations use `qp.tolerance`.
+    /// `None`: `qp.tolerance` throughout (WINDOW.json / the C and Python
+    /// options set `None` whenever they set a QP tolerance). Those steps
+    /// only lead to the region where Newton steps work, and the KKT test
+    /// is only passed after exact ones: 1e-6 (the default) leaves every
+    /// SQP iteration count of the replayed closed-loop and cold windows
+    /// unchanged (±2 of 96–1661) and saves 6–22 % of their interior-point
+    /// iterations.
+    ///
+    /// [`QpSolver::set_tolerance`]: crate::qp::QpSolver::set_tolerance
+    pub global_qp_tolerance: Option<f64>,
 }
 
 impl Default for PlannerSettings {
@@ -110,6 +125,7 @@ impl Default for PlannerSettings {
                 ..QpSettings::default()
             },
             rti_qp_tolerance: Some(1e-6),
+            global_qp_tolerance: Some(1e-6),
         }
     }
 }
@@ -194,6 +210,13 @@ impl PlannerSettings {
         self
     }
 
+    /// Set the QP tolerance of the exact-Hessian SQP's global phase
+    /// (`None`: `qp.tolerance` there too).
+    pub fn with_global_qp_tolerance(mut self, tolerance: Option<f64>) -> Self {
+        self.global_qp_tolerance = tolerance;
+        self
+    }
+
     /// The settings the QP backend is set up with: `qp`, with
     /// `rti_qp_tolerance` as the tolerance in real-time-iteration mode.
     pub fn qp_settings(&self) -> QpSettings {
@@ -252,6 +275,11 @@ impl PlannerSettings {
         if let Some(t) = self.rti_qp_tolerance {
             if !(t.is_finite() && t > 0.0) {
                 return bad("rti_qp_tolerance", "must be a finite number > 0");
+            }
+        }
+        if let Some(t) = self.global_qp_tolerance {
+            if !(t.is_finite() && t > 0.0) {
+                return bad("global_qp_tolerance", "must be a finite number > 0");
             }
         }
         if self.qp.max_iter == Some(0) {

@@ -177,6 +177,7 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
                     break;
                 }
                 self.set_up = true;
+                self.qp_tol_now = self.settings.qp_settings().tolerance.unwrap_or(f64::NAN);
             }
             let warm = if self.solver.capabilities().warm_start && (have_z || self.has_prev) {
                 if have_z {
@@ -186,6 +187,22 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
             } else {
                 None
             };
+            // The global phase's looser QP tolerance (see
+            // `PlannerSettings::global_qp_tolerance`).
+            if let (HessianMode::Exact, Some(global), Some(base)) = (
+                self.settings.hessian,
+                self.settings.global_qp_tolerance,
+                self.settings.qp_settings().tolerance,
+            ) {
+                let want = if self.exact_now {
+                    base
+                } else {
+                    global.max(base)
+                };
+                if want != self.qp_tol_now && self.solver.set_tolerance(want) {
+                    self.qp_tol_now = want;
+                }
+            }
             let info = match self.solver.solve(&self.qp, warm, &mut self.x, &mut self.z) {
                 Ok(info) => info,
                 Err(_) => {
