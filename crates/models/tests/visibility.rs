@@ -111,6 +111,18 @@ fn camera() -> Isometry3<f64> {
     Isometry3::translation(0.0, 0.0, 0.01)
 }
 
+/// Nodes −1 … T at `q + i·step` (node i), in the planner's storage order.
+fn ramp(l: Layout, q: &[f64], step: &[f64]) -> Vec<f64> {
+    let mut traj = vec![0.0; l.traj_len()];
+    for i in -1..=l.horizon as isize {
+        let st = l.store(i);
+        for c in 0..l.n {
+            traj[st + c] = q[c] + i as f64 * step[c];
+        }
+    }
+    traj
+}
+
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(64))]
     /// The exact node blocks (`node_hessian`, forward differences of the
@@ -127,13 +139,7 @@ proptest! {
         off.set(Vector3::new(0.02, -0.01, 0.05));
         let mut term = Visibility::new(2.0, camera(), off).unwrap();
         let l = s.layout;
-        let mut traj = vec![0.0; l.traj_len()];
-        for i in -1..=l.horizon as isize {
-            let st = l.store(i);
-            for c in 0..l.n {
-                traj[st + c] = q[c] + 0.05 * i as f64;
-            }
-        }
+        let traj = ramp(l, &q, &[0.05; 6]);
         let blocks = s.node_blocks(&mut term, &traj).expect("blocks");
         let h = 1e-5;
         let n = l.n;
@@ -169,13 +175,8 @@ proptest! {
         off.set(Vector3::new(0.02, -0.01, 0.05));
         let mut term = Visibility::new(2.0, camera(), off).unwrap();
         let l = s.layout;
-        let mut traj = vec![0.0; l.traj_len()];
-        for i in -1..=l.horizon as isize {
-            let st = l.store(i);
-            for c in 0..l.n {
-                traj[st + c] = q[c] + 0.1 * i as f64 * dq[c];
-            }
-        }
+        let step: Vec<f64> = dq.iter().map(|d| 0.1 * d).collect();
+        let traj = ramp(l, &q, &step);
         let (_, grad, hess) = s.eval(&mut term, &traj);
         let h = 1e-6;
         for j in 1..=l.horizon as isize {

@@ -520,6 +520,22 @@ fn convergence_is_quadratic_with_the_exact_hessian() {
     );
 }
 
+/// The default-backend planner of the closed-loop window dumps below: the
+/// weights of `examples/paper.toml` and `examples/fast.toml` (accel 1e-7;
+/// their visibility term is for tip cameras only), T_w = 20, default
+/// settings (warm-started).
+fn closed_loop_planner() -> Planner<TendonPccRobot, sinew_solvers::StageIpm> {
+    let weights = sinew_core::window::Weights::uniform(6, 1e-7, 1.0, 1.0, 1e3, 1e-1);
+    Planner::paper(
+        paper_robot(),
+        sinew_solvers::StageIpm::new(),
+        20,
+        PlannerSettings::default(),
+        &weights,
+    )
+    .unwrap()
+}
+
 /// Closed-loop windows of `examples/fast.toml`'s circle-yz-fast (0.3 m/s,
 /// seed 1, accel_noise 0.3: steps 0–40, dumped from `sinew simulate`): the
 /// target 2/3 s ahead is often beyond the bending-rate limits, so the
@@ -533,17 +549,7 @@ fn convergence_is_quadratic_with_the_exact_hessian() {
 #[test]
 fn relaxed_closed_loop_windows_converge_within_the_cap() {
     let text = include_str!("data/fast_circle_windows.jsonl");
-    // The weights of examples/fast.toml (accel 1e-7; its visibility term
-    // is for tip cameras only).
-    let weights = sinew_core::window::Weights::uniform(6, 1e-7, 1.0, 1.0, 1e3, 1e-1);
-    let mut p = Planner::paper(
-        paper_robot(),
-        sinew_solvers::StageIpm::new(),
-        20,
-        PlannerSettings::default(),
-        &weights,
-    )
-    .unwrap();
+    let mut p = closed_loop_planner();
     let (mut total, mut relaxed) = (0, 0);
     for (k, line) in text.lines().enumerate() {
         let w = window_lines::parse_window_line(line);
@@ -579,15 +585,7 @@ fn relaxed_closed_loop_windows_converge_within_the_cap() {
 #[test]
 fn warm_steps_follow_a_moving_forecast() {
     let text = include_str!("data/paper_circle_yz_windows.jsonl");
-    let weights = sinew_core::window::Weights::uniform(6, 1e-7, 1.0, 1.0, 1e3, 1e-1);
-    let mut p = Planner::paper(
-        paper_robot(),
-        sinew_solvers::StageIpm::new(),
-        20,
-        PlannerSettings::default(),
-        &weights,
-    )
-    .unwrap();
+    let mut p = closed_loop_planner();
     let mut total = 0;
     for (k, line) in text.lines().enumerate() {
         let w = window_lines::parse_window_line(line);
