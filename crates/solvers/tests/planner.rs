@@ -677,3 +677,54 @@ fn receding_horizon_on_an_unreachable_circle_stays_relaxed() {
         }
     }
 }
+
+/// The bench's receding-horizon loop (T_w = 20, dt = 1/30 s, a 0.08 m circle
+/// at 0.08 m/s around (0.25, 0, 0.40) m, default settings and backend): after
+/// the first 30 steps every step converges to the KKT tolerances (1e-8),
+/// in at most 2 SQP iterations on average (1.5 measured; 2.7 before the
+/// warm start added the predicted correction). Then, from the same state,
+/// the forecast is jittered by 0.1 mm each step: the prediction is not
+/// used, and the plans still converge.
+#[test]
+fn warm_steps_on_a_known_circle_average_at_most_two_sqp_iterations() {
+    let dt = 1.0 / 30.0;
+    let centre = Vector3::new(0.25, 0.0, 0.40);
+    let mut p = planner(
+        sinew_solvers::StageIpm::new(),
+        20,
+        PlannerSettings::default(),
+    );
+    let mut w = fixed_target_window(&Q0, 20, dt, centre);
+    let (mut total, mut counted) = (0, 0);
+    for k in 0..150 {
+        for (i, t) in w.targets.iter_mut().enumerate() {
+            let a = (k + i) as f64 * dt;
+            *t = centre + Vector3::new(0.0, 0.08 * a.cos(), 0.08 * a.sin());
+        }
+        if k >= 120 {
+            // A forecast that moved: ±0.1 mm, alternating.
+            let jitter = if k % 2 == 0 { 1e-4 } else { -1e-4 };
+            for t in w.targets.iter_mut() {
+                t.x += jitter;
+            }
+        }
+        let rep = p.plan(&w).unwrap().clone();
+        if k >= 30 {
+            assert_eq!(
+                rep.status,
+                PlanStatus::Converged,
+                "step {k}: {:?}",
+                rep.stationarity_history
+            );
+            assert!(rep.kkt.stationarity <= 1e-8 * rep.kkt.scale);
+        }
+        if (30..120).contains(&k) {
+            total += rep.iterations;
+            counted += 1;
+        }
+        w.q_prev.copy_from_slice(&w.q_current);
+        w.q_current.copy_from_slice(p.node(1));
+    }
+    let mean = total as f64 / counted as f64;
+    assert!(mean <= 2.0, "{mean} SQP iterations per warm step");
+}

@@ -109,6 +109,16 @@ pub struct Planner<M: KinematicModel, S: QpSolver> {
     prev: Vec<f64>,
     /// The previous window's targets (the warm start follows their change).
     old_targets: Vec<Vector3<f64>>,
+    /// The present step's warm start after the shift and the targets'
+    /// follow-up, before a predicted correction (`add_predicted_correction`).
+    warm_guess: Vec<f64>,
+    /// The corrections (solution − `warm_guess`) of the last two
+    /// consistent warm steps, and how many of them are usable (0 … 2).
+    warm_corr: Vec<f64>,
+    warm_corr_prev: Vec<f64>,
+    warm_corrections: u8,
+    /// The present step is a warm start whose forecast is consistent.
+    warm_consistent: bool,
     /// The QP tolerance the backend solves to now (the setup's, or the
     /// global phase's; NaN: the backend's own default).
     qp_tol_now: f64,
@@ -432,6 +442,11 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
             best: vec![0.0; traj_len],
             prev: vec![0.0; traj_len],
             old_targets: vec![Vector3::zeros(); horizon + 1],
+            warm_guess: vec![0.0; traj_len],
+            warm_corr: vec![0.0; traj_len],
+            warm_corr_prev: vec![0.0; traj_len],
+            warm_corrections: 0,
+            warm_consistent: false,
             qp_tol_now: f64::NAN,
             has_prev: false,
             slack: 0.0,

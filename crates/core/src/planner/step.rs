@@ -6,6 +6,14 @@ use std::time::Instant;
 
 /// Largest tip move [m] of the warm start's correction of each node.
 const WARM_TIP_CAP: f64 = 0.02;
+/// Largest move [m] of a shifted node's target since the previous window
+/// for which the forecast counts as consistent (see
+/// `add_predicted_correction`).
+const WARM_CONSISTENT: f64 = 1e-5;
+/// Largest difference of `q_current` (and `q_prev`) from the previous
+/// plan's nodes 1 (and 0), per coordinate [rad for PCC bending vectors],
+/// for which the start counts as the one planned.
+const WARM_CONSISTENT_Q: f64 = 1e-6;
 
 impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
     /// Plan one step. Returns an error only for an invalid window; numerical
@@ -28,7 +36,22 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
             // (`warm_follow_targets`).
             self.traj[l.store(1)..l.store(t)]
                 .copy_from_slice(&self.prev[l.store(2)..l.store(t + 1)]);
-            self.warm_follow_targets();
+            let moved = self.warm_follow_targets();
+            self.warm_guess.copy_from_slice(&self.traj);
+            // Consistent: the forecast and the start (q_prev, q_current)
+            // are those the previous plan predicted.
+            let (s0, s1) = (l.store(0), l.store(1));
+            let as_planned = |q: &[f64], planned: &[f64]| {
+                q.iter()
+                    .zip(planned)
+                    .all(|(a, b)| (a - b).abs() <= WARM_CONSISTENT_Q)
+            };
+            self.warm_consistent = moved <= WARM_CONSISTENT
+                && as_planned(&self.window.q_current, &self.prev[s1..s1 + n])
+                && as_planned(&self.window.q_prev, &self.prev[s0..s0 + n]);
+            if self.warm_consistent && self.warm_corrections > 0 {
+                self.add_predicted_correction();
+            }
             if self.z_valid {
                 // Node-major rows move with their node (node T keeps the
                 // previous node T's); the other rows keep theirs.
@@ -41,6 +64,7 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
                 self.z_prev.fill(0.0);
             }
         } else {
+            self.warm_consistent = false;
             for j in 1..=l.horizon as isize {
                 let s = l.store(j);
                 self.traj[s..s + n].copy_from_slice(&self.window.q_current);
@@ -413,7 +437,9 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
     /// width) thus moves the whole shifted plan with it, not only its end.
     /// (After a step that kept its best feasible iterate, the Jacobians are
     /// those of its last linearization: a guess only, like the rest.)
-    fn warm_follow_targets(&mut self) {
+    /// Returns the largest move of a shifted node's (1 … T−1) target [m].
+    fn warm_follow_targets(&mut self) -> f64 {
+        let mut moved = 0.0_f64;
         let l = self.layout;
         let (n, t) = (l.n, l.horizon as isize);
         let (last, before) = (l.store(t), l.store(t - 1));
@@ -433,6 +459,9 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
                 }
             }
             let len = want.norm();
+            if j < t {
+                moved = moved.max(len);
+            }
             if len > WARM_TIP_CAP {
                 want *= WARM_TIP_CAP / len;
             }
@@ -449,6 +478,39 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
                             jac[(0, c)] * y.x + jac[(1, c)] * y.y + jac[(2, c)] * y.z;
                     }
                 }
+            }
+            self.model
+                .project_to_curvature_limits(&mut self.traj[s..s + n]);
+        }
+        moved
+    }
+
+    /// On a warm start whose forecast is consistent with the previous one
+    /// (every shifted node's target moved by at most [`WARM_CONSISTENT`]
+    /// since the previous window), add the correction the SQP is predicted
+    /// to make: the last consistent step's correction `c_k` (its solution
+    /// less its warm start, node by node), linearly extrapolated,
+    /// `2c_k − c_{k−1}`, when the step before was consistent too. Why: with
+    /// the targets known ahead (a planned path, a forecast between two
+    /// measurements), the warm start's error is structural: the window's
+    /// new last node pulls the plan along the whole window through the
+    /// smoothness terms (most along the redundant directions, held only by
+    /// the small smoothness weights), and it changes slowly from step to
+    /// step. Measured (`step_timing`, the bench's circle, T_w = 20): 2.7 →
+    /// 1.5 SQP iterations per converged step. A forecast that moved (a new
+    /// measurement) makes the last correction mostly a response to that
+    /// move, which does not repeat: then nothing is added (applied there,
+    /// it cost 10–14 % more SQP iterations on replayed closed-loop windows).
+    /// Each node is moved back onto the curvature limits.
+    fn add_predicted_correction(&mut self) {
+        let l = self.layout;
+        let n = l.n;
+        let eta = if self.warm_corrections >= 2 { 1.0 } else { 0.0 };
+        for j in 1..=l.horizon as isize {
+            let s = l.store(j);
+            for c in s..s + n {
+                let ck = self.warm_corr[c];
+                self.traj[c] += ck + eta * (ck - self.warm_corr_prev[c]);
             }
             self.model
                 .project_to_curvature_limits(&mut self.traj[s..s + n]);
@@ -552,6 +614,24 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
         r.max_violation = mv;
         r.kkt = kkt;
         r.kept_previous = kept_previous;
+        // The correction this step's SQP made to its warm start, kept for
+        // the next consistent warm start (see `add_predicted_correction`).
+        if self.warm_consistent
+            && matches!(status, PlanStatus::Converged | PlanStatus::TerminalRelaxed)
+        {
+            std::mem::swap(&mut self.warm_corr, &mut self.warm_corr_prev);
+            for ((c, x), g) in self
+                .warm_corr
+                .iter_mut()
+                .zip(&self.traj)
+                .zip(&self.warm_guess)
+            {
+                *c = x - g;
+            }
+            self.warm_corrections = (self.warm_corrections + 1).min(2);
+        } else {
+            self.warm_corrections = 0;
+        }
         self.prev.copy_from_slice(&self.traj);
         // The targets this plan was made for (the next warm start follows
         // their change; `self.window` may be overwritten in between, e.g. by
