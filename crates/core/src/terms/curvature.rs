@@ -186,9 +186,10 @@ impl<M: KinematicModel + ?Sized> ConstraintTerm<M> for CurvatureLimit {
         }
     }
     /// Linearized norm (every backend in the exact-Hessian mode): `λ ∇²‖θ‖ =
-    /// (λ/‖θ‖)(I − θ̂θ̂ᵀ)` (λ the tangent row's multiplier), the curvature of
-    /// the limit in the Lagrangian's Hessian, so the SQP converges
-    /// quadratically with an active limit.
+    /// (λ/‖θ‖)(I − θ̂θ̂ᵀ)`, the curvature of the limit in the Lagrangian's
+    /// Hessian, so the SQP converges quadratically with an active limit. λ
+    /// is the limit's multiplier: the tangent row's plus the radial part of
+    /// the square's (or box's) sides' (see [`radial_multiplier`]).
     fn add_hessian(&mut self, e: &Eval<M>, conic: bool, z: &[f64], hess: &mut [f64]) {
         if conic {
             return;
@@ -201,7 +202,7 @@ impl<M: KinematicModel + ?Sized> ConstraintTerm<M> for CurvatureLimit {
                     let blk = &q[offset..offset + len];
                     let norm = blk.iter().map(|t| t * t).sum::<f64>().sqrt();
                     let w = if norm > 1e-9 {
-                        z[row].max(0.0) / norm
+                        radial_multiplier(&z[row..row + Self::rows(s, conic)], blk, norm) / norm
                     } else {
                         0.0
                     };
@@ -227,5 +228,57 @@ impl<M: KinematicModel + ?Sized> ConstraintTerm<M> for CurvatureLimit {
                 v.add(e.model.curvature(e.node(j), seg).unwrap_or(f64::INFINITY) - kmax);
             }
         }
+    }
+}
+
+/// The multiplier of the norm limit `‖θ‖ ≤ R` from the QP's rows of one
+/// segment (`z`: the tangent row, then the sides of the square, `len = 2`,
+/// or of the box, `2·len` rows): the tangent row's plus each side's times
+/// the radial component `max(0, uᵀθ̂)` of its normal `u`. Where the disk
+/// touches a side (θ = ±R·e_c), the side and the tangent row are the same
+/// constraint and the QP may put the multiplier on either; only their sum
+/// is the limit's multiplier, and with the tangent row's alone the limit's
+/// curvature went missing from the Hessian whenever the side took it (a
+/// T_w = 30 closed-loop window then crept at the iteration cap along the
+/// bending plane's rotation at the last node).
+fn radial_multiplier(z: &[f64], theta: &[f64], norm: f64) -> f64 {
+    let len = theta.len();
+    let mut lam = z[0].max(0.0);
+    for (p, zp) in z[1..].iter().enumerate() {
+        let (c, sign) = if len == 2 {
+            (p % 2, if p < 2 { 1.0 } else { -1.0 })
+        } else {
+            (p / 2, if p % 2 == 0 { 1.0 } else { -1.0 })
+        };
+        lam += zp.max(0.0) * (sign * theta[c] / norm).max(0.0);
+    }
+    lam
+}
+
+#[cfg(test)]
+mod tests {
+    use super::radial_multiplier;
+
+    /// Where the disk touches a side, the side's multiplier is the limit's;
+    /// a side facing away from θ adds nothing; between the axes a side
+    /// counts with the radial part of its normal.
+    #[test]
+    fn the_limit_multiplier_includes_the_sides_radial_part() {
+        let r = 1.5;
+        // len 2: rows tangent, +x, +y, −x, −y.
+        let z = [0.2, 0.7, 0.0, 0.0, 0.0];
+        assert_eq!(radial_multiplier(&z, &[r, 0.0], r), 0.2 + 0.7);
+        assert_eq!(radial_multiplier(&z, &[-r, 0.0], r), 0.2);
+        let z = [0.0, 0.0, 0.0, 0.0, 0.4];
+        assert_eq!(radial_multiplier(&z, &[0.0, -r], r), 0.4);
+        let t = [0.6 * r, 0.8 * r];
+        let z = [0.1, 1.0, 1.0, 0.0, 0.0];
+        assert!((radial_multiplier(&z, &t, r) - (0.1 + 0.6 + 0.8)).abs() < 1e-15);
+        // Negative (interior-point noise) multipliers count as zero.
+        assert_eq!(radial_multiplier(&[-1e-12, 0.5], &[r], r), 0.5);
+        // len 3 (box): rows tangent, +x, −x, +y, −y, +z, −z.
+        let z = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.3];
+        assert_eq!(radial_multiplier(&z, &[0.0, 0.0, -r], r), 0.3);
+        assert_eq!(radial_multiplier(&z, &[0.0, 0.0, r], r), 0.0);
     }
 }
