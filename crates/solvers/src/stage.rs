@@ -139,6 +139,16 @@ const WARM_FLOOR: f64 = 1e-6;
 /// breaks down, before the solve ends with [`QpStatus::NumericalError`] (or
 /// [`QpStatus::AlmostSolved`], see the module docs).
 const DELTA_RAISES: usize = 3;
+/// A warm multiplier above this (relative to `1 + ‖z_w‖∞`) marks its row
+/// active for [`StageIpm::active_set_step`].
+const ACTIVE_Z: f64 = 1e-9;
+/// Factorizations (active-set rounds) of [`StageIpm::active_set_step`]
+/// before it gives up and the interior-point iterations run.
+const ACTIVE_ROUNDS: usize = 3;
+/// Method-of-multipliers sweeps of [`StageIpm::active_set_step`] (each one
+/// back-solve with the same factor; the error falls by about
+/// `δ_eq‖P‖` per sweep, so two or three reach rounding level).
+const ACTIVE_SWEEPS: usize = 3;
 /// Threshold of the infeasibility certificates (independent of the
 /// tolerance, so a loose tolerance does not make them easier to claim).
 const TOL_INF: f64 = 1e-8;
@@ -952,6 +962,185 @@ impl StageIpm {
         1.0 / worst
     }
 
+    /// The QP solved on the active set its warm multipliers predict, in
+    /// place of the interior-point iterations; `Some(factorizations)` when
+    /// the result meets the termination test (then `x`, `z`, `s` hold it;
+    /// the solve reports the factorizations as its iterations), `None`
+    /// otherwise
+    /// (the solve goes on from the warm start as before: every iterate is
+    /// set again there, and δ is restored).
+    ///
+    /// Active at first: equality rows, and the inequality rows whose warm
+    /// multiplier exceeds `ACTIVE_Z`·(1 + ‖z_w‖∞). The equality-constrained
+    /// QP on them is solved by the method of multipliers on the normal
+    /// equations (`(P + A_Wᵀ W A_W + δI) x = −q − A_Wᵀ(z − W b)`, then
+    /// `z ← z + W(A_W x − b)`, with the equality rows' weights
+    /// `W = 1/(δ_eq‖a_r‖²)`): one factorization, a few solves. Rows whose
+    /// multiplier comes out negative leave the set and violated rows join
+    /// it (a primal-dual active-set step), up to [`ACTIVE_ROUNDS`]
+    /// factorizations. The point is accepted only if it is a KKT point to
+    /// the tolerance: every inactive row feasible (`s = b − a·x ≥ 0`),
+    /// every active inequality multiplier ≥ 0, and the residuals, the gap
+    /// and the objective gap within the same test as the interior-point
+    /// iterations (`sᵀz` is zero by construction). In a receding-horizon
+    /// loop the active set rarely changes between steps or SQP iterations,
+    /// so most QPs end here.
+    fn active_set_step(
+        &mut self,
+        p: &QpProblem,
+        wz: &[f64],
+        pnorm: f64,
+        bnorm: f64,
+        qnorm: f64,
+    ) -> Option<u32> {
+        let delta = self.delta;
+        let rounds = self.active_set_rounds(p, wz, pnorm, bnorm, qnorm);
+        self.delta = delta;
+        rounds
+    }
+
+    fn active_set_rounds(
+        &mut self,
+        p: &QpProblem,
+        wz: &[f64],
+        pnorm: f64,
+        bnorm: f64,
+        qnorm: f64,
+    ) -> Option<u32> {
+        let (n, m, me) = (self.n, self.m, self.me);
+        let zmax = wz.iter().fold(0.0_f64, |a, v| a.max(v.abs()));
+        let thr = ACTIVE_Z * (1.0 + zmax);
+        // Activity flags in `e` (1 or 0); z starts at the warm multipliers.
+        for r in 0..m {
+            let zw = wz[self.perm[r] as usize];
+            let active = r < me || zw > thr;
+            self.e[r] = if active { 1.0 } else { 0.0 };
+            self.z[r] = if active { zw } else { 0.0 };
+        }
+        let w_act = 1.0 / (1e-10 * (1.0 + pnorm));
+        let ztol = self.tol * (1.0 + zmax);
+        let stol = self.tol * (1.0 + bnorm);
+        let mut settled = None;
+        for round in 1..=ACTIVE_ROUNDS as u32 {
+            let mut norm2 = std::mem::take(&mut self.tmp_m);
+            self.rows.row_norms2(&mut norm2);
+            for r in 0..m {
+                self.w[r] = if r < me {
+                    self.w_eq[r]
+                } else if self.e[r] > 0.0 && norm2[r] > 0.0 {
+                    w_act / norm2[r]
+                } else {
+                    // Inactive, or an empty active row (nothing to enforce).
+                    0.0
+                };
+            }
+            self.tmp_m = norm2;
+            if !self.assemble_and_factor() {
+                return None;
+            }
+            for _ in 0..ACTIVE_SWEEPS {
+                // t = W b − z on active rows; rhs = −q + Aᵀ t.
+                for r in 0..m {
+                    self.tmp_m[r] = if self.e[r] > 0.0 {
+                        self.w[r] * self.b[r] - self.z[r]
+                    } else {
+                        0.0
+                    };
+                }
+                let mut rhs = std::mem::take(&mut self.rhs);
+                self.rows.mul_t(&self.tmp_m, &mut rhs);
+                for (v, q) in rhs.iter_mut().zip(&p.q) {
+                    *v -= q;
+                }
+                self.back_solve(&mut rhs);
+                self.x.copy_from_slice(&rhs);
+                self.rhs = rhs;
+                self.rows.mul(&self.x, &mut self.ax);
+                let mut worst = 0.0_f64;
+                for r in 0..m {
+                    if self.e[r] > 0.0 {
+                        let v = self.ax[r] - self.b[r];
+                        self.z[r] += self.w[r] * v;
+                        worst = fmax(worst, v.abs());
+                    }
+                }
+                if worst <= 1e-15 * (1.0 + bnorm) {
+                    break;
+                }
+            }
+            // Signs: active inequality multipliers ≥ 0, inactive rows
+            // feasible; otherwise the offending rows change sides.
+            let mut changed = false;
+            for r in me..m {
+                if self.e[r] > 0.0 {
+                    if !(self.z[r] >= -ztol) {
+                        if self.z[r].is_nan() {
+                            return None;
+                        }
+                        self.e[r] = 0.0;
+                        self.z[r] = 0.0;
+                        changed = true;
+                    }
+                } else if !(self.b[r] - self.ax[r] >= -stol) {
+                    if self.ax[r].is_nan() {
+                        return None;
+                    }
+                    self.e[r] = 1.0;
+                    changed = true;
+                }
+            }
+            if !changed {
+                settled = Some(round);
+                break;
+            }
+        }
+        let rounds = settled?;
+        for r in me..m {
+            self.s[r] = (self.b[r] - self.ax[r]).max(0.0);
+            if self.e[r] > 0.0 {
+                self.z[r] = self.z[r].max(0.0);
+            }
+        }
+        self.s[..me].fill(0.0);
+        // The termination test of the iterations.
+        let mut px = std::mem::take(&mut self.px);
+        self.p_mul(&self.x, &mut px);
+        self.px = px;
+        self.rows.mul_t(&self.z, &mut self.atz);
+        let xpx = dot(&self.px, &self.x);
+        let f_p = 0.5 * xpx + dot(&p.q, &self.x);
+        let f_d = -0.5 * xpx - dot(&self.b, &self.z);
+        let (mut dres, mut pxn, mut atzn) = (0.0_f64, 0.0_f64, 0.0_f64);
+        for i in 0..n {
+            let r = self.px[i] + p.q[i] + self.atz[i];
+            dres = fmax(dres, r.abs());
+            pxn = fmax(pxn, self.px[i].abs());
+            atzn = fmax(atzn, self.atz[i].abs());
+        }
+        let (mut pres, mut axn, mut sn, mut gap) = (0.0_f64, 0.0_f64, 0.0_f64, 0.0);
+        for r in 0..m {
+            let v = self.ax[r] + self.s[r] - self.b[r];
+            pres = fmax(pres, v.abs());
+            axn = fmax(axn, self.ax[r].abs());
+            sn = fmax(sn, self.s[r]);
+            if r >= me {
+                gap += self.s[r] * self.z[r];
+            }
+        }
+        let pscale = 1.0 + bnorm.max(axn).max(sn);
+        let dscale = 1.0 + qnorm.max(pxn).max(atzn);
+        let oscale = 1.0 + f_p.abs().min(f_d.abs());
+        (pres.is_finite()
+            && dres.is_finite()
+            && f_p.is_finite()
+            && f_d.is_finite()
+            && pres <= self.tol * pscale
+            && dres <= self.tol * dscale
+            && gap <= self.tol * oscale
+            && (f_p - f_d).abs() <= self.tol * oscale)
+            .then_some(rounds)
+    }
+
     /// `out = P x`, row by row from the full symmetric copy of `P`.
     fn p_mul(&self, x: &[f64], out: &mut [f64]) {
         let n = self.n;
@@ -1429,6 +1618,21 @@ impl QpSolver for StageIpm {
             })
         };
 
+        // ---- The warm start's active set, solved directly (see
+        // `active_set_step`): a QP whose active set did not change is solved
+        // by one factorization instead of several interior-point iterations.
+        if let Some((_, wz)) = warm {
+            if let Some(rounds) = self.active_set_step(p, wz, pnorm, bnorm, qnorm) {
+                x.copy_from_slice(&self.x);
+                for (zi, &r) in self.z.iter().zip(&self.perm) {
+                    z[r as usize] = *zi;
+                }
+                return Ok(QpInfo {
+                    status: QpStatus::Solved,
+                    iterations: rounds,
+                });
+            }
+        }
         // ---- Starting point.
         let mut cold = true;
         if let Some((wx, wz)) = warm {

@@ -161,6 +161,74 @@ fn warm_start_from_the_previous_solution_cuts_iterations() {
     );
 }
 
+/// A warm start whose multipliers mark the right active set is solved on
+/// it by one factorization (the active-set step), to the same point as the
+/// cold interior-point solve; multipliers that mark extra or missing rows
+/// still end at that point (more active-set rounds or the interior-point
+/// iterations), and an infeasible QP with a warm start is still detected.
+#[test]
+fn the_warm_active_set_is_solved_directly_and_checked() {
+    let p = fixtures::load("circle_t20_step21_it0").problem;
+    let tol = Some(1e-10);
+    let (ic, xc, zc) = solve_tol(StageIpm::new(), &p, None, tol);
+    assert_eq!(ic.status, QpStatus::Solved);
+    let fc = objective(&p, &xc);
+    let active = zc.iter().filter(|v| **v > 1e-6).count();
+    assert!(active > 0, "the fixture has active rows");
+    let mut s = StageIpm::new();
+    s.setup(
+        &p,
+        &QpSettings {
+            tolerance: tol,
+            ..QpSettings::default()
+        },
+    )
+    .unwrap();
+    let zero = vec![0.0; p.n()];
+    let (mut x, mut z) = (vec![0.0; p.n()], vec![0.0; p.m()]);
+    let check = |what: &str, info: QpInfo, x: &[f64], z: &[f64]| {
+        assert_eq!(info.status, QpStatus::Solved, "{what}: {info:?}");
+        let f = objective(&p, x);
+        assert!(
+            (f - fc).abs() <= 1e-9 * (1.0 + fc.abs()),
+            "{what}: {f} vs {fc}"
+        );
+        check_kkt(&p, x, z, 1e-9, what);
+    };
+    let info = s.solve(&p, Some((&zero, &zc)), &mut x, &mut z).unwrap();
+    assert_eq!(info.iterations, 1, "{info:?}");
+    check("right active set", info, &x, &z);
+    // One active row missing, one inactive row marked active.
+    let mut zw = zc.clone();
+    let a = zw.iter().position(|v| *v > 1e-6).unwrap();
+    let i = zw.iter().position(|v| *v < 1e-12).unwrap();
+    zw[a] = 0.0;
+    zw[i] = 1.0;
+    let info = s.solve(&p, Some((&zero, &zw)), &mut x, &mut z).unwrap();
+    check("wrong active set", info, &x, &z);
+    // Every row marked active.
+    let all = vec![1.0; p.m()];
+    let info = s.solve(&p, Some((&zero, &all)), &mut x, &mut z).unwrap();
+    check("every row active", info, &x, &z);
+    // Infeasible, warm-started with the multipliers of its infeasible rows.
+    let q = small(
+        &[1.0; 6],
+        &[0.0; 6],
+        &[
+            (&[(0, 1.0)], -1.0),
+            (&[(0, -1.0)], -1.0),
+            (&[(1, 1.0), (3, -1.0)], 2.0),
+        ],
+    );
+    let mut s = StageIpm::new();
+    s.setup(&q, &QpSettings::default()).unwrap();
+    let (mut x, mut z) = (vec![0.0; 6], vec![0.0; 3]);
+    let info = s
+        .solve(&q, Some((&[0.0; 6], &[1.0, 1.0, 0.0])), &mut x, &mut z)
+        .unwrap();
+    assert_eq!(info.status, QpStatus::PrimalInfeasible, "{info:?}");
+}
+
 // ---- Small hand-made problems.
 
 fn csc_from_dense(rows: usize, cols: usize, entries: &[(usize, usize, f64)]) -> CscMatrix {
@@ -589,6 +657,7 @@ proptest! {
         let iw = s.solve(&p, Some((&xs, &zs)), &mut x, &mut z).unwrap();
         prop_assert_eq!(iw.status, QpStatus::Solved);
         prop_assert!((objective(&p, &x) - fc).abs() <= 1e-8 * (1.0 + fc.abs()));
+        check_kkt(&p, &x, &z, 1e-8, "warm from its own solution");
         // A poor warm start (the solution of another QP of the same
         // structure) still converges.
         let other = random_qp(t, nx, globals, reach, eq_rows, seed.wrapping_add(1));
@@ -598,6 +667,7 @@ proptest! {
             eprintln!("poor warm start: {} iterations (cold {})", ib.iterations, is.iterations);
             prop_assert_eq!(ib.status, QpStatus::Solved);
             prop_assert!((objective(&p, &x) - fc).abs() <= 1e-8 * (1.0 + fc.abs()));
+            check_kkt(&p, &x, &z, 1e-8, "poor warm start");
         }
     }
 }
