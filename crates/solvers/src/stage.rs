@@ -1073,20 +1073,23 @@ impl StageIpm {
             let mut changed = false;
             for r in me..m {
                 if self.e[r] > 0.0 {
-                    if !(self.z[r] >= -ztol) {
-                        if self.z[r].is_nan() {
-                            return None;
-                        }
+                    if self.z[r].is_nan() {
+                        return None;
+                    }
+                    if self.z[r] < -ztol {
                         self.e[r] = 0.0;
                         self.z[r] = 0.0;
                         changed = true;
                     }
-                } else if !(self.b[r] - self.ax[r] >= -stol) {
-                    if self.ax[r].is_nan() {
+                } else {
+                    let slack = self.b[r] - self.ax[r];
+                    if slack.is_nan() {
                         return None;
                     }
-                    self.e[r] = 1.0;
-                    changed = true;
+                    if slack < -stol {
+                        self.e[r] = 1.0;
+                        changed = true;
+                    }
                 }
             }
             if !changed {
