@@ -2,7 +2,9 @@
 //! own assembly, kinematics and step control). Run in release:
 //! `cargo run --release -p sinew-solvers --example step_timing [-- clarabel|osqp [T [rti]]]`.
 //! Env: `STEPS` (200), `VERBOSE`, `DIMS` (QP sizes), `QP_TOL`, `COLD` (every
-//! step from scratch).
+//! step from scratch), `WARMUP` (30). Prints the mean step time and the
+//! median and 99th percentile of the steps after the first `WARMUP` (the
+//! first step is cold, the next ones settle onto the circle).
 
 use nalgebra::Vector3;
 use sinew_core::planner::{Planner, PlannerSettings};
@@ -99,6 +101,12 @@ fn main() {
         .and_then(|v| v.parse().ok())
         .unwrap_or(200);
     let mut total = Duration::ZERO;
+    let warmup: usize = std::env::var("WARMUP")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(30)
+        .min(steps.saturating_sub(1));
+    let mut times = Vec::with_capacity(steps);
     let mut sqp = 0;
     let weights = Weights::uniform(6, 1e-3, 1.0, 1.0, 1e3, 1e-1);
     let mut planner = Planner::paper(robot, &mut timed, horizon, settings, &weights).unwrap();
@@ -110,7 +118,11 @@ fn main() {
         }
         let t0 = Instant::now();
         let rep = planner.plan(&w).unwrap();
-        total += t0.elapsed();
+        let took = t0.elapsed();
+        total += took;
+        if k >= warmup {
+            times.push(took);
+        }
         sqp += rep.iterations;
         if std::env::var_os("VERBOSE").is_some() {
             eprintln!(
@@ -155,10 +167,14 @@ fn main() {
     }
     drop(planner);
     let per = |d: Duration| d.as_secs_f64() * 1e6 / steps as f64;
+    times.sort();
+    let pct = |f: f64| times[((times.len() - 1) as f64 * f).round() as usize].as_secs_f64() * 1e6;
     println!(
-        "{backend} T={horizon} {}: {:.0} µs/step, of which QP {:.0} µs ({} QPs, {:.1} SQP it/step, {:.1} backend it/QP)",
+        "{backend} T={horizon} {}: {:.0} µs/step (median {:.0}, p99 {:.0}), of which QP {:.0} µs ({} QPs, {:.1} SQP it/step, {:.1} backend it/QP)",
         if rti { "rti" } else { "converged" },
         per(total),
+        pct(0.5),
+        pct(0.99),
         per(timed.spent),
         timed.solves,
         sqp as f64 / steps as f64,
