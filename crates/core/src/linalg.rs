@@ -201,6 +201,8 @@ mod tests {
             (30, 12),
             (13, 12),
             (8, 12),
+            (60, 17),
+            (40, 30),
         ] {
             for trial in 0..4 {
                 // Dense symmetric band matrix, diagonal shifted per trial.
@@ -260,6 +262,40 @@ mod tests {
             }
         }
     }
+}
+
+/// The pivots `0 … n − B − 1` (those whose band below is full) of the
+/// right-looking banded Cholesky of [`BandCholesky::factors`] with the
+/// bandwidth `B` as a constant; returns the next pivot, or `Err(j)` at a
+/// pivot that is not above `tiny`.
+fn band_pivots<const B: usize>(band: &mut [f64], n: usize, tiny: f64) -> Result<usize, usize> {
+    let end = n.saturating_sub(B);
+    assert!(band.len() >= n * (B + 1));
+    for j in 0..end {
+        let dj = (j + 1) * B + j;
+        let d = band[dj];
+        if !(d > tiny) {
+            return Err(j);
+        }
+        let l = d.sqrt();
+        band[dj] = l;
+        let r = 1.0 / l;
+        let mut col = [0.0; B];
+        for (k, c) in col.iter_mut().enumerate() {
+            let e = (j + k + 2) * B + j;
+            let v = band[e] * r;
+            band[e] = v;
+            *c = v;
+        }
+        for k in 0..B {
+            let li = col[k];
+            let start = (j + k + 2) * B + j + 1;
+            for (x, c) in band[start..=start + k].iter_mut().zip(&col[..=k]) {
+                *x -= li * c;
+            }
+        }
+    }
+    Ok(end)
 }
 
 /// A banded Cholesky factorization used to test whether the QP Hessian is
@@ -327,10 +363,20 @@ impl BandCholesky {
         let tiny = 1e-14 * dmax.max(1e-300);
         // Right-looking: pivot j, its column below scaled, then the rank-one
         // update of the rows it reaches, each a contiguous axpy (entry
-        // (i, k) is at (i + 1)·bw + k).
+        // (i, k) is at (i + 1)·bw + k). The pivots whose band is full run
+        // in a kernel with the bandwidth as a constant (unrolled loops).
+        macro_rules! kernels {
+            ($($b:literal)*) => {
+                match bw {
+                    $($b => band_pivots::<$b>(&mut self.band, n, tiny)?,)*
+                    _ => 0,
+                }
+            };
+        }
+        let j0 = kernels!(1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16 17 18 19 20 21 22 23 24);
         let band = &mut self.band;
         let col = &mut self.col;
-        for j in 0..n {
+        for j in j0..n {
             let dj = (j + 1) * bw + j;
             let d = band[dj];
             if !(d > tiny) {
