@@ -1019,18 +1019,21 @@ impl StageIpm {
         }
         let w_act = 1.0 / (1e-10 * (1.0 + pnorm));
         let ztol = self.tol * (1.0 + zmax);
-        let stol = self.tol * (1.0 + bnorm);
         let mut settled = None;
         for round in 1..=ACTIVE_ROUNDS as u32 {
             let mut norm2 = std::mem::take(&mut self.tmp_m);
             self.rows.row_norms2(&mut norm2);
             for r in 0..m {
+                if r >= me && norm2[r] == 0.0 {
+                    // An empty row constrains nothing: inactive.
+                    self.e[r] = 0.0;
+                    self.z[r] = 0.0;
+                }
                 self.w[r] = if r < me {
                     self.w_eq[r]
-                } else if self.e[r] > 0.0 && norm2[r] > 0.0 {
+                } else if self.e[r] > 0.0 {
                     w_act / norm2[r]
                 } else {
-                    // Inactive, or an empty active row (nothing to enforce).
                     0.0
                 };
             }
@@ -1082,11 +1085,14 @@ impl StageIpm {
                         changed = true;
                     }
                 } else {
+                    // Feasible to the tolerance in the row's own scale (a
+                    // large `b` of an infinite bound would otherwise make
+                    // any violation of the other rows look small).
                     let slack = self.b[r] - self.ax[r];
                     if slack.is_nan() {
                         return None;
                     }
-                    if slack < -stol {
+                    if slack < -self.tol * (1.0 + self.b[r].abs().max(self.ax[r].abs())) {
                         self.e[r] = 1.0;
                         changed = true;
                     }
@@ -1098,6 +1104,15 @@ impl StageIpm {
             }
         }
         let rounds = settled?;
+        // Active rows met in their own scale (as the inactive ones above).
+        for r in 0..m {
+            if self.e[r] > 0.0
+                && (self.ax[r] - self.b[r]).abs()
+                    > self.tol * (1.0 + self.b[r].abs().max(self.ax[r].abs()))
+            {
+                return None;
+            }
+        }
         for r in me..m {
             self.s[r] = (self.b[r] - self.ax[r]).max(0.0);
             if self.e[r] > 0.0 {
