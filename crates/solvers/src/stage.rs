@@ -143,8 +143,11 @@ const DELTA_RAISES: usize = 3;
 /// active for [`StageIpm::active_set_step`].
 const ACTIVE_Z: f64 = 1e-9;
 /// Factorizations (active-set rounds) of [`StageIpm::active_set_step`]
-/// before it gives up and the interior-point iterations run.
-const ACTIVE_ROUNDS: usize = 3;
+/// before it gives up and the interior-point iterations run. (On the bench
+/// circle, 2000 steps: 3 rounds left 116 of 3098 QPs to the interior
+/// point, 6 left 41; rounds 4–8 cost about one interior-point iteration
+/// each, where the fallback took 4–28.)
+const ACTIVE_ROUNDS: usize = 8;
 /// Method-of-multipliers sweeps of [`StageIpm::active_set_step`] (each one
 /// back-solve with the same factor; the error falls by about
 /// `δ_eq‖P‖` per sweep, so two or three reach rounding level).
@@ -363,6 +366,8 @@ pub struct StageIpm {
     e: Vec<f64>,
     rhs: Vec<f64>,
     tmp_m: Vec<f64>,
+    /// `‖a_r‖²` per row (the active-set step's weights).
+    row_norm2: Vec<f64>,
     px: Vec<f64>,
     atz: Vec<f64>,
     ax: Vec<f64>,
@@ -978,7 +983,9 @@ impl StageIpm {
     /// `W = 1/(δ_eq‖a_r‖²)`): one factorization, a few solves. Rows whose
     /// multiplier comes out negative leave the set and violated rows join
     /// it (a primal-dual active-set step), up to [`ACTIVE_ROUNDS`]
-    /// factorizations. The point is accepted only if it is a KKT point to
+    /// factorizations, never more than `max_iter`, and none once the time
+    /// limit has passed; without a positive warm multiplier nothing is
+    /// tried. The point is accepted only if it is a KKT point to
     /// the tolerance: every inactive row feasible (`s = b − a·x ≥ 0`),
     /// every active inequality multiplier ≥ 0, and the residuals, the gap
     /// and the objective gap within the same test as the interior-point
@@ -992,9 +999,10 @@ impl StageIpm {
         pnorm: f64,
         bnorm: f64,
         qnorm: f64,
+        start: Instant,
     ) -> Option<u32> {
         let delta = self.delta;
-        let rounds = self.active_set_rounds(p, wz, pnorm, bnorm, qnorm);
+        let rounds = self.active_set_rounds(p, wz, pnorm, bnorm, qnorm, start);
         self.delta = delta;
         rounds
     }
@@ -1006,9 +1014,14 @@ impl StageIpm {
         pnorm: f64,
         bnorm: f64,
         qnorm: f64,
+        start: Instant,
     ) -> Option<u32> {
         let (n, m, me) = (self.n, self.m, self.me);
         let zmax = wz.iter().fold(0.0_f64, |a, v| a.max(v.abs()));
+        if zmax == 0.0 && m > me {
+            // No multipliers to predict an active set from.
+            return None;
+        }
         let thr = ACTIVE_Z * (1.0 + zmax);
         // Activity flags in `e` (1 or 0); z starts at the warm multipliers.
         for r in 0..m {
@@ -1020,11 +1033,17 @@ impl StageIpm {
         let w_act = 1.0 / (1e-10 * (1.0 + pnorm));
         let ztol = self.tol * (1.0 + zmax);
         let mut settled = None;
-        for round in 1..=ACTIVE_ROUNDS as u32 {
-            let mut norm2 = std::mem::take(&mut self.tmp_m);
-            self.rows.row_norms2(&mut norm2);
+        self.rows.row_norms2(&mut self.row_norm2);
+        let rounds_max = (ACTIVE_ROUNDS as u32).min(self.max_iter);
+        for round in 1..=rounds_max {
+            if self
+                .time_limit
+                .is_some_and(|limit| start.elapsed() >= limit)
+            {
+                break;
+            }
             for r in 0..m {
-                if r >= me && norm2[r] == 0.0 {
+                if r >= me && self.row_norm2[r] == 0.0 {
                     // An empty row constrains nothing: inactive.
                     self.e[r] = 0.0;
                     self.z[r] = 0.0;
@@ -1032,14 +1051,13 @@ impl StageIpm {
                 self.w[r] = if r < me {
                     self.w_eq[r]
                 } else if self.e[r] > 0.0 {
-                    w_act / norm2[r]
+                    w_act / self.row_norm2[r]
                 } else {
                     0.0
                 };
             }
-            self.tmp_m = norm2;
             if !self.assemble_and_factor() {
-                return None;
+                break;
             }
             for _ in 0..ACTIVE_SWEEPS {
                 // t = W b − z on active rows; rhs = −q + Aᵀ t.
@@ -1059,15 +1077,20 @@ impl StageIpm {
                 self.x.copy_from_slice(&rhs);
                 self.rhs = rhs;
                 self.rows.mul(&self.x, &mut self.ax);
+                // (The violation in each row's own scale: a 1e20 row of an
+                // infinite bound must not end the sweeps.)
                 let mut worst = 0.0_f64;
                 for r in 0..m {
                     if self.e[r] > 0.0 {
                         let v = self.ax[r] - self.b[r];
                         self.z[r] += self.w[r] * v;
-                        worst = fmax(worst, v.abs());
+                        worst = fmax(
+                            worst,
+                            v.abs() / (1.0 + self.b[r].abs().max(self.ax[r].abs())),
+                        );
                     }
                 }
-                if worst <= 1e-15 * (1.0 + bnorm) {
+                if worst <= 1e-15 {
                     break;
                 }
             }
@@ -1550,6 +1573,7 @@ impl QpSolver for StageIpm {
             e: vec![0.0; m],
             rhs: vec![0.0; n],
             tmp_m: vec![0.0; m],
+            row_norm2: vec![0.0; m],
             px: vec![0.0; n],
             atz: vec![0.0; n],
             ax: vec![0.0; m],
@@ -1640,7 +1664,7 @@ impl QpSolver for StageIpm {
         // `active_set_step`): a QP whose active set did not change is solved
         // by one factorization instead of several interior-point iterations.
         if let Some((_, wz)) = warm {
-            if let Some(rounds) = self.active_set_step(p, wz, pnorm, bnorm, qnorm) {
+            if let Some(rounds) = self.active_set_step(p, wz, pnorm, bnorm, qnorm, start) {
                 x.copy_from_slice(&self.x);
                 for (zi, &r) in self.z.iter().zip(&self.perm) {
                     z[r as usize] = *zi;

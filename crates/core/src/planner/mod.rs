@@ -109,6 +109,10 @@ pub struct Planner<M: KinematicModel, S: QpSolver> {
     prev: Vec<f64>,
     /// The previous window's targets (the warm start follows their change).
     old_targets: Vec<Vector3<f64>>,
+    /// The previous window's `dt` and terminal tolerance (a warm start's
+    /// forecast is consistent only if they are unchanged).
+    old_dt: f64,
+    old_terminal_tolerance: f64,
     /// The present step's warm start after the shift and the targets'
     /// follow-up, before a predicted correction (`add_predicted_correction`).
     warm_guess: Vec<f64>,
@@ -442,6 +446,8 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
             best: vec![0.0; traj_len],
             prev: vec![0.0; traj_len],
             old_targets: vec![Vector3::zeros(); horizon + 1],
+            old_dt: f64::NAN,
+            old_terminal_tolerance: f64::NAN,
             warm_guess: vec![0.0; traj_len],
             warm_corr: vec![0.0; traj_len],
             warm_corr_prev: vec![0.0; traj_len],

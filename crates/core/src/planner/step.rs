@@ -47,6 +47,8 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
                     .all(|(a, b)| (a - b).abs() <= WARM_CONSISTENT_Q)
             };
             self.warm_consistent = moved <= WARM_CONSISTENT
+                && self.window.dt == self.old_dt
+                && self.window.terminal_tolerance == self.old_terminal_tolerance
                 && as_planned(&self.window.q_current, &self.prev[s1..s1 + n])
                 && as_planned(&self.window.q_prev, &self.prev[s0..s0 + n]);
             if self.warm_consistent && self.warm_corrections > 0 {
@@ -637,6 +639,8 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
         // their change; `self.window` may be overwritten in between, e.g. by
         // `evaluate_objective`).
         self.old_targets.copy_from_slice(&self.window.targets);
+        self.old_dt = self.window.dt;
+        self.old_terminal_tolerance = self.window.terminal_tolerance;
         self.has_prev = true;
         self.z_prev.copy_from_slice(&self.z);
         r.solve_time = start.elapsed();
