@@ -271,31 +271,49 @@ mod tests {
 fn band_pivots<const B: usize>(band: &mut [f64], n: usize, tiny: f64) -> Result<usize, usize> {
     let end = n.saturating_sub(B);
     assert!(band.len() >= n * (B + 1));
+    let mut col = [0.0; B];
     for j in 0..end {
-        let dj = (j + 1) * B + j;
-        let d = band[dj];
-        if !(d > tiny) {
-            return Err(j);
-        }
-        let l = d.sqrt();
-        band[dj] = l;
-        let r = 1.0 / l;
-        let mut col = [0.0; B];
-        for (k, c) in col.iter_mut().enumerate() {
-            let e = (j + k + 2) * B + j;
-            let v = band[e] * r;
-            band[e] = v;
-            *c = v;
-        }
-        for k in 0..B {
-            let li = col[k];
-            let start = (j + k + 2) * B + j + 1;
-            for (x, c) in band[start..=start + k].iter_mut().zip(&col[..=k]) {
-                *x -= li * c;
-            }
-        }
+        band_pivot(band, B, j, B, &mut col, tiny)?;
     }
     Ok(end)
+}
+
+/// Pivot `j` of the right-looking banded Cholesky (bandwidth `bw`, entry
+/// `(i, k)` at `(i + 1)·bw + k`): `L[j][j]`, the `top` entries of its column
+/// below scaled (kept in `col`), then the rank-one update of the rows they
+/// reach, each a contiguous axpy. `Err(j)` when the pivot is not above
+/// `tiny`. (Inlined, so a constant `bw` and `top` unroll the loops.)
+#[inline(always)]
+fn band_pivot(
+    band: &mut [f64],
+    bw: usize,
+    j: usize,
+    top: usize,
+    col: &mut [f64],
+    tiny: f64,
+) -> Result<(), usize> {
+    let dj = (j + 1) * bw + j;
+    let d = band[dj];
+    if !(d > tiny) {
+        return Err(j);
+    }
+    let l = d.sqrt();
+    band[dj] = l;
+    let r = 1.0 / l;
+    for (k, c) in col[..top].iter_mut().enumerate() {
+        let e = (j + k + 2) * bw + j;
+        let v = band[e] * r;
+        band[e] = v;
+        *c = v;
+    }
+    for k in 0..top {
+        let li = col[k];
+        let start = (j + k + 2) * bw + j + 1;
+        for (x, c) in band[start..=start + k].iter_mut().zip(&col[..=k]) {
+            *x -= li * c;
+        }
+    }
+    Ok(())
 }
 
 /// A banded Cholesky factorization used to test whether the QP Hessian is
@@ -374,31 +392,9 @@ impl BandCholesky {
             };
         }
         let j0 = kernels!(1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16 17 18 19 20 21 22 23 24);
-        let band = &mut self.band;
-        let col = &mut self.col;
         for j in j0..n {
-            let dj = (j + 1) * bw + j;
-            let d = band[dj];
-            if !(d > tiny) {
-                return Err(j);
-            }
-            let l = d.sqrt();
-            band[dj] = l;
-            let r = 1.0 / l;
             let top = bw.min(n - 1 - j);
-            for k in 0..top {
-                let e = (j + k + 2) * bw + j;
-                let v = band[e] * r;
-                band[e] = v;
-                col[k] = v;
-            }
-            for k in 0..top {
-                let li = col[k];
-                let start = (j + k + 2) * bw + j + 1;
-                for (x, c) in band[start..start + k + 1].iter_mut().zip(&col[..k + 1]) {
-                    *x -= li * c;
-                }
-            }
+            band_pivot(&mut self.band, bw, j, top, &mut self.col, tiny)?;
         }
         Ok(())
     }

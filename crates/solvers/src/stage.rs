@@ -156,6 +156,36 @@ const ACTIVE_SWEEPS: usize = 3;
 /// tolerance, so a loose tolerance does not make them easier to claim).
 const TOL_INF: f64 = 1e-8;
 
+/// Norms of an iterate's residuals and the scales of the termination test
+/// (see the module docs), from [`StageIpm::residuals`].
+#[derive(Debug, Clone, Copy)]
+struct Residuals {
+    /// `‖Ax + s − b‖∞`, `‖Px + q + Aᵀz‖∞`, `sᵀz` (inequality rows).
+    pres: f64,
+    dres: f64,
+    gap: f64,
+    /// Primal and dual objectives.
+    f_p: f64,
+    f_d: f64,
+    /// `qᵀx`, `bᵀz`, `‖Aᵀz‖∞` (for the infeasibility certificates).
+    qx: f64,
+    bz: f64,
+    atzn: f64,
+    pscale: f64,
+    dscale: f64,
+    oscale: f64,
+}
+
+impl Residuals {
+    /// The termination test at tolerance `tol`.
+    fn meet(&self, tol: f64) -> bool {
+        self.pres <= tol * self.pscale
+            && self.dres <= tol * self.dscale
+            && self.gap <= tol * self.oscale
+            && (self.f_p - self.f_d).abs() <= tol * self.oscale
+    }
+}
+
 /// Rows of `A` grouped by their number of nonzeros, in the solver's internal
 /// row order (equality rows first, then inequality rows). Row indices are
 /// internal; `src` indexes `A.nzval`; `tgt` are normal-matrix storage indices.
@@ -1016,7 +1046,7 @@ impl StageIpm {
         qnorm: f64,
         start: Instant,
     ) -> Option<u32> {
-        let (n, m, me) = (self.n, self.m, self.me);
+        let (m, me) = (self.m, self.me);
         let zmax = wz.iter().fold(0.0_f64, |a, v| a.max(v.abs()));
         if zmax == 0.0 && m > me {
             // No multipliers to predict an active set from.
@@ -1068,15 +1098,7 @@ impl StageIpm {
                         0.0
                     };
                 }
-                let mut rhs = std::mem::take(&mut self.rhs);
-                self.rows.mul_t(&self.tmp_m, &mut rhs);
-                for (v, q) in rhs.iter_mut().zip(&p.q) {
-                    *v -= q;
-                }
-                self.back_solve(&mut rhs);
-                self.x.copy_from_slice(&rhs);
-                self.rhs = rhs;
-                self.rows.mul(&self.x, &mut self.ax);
+                self.solve_x(&p.q);
                 // (The violation in each row's own scale: a 1e20 row of an
                 // infinite bound must not end the sweeps.)
                 let mut worst = 0.0_f64;
@@ -1144,42 +1166,87 @@ impl StageIpm {
         }
         self.s[..me].fill(0.0);
         // The termination test of the iterations.
+        let res = self.residuals(p, bnorm, qnorm);
+        (res.pres.is_finite()
+            && res.dres.is_finite()
+            && res.f_p.is_finite()
+            && res.f_d.is_finite()
+            && res.meet(self.tol))
+        .then_some(rounds)
+    }
+
+    /// `x` from the factored normal matrix: `H x = −q + Aᵀ t` with `t` in
+    /// `tmp_m`; then `ax = A x`.
+    fn solve_x(&mut self, q: &[f64]) {
+        let mut rhs = std::mem::take(&mut self.rhs);
+        self.rows.mul_t(&self.tmp_m, &mut rhs);
+        for (r, q) in rhs.iter_mut().zip(q) {
+            *r -= q;
+        }
+        self.back_solve(&mut rhs);
+        self.x.copy_from_slice(&rhs);
+        self.rhs = rhs;
+        self.rows.mul(&self.x, &mut self.ax);
+    }
+
+    /// Residuals of the present iterate (`x`, `s`, `z`, with `ax = A x`):
+    /// writes `px`, `atz`, `rd = Px + q + Aᵀz` and `rp = Ax + s − b`, and
+    /// returns their norms and the scales of the termination test.
+    fn residuals(&mut self, p: &QpProblem, bnorm: f64, qnorm: f64) -> Residuals {
+        let me = self.me;
         let mut px = std::mem::take(&mut self.px);
         self.p_mul(&self.x, &mut px);
         self.px = px;
         self.rows.mul_t(&self.z, &mut self.atz);
         let xpx = dot(&self.px, &self.x);
-        let f_p = 0.5 * xpx + dot(&p.q, &self.x);
-        let f_d = -0.5 * xpx - dot(&self.b, &self.z);
+        let qx = dot(&p.q, &self.x);
+        let bz = dot(&self.b, &self.z);
+        let f_p = 0.5 * xpx + qx;
+        let f_d = -0.5 * xpx - bz;
+        // (NaN in any of these shows in f_p or the gap.)
         let (mut dres, mut pxn, mut atzn) = (0.0_f64, 0.0_f64, 0.0_f64);
-        for i in 0..n {
-            let r = self.px[i] + p.q[i] + self.atz[i];
+        for (((rd, px), q), atz) in self.rd.iter_mut().zip(&self.px).zip(&p.q).zip(&self.atz) {
+            let r = px + q + atz;
+            *rd = r;
             dres = fmax(dres, r.abs());
-            pxn = fmax(pxn, self.px[i].abs());
-            atzn = fmax(atzn, self.atz[i].abs());
+            pxn = fmax(pxn, px.abs());
+            atzn = fmax(atzn, atz.abs());
         }
         let (mut pres, mut axn, mut sn, mut gap) = (0.0_f64, 0.0_f64, 0.0_f64, 0.0);
-        for r in 0..m {
-            let v = self.ax[r] + self.s[r] - self.b[r];
+        let (rp_eq, rp_in) = self.rp.split_at_mut(me);
+        for ((rp, ax), b) in rp_eq.iter_mut().zip(&self.ax).zip(&self.b) {
+            let v = ax - b;
+            *rp = v;
             pres = fmax(pres, v.abs());
-            axn = fmax(axn, self.ax[r].abs());
-            sn = fmax(sn, self.s[r]);
-            if r >= me {
-                gap += self.s[r] * self.z[r];
-            }
+            axn = fmax(axn, ax.abs());
         }
-        let pscale = 1.0 + bnorm.max(axn).max(sn);
-        let dscale = 1.0 + qnorm.max(pxn).max(atzn);
-        let oscale = 1.0 + f_p.abs().min(f_d.abs());
-        (pres.is_finite()
-            && dres.is_finite()
-            && f_p.is_finite()
-            && f_d.is_finite()
-            && pres <= self.tol * pscale
-            && dres <= self.tol * dscale
-            && gap <= self.tol * oscale
-            && (f_p - f_d).abs() <= self.tol * oscale)
-            .then_some(rounds)
+        for ((((rp, ax), b), s), z) in rp_in
+            .iter_mut()
+            .zip(&self.ax[me..])
+            .zip(&self.b[me..])
+            .zip(&self.s[me..])
+            .zip(&self.z[me..])
+        {
+            let v = ax + s - b;
+            *rp = v;
+            pres = fmax(pres, v.abs());
+            axn = fmax(axn, ax.abs());
+            sn = fmax(sn, *s);
+            gap += s * z;
+        }
+        Residuals {
+            pres,
+            dres,
+            gap,
+            f_p,
+            f_d,
+            qx,
+            bz,
+            atzn,
+            pscale: 1.0 + bnorm.max(axn).max(sn),
+            dscale: 1.0 + qnorm.max(pxn).max(atzn),
+            oscale: 1.0 + f_p.abs().min(f_d.abs()),
+        }
     }
 
     /// `out = P x`, row by row from the full symmetric copy of `P`.
@@ -1744,15 +1811,7 @@ impl QpSolver for StageIpm {
             for r in 0..m {
                 self.tmp_m[r] = self.w[r] * self.b[r];
             }
-            let mut rhs = std::mem::take(&mut self.rhs);
-            self.rows.mul_t(&self.tmp_m, &mut rhs);
-            for (r, q) in rhs.iter_mut().zip(&p.q) {
-                *r -= q;
-            }
-            self.back_solve(&mut rhs);
-            self.x.copy_from_slice(&rhs);
-            self.rhs = rhs;
-            self.rows.mul(&self.x, &mut self.ax);
+            self.solve_x(&p.q);
             let (mut smin, mut smax) = (f64::INFINITY, f64::NEG_INFINITY);
             for r in me..m {
                 let v = self.b[r] - self.ax[r];
@@ -1785,59 +1844,25 @@ impl QpSolver for StageIpm {
         // A x is carried along (updated with the step), P x and Aᵀz recomputed.
         loop {
             // ---- Residuals.
-            let mut px = std::mem::take(&mut self.px);
-            self.p_mul(&self.x, &mut px);
-            self.px = px;
-            self.rows.mul_t(&self.z, &mut self.atz);
-            let xpx = dot(&self.px, &self.x);
-            let qx = dot(&p.q, &self.x);
-            let bz = dot(&self.b, &self.z);
-            let f_p = 0.5 * xpx + qx;
-            let f_d = -0.5 * xpx - bz;
-            // (NaN in any of these shows in f_p or the gap, tested below.)
-            let (mut dres, mut pxn, mut atzn) = (0.0_f64, 0.0_f64, 0.0_f64);
-            for (((rd, px), q), atz) in self.rd.iter_mut().zip(&self.px).zip(&p.q).zip(&self.atz) {
-                let r = px + q + atz;
-                *rd = r;
-                dres = fmax(dres, r.abs());
-                pxn = fmax(pxn, px.abs());
-                atzn = fmax(atzn, atz.abs());
-            }
-            let (mut pres, mut axn, mut sn, mut gap) = (0.0_f64, 0.0_f64, 0.0_f64, 0.0);
-            let (rp_eq, rp_in) = self.rp.split_at_mut(me);
-            for ((rp, ax), b) in rp_eq.iter_mut().zip(&self.ax).zip(&self.b) {
-                let v = ax - b;
-                *rp = v;
-                pres = fmax(pres, v.abs());
-                axn = fmax(axn, ax.abs());
-            }
-            for ((((rp, ax), b), s), z) in rp_in
-                .iter_mut()
-                .zip(&self.ax[me..])
-                .zip(&self.b[me..])
-                .zip(&self.s[me..])
-                .zip(&self.z[me..])
-            {
-                let v = ax + s - b;
-                *rp = v;
-                pres = fmax(pres, v.abs());
-                axn = fmax(axn, ax.abs());
-                sn = fmax(sn, *s);
-                gap += s * z;
-            }
+            let res = self.residuals(p, bnorm, qnorm);
+            let Residuals {
+                pres,
+                dres,
+                gap,
+                f_p,
+                qx,
+                bz,
+                atzn,
+                ..
+            } = res;
             let mu = gap / m_ineq;
-            let pscale = 1.0 + bnorm.max(axn).max(sn);
-            let dscale = 1.0 + qnorm.max(pxn).max(atzn);
-            let oscale = 1.0 + f_p.abs().min(f_d.abs());
+            let oscale = res.oscale;
+            let (pscale, dscale) = (res.pscale, res.dscale);
             if !(pres.is_finite() && dres.is_finite() && gap.is_finite() && f_p.is_finite()) {
                 status = QpStatus::NumericalError;
                 break;
             }
-            if pres <= self.tol * pscale
-                && dres <= self.tol * dscale
-                && gap <= self.tol * oscale
-                && (f_p - f_d).abs() <= self.tol * oscale
-            {
+            if res.meet(self.tol) {
                 status = QpStatus::Solved;
                 break;
             }

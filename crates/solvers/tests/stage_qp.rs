@@ -211,15 +211,7 @@ fn the_warm_active_set_is_solved_directly_and_checked() {
     let info = s.solve(&p, Some((&zero, &all)), &mut x, &mut z).unwrap();
     check("every row active", info, &x, &z);
     // Infeasible, warm-started with the multipliers of its infeasible rows.
-    let q = small(
-        &[1.0; 6],
-        &[0.0; 6],
-        &[
-            (&[(0, 1.0)], -1.0),
-            (&[(0, -1.0)], -1.0),
-            (&[(1, 1.0), (3, -1.0)], 2.0),
-        ],
-    );
+    let q = conflicting_bounds();
     let mut s = StageIpm::new();
     s.setup(&q, &QpSettings::default()).unwrap();
     let (mut x, mut z) = (vec![0.0; 6], vec![0.0; 3]);
@@ -280,10 +272,10 @@ fn small(pdiag: &[f64], q: &[f64], rows: &[(&[(usize, f64)], f64)]) -> QpProblem
     }
 }
 
-#[test]
-fn primal_infeasible_is_detected_with_a_certificate() {
-    // x₀ ≤ −1 and x₀ ≥ 1, plus a coupling row between stages 0 and 1.
-    let p = small(
+/// Infeasible: x₀ ≤ −1 and x₀ ≥ 1, plus a coupling row between stages 0
+/// and 1.
+fn conflicting_bounds() -> QpProblem {
+    small(
         &[1.0; 6],
         &[0.0; 6],
         &[
@@ -291,7 +283,12 @@ fn primal_infeasible_is_detected_with_a_certificate() {
             (&[(0, -1.0)], -1.0),
             (&[(1, 1.0), (3, -1.0)], 2.0),
         ],
-    );
+    )
+}
+
+#[test]
+fn primal_infeasible_is_detected_with_a_certificate() {
+    let p = conflicting_bounds();
     let (info, _, z) = solve_with(StageIpm::new(), &p, None);
     assert_eq!(info.status, QpStatus::PrimalInfeasible, "{info:?}");
     // The certificate: z ≥ 0, Aᵀz ≈ 0, bᵀz < 0.
