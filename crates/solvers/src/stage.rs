@@ -152,6 +152,9 @@ const ACTIVE_ROUNDS: usize = 8;
 /// back-solve with the same factor; the error falls by about
 /// `δ_eq‖P‖` per sweep, so two or three reach rounding level).
 const ACTIVE_SWEEPS: usize = 3;
+/// Proximal sweeps of the active-set step (see `active_set_rounds`) when
+/// its point misses the termination test.
+const ACTIVE_REFINES: usize = 2;
 /// Threshold of the infeasibility certificates (independent of the
 /// tolerance, so a loose tolerance does not make them easier to claim).
 const TOL_INF: f64 = 1e-8;
@@ -1090,29 +1093,7 @@ impl StageIpm {
                 break;
             }
             for _ in 0..ACTIVE_SWEEPS {
-                // t = W b − z on active rows; rhs = −q + Aᵀ t.
-                for r in 0..m {
-                    self.tmp_m[r] = if self.e[r] > 0.0 {
-                        self.w[r] * self.b[r] - self.z[r]
-                    } else {
-                        0.0
-                    };
-                }
-                self.solve_x(&p.q);
-                // (The violation in each row's own scale: a 1e20 row of an
-                // infinite bound must not end the sweeps.)
-                let mut worst = 0.0_f64;
-                for r in 0..m {
-                    if self.e[r] > 0.0 {
-                        let v = self.ax[r] - self.b[r];
-                        self.z[r] += self.w[r] * v;
-                        worst = fmax(
-                            worst,
-                            v.abs() / (1.0 + self.b[r].abs().max(self.ax[r].abs())),
-                        );
-                    }
-                }
-                if worst <= 1e-15 {
+                if self.active_sweep(&p.q, 0.0) <= 1e-15 {
                     break;
                 }
             }
@@ -1149,39 +1130,116 @@ impl StageIpm {
             }
         }
         let rounds = settled?;
-        // Active rows met in their own scale (as the inactive ones above).
-        for r in 0..m {
-            if self.e[r] > 0.0
-                && (self.ax[r] - self.b[r]).abs()
-                    > self.tol * (1.0 + self.b[r].abs().max(self.ax[r].abs()))
-            {
+        let accept = |res: &Residuals, tol: f64| {
+            res.pres.is_finite()
+                && res.dres.is_finite()
+                && res.f_p.is_finite()
+                && res.f_d.is_finite()
+                && res.meet(tol)
+        };
+        for refine in 0..=ACTIVE_REFINES {
+            if refine > 0 {
+                // The normal matrix' regularization δ leaves the dual
+                // residual `P x + q + Aᵀz = −δx` (δ is relative to ‖P‖∞,
+                // which the terminal slack's damping ρ makes large), which
+                // the objective-gap test sees as `xᵀ·δx`: a proximal sweep
+                // (`+ δ·x` on the right-hand side, the same factorization)
+                // takes it to `−δ(x − x_prev)`.
+                self.active_sweep(&p.q, self.delta);
+            }
+            if !self.active_point_holds(ztol) {
                 return None;
             }
+            let res = self.residuals(p, bnorm, qnorm);
+            if accept(&res, self.tol) {
+                return Some(rounds);
+            }
+            if !(res.pres.is_finite() && res.dres.is_finite()) {
+                break;
+            }
         }
-        for r in me..m {
-            self.s[r] = (self.b[r] - self.ax[r]).max(0.0);
+        None
+    }
+
+    /// One sweep of the method of multipliers on the active rows (`e[r] >
+    /// 0`) with the factored normal matrix: `x` from `H x = −q + Aᵀ(W b −
+    /// z) + prox·x_old` (`prox` = 0: no proximal term), then `z ← z + W(A x −
+    /// b)` on active rows. Returns the largest violation of an active row in
+    /// its own scale.
+    fn active_sweep(&mut self, q: &[f64], prox: f64) -> f64 {
+        let m = self.m;
+        // t = W b − z on active rows; rhs = −q + Aᵀ t.
+        for r in 0..m {
+            self.tmp_m[r] = if self.e[r] > 0.0 {
+                self.w[r] * self.b[r] - self.z[r]
+            } else {
+                0.0
+            };
+        }
+        self.solve_x(q, prox);
+        // (The violation in each row's own scale: a 1e20 row of an
+        // infinite bound must not end the sweeps.)
+        let mut worst = 0.0_f64;
+        for r in 0..m {
             if self.e[r] > 0.0 {
+                let v = self.ax[r] - self.b[r];
+                self.z[r] += self.w[r] * v;
+                worst = fmax(
+                    worst,
+                    v.abs() / (1.0 + self.b[r].abs().max(self.ax[r].abs())),
+                );
+            }
+        }
+        worst
+    }
+
+    /// Whether the active-set point is primal-dual feasible to the
+    /// tolerance, every row in its own scale: active rows met, active
+    /// inequality multipliers ≥ −`ztol`, inactive rows feasible. Then sets
+    /// the slacks (inactive rows: `b − A x`, at least 0; active rows: 0) and
+    /// clamps the active multipliers at 0.
+    fn active_point_holds(&mut self, ztol: f64) -> bool {
+        let (m, me) = (self.m, self.me);
+        for r in 0..m {
+            let scale = self.tol * (1.0 + self.b[r].abs().max(self.ax[r].abs()));
+            let residual = self.ax[r] - self.b[r];
+            let holds = if self.e[r] > 0.0 {
+                residual.abs() <= scale && (r < me || self.z[r] >= -ztol)
+            } else {
+                residual <= scale
+            };
+            if !holds {
+                return false;
+            }
+        }
+        // (An active row's slack is 0: its residual `A x − b`, within the
+        // tolerance, counts in the primal residual, and `sᵀz` is 0.)
+        for r in me..m {
+            if self.e[r] > 0.0 {
+                self.s[r] = 0.0;
                 self.z[r] = self.z[r].max(0.0);
+            } else {
+                self.s[r] = (self.b[r] - self.ax[r]).max(0.0);
             }
         }
         self.s[..me].fill(0.0);
-        // The termination test of the iterations.
-        let res = self.residuals(p, bnorm, qnorm);
-        (res.pres.is_finite()
-            && res.dres.is_finite()
-            && res.f_p.is_finite()
-            && res.f_d.is_finite()
-            && res.meet(self.tol))
-        .then_some(rounds)
+        true
     }
 
-    /// `x` from the factored normal matrix: `H x = −q + Aᵀ t` with `t` in
+    /// `x` from the factored normal matrix: `H x = −q + Aᵀ t + prox·x` (the
+    /// present `x`; `prox` = 0: none) with `t` in
     /// `tmp_m`; then `ax = A x`.
-    fn solve_x(&mut self, q: &[f64]) {
+    fn solve_x(&mut self, q: &[f64], prox: f64) {
         let mut rhs = std::mem::take(&mut self.rhs);
         self.rows.mul_t(&self.tmp_m, &mut rhs);
-        for (r, q) in rhs.iter_mut().zip(q) {
-            *r -= q;
+        if prox != 0.0 {
+            for ((r, q), x) in rhs.iter_mut().zip(q).zip(&self.x) {
+                *r += prox * x - q;
+            }
+        } else {
+            for (r, q) in rhs.iter_mut().zip(q) {
+                *r -= q;
+            }
         }
         self.back_solve(&mut rhs);
         self.x.copy_from_slice(&rhs);
@@ -1811,7 +1869,7 @@ impl QpSolver for StageIpm {
             for r in 0..m {
                 self.tmp_m[r] = self.w[r] * self.b[r];
             }
-            self.solve_x(&p.q);
+            self.solve_x(&p.q, 0.0);
             let (mut smin, mut smax) = (f64::INFINITY, f64::NEG_INFINITY);
             for r in me..m {
                 let v = self.b[r] - self.ax[r];

@@ -221,6 +221,48 @@ fn the_warm_active_set_is_solved_directly_and_checked() {
     assert_eq!(info.status, QpStatus::PrimalInfeasible, "{info:?}");
 }
 
+/// A warm active-set solve meets the termination test at a tight tolerance
+/// although one large diagonal entry of P (the terminal slack's damping ρ,
+/// here 1e4) makes the normal matrix' regularization δ ≈ 1e-8: the δ-biased
+/// point misses the objective-gap test (`xᵀ·δx` ≈ 4e-8 against 5.5e-10), and
+/// a proximal sweep with the same factorization removes the bias, so the
+/// solve takes one factorization instead of falling back to the
+/// interior-point iterations.
+#[test]
+fn a_warm_active_set_solve_is_refined_past_the_regularization() {
+    // min ½(x₀² + x₁² + 1e4·x₅²) − 3x₀ − 2x₁ + 1e4·x₅, x₀ ≤ 1, x₅ ≥ 0:
+    // x = (1, 2, 0, 0, 0, 0), z = (2, 1e4), f = −4.5.
+    let p = small(
+        &[1.0, 1.0, 1.0, 1.0, 1.0, 1e4],
+        &[-3.0, -2.0, 0.0, 0.0, 0.0, 1e4],
+        &[(&[(0, 1.0)], 1.0), (&[(5, -1.0)], 0.0)],
+    );
+    let tol = Some(1e-10);
+    let mut s = StageIpm::new();
+    s.setup(
+        &p,
+        &QpSettings {
+            tolerance: tol,
+            ..QpSettings::default()
+        },
+    )
+    .unwrap();
+    let (mut x, mut z) = (vec![0.0; 6], vec![0.0; 2]);
+    let info = s
+        .solve(&p, Some((&[0.0; 6], &[2.0, 1e4])), &mut x, &mut z)
+        .unwrap();
+    assert_eq!(info.status, QpStatus::Solved, "{info:?}");
+    assert_eq!(info.iterations, 1, "one factorization: {info:?}");
+    let f = objective(&p, &x);
+    assert!((f + 4.5).abs() <= 1e-12, "f = {f}");
+    assert!(
+        (x[1] - 2.0).abs() <= 1e-14,
+        "x₁ = {} (δ-biased: 2 − 2e-8)",
+        x[1]
+    );
+    check_kkt(&p, &x, &z, 1e-12, "refined");
+}
+
 // ---- Small hand-made problems.
 
 fn csc_from_dense(rows: usize, cols: usize, entries: &[(usize, usize, f64)]) -> CscMatrix {
