@@ -93,6 +93,20 @@ pub trait KinematicModel {
     fn tip_position_hessian(&self, q: &[f64], hess: &mut [f64])
         -> Result<Vector3<f64>, ModelError>;
 
+    /// Second derivatives of the point fixed at `offset` [m, tip frame],
+    /// world position `p_tip + R_tip·offset`: `hess` as in
+    /// [`tip_position_hessian`](Self::tip_position_hessian) (which is this
+    /// at `offset = 0`), returns the point [m, world]. It carries the
+    /// orientation's second derivatives (`∂²R_tip·offset`), which terms that
+    /// depend on the tip's orientation need (the camera's view of the hand:
+    /// `Visibility`).
+    fn tip_point_hessian(
+        &self,
+        q: &[f64],
+        offset: &Vector3<f64>,
+        hess: &mut [f64],
+    ) -> Result<Vector3<f64>, ModelError>;
+
     /// Poses along the backbone, base first, tip last: `samples_per_segment`
     /// (≥ 1) evenly spaced arc-length samples per segment after the base, so
     /// `out` holds `1 + segment_count · samples_per_segment` poses. `out` is
@@ -177,6 +191,9 @@ macro_rules! forward_model {
             }
             fn tip_position_hessian(&self, q: &[f64], h: &mut [f64]) -> Result<Vector3<f64>, ModelError> {
                 (**self).tip_position_hessian(q, h)
+            }
+            fn tip_point_hessian(&self, q: &[f64], o: &Vector3<f64>, h: &mut [f64]) -> Result<Vector3<f64>, ModelError> {
+                (**self).tip_point_hessian(q, o, h)
             }
             fn backbone_poses(&self, q: &[f64], k: usize, out: &mut Vec<Pose>) -> Result<(), ModelError> {
                 (**self).backbone_poses(q, k, out)

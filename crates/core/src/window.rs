@@ -6,7 +6,7 @@
 //! fixed), nodes `1 … T` (T = T_w, the horizon) are free. Targets are given
 //! for nodes `0 … T` at times `t_k + i·dt`.
 
-use crate::model::KinematicModel;
+use crate::model::{KinematicModel, Pose};
 use crate::Jacobian6;
 use nalgebra::Vector3;
 use thiserror::Error;
@@ -288,6 +288,9 @@ pub struct Eval<'a, M: ?Sized> {
     pub slack: f64,
     /// Tip positions of nodes 0 … T [m, world].
     pub tips: &'a [Vector3<f64>],
+    /// Tip poses (world ← tip) of nodes 0 … T, as `tips`; may be empty
+    /// (then a term that needs them evaluates the model).
+    pub tip_poses: &'a [Pose],
     /// Tip Jacobians of nodes 0 … T (valid when linearizing).
     pub jacs: &'a [Jacobian6],
     /// Tip position Hessians of nodes 0 … T, `3·n·n` each (layout of

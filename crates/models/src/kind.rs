@@ -105,6 +105,14 @@ impl KinematicModel for Robot {
     fn tip_position_hessian(&self, q: &[f64], h: &mut [f64]) -> Result<Vector3<f64>, ModelError> {
         each!(self, r => r.tip_position_hessian(q, h))
     }
+    fn tip_point_hessian(
+        &self,
+        q: &[f64],
+        o: &Vector3<f64>,
+        h: &mut [f64],
+    ) -> Result<Vector3<f64>, ModelError> {
+        each!(self, r => r.tip_point_hessian(q, o, h))
+    }
     fn backbone_poses(&self, q: &[f64], k: usize, out: &mut Vec<Pose>) -> Result<(), ModelError> {
         each!(self, r => r.backbone_poses(q, k, out))
     }

@@ -404,6 +404,16 @@ impl KinematicModel for TendonPccRobot {
         TendonPccRobot::tip_position_hessian(self, q, hess)
     }
 
+    /// Exact and analytic (the `second_order` module).
+    fn tip_point_hessian(
+        &self,
+        q: &[f64],
+        offset: &Vector3<f64>,
+        hess: &mut [f64],
+    ) -> Result<Vector3<f64>, ModelError> {
+        TendonPccRobot::tip_point_hessian(self, q, offset, hess)
+    }
+
     fn tip_pose_jacobian(&self, q: &[f64], jac: &mut Jacobian6) -> Result<Pose, ModelError> {
         check_len(self.dof(), q.len())?;
         check_len(self.dof(), jac.ncols())?;

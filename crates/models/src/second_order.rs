@@ -226,6 +226,9 @@ struct Upstream<'a> {
 /// Where the results go.
 struct Sink<'o> {
     n: usize,
+    /// The differentiated point in the last segment's tip frame [m] (zero:
+    /// the tip).
+    offset: Vector3<f64>,
     /// 3×n row-major position Jacobian, if asked for.
     jac: Option<&'o mut [f64]>,
     /// 3×n×n Hessian, `hess[(d·n + a)·n + b]`.
@@ -243,7 +246,8 @@ impl Sink<'_> {
 }
 
 /// Segment `col / 2` with world ← segment-base rotation `rot` and origin
-/// `origin`; `rest` are the segments after it. Returns the tip position.
+/// `origin`; `rest` are the segments after it. Returns the world position
+/// of the differentiated point (the tip plus the tip-frame offset).
 #[allow(clippy::too_many_arguments)]
 fn descend<'s, I>(
     convention: Convention,
@@ -279,7 +283,7 @@ where
             Some(&here),
             sink,
         ),
-        None => next_origin,
+        None => next_origin + next_rot * sink.offset,
     };
     write_columns(&jet, rot, &next_rot, &next_origin, &here, &tip, sink);
     tip
@@ -344,7 +348,22 @@ impl TendonPccRobot {
         q: &[f64],
         hess: &mut [f64],
     ) -> Result<Vector3<f64>, ModelError> {
-        self.second_order(q, None, hess)
+        self.second_order(q, &Vector3::zeros(), None, hess)
+    }
+
+    /// World position [m] and Hessian of the point fixed at `offset` [m, tip
+    /// frame] (`p_tip + R_tip·offset`), laid out as in
+    /// [`tip_position_hessian`](Self::tip_position_hessian). The same pass:
+    /// every block's lever arm and the mixed blocks' velocity columns are
+    /// those of the offset point (the formulas in the [module docs](self)
+    /// hold for any point fixed downstream of a segment). Does not allocate.
+    pub fn tip_point_hessian(
+        &self,
+        q: &[f64],
+        offset: &Vector3<f64>,
+        hess: &mut [f64],
+    ) -> Result<Vector3<f64>, ModelError> {
+        self.second_order(q, offset, None, hess)
     }
 
     /// Tip position [m, world frame], its 3×n Jacobian and its Hessian in one
@@ -361,12 +380,13 @@ impl TendonPccRobot {
         jac: &mut [f64],
         hess: &mut [f64],
     ) -> Result<Vector3<f64>, ModelError> {
-        self.second_order(q, Some(jac), hess)
+        self.second_order(q, &Vector3::zeros(), Some(jac), hess)
     }
 
     fn second_order(
         &self,
         q: &[f64],
+        offset: &Vector3<f64>,
         jac: Option<&mut [f64]>,
         hess: &mut [f64],
     ) -> Result<Vector3<f64>, ModelError> {
@@ -382,9 +402,14 @@ impl TendonPccRobot {
         let mut specs = self.segment_specs();
         let Some(first) = specs.next() else {
             // Unreachable for a validated robot (at least one segment).
-            return Ok(origin);
+            return Ok(origin + rot * offset);
         };
-        let mut sink = Sink { n, jac, hess };
+        let mut sink = Sink {
+            n,
+            offset: *offset,
+            jac,
+            hess,
+        };
         Ok(descend(
             self.convention(),
             q,

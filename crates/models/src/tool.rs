@@ -52,53 +52,28 @@ impl<M: KinematicModel> KinematicModel for RigidTool<M> {
         }
         Ok(tool)
     }
-    /// The carrying robot's exact position Hessian plus the tool arm's
-    /// `∂²(R·t)`, the latter by central differences (step 1e-6) of the
-    /// analytic angular Jacobian: `∂(R t)/∂q_a = ω_a × (R t)`, so
-    /// `∂²(R t)/∂q_a∂q_b = ∂ω_a/∂q_b × (R t) + ω_a × (ω_b × R t)`, with only
-    /// `∂ω_a/∂q_b` differenced (accurate to ~1e-9). Allocates its scratch
-    /// Jacobians (this kind is not on a real-time path).
+    /// The carrying robot's Hessian of the tool tip, a point fixed in its
+    /// tip frame (exact when the robot's
+    /// [`tip_point_hessian`](KinematicModel::tip_point_hessian) is).
     fn tip_position_hessian(
         &self,
         q: &[f64],
         hess: &mut [f64],
     ) -> Result<Vector3<f64>, ModelError> {
-        let n = self.dof();
-        sinew_core::model::check_len(3 * n * n, hess.len())?;
-        self.robot.tip_position_hessian(q, hess)?;
-        let mut jac = Jacobian6::zeros(n);
-        let tip = self.robot.tip_pose_jacobian(q, &mut jac)?;
-        let tool = self.offset(&tip);
-        let arm = tool.translation.vector - tip.translation.vector;
-        let (mut jp, mut jm) = (Jacobian6::zeros(n), Jacobian6::zeros(n));
-        let mut qq = q.to_vec();
-        let h = 1e-6;
-        let w = |j: &Jacobian6, a: usize| Vector3::new(j[(3, a)], j[(4, a)], j[(5, a)]);
-        for b in 0..n {
-            qq[b] = q[b] + h;
-            self.robot.tip_pose_jacobian(&qq, &mut jp)?;
-            qq[b] = q[b] - h;
-            self.robot.tip_pose_jacobian(&qq, &mut jm)?;
-            qq[b] = q[b];
-            for a in 0..n {
-                let dw = (w(&jp, a) - w(&jm, a)) / (2.0 * h);
-                let v = dw.cross(&arm) + w(&jac, a).cross(&w(&jac, b).cross(&arm));
-                for d in 0..3 {
-                    hess[(d * n + a) * n + b] += v[d];
-                }
-            }
-        }
-        // Symmetrize (the differenced part is symmetric only to rounding).
-        for d in 0..3 {
-            for a in 0..n {
-                for b in 0..a {
-                    let m = 0.5 * (hess[(d * n + a) * n + b] + hess[(d * n + b) * n + a]);
-                    hess[(d * n + a) * n + b] = m;
-                    hess[(d * n + b) * n + a] = m;
-                }
-            }
-        }
-        Ok(tool.translation.vector)
+        self.robot
+            .tip_point_hessian(q, &Vector3::new(0.0, 0.0, self.length), hess)
+    }
+
+    /// The carrying robot's, the offset taken from its own tip (the tool
+    /// frame is the tip frame moved along z).
+    fn tip_point_hessian(
+        &self,
+        q: &[f64],
+        offset: &Vector3<f64>,
+        hess: &mut [f64],
+    ) -> Result<Vector3<f64>, ModelError> {
+        self.robot
+            .tip_point_hessian(q, &(offset + Vector3::new(0.0, 0.0, self.length)), hess)
     }
 
     /// The carrying robot's backbone, then the tool tip.

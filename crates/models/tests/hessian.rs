@@ -1,6 +1,8 @@
 //! Second derivatives of the tip position (`tip_position_hessian`,
-//! `tip_position_jacobian_hessian`) against differences of the analytic
-//! Jacobian, closed forms at the straight pose, and the first-order API.
+//! `tip_position_jacobian_hessian`) and of points fixed in the tip frame
+//! (`tip_point_hessian`, a rigid tool's tip) against differences of the
+//! analytic Jacobian, closed forms at the straight pose, and the first-order
+//! API.
 //!
 //! Reference: `H[:, a, b]` is compared with Richardson-extrapolated central
 //! differences of column `a` of the analytic position Jacobian (rows 0–2 of
@@ -15,7 +17,7 @@
 use nalgebra::{Isometry3, Matrix3, Vector3};
 use proptest::prelude::*;
 use sinew_core::{Jacobian6, KinematicModel, ModelError};
-use sinew_models::{evenly_spaced, Convention, RobotSpec, SegmentSpec, TendonPccRobot};
+use sinew_models::{evenly_spaced, Convention, RigidTool, RobotSpec, SegmentSpec, TendonPccRobot};
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 use std::f64::consts::FRAC_PI_4;
@@ -134,6 +136,76 @@ fn differenced_hessian(r: &TendonPccRobot, q: &[f64], dirs: &[usize]) -> Vec<f64
         }
     }
     out
+}
+
+/// Richardson differences (as [`differenced_hessian`], every column) of the
+/// analytic Jacobian of the point fixed at `offset` in the tip frame of
+/// `model`: `v + ω × (R·offset)` from `tip_pose_jacobian`.
+fn differenced_point_hessian<M: KinematicModel>(
+    model: &M,
+    q: &[f64],
+    offset: &Vector3<f64>,
+) -> Vec<f64> {
+    let n = model.dof();
+    let point_jac = |q: &[f64]| {
+        let mut jac = Jacobian6::zeros(n);
+        let pose = model.tip_pose_jacobian(q, &mut jac).unwrap();
+        let arm = pose.rotation * offset;
+        let mut out = vec![0.0; 3 * n];
+        for a in 0..n {
+            let v = Vector3::new(jac[(0, a)], jac[(1, a)], jac[(2, a)]);
+            let w = Vector3::new(jac[(3, a)], jac[(4, a)], jac[(5, a)]);
+            let c = v + w.cross(&arm);
+            for d in 0..3 {
+                out[d * n + a] = c[d];
+            }
+        }
+        out
+    };
+    let step = |b: usize, h: f64| {
+        let (mut qp, mut qm) = (q.to_vec(), q.to_vec());
+        qp[b] += h;
+        qm[b] -= h;
+        let (jp, jm) = (point_jac(&qp), point_jac(&qm));
+        jp.iter()
+            .zip(&jm)
+            .map(|(p, m)| (p - m) / (2.0 * h))
+            .collect::<Vec<_>>()
+    };
+    let h = 1e-3;
+    let mut out = vec![f64::NAN; 3 * n * n];
+    for b in 0..n {
+        let (d1, d2) = (step(b, h), step(b, 0.5 * h));
+        for i in 0..3 * n {
+            let (d, a) = (i / n, i % n);
+            out[(d * n + a) * n + b] = (4.0 * d2[i] - d1[i]) / 3.0;
+        }
+    }
+    out
+}
+
+/// `hess` (every entry written, symmetric) against `fd` within `tol`;
+/// returns the largest error.
+fn check_point(hess: &[f64], fd: &[f64], n: usize, tol: f64, what: &str) -> f64 {
+    let mut worst = 0.0_f64;
+    for d in 0..3 {
+        for a in 0..n {
+            for b in 0..n {
+                let i = (d * n + a) * n + b;
+                assert!(hess[i].is_finite(), "{what}: entry {i} unwritten");
+                assert_eq!(hess[i], hess[(d * n + b) * n + a], "{what}: symmetry");
+                let err = (hess[i] - fd[i]).abs();
+                worst = worst.max(err);
+                assert!(
+                    err <= tol,
+                    "{what}: H[{d}][{a}][{b}] {} vs {} ({err:e})",
+                    hess[i],
+                    fd[i]
+                );
+            }
+        }
+    }
+    worst
 }
 
 /// Largest |H − differences| over the columns in `dirs`; panics above `tol`.
@@ -277,6 +349,58 @@ proptest! {
     fn consistent_with_the_first_order_api((lengths, q, base) in case_strategy()) {
         check_consistency(&robot(&lengths, Convention::TorsionFree, base), &q);
         check_consistency(&robot(&lengths, Convention::PaperEq10, base), &q);
+    }
+
+    /// A point fixed in the tip frame (up to 0.3 m away, as a camera or a
+    /// hand seen from it) and a rigid tool's tip: the same tolerance as the
+    /// tip's (the lever adds `∂²R·offset`, which the pass writes exactly);
+    /// at offset 0 the tip's Hessian, bit for bit.
+    #[test]
+    fn point_hessian_matches_differences_of_its_jacobian(
+        (lengths, q, base) in case_strategy(),
+        offset in proptest::array::uniform3(-0.3f64..0.3),
+        tool in 0.0f64..0.2,
+    ) {
+        let r = robot(&lengths, Convention::TorsionFree, base);
+        let n = r.dof();
+        let offset = Vector3::from(offset);
+        let mut h = vec![f64::NAN; 3 * n * n];
+        let p = r.tip_point_hessian(&q, &offset, &mut h).unwrap();
+        let pose = r.tip_pose(&q).unwrap();
+        prop_assert!((nalgebra::Point3::from(p) - pose * nalgebra::Point3::from(offset)).amax() <= 1e-15);
+        let fd = differenced_point_hessian(&r, &q, &offset);
+        check_point(&h, &fd, n, FD_TOL, "point");
+        let mut h0 = vec![f64::NAN; 3 * n * n];
+        r.tip_point_hessian(&q, &Vector3::zeros(), &mut h0).unwrap();
+        prop_assert_eq!(&h0, &hessian(&r, &q).1);
+        // A tool of length `tool`: its tip is the point (0, 0, tool).
+        let t = RigidTool::new(r.clone(), tool);
+        let mut ht = vec![f64::NAN; 3 * n * n];
+        t.tip_position_hessian(&q, &mut ht).unwrap();
+        let fd = differenced_point_hessian(&t, &q, &Vector3::zeros());
+        check_point(&ht, &fd, n, FD_TOL, "tool tip");
+    }
+
+    /// The same in the paper convention, away from the straight pose (as
+    /// `paper_convention_away_from_straight`).
+    #[test]
+    fn point_hessian_in_the_paper_convention(
+        lengths in proptest::collection::vec(0.05f64..0.3, 1..=4),
+        mags in proptest::collection::vec(0.2f64..2.0, 8),
+        signs in proptest::collection::vec(proptest::bool::ANY, 8),
+        base in base_strategy(),
+        offset in proptest::array::uniform3(-0.3f64..0.3),
+    ) {
+        let q: Vec<f64> = (0..2 * lengths.len())
+            .map(|i| if signs[i] { mags[i] } else { -mags[i] })
+            .collect();
+        let r = robot(&lengths, Convention::PaperEq10, base);
+        let n = r.dof();
+        let offset = Vector3::from(offset);
+        let mut h = vec![f64::NAN; 3 * n * n];
+        r.tip_point_hessian(&q, &offset, &mut h).unwrap();
+        let fd = differenced_point_hessian(&r, &q, &offset);
+        check_point(&h, &fd, n, PAPER_FD_TOL, "point, paper convention");
     }
 
     #[test]

@@ -65,6 +65,7 @@ impl Setup {
     fn with_eval<R>(&self, traj: &[f64], f: impl FnOnce(&Eval<TendonPccRobot>) -> R) -> R {
         let l = self.layout;
         let mut tips = Vec::new();
+        let mut poses = Vec::new();
         let mut jacs = Vec::new();
         for i in 0..=l.horizon {
             let s = l.store(i as isize);
@@ -74,6 +75,7 @@ impl Setup {
                 .tip_pose_jacobian(&traj[s..s + l.n], &mut j)
                 .unwrap();
             tips.push(p.translation.vector);
+            poses.push(p);
             jacs.push(j);
         }
         f(&Eval {
@@ -83,6 +85,7 @@ impl Setup {
             traj,
             slack: 0.0,
             tips: &tips,
+            tip_poses: &poses,
             jacs: &jacs,
             tip_hessians: &[],
         })
@@ -125,10 +128,9 @@ fn ramp(l: Layout, q: &[f64], step: &[f64]) -> Vec<f64> {
 
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(64))]
-    /// The exact node blocks (`node_hessian`, forward differences of the
-    /// analytic node gradient) against central differences of the gradient
-    /// `linearize` returns (h = 1e-5): relative 1e-5; the blocks are
-    /// symmetric.
+    /// The exact node blocks (`node_hessian`, analytic) against central
+    /// differences of the gradient `linearize` returns (h = 1e-5, truncation
+    /// about 1e-10): relative 1e-8; the blocks are symmetric.
     #[test]
     fn the_exact_node_blocks_match_differences_of_the_gradient(
         q in proptest::collection::vec(-2.0f64..2.0, 6),
@@ -156,7 +158,7 @@ proptest! {
                     let v = l.var(j, r).unwrap();
                     let fd = (gp[v] - gm[v]) / (2.0 * h);
                     let got = b[r * n + c];
-                    prop_assert!((got - fd).abs() < 1e-5 * scale, "node {j} ({r},{c}): {got} vs fd {fd}");
+                    prop_assert!((got - fd).abs() < 1e-8 * scale, "node {j} ({r},{c}): {got} vs fd {fd}");
                     prop_assert!((got - b[c * n + r]).abs() <= 1e-12 * scale);
                 }
             }

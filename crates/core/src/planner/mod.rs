@@ -31,6 +31,7 @@ macro_rules! eval {
             traj: $traj,
             slack: $slack,
             tips: &$s.tips,
+            tip_poses: &$s.poses,
             jacs: &$s.jacs,
             tip_hessians: &$s.tip_hess,
         }
@@ -55,7 +56,7 @@ pub use settings::{
 
 use crate::linalg as convexify;
 
-use crate::model::KinematicModel;
+use crate::model::{KinematicModel, Pose};
 use crate::qp::{Cone, Pattern, QpProblem, QpSolver};
 use crate::terms::{ConstraintKind, ConstraintTerm, CostTerm, Violation};
 use crate::window::{Eval, Layout, Window, WindowError};
@@ -136,6 +137,8 @@ pub struct Planner<M: KinematicModel, S: QpSolver> {
     x_zero: Vec<f64>,
     grad: Vec<f64>,
     tips: Vec<Vector3<f64>>,
+    /// Tip poses of nodes 0 … T (world ← tip), with `tips`.
+    poses: Vec<Pose>,
     jacs: Vec<Jacobian6>,
     /// Tip position Hessians (exact-Hessian mode; empty otherwise).
     tip_hess: Vec<f64>,
@@ -177,12 +180,13 @@ pub struct Planner<M: KinematicModel, S: QpSolver> {
     report: PlanReport,
 }
 
-/// Tip positions (and Jacobians) of nodes 0 … T.
+/// Tip positions and poses (and Jacobians) of nodes 0 … T.
 pub(super) fn kinematics<M: KinematicModel>(
     model: &M,
     l: Layout,
     traj: &[f64],
     tips: &mut [Vector3<f64>],
+    poses: &mut [Pose],
     jacs: &mut [Jacobian6],
     with_jac: bool,
 ) -> Result<(), (usize, crate::model::ModelError)> {
@@ -195,7 +199,10 @@ pub(super) fn kinematics<M: KinematicModel>(
             model.tip_pose(q)
         };
         match pose {
-            Ok(p) => tips[i] = p.translation.vector,
+            Ok(p) => {
+                tips[i] = p.translation.vector;
+                poses[i] = p;
+            }
             Err(e) => return Err((i, e)),
         }
     }
@@ -463,6 +470,7 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
             x_zero: vec![0.0; nvar],
             grad: vec![0.0; nvar],
             tips: vec![Vector3::zeros(); horizon + 1],
+            poses: vec![Pose::identity(); horizon + 1],
             jacs: vec![Jacobian6::zeros(n); horizon + 1],
             tip_hess: if exact {
                 vec![0.0; (horizon + 1) * 3 * n * n]
@@ -576,6 +584,7 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
             self.layout,
             &self.trial,
             &mut self.tips,
+            &mut self.poses,
             &mut self.jacs,
             false,
         )

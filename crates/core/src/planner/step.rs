@@ -99,6 +99,7 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
                 l,
                 &self.traj,
                 &mut self.tips,
+                &mut self.poses,
                 &mut self.jacs,
                 true,
             ) {
@@ -342,6 +343,7 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
                     l,
                     &self.trial,
                     &mut self.tips,
+                    &mut self.poses,
                     &mut self.jacs,
                     false,
                 )
@@ -526,6 +528,7 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
             self.layout,
             &self.traj,
             &mut self.tips,
+            &mut self.poses,
             &mut self.jacs,
             false,
         )
@@ -582,6 +585,7 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
             l,
             &self.traj,
             &mut self.tips,
+            &mut self.poses,
             &mut self.jacs,
             false,
         );

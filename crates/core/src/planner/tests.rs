@@ -53,6 +53,15 @@ impl KinematicModel for Arm {
         }
         Ok(self.tip_pose(q)?.translation.vector)
     }
+    /// (The tip frame does not rotate: an offset point moves with the tip.)
+    fn tip_point_hessian(
+        &self,
+        q: &[f64],
+        o: &Vector3<f64>,
+        h: &mut [f64],
+    ) -> Result<Vector3<f64>, ModelError> {
+        Ok(self.tip_position_hessian(q, h)? + o)
+    }
     fn backbone_poses(&self, q: &[f64], _: usize, out: &mut Vec<Pose>) -> Result<(), ModelError> {
         out.clear();
         out.push(self.tip_pose(q)?);
@@ -164,11 +173,29 @@ fn gradient_hessian_and_constraint_rows_match_finite_differences() {
     let x0 = p.traj.clone();
     let objective = |p: &mut Planner<Arm, Never>, traj: &[f64]| {
         p.traj.copy_from_slice(traj);
-        kinematics(&p.model, p.layout, &p.traj, &mut p.tips, &mut p.jacs, false).unwrap();
+        kinematics(
+            &p.model,
+            p.layout,
+            &p.traj,
+            &mut p.tips,
+            &mut p.poses,
+            &mut p.jacs,
+            false,
+        )
+        .unwrap();
         p.objective_and_violation(false, 0.003).0
     };
     p.traj.copy_from_slice(&x0);
-    kinematics(&p.model, p.layout, &p.traj, &mut p.tips, &mut p.jacs, true).unwrap();
+    kinematics(
+        &p.model,
+        p.layout,
+        &p.traj,
+        &mut p.tips,
+        &mut p.poses,
+        &mut p.jacs,
+        true,
+    )
+    .unwrap();
     p.linearize(0.0, false).unwrap();
     p.assemble_hessian();
     let grad = p.grad.clone();
@@ -191,11 +218,29 @@ fn gradient_hessian_and_constraint_rows_match_finite_differences() {
             );
             // Constraint rows: b(x) − b(x + h e_v) ≈ A e_v h (s = b − Aδ).
             p.traj.copy_from_slice(&xp);
-            kinematics(&p.model, p.layout, &p.traj, &mut p.tips, &mut p.jacs, true).unwrap();
+            kinematics(
+                &p.model,
+                p.layout,
+                &p.traj,
+                &mut p.tips,
+                &mut p.poses,
+                &mut p.jacs,
+                true,
+            )
+            .unwrap();
             p.linearize(0.0, false).unwrap();
             let bp = p.qp.b.clone();
             p.traj.copy_from_slice(&xm);
-            kinematics(&p.model, p.layout, &p.traj, &mut p.tips, &mut p.jacs, true).unwrap();
+            kinematics(
+                &p.model,
+                p.layout,
+                &p.traj,
+                &mut p.tips,
+                &mut p.poses,
+                &mut p.jacs,
+                true,
+            )
+            .unwrap();
             p.linearize(0.0, false).unwrap();
             let bm = p.qp.b.clone();
             let mut col = vec![0.0; a.nrows];

@@ -6,9 +6,6 @@ use crate::window::{Eval, Layout};
 use nalgebra::{Isometry3, Matrix3, Vector3};
 use std::sync::{Arc, Mutex};
 
-/// Step of the forward differences in `node_hessian`, relative to `1 + |q_c|`.
-const FD_STEP: f64 = 1e-7;
-
 /// Where the camera should look, relative to the window's targets: the
 /// point looked at by node `j` is `targets[j] + offset` [m, world]. Shared
 /// between the [`Visibility`] term inside a planner and the loop that
@@ -47,12 +44,14 @@ impl LookOffset {
 /// zero only when the camera faces it. [`linearize`](CostTerm::linearize)
 /// writes the Gauss-Newton Hessian; for the exact-Hessian planner
 /// [`node_hessian`](CostTerm::node_hessian) gives the full one (with the
-/// residual curvature) by forward differences of the analytic node gradient
-/// (step `1e-7·(1 + |q_c|)` rad: relative error about 1e-7, so the SQP's
-/// convergence stays fast; n + 1 pose-Jacobian evaluations per node, no
-/// allocation after the first call): the model's trait has no second
-/// derivatives of the tip orientation, which the direction to the hand
-/// depends on.
+/// residual curvature), analytically: the term is `c(b) = 2w(1 − b_z/|b|)`
+/// of the hand's position `b = R_camᵀ(P − p_cam)` in the camera frame, so
+/// `∇²c = Bᵀ ∇²_b c B + Σ_k ∂c/∂b_k ∇²b_k` with `B = ∂b/∂q = −R_camᵀ v^a`
+/// (`v^a_i = v_i + ω_i × (P − p_tip)`, the velocity of the tip-fixed point
+/// at the hand) and `∇²b_ij = R_camᵀ(ω_i × v^a_j + ω_j × v^a_i − H^a_ij)`,
+/// where `H^a` is the Hessian of that tip-fixed point
+/// ([`KinematicModel::tip_point_hessian`]). One pose and one point Hessian
+/// per node; no allocation after the first call.
 #[derive(Debug, Clone)]
 pub struct Visibility {
     weight: f64,
@@ -60,12 +59,11 @@ pub struct Visibility {
     offset: LookOffset,
     /// ∂r/∂q of one node, 3 × n, column-major (grown once).
     cols: Vec<Vector3<f64>>,
-    /// Work of `node_hessian` (grown once): a perturbed node, its Jacobian,
-    /// and the node gradients at `q ± h e_c`.
-    q_work: Vec<f64>,
-    jac_work: Option<Jacobian6>,
-    g_plus: Vec<f64>,
-    g_minus: Vec<f64>,
+    /// Work of `node_hessian` (grown once): the velocities `v^a_i` and the
+    /// angular velocities `ω_i` of one node, the point Hessian (`3·n·n`).
+    va: Vec<Vector3<f64>>,
+    omega: Vec<Vector3<f64>>,
+    point_hess: Vec<f64>,
     /// The node blocks before they are added (`T·n²`; all or nothing).
     acc: Vec<f64>,
 }
@@ -80,10 +78,9 @@ impl Visibility {
             tip_from_camera,
             offset,
             cols: Vec::new(),
-            q_work: Vec::new(),
-            jac_work: None,
-            g_plus: Vec::new(),
-            g_minus: Vec::new(),
+            va: Vec::new(),
+            omega: Vec::new(),
+            point_hess: Vec::new(),
             acc: Vec::new(),
         })
     }
@@ -96,7 +93,10 @@ impl Visibility {
         j: usize,
         offset: &Vector3<f64>,
     ) -> Option<(Vector3<f64>, Matrix3<f64>, Vector3<f64>)> {
-        let tip = e.model.tip_pose(e.node(j as isize)).ok()?;
+        let tip = match e.tip_poses.get(j) {
+            Some(p) => *p,
+            None => e.model.tip_pose(e.node(j as isize)).ok()?,
+        };
         self.residual_at(&tip, e.window.targets.get(j)? + offset)
     }
 
@@ -139,28 +139,66 @@ fn residual_columns(
 }
 
 impl Visibility {
-    /// Gradient `2 Σ r·∂r/∂q` of one node's term at configuration `q`
-    /// looking at `point`, into `g` (zero where the direction is
-    /// degenerate; `jac` is work); false if the model fails at `q`.
-    fn node_gradient<M: KinematicModel + ?Sized>(
+    /// The exact Hessian of node `j`'s term into `out` (`n × n`, row-major,
+    /// added to), with the node's tip pose and Jacobian (see the type's
+    /// docs).
+    /// `None` if the model fails; a degenerate direction (the hand at the
+    /// camera) adds nothing, as in the gradient.
+    fn node_exact<M: KinematicModel + ?Sized>(
         &mut self,
         model: &M,
         q: &[f64],
+        (tip, jac): (Pose, &Jacobian6),
         point: Vector3<f64>,
-        jac: &mut Jacobian6,
-        g: &mut [f64],
-    ) -> bool {
-        let Ok(tip) = model.tip_pose_jacobian(q, jac) else {
-            return false;
-        };
-        g.fill(0.0);
-        if let Some((r, m, a)) = self.residual_at(&tip, point) {
-            residual_columns(&mut self.cols, &m, &a, jac);
-            for (gc, col) in g.iter_mut().zip(&self.cols) {
-                *gc = 2.0 * r.dot(col);
+        out: &mut [f64],
+    ) -> Option<()> {
+        let n = q.len();
+        let cam = tip * self.tip_from_camera;
+        let r_cam = cam.rotation.to_rotation_matrix().into_inner();
+        let b = r_cam.transpose() * (point - cam.translation.vector);
+        let nb = b.norm();
+        if !(nb > 1e-9) || !nb.is_finite() {
+            return Some(());
+        }
+        let u = b / nb;
+        let w2 = 2.0 * self.weight;
+        let ez = Vector3::z();
+        // ∇_b c and ∇²_b c of c = 2w(1 − u_z).
+        let gb = (ez - u * u.z) * (-w2 / nb);
+        let gbb = (ez * u.transpose() + u * ez.transpose() + Matrix3::identity() * u.z
+            - u * u.transpose() * (3.0 * u.z))
+            * (w2 / (nb * nb));
+        // Velocities of the tip-fixed point at the hand, and ∂b/∂q = −R_camᵀ v^a.
+        let lever = point - tip.translation.vector;
+        for c in 0..n {
+            let v = Vector3::new(jac[(0, c)], jac[(1, c)], jac[(2, c)]);
+            let om = Vector3::new(jac[(3, c)], jac[(4, c)], jac[(5, c)]);
+            self.omega[c] = om;
+            self.va[c] = v + om.cross(&lever);
+            self.cols[c] = -(r_cam.transpose() * self.va[c]);
+        }
+        let offset = tip.rotation.inverse() * lever;
+        model
+            .tip_point_hessian(q, &offset, &mut self.point_hess)
+            .ok()?;
+        // ∂c/∂b in world axes: Σ_k ∂c/∂b_k ∇²b_k = gwᵀ(ω_i × v^a_j + ω_j × v^a_i − H^a_ij).
+        let gw = r_cam * gb;
+        let nn = n * n;
+        for i in 0..n {
+            let gi = gbb * self.cols[i];
+            for j in 0..=i {
+                let h = &self.point_hess;
+                let ha = Vector3::new(h[i * n + j], h[nn + i * n + j], h[2 * nn + i * n + j]);
+                let second =
+                    self.omega[i].cross(&self.va[j]) + self.omega[j].cross(&self.va[i]) - ha;
+                let v = self.cols[j].dot(&gi) + gw.dot(&second);
+                out[i * n + j] += v;
+                if j != i {
+                    out[j * n + i] += v;
+                }
             }
         }
-        true
+        Some(())
     }
 }
 
@@ -218,55 +256,43 @@ impl<M: KinematicModel + ?Sized> CostTerm<M> for Visibility {
         if self.cols.len() != n {
             self.cols.resize(n, Vector3::zeros());
         }
-        if self.q_work.len() != n {
-            self.q_work.resize(n, 0.0);
-            self.g_plus.resize(n, 0.0);
-            self.g_minus.resize(n, 0.0);
+        if self.va.len() != n {
+            self.va.resize(n, Vector3::zeros());
+            self.omega.resize(n, Vector3::zeros());
+        }
+        if self.point_hess.len() != 3 * n * n {
+            self.point_hess.resize(3 * n * n, 0.0);
         }
         if self.acc.len() != n * n * l.horizon {
             self.acc.resize(n * n * l.horizon, 0.0);
         }
         let off = self.offset.get();
-        let (mut q, mut gp, mut gm, mut acc) = (
-            std::mem::take(&mut self.q_work),
-            std::mem::take(&mut self.g_plus),
-            std::mem::take(&mut self.g_minus),
-            std::mem::take(&mut self.acc),
-        );
-        let mut jac = match self.jac_work.take() {
-            Some(j) if j.ncols() == n => j,
-            _ => Jacobian6::zeros(n),
-        };
+        let mut acc = std::mem::take(&mut self.acc);
         acc.fill(0.0);
         let mut ok = true;
-        'nodes: for j in 1..=l.horizon {
-            let Some(target) = e.window.targets.get(j) else {
+        for j in 1..=l.horizon {
+            let (Some(target), Some(jac)) = (e.window.targets.get(j), e.jacs.get(j)) else {
                 ok = false;
                 break;
             };
-            let point = target + off;
-            q.copy_from_slice(e.node(j as isize));
+            let q = e.node(j as isize);
+            let tip = match e.tip_poses.get(j) {
+                Some(p) => *p,
+                None => match e.model.tip_pose(q) {
+                    Ok(p) => p,
+                    Err(_) => {
+                        ok = false;
+                        break;
+                    }
+                },
+            };
             let b = &mut acc[(j - 1) * n * n..j * n * n];
-            if !self.node_gradient(e.model, &q, point, &mut jac, &mut gm) {
+            if self
+                .node_exact(e.model, q, (tip, jac), target + off, b)
+                .is_none()
+            {
                 ok = false;
                 break;
-            }
-            for c in 0..n {
-                let q0 = q[c];
-                let h = FD_STEP * (1.0 + q0.abs());
-                q[c] = q0 + h;
-                let up = self.node_gradient(e.model, &q, point, &mut jac, &mut gp);
-                q[c] = q0;
-                if !up {
-                    ok = false;
-                    break 'nodes;
-                }
-                // Column c, symmetrized as it is added: ½(H + Hᵀ).
-                for r in 0..n {
-                    let v = 0.5 * (gp[r] - gm[r]) / h;
-                    b[r * n + c] += v;
-                    b[c * n + r] += v;
-                }
             }
         }
         if ok {
@@ -280,8 +306,7 @@ impl<M: KinematicModel + ?Sized> CostTerm<M> for Visibility {
                 }
             }
         }
-        (self.q_work, self.g_plus, self.g_minus, self.acc) = (q, gp, gm, acc);
-        self.jac_work = Some(jac);
+        self.acc = acc;
         ok
     }
 }
