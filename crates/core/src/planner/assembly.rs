@@ -152,20 +152,24 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
     /// whose every pair has a P slot; see `assemble_hessian`); `aug_c` adds
     /// up `c` per row for `correct_augmented_multipliers`. (The exact
     /// Hessian is only used with linearized cones: see `Planner::new`.)
-    fn augment_active_rows(&mut self, c: f64, zmax: f64) {
+    /// Returns the number of rows augmented.
+    fn augment_active_rows(&mut self, c: f64, zmax: f64) -> usize {
         let p = &mut self.qp.p.nzval;
         let av = &self.qp.a.nzval;
+        let mut rows = 0;
         // Active: a positive multiplier and (at this linearization) a
         // slack within 1e-6 of the bound.
         for (r, w) in self.aug_ptr.windows(2).enumerate() {
             if w[0] < w[1] && self.z[r] > 1e-9 * zmax.max(1e-300) && self.qp.b[r] <= 1e-6 {
                 self.aug_c[r] += c;
+                rows += 1;
                 for &(slot, ki, kj) in &self.aug[w[0]..w[1]] {
                     let v = c * av[ki] * av[kj];
                     p[slot] += v;
                 }
             }
         }
+        rows
     }
 
     /// Replace the block of free node `j` (1 … T) of the exact Hessian, if
@@ -199,7 +203,12 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
         true
     }
 
-    pub(super) fn assemble_hessian(&mut self) {
+    /// `P` from the Hessian entries, with the exact Hessian's inertia
+    /// correction (below). With `correct` false, an exact Hessian that
+    /// needs a correction (a shift or clipped blocks) is left unfinished
+    /// and `false` returned (the caller falls back to Gauss-Newton); true
+    /// otherwise.
+    pub(super) fn assemble_hessian(&mut self, correct: bool) -> bool {
         let p = &mut self.qp.p.nzval;
         p.fill(0.0);
         let reg_start = self.reg_start;
@@ -248,7 +257,7 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
             // curvature limits are active at every node.)
             self.aug_c.fill(0.0);
             let zmax = self.z.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
-            self.augment_active_rows(1e-3 * self.hscale, zmax);
+            let augmented = self.augment_active_rows(1e-3 * self.hscale, zmax);
             let n = self.layout.n;
             // Remember where shifts were needed (a third of them) as the
             // first guess, so a step needs few refactorizations.
@@ -278,10 +287,17 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
                     factored = true;
                     break;
                 }
-                if escalation < AUG_ESCALATIONS {
+                // (Without active rows the augmentation leaves P as it is:
+                // straight to the shifts.)
+                if escalation < AUG_ESCALATIONS && augmented > 0 {
                     self.augment_active_rows(9.0 * c_aug, zmax);
                     c_aug *= 10.0;
+                } else {
+                    break;
                 }
+            }
+            if !factored && !correct {
+                return false;
             }
             for (j, &t) in self.node_shift.iter().enumerate() {
                 self.diag_shift[j * n..(j + 1) * n].fill(t);
@@ -339,5 +355,6 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
             }
             self.shift = self.node_shift.iter().fold(0.0, |m: f64, v| m.max(*v));
         }
+        true
     }
 }

@@ -145,6 +145,9 @@ pub struct Planner<M: KinematicModel, S: QpSolver> {
     /// Node-local Hessian blocks of the terms that give them (exact mode).
     blocks: crate::terms::NodeBlocks,
     /// Per cost / constraint term: whether its Hessian went into `blocks`.
+    /// The Gauss-Newton Hessian entries of the first iteration (see
+    /// `plan`), as long as `hess`.
+    hess_gn: Vec<f64>,
     cost_in_blocks: Vec<bool>,
     con_in_blocks: Vec<bool>,
     /// First slot of the node blocks' pattern (upper triangles, nodes 1 … T).
@@ -412,6 +415,7 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
             layout,
             conic,
             hess: vec![0.0; entries.len()],
+            hess_gn: vec![0.0; entries.len()],
             p_slot: p.slot,
             hess_range,
             con_hess_range,

@@ -164,6 +164,13 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
                     || iterations >= 4;
             }
             self.exact_now = exact_phase;
+            // The first iteration of a warm step tries the exact Hessian but
+            // falls back to Gauss-Newton if it is not convex (below): keep
+            // the Gauss-Newton entries.
+            let first_exact = iterations == 0 && self.exact_now;
+            if first_exact {
+                self.hess_gn.copy_from_slice(&self.hess);
+            }
             if self.exact_now {
                 if let Err((node, error)) = self.exact_blocks(have_z) {
                     status = PlanStatus::ModelFailure { node, error };
@@ -177,20 +184,18 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
                 }
             }
             // 3. QP.
-            self.assemble_hessian();
-            if iterations == 0 && self.exact_now && (self.shift > 0.0 || self.block_modified) {
+            if !self.assemble_hessian(!first_exact) {
                 // The first iteration of a warm step tried the exact Hessian
                 // (see above), but it needs an inertia correction (a shift
-                // or clipped node blocks) here: the
-                // shifted plan is not yet where Newton steps work, so this
-                // step starts the Gauss-Newton phase of a cold start.
+                // or clipped node blocks) here: the shifted plan is not yet
+                // where Newton steps work, so this step starts the
+                // Gauss-Newton phase of a cold start (the correction itself
+                // is not searched for, and the Gauss-Newton entries of this
+                // linearization are restored, not evaluated again).
                 exact_phase = false;
                 self.exact_now = false;
-                if let Err((node, error)) = self.linearize(rho, have_z) {
-                    status = PlanStatus::ModelFailure { node, error };
-                    break;
-                }
-                self.assemble_hessian();
+                self.hess.copy_from_slice(&self.hess_gn);
+                self.assemble_hessian(true);
             }
             if !self.set_up {
                 if self

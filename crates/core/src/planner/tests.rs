@@ -197,7 +197,7 @@ fn gradient_hessian_and_constraint_rows_match_finite_differences() {
     )
     .unwrap();
     p.linearize(0.0, false).unwrap();
-    p.assemble_hessian();
+    p.assemble_hessian(true);
     let grad = p.grad.clone();
     let b0 = p.qp.b.clone();
     let a = p.qp.a.clone();
