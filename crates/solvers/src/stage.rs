@@ -221,7 +221,18 @@ struct Rows {
     gen_src: Vec<u32>,
     gen_tptr: Vec<u32>,
     gen_tgt: Vec<u32>,
+    /// Where each row is: its group (`LOC_*`) in the top two bits, its
+    /// index in the group below.
+    loc: Vec<u32>,
 }
+
+/// Row groups of [`Rows::loc`].
+const LOC_EMPTY: u32 = 0;
+const LOC_ONE: u32 = 1;
+const LOC_TWO: u32 = 2;
+const LOC_GEN: u32 = 3;
+const LOC_SHIFT: u32 = 30;
+const LOC_INDEX: u32 = (1 << LOC_SHIFT) - 1;
 
 impl Rows {
     fn load(&mut self, nz: &[f64]) {
@@ -300,6 +311,113 @@ impl Rows {
                 let (a, b) = (self.gen_ptr[g] as usize, self.gen_ptr[g + 1] as usize);
                 for (&c, &v) in self.gen_col[a..b].iter().zip(&self.gen_val[a..b]) {
                     *out.get_unchecked_mut(c as usize) += v * yr;
+                }
+            }
+        }
+    }
+
+    /// `out[r] = a_r·x` for the rows `rows` only (others untouched).
+    fn mul_subset(&self, rows: &[u32], x: &[f64], out: &mut [f64]) {
+        assert!(x.len() >= self.ncols && out.len() >= self.nrows);
+        // SAFETY: see `mul`; `loc` holds an index into its group's vectors
+        // for every row < `nrows`, and `rows` are rows (checked).
+        unsafe {
+            for &r in rows {
+                let l = self.loc[r as usize];
+                let g = (l & LOC_INDEX) as usize;
+                *out.get_unchecked_mut(r as usize) = match l >> LOC_SHIFT {
+                    LOC_ONE => {
+                        *self.one_val.get_unchecked(g)
+                            * *x.get_unchecked(*self.one_col.get_unchecked(g) as usize)
+                    }
+                    LOC_TWO => {
+                        let (c, v) = (self.two_col.get_unchecked(g), self.two_val.get_unchecked(g));
+                        v[0] * *x.get_unchecked(c[0] as usize)
+                            + v[1] * *x.get_unchecked(c[1] as usize)
+                    }
+                    LOC_GEN => {
+                        let (a, b) = (self.gen_ptr[g] as usize, self.gen_ptr[g + 1] as usize);
+                        let mut acc = 0.0;
+                        for (&c, &v) in self.gen_col[a..b].iter().zip(&self.gen_val[a..b]) {
+                            acc += v * *x.get_unchecked(c as usize);
+                        }
+                        acc
+                    }
+                    _ => 0.0,
+                };
+            }
+        }
+    }
+
+    /// `out = Σ_{r ∈ rows} a_r y_r` (`Aᵀ y` with `y` zero off `rows`).
+    fn mul_t_subset(&self, rows: &[u32], y: &[f64], out: &mut [f64]) {
+        assert!(y.len() >= self.nrows && out.len() >= self.ncols);
+        out.fill(0.0);
+        // SAFETY: see `mul_subset`.
+        unsafe {
+            for &r in rows {
+                let l = self.loc[r as usize];
+                let g = (l & LOC_INDEX) as usize;
+                let yr = *y.get_unchecked(r as usize);
+                match l >> LOC_SHIFT {
+                    LOC_ONE => {
+                        *out.get_unchecked_mut(*self.one_col.get_unchecked(g) as usize) +=
+                            *self.one_val.get_unchecked(g) * yr;
+                    }
+                    LOC_TWO => {
+                        let (c, v) = (self.two_col.get_unchecked(g), self.two_val.get_unchecked(g));
+                        *out.get_unchecked_mut(c[0] as usize) += v[0] * yr;
+                        *out.get_unchecked_mut(c[1] as usize) += v[1] * yr;
+                    }
+                    LOC_GEN => {
+                        let (a, b) = (self.gen_ptr[g] as usize, self.gen_ptr[g + 1] as usize);
+                        for (&c, &v) in self.gen_col[a..b].iter().zip(&self.gen_val[a..b]) {
+                            *out.get_unchecked_mut(c as usize) += v * yr;
+                        }
+                    }
+                    _ => {}
+                }
+            }
+        }
+    }
+
+    /// `h += Σ_{r ∈ rows} w_r a_r a_rᵀ` (`Aᵀ diag(w) A` with `w` zero off
+    /// `rows`).
+    fn add_normal_subset(&self, rows: &[u32], w: &[f64], h: &mut [f64]) {
+        assert!(w.len() >= self.nrows && h.len() >= self.hlen);
+        // SAFETY: see `mul_subset`; targets < `hlen` as in `add_normal`.
+        unsafe {
+            for &r in rows {
+                let l = self.loc[r as usize];
+                let g = (l & LOC_INDEX) as usize;
+                let wr = *w.get_unchecked(r as usize);
+                match l >> LOC_SHIFT {
+                    LOC_ONE => {
+                        let v = *self.one_val.get_unchecked(g);
+                        *h.get_unchecked_mut(*self.one_tgt.get_unchecked(g) as usize) += wr * v * v;
+                    }
+                    LOC_TWO => {
+                        let (t, v) = (self.two_tgt.get_unchecked(g), self.two_val.get_unchecked(g));
+                        let w0 = wr * v[0];
+                        *h.get_unchecked_mut(t[0] as usize) += w0 * v[0];
+                        *h.get_unchecked_mut(t[1] as usize) += wr * v[1] * v[1];
+                        *h.get_unchecked_mut(t[2] as usize) += w0 * v[1];
+                    }
+                    LOC_GEN => {
+                        let (a, b) = (self.gen_ptr[g] as usize, self.gen_ptr[g + 1] as usize);
+                        let vals = &self.gen_val[a..b];
+                        let tg =
+                            &self.gen_tgt[self.gen_tptr[g] as usize..self.gen_tptr[g + 1] as usize];
+                        let mut t = 0;
+                        for (k, &vk) in vals.iter().enumerate() {
+                            let wk = wr * vk;
+                            for &vl in &vals[..=k] {
+                                *h.get_unchecked_mut(*tg.get_unchecked(t) as usize) += wk * vl;
+                                t += 1;
+                            }
+                        }
+                    }
+                    _ => {}
                 }
             }
         }
@@ -401,6 +519,12 @@ pub struct StageIpm {
     tmp_m: Vec<f64>,
     /// `‖a_r‖²` per row (the active-set step's weights).
     row_norm2: Vec<f64>,
+    /// The active-set step's rows (equality and active rows, internal
+    /// indices; capacity `m`).
+    act: Vec<u32>,
+    /// Whether `assemble` adds only the rows in `act` (the others have
+    /// weight 0: the active-set step).
+    assemble_act: bool,
     px: Vec<f64>,
     atz: Vec<f64>,
     ax: Vec<f64>,
@@ -628,7 +752,11 @@ impl StageIpm {
     /// `h = P + Aᵀ diag(w) A + δI`.
     fn assemble(&mut self) {
         self.h.copy_from_slice(&self.hp);
-        self.rows.add_normal(&self.w, &mut self.h);
+        if self.assemble_act {
+            self.rows.add_normal_subset(&self.act, &self.w, &mut self.h);
+        } else {
+            self.rows.add_normal(&self.w, &mut self.h);
+        }
         for &d in &self.diag {
             self.h[d as usize] += self.delta;
         }
@@ -1075,6 +1203,7 @@ impl StageIpm {
             {
                 break;
             }
+            self.act.clear();
             for r in 0..m {
                 if r >= me && self.row_norm2[r] == 0.0 {
                     // An empty row constrains nothing: inactive.
@@ -1088,8 +1217,16 @@ impl StageIpm {
                 } else {
                     0.0
                 };
+                if r < me || self.e[r] > 0.0 {
+                    self.act.push(r as u32);
+                }
             }
-            if !self.assemble_and_factor() {
+            // (Only the active rows have a weight: the normal matrix, the
+            // sweeps' products are over them alone.)
+            self.assemble_act = true;
+            let factored = self.assemble_and_factor();
+            self.assemble_act = false;
+            if !factored {
                 break;
             }
             for _ in 0..ACTIVE_SWEEPS {
@@ -1097,6 +1234,7 @@ impl StageIpm {
                     break;
                 }
             }
+            self.rows.mul(&self.x, &mut self.ax);
             // Signs: active inequality multipliers ≥ 0, inactive rows
             // feasible; otherwise the offending rows change sides.
             let mut changed = false;
@@ -1146,6 +1284,7 @@ impl StageIpm {
                 // (`+ δ·x` on the right-hand side, the same factorization)
                 // takes it to `−δ(x − x_prev)`.
                 self.active_sweep(&p.q, self.delta);
+                self.rows.mul(&self.x, &mut self.ax);
             }
             if !self.active_point_holds(ztol) {
                 return None;
@@ -1161,34 +1300,44 @@ impl StageIpm {
         None
     }
 
-    /// One sweep of the method of multipliers on the active rows (`e[r] >
-    /// 0`) with the factored normal matrix: `x` from `H x = −q + Aᵀ(W b −
-    /// z) + prox·x_old` (`prox` = 0: no proximal term), then `z ← z + W(A x −
-    /// b)` on active rows. Returns the largest violation of an active row in
-    /// its own scale.
+    /// One sweep of the method of multipliers on the rows in `act`
+    /// (equality and active rows) with the factored normal matrix: `x` from
+    /// `H x = −q + Aᵀ(W b − z) + prox·x_old` (`prox` = 0: no proximal term),
+    /// then `z ← z + W(A x − b)` on those rows (`ax` is written for them
+    /// only). Returns the largest violation of an active row in its own
+    /// scale.
     fn active_sweep(&mut self, q: &[f64], prox: f64) -> f64 {
-        let m = self.m;
-        // t = W b − z on active rows; rhs = −q + Aᵀ t.
-        for r in 0..m {
-            self.tmp_m[r] = if self.e[r] > 0.0 {
-                self.w[r] * self.b[r] - self.z[r]
-            } else {
-                0.0
-            };
+        // t = W b − z on active rows; rhs = −q + Aᵀ t (+ prox·x).
+        for &r in &self.act {
+            let r = r as usize;
+            self.tmp_m[r] = self.w[r] * self.b[r] - self.z[r];
         }
-        self.solve_x(q, prox);
+        let mut rhs = std::mem::take(&mut self.rhs);
+        self.rows.mul_t_subset(&self.act, &self.tmp_m, &mut rhs);
+        if prox != 0.0 {
+            for ((r, q), x) in rhs.iter_mut().zip(q).zip(&self.x) {
+                *r += prox * x - q;
+            }
+        } else {
+            for (r, q) in rhs.iter_mut().zip(q) {
+                *r -= q;
+            }
+        }
+        self.back_solve(&mut rhs);
+        self.x.copy_from_slice(&rhs);
+        self.rhs = rhs;
+        self.rows.mul_subset(&self.act, &self.x, &mut self.ax);
         // (The violation in each row's own scale: a 1e20 row of an
         // infinite bound must not end the sweeps.)
         let mut worst = 0.0_f64;
-        for r in 0..m {
-            if self.e[r] > 0.0 {
-                let v = self.ax[r] - self.b[r];
-                self.z[r] += self.w[r] * v;
-                worst = fmax(
-                    worst,
-                    v.abs() / (1.0 + self.b[r].abs().max(self.ax[r].abs())),
-                );
-            }
+        for &r in &self.act {
+            let r = r as usize;
+            let v = self.ax[r] - self.b[r];
+            self.z[r] += self.w[r] * v;
+            worst = fmax(
+                worst,
+                v.abs() / (1.0 + self.b[r].abs().max(self.ax[r].abs())),
+            );
         }
         worst
     }
@@ -1226,20 +1375,13 @@ impl StageIpm {
         true
     }
 
-    /// `x` from the factored normal matrix: `H x = −q + Aᵀ t + prox·x` (the
-    /// present `x`; `prox` = 0: none) with `t` in
+    /// `x` from the factored normal matrix: `H x = −q + Aᵀ t` with `t` in
     /// `tmp_m`; then `ax = A x`.
-    fn solve_x(&mut self, q: &[f64], prox: f64) {
+    fn solve_x(&mut self, q: &[f64]) {
         let mut rhs = std::mem::take(&mut self.rhs);
         self.rows.mul_t(&self.tmp_m, &mut rhs);
-        if prox != 0.0 {
-            for ((r, q), x) in rhs.iter_mut().zip(q).zip(&self.x) {
-                *r += prox * x - q;
-            }
-        } else {
-            for (r, q) in rhs.iter_mut().zip(q) {
-                *r -= q;
-            }
+        for (r, q) in rhs.iter_mut().zip(q) {
+            *r -= q;
         }
         self.back_solve(&mut rhs);
         self.x.copy_from_slice(&rhs);
@@ -1614,10 +1756,20 @@ impl QpSolver for StageIpm {
             gen_tptr: vec![0],
             ..Rows::default()
         };
+        if m > LOC_INDEX as usize {
+            return Err(setup_err(format!("{m} rows are more than {LOC_INDEX}")));
+        }
         for r in 0..m {
             let cols = row_cols(r);
             let src = &rsrc[count[r]..count[r + 1]];
             let ri = r as u32;
+            let group = match cols.len() {
+                0 => (LOC_EMPTY, rows.empty.len()),
+                1 => (LOC_ONE, rows.one_row.len()),
+                2 => (LOC_TWO, rows.two_row.len()),
+                _ => (LOC_GEN, rows.gen_row.len()),
+            };
+            rows.loc.push((group.0 << LOC_SHIFT) | group.1 as u32);
             match cols.len() {
                 0 => rows.empty.push(ri),
                 1 => {
@@ -1699,6 +1851,8 @@ impl QpSolver for StageIpm {
             rhs: vec![0.0; n],
             tmp_m: vec![0.0; m],
             row_norm2: vec![0.0; m],
+            act: Vec::with_capacity(m),
+            assemble_act: false,
             px: vec![0.0; n],
             atz: vec![0.0; n],
             ax: vec![0.0; m],
@@ -1869,7 +2023,7 @@ impl QpSolver for StageIpm {
             for r in 0..m {
                 self.tmp_m[r] = self.w[r] * self.b[r];
             }
-            self.solve_x(&p.q, 0.0);
+            self.solve_x(&p.q);
             let (mut smin, mut smax) = (f64::INFINITY, f64::NEG_INFINITY);
             for r in me..m {
                 let v = self.b[r] - self.ax[r];
