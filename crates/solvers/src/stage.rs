@@ -2039,13 +2039,20 @@ impl QpSolver for StageIpm {
                 0.0
             };
             let shift_z = if smax > 0.0 { 1.0 + smax } else { 1.0 };
-            let zscale = (1.0 + qnorm) / (1.0 + bnorm);
+
             self.s[..me].fill(0.0);
             self.z[..me].fill(0.0);
+            // z = A x − b (= −s) shifted: with the unit weights of the
+            // least-squares start, the multipliers that make its dual
+            // residual vanish (before the shift). (Scaled by
+            // ‖q‖∞/‖b‖∞ until 2026-12-20: the terminal slack's ρ = 1e4 in
+            // q made every z ~1e4 and μ₀ ~2e4, 11 orders of magnitude above
+            // the end; the planner's cold QPs took 12–21 iterations, 20 %
+            // more in all.)
             for r in me..m {
                 let sh = self.s[r];
                 self.s[r] = sh + shift_s;
-                self.z[r] = (zscale * (-sh + shift_z)).max(1e-8);
+                self.z[r] = (-sh + shift_z).max(1e-8);
             }
         }
 
