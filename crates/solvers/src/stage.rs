@@ -517,7 +517,8 @@ pub struct StageIpm {
     e: Vec<f64>,
     rhs: Vec<f64>,
     tmp_m: Vec<f64>,
-    /// `‖a_r‖²` per row (the active-set step's weights).
+    /// `‖a_r‖²` per row (this solve; the equality rows' and the active-set
+    /// step's weights).
     row_norm2: Vec<f64>,
     /// The active-set step's rows (equality and active rows, internal
     /// indices; capacity `m`).
@@ -1194,7 +1195,6 @@ impl StageIpm {
         let w_act = 1.0 / (1e-10 * (1.0 + pnorm));
         let ztol = self.tol * (1.0 + zmax);
         let mut settled = None;
-        self.rows.row_norms2(&mut self.row_norm2);
         let rounds_max = (ACTIVE_ROUNDS as u32).min(self.max_iter);
         for round in 1..=rounds_max {
             if self
@@ -1916,17 +1916,13 @@ impl QpSolver for StageIpm {
         let qnorm = norm_inf(&p.q);
         // Equality weights relative to each row's norm, so that badly scaled
         // rows are enforced as strongly as the others.
-        let mut norm2 = std::mem::take(&mut self.tmp_m);
-        self.rows.row_norms2(&mut norm2);
+        // (`row_norm2` also weights the active-set step's rows.)
+        self.rows.row_norms2(&mut self.row_norm2);
         let w_eq = 1.0 / (1e-10 * (1.0 + pnorm));
         for r in 0..me {
-            self.w_eq[r] = if norm2[r] > 0.0 {
-                w_eq / norm2[r]
-            } else {
-                w_eq
-            };
+            let norm2 = self.row_norm2[r];
+            self.w_eq[r] = if norm2 > 0.0 { w_eq / norm2 } else { w_eq };
         }
-        self.tmp_m = norm2;
         self.delta = 1e-12 * (1.0 + pnorm);
         self.pnorm = pnorm;
         let warm = warm.filter(|(wx, wz)| fin(wx) && fin(wz));
