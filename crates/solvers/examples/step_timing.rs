@@ -2,7 +2,7 @@
 //! own assembly, kinematics and step control). Run in release:
 //! `cargo run --release -p sinew-solvers --example step_timing [-- clarabel|osqp [T [rti]]]`.
 //! Env: `STEPS` (200), `VERBOSE`, `DIMS` (QP sizes), `QP_TOL`, `COLD` (every
-//! step from scratch), `WARMUP` (30). Prints the mean step time and the
+//! step from scratch), `WARMUP` (30), `CENTRE` (`x,y,z` of the circle [m]). Prints the mean step time and the
 //! median and 99th percentile of the steps after the first `WARMUP` (the
 //! first step is cold, the next ones settle onto the circle).
 
@@ -59,7 +59,15 @@ fn main() {
     let rti = args.get(3).is_some_and(|s| s == "rti");
     let robot = TendonPccRobot::paper();
     let q0 = [0.6, 0.2, 0.5, -0.3, 0.4, 0.5];
-    let centre = Vector3::new(0.25, 0.0, 0.40);
+    // `CENTRE=x,y,z` [m]: the circle's centre (the bench's unreachable loops
+    // use 0,1.06,1.06 and 10,0,0.4).
+    let centre = std::env::var("CENTRE")
+        .ok()
+        .and_then(|v| {
+            let c: Vec<f64> = v.split(',').filter_map(|x| x.trim().parse().ok()).collect();
+            (c.len() == 3).then(|| Vector3::new(c[0], c[1], c[2]))
+        })
+        .unwrap_or_else(|| Vector3::new(0.25, 0.0, 0.40));
     let solver = match sinew_solvers::by_name(backend) {
         Some(s) => s,
         None => {
