@@ -128,8 +128,13 @@ const INEQ: u8 = 0;
 const EQ: u8 = 1;
 /// A warm start whose relative primal infeasibility or dual residual exceeds
 /// this is not used (the solve starts cold): a start far from the path
-/// costs more iterations than the cold start.
-const WARM_MAX_RESIDUAL: f64 = 0.05;
+/// costs more iterations than the cold start. (0.05 until 2026-12-20: the
+/// bench's loop on a target 10 m away, whose shifted multipliers leave a
+/// relative dual residual of 0.1–0.85, then started 17–35-iteration cold
+/// solves: 0.2 takes 41 % fewer instructions there, the reachable loops
+/// and the closed loop unchanged; 0.5 and 1 also made the replayed
+/// closed-loop QPs 15–30 % longer.)
+const WARM_MAX_RESIDUAL: f64 = 0.2;
 /// Reduced tolerances (a multiple of the tolerance) for
 /// [`QpStatus::AlmostSolved`] when the factorization breaks down late.
 const REDUCED: f64 = 1e3;
