@@ -231,6 +231,28 @@ struct Rows {
     loc: Vec<u32>,
 }
 
+/// One row's entries (see [`Rows::row`]): columns, values and, for the
+/// normal matrix, storage targets (`½k(k+1)` for a general row, as in
+/// `add_normal`).
+enum RowRef<'a> {
+    Empty,
+    One {
+        col: u32,
+        val: f64,
+        tgt: u32,
+    },
+    Two {
+        col: [u32; 2],
+        val: [f64; 2],
+        tgt: [u32; 3],
+    },
+    Gen {
+        col: &'a [u32],
+        val: &'a [f64],
+        tgt: &'a [u32],
+    },
+}
+
 /// Row groups of [`Rows::loc`].
 const LOC_EMPTY: u32 = 0;
 const LOC_ONE: u32 = 1;
@@ -321,66 +343,67 @@ impl Rows {
         }
     }
 
+    /// Row `r`'s entries, located through `loc`.
+    #[inline(always)]
+    fn row(&self, r: u32) -> RowRef<'_> {
+        let l = self.loc[r as usize];
+        let g = (l & LOC_INDEX) as usize;
+        match l >> LOC_SHIFT {
+            LOC_ONE => RowRef::One {
+                col: self.one_col[g],
+                val: self.one_val[g],
+                tgt: self.one_tgt[g],
+            },
+            LOC_TWO => RowRef::Two {
+                col: self.two_col[g],
+                val: self.two_val[g],
+                tgt: self.two_tgt[g],
+            },
+            LOC_GEN => {
+                let (a, b) = (self.gen_ptr[g] as usize, self.gen_ptr[g + 1] as usize);
+                let (ta, tb) = (self.gen_tptr[g] as usize, self.gen_tptr[g + 1] as usize);
+                RowRef::Gen {
+                    col: &self.gen_col[a..b],
+                    val: &self.gen_val[a..b],
+                    tgt: &self.gen_tgt[ta..tb],
+                }
+            }
+            _ => RowRef::Empty,
+        }
+    }
+
     /// `out[r] = a_r·x` for the rows `rows` only (others untouched).
     fn mul_subset(&self, rows: &[u32], x: &[f64], out: &mut [f64]) {
-        assert!(x.len() >= self.ncols && out.len() >= self.nrows);
-        // SAFETY: see `mul`; `loc` holds an index into its group's vectors
-        // for every row < `nrows`, and `rows` are rows (checked).
-        unsafe {
-            for &r in rows {
-                let l = self.loc[r as usize];
-                let g = (l & LOC_INDEX) as usize;
-                *out.get_unchecked_mut(r as usize) = match l >> LOC_SHIFT {
-                    LOC_ONE => {
-                        *self.one_val.get_unchecked(g)
-                            * *x.get_unchecked(*self.one_col.get_unchecked(g) as usize)
-                    }
-                    LOC_TWO => {
-                        let (c, v) = (self.two_col.get_unchecked(g), self.two_val.get_unchecked(g));
-                        v[0] * *x.get_unchecked(c[0] as usize)
-                            + v[1] * *x.get_unchecked(c[1] as usize)
-                    }
-                    LOC_GEN => {
-                        let (a, b) = (self.gen_ptr[g] as usize, self.gen_ptr[g + 1] as usize);
-                        let mut acc = 0.0;
-                        for (&c, &v) in self.gen_col[a..b].iter().zip(&self.gen_val[a..b]) {
-                            acc += v * *x.get_unchecked(c as usize);
-                        }
-                        acc
-                    }
-                    _ => 0.0,
-                };
-            }
+        for &r in rows {
+            out[r as usize] = match self.row(r) {
+                RowRef::Empty => 0.0,
+                RowRef::One { col, val, .. } => val * x[col as usize],
+                RowRef::Two { col, val, .. } => {
+                    val[0] * x[col[0] as usize] + val[1] * x[col[1] as usize]
+                }
+                RowRef::Gen { col, val, .. } => {
+                    col.iter().zip(val).map(|(&c, v)| v * x[c as usize]).sum()
+                }
+            };
         }
     }
 
     /// `out = Σ_{r ∈ rows} a_r y_r` (`Aᵀ y` with `y` zero off `rows`).
     fn mul_t_subset(&self, rows: &[u32], y: &[f64], out: &mut [f64]) {
-        assert!(y.len() >= self.nrows && out.len() >= self.ncols);
         out.fill(0.0);
-        // SAFETY: see `mul_subset`.
-        unsafe {
-            for &r in rows {
-                let l = self.loc[r as usize];
-                let g = (l & LOC_INDEX) as usize;
-                let yr = *y.get_unchecked(r as usize);
-                match l >> LOC_SHIFT {
-                    LOC_ONE => {
-                        *out.get_unchecked_mut(*self.one_col.get_unchecked(g) as usize) +=
-                            *self.one_val.get_unchecked(g) * yr;
+        for &r in rows {
+            let yr = y[r as usize];
+            match self.row(r) {
+                RowRef::Empty => {}
+                RowRef::One { col, val, .. } => out[col as usize] += val * yr,
+                RowRef::Two { col, val, .. } => {
+                    out[col[0] as usize] += val[0] * yr;
+                    out[col[1] as usize] += val[1] * yr;
+                }
+                RowRef::Gen { col, val, .. } => {
+                    for (&c, v) in col.iter().zip(val) {
+                        out[c as usize] += v * yr;
                     }
-                    LOC_TWO => {
-                        let (c, v) = (self.two_col.get_unchecked(g), self.two_val.get_unchecked(g));
-                        *out.get_unchecked_mut(c[0] as usize) += v[0] * yr;
-                        *out.get_unchecked_mut(c[1] as usize) += v[1] * yr;
-                    }
-                    LOC_GEN => {
-                        let (a, b) = (self.gen_ptr[g] as usize, self.gen_ptr[g + 1] as usize);
-                        for (&c, &v) in self.gen_col[a..b].iter().zip(&self.gen_val[a..b]) {
-                            *out.get_unchecked_mut(c as usize) += v * yr;
-                        }
-                    }
-                    _ => {}
                 }
             }
         }
@@ -389,40 +412,25 @@ impl Rows {
     /// `h += Σ_{r ∈ rows} w_r a_r a_rᵀ` (`Aᵀ diag(w) A` with `w` zero off
     /// `rows`).
     fn add_normal_subset(&self, rows: &[u32], w: &[f64], h: &mut [f64]) {
-        assert!(w.len() >= self.nrows && h.len() >= self.hlen);
-        // SAFETY: see `mul_subset`; targets < `hlen` as in `add_normal`.
-        unsafe {
-            for &r in rows {
-                let l = self.loc[r as usize];
-                let g = (l & LOC_INDEX) as usize;
-                let wr = *w.get_unchecked(r as usize);
-                match l >> LOC_SHIFT {
-                    LOC_ONE => {
-                        let v = *self.one_val.get_unchecked(g);
-                        *h.get_unchecked_mut(*self.one_tgt.get_unchecked(g) as usize) += wr * v * v;
-                    }
-                    LOC_TWO => {
-                        let (t, v) = (self.two_tgt.get_unchecked(g), self.two_val.get_unchecked(g));
-                        let w0 = wr * v[0];
-                        *h.get_unchecked_mut(t[0] as usize) += w0 * v[0];
-                        *h.get_unchecked_mut(t[1] as usize) += wr * v[1] * v[1];
-                        *h.get_unchecked_mut(t[2] as usize) += w0 * v[1];
-                    }
-                    LOC_GEN => {
-                        let (a, b) = (self.gen_ptr[g] as usize, self.gen_ptr[g + 1] as usize);
-                        let vals = &self.gen_val[a..b];
-                        let tg =
-                            &self.gen_tgt[self.gen_tptr[g] as usize..self.gen_tptr[g + 1] as usize];
-                        let mut t = 0;
-                        for (k, &vk) in vals.iter().enumerate() {
-                            let wk = wr * vk;
-                            for &vl in &vals[..=k] {
-                                *h.get_unchecked_mut(*tg.get_unchecked(t) as usize) += wk * vl;
-                                t += 1;
-                            }
+        for &r in rows {
+            let wr = w[r as usize];
+            match self.row(r) {
+                RowRef::Empty => {}
+                RowRef::One { val, tgt, .. } => h[tgt as usize] += wr * val * val,
+                RowRef::Two { val, tgt, .. } => {
+                    let w0 = wr * val[0];
+                    h[tgt[0] as usize] += w0 * val[0];
+                    h[tgt[1] as usize] += wr * val[1] * val[1];
+                    h[tgt[2] as usize] += w0 * val[1];
+                }
+                RowRef::Gen { val, tgt, .. } => {
+                    let mut t = tgt.iter();
+                    for (k, &vk) in val.iter().enumerate() {
+                        let wk = wr * vk;
+                        for (&vl, &tg) in val[..=k].iter().zip(&mut t) {
+                            h[tg as usize] += wk * vl;
                         }
                     }
-                    _ => {}
                 }
             }
         }

@@ -183,35 +183,6 @@ pub struct Planner<M: KinematicModel, S: QpSolver> {
     report: PlanReport,
 }
 
-/// Tip positions and poses (and Jacobians) of nodes 0 … T.
-pub(super) fn kinematics<M: KinematicModel>(
-    model: &M,
-    l: Layout,
-    traj: &[f64],
-    tips: &mut [Vector3<f64>],
-    poses: &mut [Pose],
-    jacs: &mut [Jacobian6],
-    with_jac: bool,
-) -> Result<(), (usize, crate::model::ModelError)> {
-    for i in 0..=l.horizon {
-        let s = l.store(i as isize);
-        let q = &traj[s..s + l.n];
-        let pose = if with_jac {
-            model.tip_pose_jacobian(q, &mut jacs[i])
-        } else {
-            model.tip_pose(q)
-        };
-        match pose {
-            Ok(p) => {
-                tips[i] = p.translation.vector;
-                poses[i] = p;
-            }
-            Err(e) => return Err((i, e)),
-        }
-    }
-    Ok(())
-}
-
 /// Tip position Hessians of nodes 1 … T into `out` (`3·n·n` per node 0 … T;
 /// node 0 is fixed and left as it is).
 pub(super) fn tip_hessians<M: KinematicModel>(
@@ -583,19 +554,11 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
         }
         self.trial[n..].copy_from_slice(nodes);
         self.trial[..n].copy_from_slice(&self.window.q_prev);
-        kinematics(
-            &self.model,
-            self.layout,
-            &self.trial,
-            &mut self.tips,
-            &mut self.poses,
-            &mut self.jacs,
-            false,
-        )
-        .map_err(|(node, e)| WindowError {
-            field: format!("nodes[{node}]"),
-            reason: format!("the model cannot be evaluated: {e}"),
-        })?;
+        self.kinematics(true, false)
+            .map_err(|(node, e)| WindowError {
+                field: format!("nodes[{node}]"),
+                reason: format!("the model cannot be evaluated: {e}"),
+            })?;
         let e = eval!(self, &self.trial, 0.0);
         out.clear();
         let mut total = 0.0;
@@ -621,6 +584,34 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
             });
         }
         copy_window(&mut self.window, window);
+        Ok(())
+    }
+
+    /// Tip positions and poses (and, with `with_jac`, Jacobians) of nodes
+    /// 0 … T of the iterate (`use_trial`: of the trial point).
+    pub(super) fn kinematics(
+        &mut self,
+        use_trial: bool,
+        with_jac: bool,
+    ) -> Result<(), (usize, crate::model::ModelError)> {
+        let l = self.layout;
+        let traj = if use_trial { &self.trial } else { &self.traj };
+        for i in 0..=l.horizon {
+            let s = l.store(i as isize);
+            let q = &traj[s..s + l.n];
+            let pose = if with_jac {
+                self.model.tip_pose_jacobian(q, &mut self.jacs[i])
+            } else {
+                self.model.tip_pose(q)
+            };
+            match pose {
+                Ok(p) => {
+                    self.tips[i] = p.translation.vector;
+                    self.poses[i] = p;
+                }
+                Err(e) => return Err((i, e)),
+            }
+        }
         Ok(())
     }
 

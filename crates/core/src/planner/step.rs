@@ -94,15 +94,7 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
         let mut kkt = Kkt::default();
         loop {
             // 1. Linearize at the present iterate.
-            if let Err((node, error)) = kinematics(
-                &self.model,
-                l,
-                &self.traj,
-                &mut self.tips,
-                &mut self.poses,
-                &mut self.jacs,
-                true,
-            ) {
+            if let Err((node, error)) = self.kinematics(false, true) {
                 status = PlanStatus::ModelFailure { node, error };
                 break;
             }
@@ -343,16 +335,7 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
                     self.model
                         .project_to_curvature_limits(&mut self.trial[s..s + n]);
                 }
-                let ok = kinematics(
-                    &self.model,
-                    l,
-                    &self.trial,
-                    &mut self.tips,
-                    &mut self.poses,
-                    &mut self.jacs,
-                    false,
-                )
-                .is_ok();
+                let ok = self.kinematics(true, false).is_ok();
                 // The trial slack is the QP's (σ + α·δσ), not the elastic
                 // one: a terminal violation of the trial point is priced in
                 // the merit at ν ≈ 1.1·|z_terminal| like any constraint's,
@@ -528,17 +511,7 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
 
     /// Exact feasibility of the present iterate (curvature, travel, rate).
     pub(super) fn feasible_now(&mut self) -> bool {
-        if kinematics(
-            &self.model,
-            self.layout,
-            &self.traj,
-            &mut self.tips,
-            &mut self.poses,
-            &mut self.jacs,
-            false,
-        )
-        .is_err()
-        {
+        if self.kinematics(false, false).is_err() {
             return false;
         }
         let e = eval!(self, &self.traj, self.slack);
@@ -585,15 +558,7 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
         let l = self.layout;
         // (A failure here leaves the last evaluated tips; the status already
         // says what went wrong.)
-        let _ = kinematics(
-            &self.model,
-            l,
-            &self.traj,
-            &mut self.tips,
-            &mut self.poses,
-            &mut self.jacs,
-            false,
-        );
+        let _ = self.kinematics(false, false);
         let e = eval!(self, &self.traj, self.slack);
         let r = &mut self.report;
         r.objective_terms.clear();

@@ -173,29 +173,11 @@ fn gradient_hessian_and_constraint_rows_match_finite_differences() {
     let x0 = p.traj.clone();
     let objective = |p: &mut Planner<Arm, Never>, traj: &[f64]| {
         p.traj.copy_from_slice(traj);
-        kinematics(
-            &p.model,
-            p.layout,
-            &p.traj,
-            &mut p.tips,
-            &mut p.poses,
-            &mut p.jacs,
-            false,
-        )
-        .unwrap();
+        p.kinematics(false, false).unwrap();
         p.objective_and_violation(false, 0.003).0
     };
     p.traj.copy_from_slice(&x0);
-    kinematics(
-        &p.model,
-        p.layout,
-        &p.traj,
-        &mut p.tips,
-        &mut p.poses,
-        &mut p.jacs,
-        true,
-    )
-    .unwrap();
+    p.kinematics(false, true).unwrap();
     p.linearize(0.0, false).unwrap();
     p.assemble_hessian(true);
     let grad = p.grad.clone();
@@ -218,29 +200,11 @@ fn gradient_hessian_and_constraint_rows_match_finite_differences() {
             );
             // Constraint rows: b(x) − b(x + h e_v) ≈ A e_v h (s = b − Aδ).
             p.traj.copy_from_slice(&xp);
-            kinematics(
-                &p.model,
-                p.layout,
-                &p.traj,
-                &mut p.tips,
-                &mut p.poses,
-                &mut p.jacs,
-                true,
-            )
-            .unwrap();
+            p.kinematics(false, true).unwrap();
             p.linearize(0.0, false).unwrap();
             let bp = p.qp.b.clone();
             p.traj.copy_from_slice(&xm);
-            kinematics(
-                &p.model,
-                p.layout,
-                &p.traj,
-                &mut p.tips,
-                &mut p.poses,
-                &mut p.jacs,
-                true,
-            )
-            .unwrap();
+            p.kinematics(false, true).unwrap();
             p.linearize(0.0, false).unwrap();
             let bm = p.qp.b.clone();
             let mut col = vec![0.0; a.nrows];
