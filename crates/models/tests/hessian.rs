@@ -317,6 +317,24 @@ fn scale_strategy() -> impl Strategy<Value = f64> {
     prop_oneof![Just(1.0), Just(1e-6), Just(1e-9), Just(0.0), 0.0f64..1.0,]
 }
 
+/// A robot of 1–4 segments and a configuration with every bending-vector
+/// component at least 0.2 rad away from 0 (the paper convention's
+/// derivatives of β grow like 1/φ^k near the straight pose).
+fn bent_case_strategy() -> impl Strategy<Value = (Vec<f64>, Vec<f64>, Isometry3<f64>)> {
+    (
+        proptest::collection::vec(0.05f64..0.3, 1..=4),
+        proptest::collection::vec(0.2f64..2.0, 8),
+        proptest::collection::vec(proptest::bool::ANY, 8),
+        base_strategy(),
+    )
+        .prop_map(|(lengths, mags, signs, base)| {
+            let q = (0..2 * lengths.len())
+                .map(|i| if signs[i] { mags[i] } else { -mags[i] })
+                .collect();
+            (lengths, q, base)
+        })
+}
+
 /// A robot of 1–4 segments of uneven lengths and a configuration.
 fn case_strategy() -> impl Strategy<Value = (Vec<f64>, Vec<f64>, Isometry3<f64>)> {
     (1usize..=4)
@@ -385,15 +403,9 @@ proptest! {
     /// `paper_convention_away_from_straight`).
     #[test]
     fn point_hessian_in_the_paper_convention(
-        lengths in proptest::collection::vec(0.05f64..0.3, 1..=4),
-        mags in proptest::collection::vec(0.2f64..2.0, 8),
-        signs in proptest::collection::vec(proptest::bool::ANY, 8),
-        base in base_strategy(),
+        (lengths, q, base) in bent_case_strategy(),
         offset in proptest::array::uniform3(-0.3f64..0.3),
     ) {
-        let q: Vec<f64> = (0..2 * lengths.len())
-            .map(|i| if signs[i] { mags[i] } else { -mags[i] })
-            .collect();
         let r = robot(&lengths, Convention::PaperEq10, base);
         let n = r.dof();
         let offset = Vector3::from(offset);
@@ -404,15 +416,7 @@ proptest! {
     }
 
     #[test]
-    fn paper_convention_away_from_straight(
-        lengths in proptest::collection::vec(0.05f64..0.3, 1..=4),
-        mags in proptest::collection::vec(0.2f64..2.0, 8),
-        signs in proptest::collection::vec(proptest::bool::ANY, 8),
-        base in base_strategy(),
-    ) {
-        let q: Vec<f64> = (0..2 * lengths.len())
-            .map(|i| if signs[i] { mags[i] } else { -mags[i] })
-            .collect();
+    fn paper_convention_away_from_straight((lengths, q, base) in bent_case_strategy()) {
         let r = robot(&lengths, Convention::PaperEq10, base);
         // Derivatives of β scale like 1/φ^k (here φ ≥ 0.28), which makes the
         // difference quotients less accurate, not the entries large.

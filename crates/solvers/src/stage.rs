@@ -536,9 +536,6 @@ pub struct StageIpm {
     /// The active-set step's rows (equality and active rows, internal
     /// indices; capacity `m`).
     act: Vec<u32>,
-    /// Whether `assemble` adds only the rows in `act` (the others have
-    /// weight 0: the active-set step).
-    assemble_act: bool,
     px: Vec<f64>,
     atz: Vec<f64>,
     ax: Vec<f64>,
@@ -763,10 +760,11 @@ impl StageIpm {
             .unwrap_or(0)
     }
 
-    /// `h = P + Aᵀ diag(w) A + δI`.
-    fn assemble(&mut self) {
+    /// `h = P + Aᵀ diag(w) A + δI`; `active_only`: over the rows in `act`
+    /// alone (the others have weight 0: the active-set step).
+    fn assemble(&mut self, active_only: bool) {
         self.h.copy_from_slice(&self.hp);
-        if self.assemble_act {
+        if active_only {
             self.rows.add_normal_subset(&self.act, &self.w, &mut self.h);
         } else {
             self.rows.add_normal(&self.w, &mut self.h);
@@ -780,9 +778,10 @@ impl StageIpm {
     /// pivot breaks down, the regularization δ is raised a hundredfold and
     /// the inequality weights capped (see the module docs), and the matrix
     /// refactored, up to [`DELTA_RAISES`] times (δ stays raised for the rest
-    /// of the solve). False when it still breaks down.
-    fn assemble_and_factor(&mut self) -> bool {
-        self.assemble();
+    /// of the solve). False when it still breaks down. (`active_only` as in
+    /// `assemble`.)
+    fn assemble_and_factor(&mut self, active_only: bool) -> bool {
+        self.assemble(active_only);
         if self.factor() {
             return true;
         }
@@ -793,7 +792,7 @@ impl StageIpm {
                 *w = w.min(cap);
             }
             cap *= 1e-2;
-            self.assemble();
+            self.assemble(active_only);
             if self.factor() {
                 return true;
             }
@@ -1236,10 +1235,7 @@ impl StageIpm {
             }
             // (Only the active rows have a weight: the normal matrix, the
             // sweeps' products are over them alone.)
-            self.assemble_act = true;
-            let factored = self.assemble_and_factor();
-            self.assemble_act = false;
-            if !factored {
+            if !self.assemble_and_factor(true) {
                 break;
             }
             for _ in 0..ACTIVE_SWEEPS {
@@ -1865,7 +1861,6 @@ impl QpSolver for StageIpm {
             tmp_m: vec![0.0; m],
             row_norm2: vec![0.0; m],
             act: Vec::with_capacity(m),
-            assemble_act: false,
             px: vec![0.0; n],
             atz: vec![0.0; n],
             ax: vec![0.0; m],
@@ -2026,7 +2021,7 @@ impl QpSolver for StageIpm {
             // w_eq (equality); s = b − Ax and z = −s shifted into the interior.
             self.w[..me].copy_from_slice(&self.w_eq);
             self.w[me..].fill(1.0);
-            if !self.assemble_and_factor() {
+            if !self.assemble_and_factor(false) {
                 return numerical_error(x, z);
             }
             for r in 0..m {
@@ -2167,7 +2162,7 @@ impl QpSolver for StageIpm {
                     *w = z / s;
                 }
             }
-            if !self.assemble_and_factor() {
+            if !self.assemble_and_factor(false) {
                 // The present iterate may still meet reduced tolerances.
                 // (×1e3, but never looser than 1e-6: with a loose
                 // tolerance, e.g. real-time iteration's 1e-6, only the
@@ -2338,7 +2333,7 @@ mod tests {
             for w in ipm.w.iter_mut() {
                 *w = 1.0 + rnd();
             }
-            ipm.assemble();
+            ipm.assemble(false);
             let h0 = ipm.h.clone();
             assert!(ipm.factor_left());
             let (left, left_inv) = (ipm.h.clone(), ipm.inv_diag.clone());

@@ -20,17 +20,23 @@ fn solve_with<S: QpSolver>(
     solve_tol(s, p, warm, None)
 }
 
-fn solve_tol<S: QpSolver>(
-    mut s: S,
-    p: &QpProblem,
-    warm: Option<(&[f64], &[f64])>,
-    tolerance: Option<f64>,
-) -> (QpInfo, Vec<f64>, Vec<f64>) {
+/// `s` set up for `p` with `tolerance` (default settings otherwise).
+fn set_up<S: QpSolver>(mut s: S, p: &QpProblem, tolerance: Option<f64>) -> S {
     let settings = QpSettings {
         tolerance,
         ..QpSettings::default()
     };
     s.setup(p, &settings).expect("setup");
+    s
+}
+
+fn solve_tol<S: QpSolver>(
+    s: S,
+    p: &QpProblem,
+    warm: Option<(&[f64], &[f64])>,
+    tolerance: Option<f64>,
+) -> (QpInfo, Vec<f64>, Vec<f64>) {
+    let mut s = set_up(s, p, tolerance);
     let (mut x, mut z) = (vec![0.0; p.n()], vec![0.0; p.m()]);
     let info = s.solve(p, warm, &mut x, &mut z).expect("solve");
     (info, x, z)
@@ -175,15 +181,7 @@ fn the_warm_active_set_is_solved_directly_and_checked() {
     let fc = objective(&p, &xc);
     let active = zc.iter().filter(|v| **v > 1e-6).count();
     assert!(active > 0, "the fixture has active rows");
-    let mut s = StageIpm::new();
-    s.setup(
-        &p,
-        &QpSettings {
-            tolerance: tol,
-            ..QpSettings::default()
-        },
-    )
-    .unwrap();
+    let mut s = set_up(StageIpm::new(), &p, tol);
     let zero = vec![0.0; p.n()];
     let (mut x, mut z) = (vec![0.0; p.n()], vec![0.0; p.m()]);
     let check = |what: &str, info: QpInfo, x: &[f64], z: &[f64]| {
@@ -238,15 +236,7 @@ fn a_warm_active_set_solve_is_refined_past_the_regularization() {
         &[(&[(0, 1.0)], 1.0), (&[(5, -1.0)], 0.0)],
     );
     let tol = Some(1e-10);
-    let mut s = StageIpm::new();
-    s.setup(
-        &p,
-        &QpSettings {
-            tolerance: tol,
-            ..QpSettings::default()
-        },
-    )
-    .unwrap();
+    let mut s = set_up(StageIpm::new(), &p, tol);
     let (mut x, mut z) = (vec![0.0; 6], vec![0.0; 2]);
     let info = s
         .solve(&p, Some((&[0.0; 6], &[2.0, 1e4])), &mut x, &mut z)
@@ -690,8 +680,7 @@ proptest! {
             }
         }
         // Warm from the solution of a perturbed problem solves too.
-        let mut s = StageIpm::new();
-        s.setup(&p, &QpSettings { tolerance: tol, ..QpSettings::default() }).unwrap();
+        let mut s = set_up(StageIpm::new(), &p, tol);
         let (mut x, mut z) = (vec![0.0; p.n()], vec![0.0; p.m()]);
         let iw = s.solve(&p, Some((&xs, &zs)), &mut x, &mut z).unwrap();
         prop_assert_eq!(iw.status, QpStatus::Solved);
