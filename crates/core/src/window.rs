@@ -315,6 +315,16 @@ impl<M: KinematicModel + ?Sized> Eval<'_, M> {
         self.tip_hessians.get(i * k..(i + 1) * k)
     }
 
+    /// Tip pose (world ← tip) of node `i` (0 … T): the evaluated one
+    /// ([`tip_poses`](Self::tip_poses)), else the model's.
+    #[inline]
+    pub fn tip_pose(&self, i: usize) -> Result<Pose, crate::model::ModelError> {
+        match self.tip_poses.get(i) {
+            Some(p) => Ok(*p),
+            None => self.model.tip_pose(self.node(i as isize)),
+        }
+    }
+
     /// Tip error `f_FK(q_i) − p(t_i)` of node `i` (0 … T) [m].
     #[inline]
     pub fn tip_error(&self, i: usize) -> Vector3<f64> {

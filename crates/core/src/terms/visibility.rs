@@ -93,10 +93,7 @@ impl Visibility {
         j: usize,
         offset: &Vector3<f64>,
     ) -> Option<(Vector3<f64>, Matrix3<f64>, Vector3<f64>)> {
-        let tip = match e.tip_poses.get(j) {
-            Some(p) => *p,
-            None => e.model.tip_pose(e.node(j as isize)).ok()?,
-        };
+        let tip = e.tip_pose(j).ok()?;
         self.residual_at(&tip, e.window.targets.get(j)? + offset)
     }
 
@@ -275,20 +272,13 @@ impl<M: KinematicModel + ?Sized> CostTerm<M> for Visibility {
                 ok = false;
                 break;
             };
-            let q = e.node(j as isize);
-            let tip = match e.tip_poses.get(j) {
-                Some(p) => *p,
-                None => match e.model.tip_pose(q) {
-                    Ok(p) => p,
-                    Err(_) => {
-                        ok = false;
-                        break;
-                    }
-                },
+            let Ok(tip) = e.tip_pose(j) else {
+                ok = false;
+                break;
             };
             let b = &mut acc[(j - 1) * n * n..j * n * n];
             if self
-                .node_exact(e.model, q, (tip, jac), target + off, b)
+                .node_exact(e.model, e.node(j as isize), (tip, jac), target + off, b)
                 .is_none()
             {
                 ok = false;
