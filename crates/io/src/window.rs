@@ -100,7 +100,9 @@ pub struct SolverOptions {
     /// `PlannerSettings::rti_qp_tolerance`, and the exact-Hessian SQP's
     /// global phase to `PlannerSettings::global_qp_tolerance`).
     pub qp_tolerance: Option<f64>,
-    /// QP Hessian: `exact` (default) or `gauss-newton`.
+    /// QP Hessian: `exact` (default) or `gauss-newton`; when set, also in
+    /// real-time-iteration mode (without it real-time iteration uses
+    /// `PlannerSettings::rti_hessian`, Gauss-Newton).
     pub hessian: Option<String>,
 }
 
@@ -172,9 +174,11 @@ impl SolverOptions {
         if let Some(v) = self.terminal_penalty {
             s.terminal_penalty = v;
         }
+        // An explicit Hessian holds in real-time-iteration mode too.
         match self.hessian.as_deref() {
-            None | Some("exact") => s.hessian = HessianMode::Exact,
-            Some("gauss-newton") => s.hessian = HessianMode::GaussNewton,
+            None => s.hessian = HessianMode::Exact,
+            Some("exact") => (s.hessian, s.rti_hessian) = (HessianMode::Exact, None),
+            Some("gauss-newton") => (s.hessian, s.rti_hessian) = (HessianMode::GaussNewton, None),
             Some(other) => {
                 return Err((
                     "solver.hessian".into(),
@@ -319,6 +323,29 @@ impl WindowFile {
 #[cfg(test)]
 mod tests {
     use super::SolverOptions;
+
+    #[test]
+    fn an_explicit_hessian_holds_in_rti_mode() {
+        use sinew_core::planner::HessianMode;
+        let mode = |rti_iterations, hessian: Option<&str>| {
+            SolverOptions {
+                rti_iterations,
+                hessian: hessian.map(String::from),
+                ..SolverOptions::default()
+            }
+            .settings()
+            .unwrap()
+            .hessian_mode()
+        };
+        // Defaults: exact when converging, Gauss-Newton in real time.
+        assert_eq!(mode(None, None), HessianMode::Exact);
+        assert_eq!(mode(Some(1), None), HessianMode::GaussNewton);
+        // What the user sets holds in both.
+        for rti in [None, Some(1)] {
+            assert_eq!(mode(rti, Some("exact")), HessianMode::Exact);
+            assert_eq!(mode(rti, Some("gauss-newton")), HessianMode::GaussNewton);
+        }
+    }
 
     #[test]
     fn an_explicit_qp_tolerance_holds_in_rti_mode() {

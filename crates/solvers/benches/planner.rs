@@ -110,7 +110,15 @@ fn bench(c: &mut Criterion) {
         for &t in &[20usize, 40] {
             for (mode, settings) in [
                 ("warm", PlannerSettings::default()),
+                // (Real-time iteration: Gauss-Newton by default, and with
+                // the exact Hessian beside it.)
                 ("rti", PlannerSettings::default().with_rti(1)),
+                (
+                    "rti-exact",
+                    PlannerSettings::default()
+                        .with_rti(1)
+                        .with_rti_hessian(None),
+                ),
                 (
                     "warm-gauss-newton",
                     PlannerSettings::default().with_hessian(HessianMode::GaussNewton),

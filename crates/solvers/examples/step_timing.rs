@@ -2,7 +2,7 @@
 //! own assembly, kinematics and step control). Run in release:
 //! `cargo run --release -p sinew-solvers --example step_timing [-- clarabel|osqp [T [rti]]]`.
 //! Env: `STEPS` (200), `VERBOSE`, `DIMS` (QP sizes), `QP_TOL`, `COLD` (every
-//! step from scratch), `WARMUP` (30), `CENTRE` (`x,y,z` of the circle [m]). Prints the mean step time and the
+//! step from scratch), `WARMUP` (30), `GN` (Gauss-Newton in every mode), `EXACT` (the exact Hessian in RTI mode too), `CENTRE` (`x,y,z` of the circle [m]). Prints the mean step time and the
 //! median and 99th percentile of the steps after the first `WARMUP` (the
 //! first step is cold, the next ones settle onto the circle).
 
@@ -89,6 +89,12 @@ fn main() {
     } else {
         PlannerSettings::default()
     };
+    if std::env::var_os("EXACT").is_some() {
+        settings.rti_hessian = None;
+    }
+    if std::env::var_os("GN").is_some() {
+        settings.hessian = sinew_core::planner::HessianMode::GaussNewton;
+    }
     if std::env::var_os("COLD").is_some() {
         settings = settings.with_warm_start(sinew_core::planner::WarmStart::Cold);
     }

@@ -64,7 +64,7 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
         for (k, v) in self.a_vals.iter().enumerate() {
             a[self.a_slot[k]] += v;
         }
-        if self.settings.hessian == HessianMode::Exact {
+        if self.settings.hessian_mode() == HessianMode::Exact {
             // A Gauss-Newton iteration unless `exact_blocks` follows.
             let (s, t) = (self.block_start, self.reg_start);
             self.hess[s..t].fill(0.0);

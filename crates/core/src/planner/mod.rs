@@ -255,7 +255,7 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
         // cap; linearized, it converges on all 24 to 4e-14 of IPOPT.
         let caps = solver.capabilities();
         let conic = caps.second_order_cones
-            && !(settings.hessian == HessianMode::Exact && caps.accurate_multipliers);
+            && !(settings.hessian_mode() == HessianMode::Exact && caps.accurate_multipliers);
         let accurate_multipliers = solver.capabilities().accurate_multipliers;
 
         let mut entries = Vec::new();
@@ -273,7 +273,7 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
         }
         // Node blocks of the exact Hessian (nodes 1 … T, upper triangles).
         let block_start = entries.len();
-        let exact = settings.hessian == HessianMode::Exact;
+        let exact = settings.hessian_mode() == HessianMode::Exact;
         if exact {
             for j in 1..=horizon as isize {
                 crate::terms::node_block(&layout, j, &mut entries);

@@ -53,6 +53,16 @@ pub struct PlannerSettings {
     /// Real-time-iteration mode: at most this many SQP iterations per step,
     /// used instead of `max_iter` when set (a fixed small number, e.g. 1–3).
     pub rti_iterations: Option<usize>,
+    /// The QP Hessian in real-time-iteration mode (replaces `hessian` when
+    /// `rti_iterations` is set; `None`: `hessian` applies, and WINDOW.json
+    /// sets `None` whenever it sets `solver.hessian`). Default
+    /// [`HessianMode::GaussNewton`], the classic real-time iteration: a
+    /// step that stops after one or a few QPs does not reach the region
+    /// where the exact Hessian's quadratic convergence pays, while
+    /// Gauss-Newton needs no second derivatives and no inertia test (it is
+    /// positive semidefinite by construction). Measured (`step_timing stage
+    /// 20 rti`, the bench's circle): about half the time per RTI step.
+    pub rti_hessian: Option<HessianMode>,
     /// Stationarity tolerance on `‖∇_{q,σ} L‖∞`, relative to
     /// `max(1, ‖∇J‖∞)` — the objective's own gradient (the slack's penalty
     /// ρ is not part of the scale).
@@ -110,6 +120,7 @@ impl Default for PlannerSettings {
             max_iter: 30,
             hessian: HessianMode::Exact,
             rti_iterations: None,
+            rti_hessian: Some(HessianMode::GaussNewton),
             tol_stationarity: 1e-8,
             tol_feasibility: 1e-9,
             tol_complementarity: 1e-8,
@@ -214,6 +225,21 @@ impl PlannerSettings {
     /// (`None`: `qp.tolerance` there too).
     pub fn with_global_qp_tolerance(mut self, tolerance: Option<f64>) -> Self {
         self.global_qp_tolerance = tolerance;
+        self
+    }
+
+    /// The QP Hessian the SQP uses: `rti_hessian` in real-time-iteration
+    /// mode when set, `hessian` otherwise.
+    pub fn hessian_mode(&self) -> HessianMode {
+        match (self.rti_iterations, self.rti_hessian) {
+            (Some(_), Some(h)) => h,
+            _ => self.hessian,
+        }
+    }
+
+    /// The Hessian of real-time-iteration mode (`None`: `hessian`).
+    pub fn with_rti_hessian(mut self, h: Option<HessianMode>) -> Self {
+        self.rti_hessian = h;
         self
     }
 

@@ -147,7 +147,7 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
             // the fifth iteration on in any case, as Gauss-Newton stalls
             // where residuals stay large. Once exact, it stays exact.
             if !exact_phase
-                && self.settings.hessian == HessianMode::Exact
+                && self.settings.hessian_mode() == HessianMode::Exact
                 && self.accurate_multipliers
                 && have_z
             {
@@ -214,7 +214,7 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
             // The global phase's looser QP tolerance (see
             // `PlannerSettings::global_qp_tolerance`).
             if let (HessianMode::Exact, Some(global), Some(base)) = (
-                self.settings.hessian,
+                self.settings.hessian_mode(),
                 self.settings.global_qp_tolerance,
                 self.settings.qp_settings().tolerance,
             ) {
