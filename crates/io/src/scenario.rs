@@ -4,6 +4,7 @@
 use crate::locate::{ConfigError, Locator};
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use serde::Deserialize;
+use sinew_core::planner::HessianMode;
 use toml::Spanned;
 
 /// Camera noise: configurable, seeded, deterministic.
@@ -198,6 +199,10 @@ pub struct SimulationConfig {
     pub solver: String,
     /// SQP iterations per step (real-time iteration); `None`: to convergence.
     pub rti_iterations: Option<usize>,
+    /// The QP Hessian (`hessian = "exact" | "gauss-newton"`), in both modes;
+    /// `None`: the planner's defaults, exact when converging and
+    /// Gauss-Newton in real-time iteration (`PlannerSettings::rti_hessian`).
+    pub hessian: Option<HessianMode>,
     /// Planning deadline per step [s] (a miss is counted; the plan is still used).
     pub deadline: f64,
     /// Actuator first-order time constant [s].
@@ -226,6 +231,7 @@ impl Default for SimulationConfig {
             horizon: 20,
             solver: "stage".into(),
             rti_iterations: None,
+            hessian: None,
             deadline: 1.0 / 30.0,
             actuator_lag: 0.03,
             model_mismatch: 0.0,
@@ -253,6 +259,7 @@ pub(crate) struct RawSimulation {
     horizon: Option<i64>,
     solver: Option<String>,
     rti_iterations: Option<i64>,
+    hessian: Option<String>,
     deadline_ms: Option<f64>,
     actuator_lag: Option<f64>,
     model_mismatch: Option<f64>,
@@ -376,6 +383,19 @@ pub(crate) fn simulation(
                 ))
             }
         };
+    }
+    if let Some(h) = &r.hessian {
+        s.hessian = Some(match h.as_str() {
+            "exact" => HessianMode::Exact,
+            "gauss-newton" => HessianMode::GaussNewton,
+            other => {
+                return Err(loc.invalid(
+                    span.clone(),
+                    "simulation.hessian",
+                    format!("must be \"exact\" or \"gauss-newton\", got {other:?}"),
+                ))
+            }
+        });
     }
     s.deadline = get(
         r.deadline_ms,

@@ -165,6 +165,10 @@ pub fn simulation_planner_for(
     })?;
     let mut settings = PlannerSettings::default().with_warm_start(WarmStart::Shift);
     settings.rti_iterations = sim.rti_iterations;
+    if let Some(h) = sim.hessian {
+        // (What the user sets holds in real-time iteration too.)
+        settings = settings.with_hessian(h).with_rti_hessian(None);
+    }
     configured_planner(&cfg.robot, backend, sim, settings, camera)
 }
 
