@@ -196,7 +196,9 @@ typedef struct SinewPlannerOptions {
    */
   uint32_t max_iter;
   /*
-   Real-time-iteration mode: SQP iterations per step; 0: off (to convergence).
+   Real-time-iteration mode: SQP iterations per step; 0: off (to
+   convergence). Real-time iterations take Gauss-Newton steps (the
+   converged mode the exact Hessian).
    */
   uint32_t rti_iterations;
   /*

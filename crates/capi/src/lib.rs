@@ -106,7 +106,9 @@ pub struct SinewPlannerOptions {
     pub backend: *const c_char,
     /// SQP iteration cap (default 30).
     pub max_iter: u32,
-    /// Real-time-iteration mode: SQP iterations per step; 0: off (to convergence).
+    /// Real-time-iteration mode: SQP iterations per step; 0: off (to
+    /// convergence). Real-time iterations take Gauss-Newton steps (the
+    /// converged mode the exact Hessian).
     pub rti_iterations: u32,
     /// Wall-clock budget of a step [ms]; 0: none.
     pub time_budget_ms: f64,
