@@ -3,7 +3,9 @@
 //! paper robot and prints each step's status, SQP iterations and
 //! stationarity history: a way to study closed-loop convergence offline.
 //! `cargo run --release -p sinew-solvers --example replay_windows -- FILE [backend] [accel]`
-//! (env `VERBOSE`: every step; `COLD`: every window from scratch).
+//! (env `VERBOSE`: every step; `COLD`: every window from scratch; `RTI=n`:
+//! real-time iteration with n SQP iterations per step; `EXACT`: with the
+//! exact Hessian).
 
 use sinew_core::planner::{Planner, PlannerSettings};
 use sinew_core::window::Weights;
@@ -31,10 +33,20 @@ fn main() {
                 TendonPccRobot::paper(),
                 solver.take().unwrap(),
                 w.targets.len() - 1,
-                if std::env::var_os("COLD").is_some() {
-                    PlannerSettings::default().with_warm_start(sinew_core::planner::WarmStart::Cold)
-                } else {
-                    PlannerSettings::default()
+                {
+                    let mut s = if std::env::var_os("COLD").is_some() {
+                        PlannerSettings::default()
+                            .with_warm_start(sinew_core::planner::WarmStart::Cold)
+                    } else {
+                        PlannerSettings::default()
+                    };
+                    if let Some(n) = std::env::var("RTI").ok().and_then(|v| v.parse().ok()) {
+                        s = s.with_rti(n);
+                    }
+                    if std::env::var_os("EXACT").is_some() {
+                        s = s.with_rti_hessian(None);
+                    }
+                    s
                 },
                 &weights,
             )
@@ -48,9 +60,11 @@ fn main() {
         limits += limit as usize;
         if verbose || limit {
             println!(
-                "{k} {:?} it {} J {:.9e} hist {:?}",
+                "{k} {:?} it {} qp {} µs {:.0} J {:.9e} hist {:?}",
                 r.status,
                 r.iterations,
+                r.qp_iterations,
+                r.solve_time.as_secs_f64() * 1e6,
                 r.objective,
                 r.stationarity_history
                     .iter()

@@ -135,6 +135,13 @@ const EQ: u8 = 1;
 /// and the closed loop unchanged; 0.5 and 1 also made the replayed
 /// closed-loop QPs 15–30 % longer.)
 const WARM_MAX_RESIDUAL: f64 = 0.2;
+/// Interior-point iterations after which a warm-started solve that has not
+/// converged starts again from the cold point: a warm point on the wrong
+/// side of the central path can take longer than no warm start at all
+/// (a closed-loop RTI window of `paper.toml`'s vertical-plane: 69
+/// iterations warm, 12 cold, so it ended at the 50-iteration cap far from
+/// feasible). A cold solve of the planner's QPs takes 4–21 iterations.
+const WARM_GIVE_UP: u32 = 25;
 /// Reduced tolerances (a multiple of the tolerance) for
 /// [`QpStatus::AlmostSolved`] when the factorization breaks down late.
 const REDUCED: f64 = 1e3;
@@ -1384,6 +1391,53 @@ impl StageIpm {
         true
     }
 
+    /// The cold starting point: x from (P + AᵀWA + δI) x = −q + AᵀWb,
+    /// W = 1 (inequality) or w_eq (equality); s = b − Ax and z = −s shifted
+    /// into the interior. `false`: the factorization failed.
+    fn cold_start(&mut self, p: &QpProblem) -> bool {
+        let (m, me) = (self.m, self.me);
+        self.w[..me].copy_from_slice(&self.w_eq);
+        self.w[me..].fill(1.0);
+        if !self.assemble_and_factor(false) {
+            return false;
+        }
+        for r in 0..m {
+            self.tmp_m[r] = self.w[r] * self.b[r];
+        }
+        self.solve_x(&p.q);
+        let (mut smin, mut smax) = (f64::INFINITY, f64::NEG_INFINITY);
+        for r in me..m {
+            let v = self.b[r] - self.ax[r];
+            self.s[r] = v;
+            smin = smin.min(v);
+            smax = smax.max(v);
+        }
+        let shift_s = if smin < 0.0 {
+            1.0 - smin
+        } else if smin < 1e-8 {
+            1.0
+        } else {
+            0.0
+        };
+        let shift_z = if smax > 0.0 { 1.0 + smax } else { 1.0 };
+
+        self.s[..me].fill(0.0);
+        self.z[..me].fill(0.0);
+        // z = A x − b (= −s) shifted: with the unit weights of the
+        // least-squares start, the multipliers that make its dual
+        // residual vanish (before the shift). (Scaled by
+        // ‖q‖∞/‖b‖∞ until 2026-12-20: the terminal slack's ρ = 1e4 in
+        // q made every z ~1e4 and μ₀ ~2e4, 11 orders of magnitude above
+        // the end; the planner's cold QPs took 12–21 iterations, 20 %
+        // more in all.)
+        for r in me..m {
+            let sh = self.s[r];
+            self.s[r] = sh + shift_s;
+            self.z[r] = (-sh + shift_z).max(1e-8);
+        }
+        true
+    }
+
     /// `x` from the factored normal matrix: `H x = −q + Aᵀ t` with `t` in
     /// `tmp_m`; then `ax = A x`.
     fn solve_x(&mut self, q: &[f64]) {
@@ -2016,50 +2070,9 @@ impl QpSolver for StageIpm {
                 }
             }
         }
-        if cold {
-            // x from (P + AᵀWA + δI) x = −q + AᵀWb, W = 1 (inequality) or
-            // w_eq (equality); s = b − Ax and z = −s shifted into the interior.
-            self.w[..me].copy_from_slice(&self.w_eq);
-            self.w[me..].fill(1.0);
-            if !self.assemble_and_factor(false) {
-                return numerical_error(x, z);
-            }
-            for r in 0..m {
-                self.tmp_m[r] = self.w[r] * self.b[r];
-            }
-            self.solve_x(&p.q);
-            let (mut smin, mut smax) = (f64::INFINITY, f64::NEG_INFINITY);
-            for r in me..m {
-                let v = self.b[r] - self.ax[r];
-                self.s[r] = v;
-                smin = smin.min(v);
-                smax = smax.max(v);
-            }
-            let shift_s = if smin < 0.0 {
-                1.0 - smin
-            } else if smin < 1e-8 {
-                1.0
-            } else {
-                0.0
-            };
-            let shift_z = if smax > 0.0 { 1.0 + smax } else { 1.0 };
-
-            self.s[..me].fill(0.0);
-            self.z[..me].fill(0.0);
-            // z = A x − b (= −s) shifted: with the unit weights of the
-            // least-squares start, the multipliers that make its dual
-            // residual vanish (before the shift). (Scaled by
-            // ‖q‖∞/‖b‖∞ until 2026-12-20: the terminal slack's ρ = 1e4 in
-            // q made every z ~1e4 and μ₀ ~2e4, 11 orders of magnitude above
-            // the end; the planner's cold QPs took 12–21 iterations, 20 %
-            // more in all.)
-            for r in me..m {
-                let sh = self.s[r];
-                self.s[r] = sh + shift_s;
-                self.z[r] = (-sh + shift_z).max(1e-8);
-            }
+        if cold && !self.cold_start(p) {
+            return numerical_error(x, z);
         }
-
         let mut status = QpStatus::MaxIterations;
         let mut it = 0;
         let mut have_step = false;
@@ -2130,6 +2143,17 @@ impl QpSolver for StageIpm {
                     status = QpStatus::DualInfeasible;
                     break;
                 }
+            }
+            if !cold && it == WARM_GIVE_UP && it < self.max_iter {
+                // A warm start this slow is worse than none: start again
+                // from the cold point (the iterations count on).
+                if !self.cold_start(p) {
+                    status = QpStatus::NumericalError;
+                    break;
+                }
+                cold = true;
+                have_step = false;
+                continue;
             }
             if it >= self.max_iter {
                 break;

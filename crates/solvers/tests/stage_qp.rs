@@ -699,3 +699,36 @@ proptest! {
         }
     }
 }
+
+/// A warm start off the central path is given up for the cold start
+/// (`WARM_GIVE_UP`): this recorded closed-loop QP (real-time iteration,
+/// `paper.toml` vertical-plane) took 69 interior-point iterations from its
+/// warm start, so it ended at the default 50-iteration cap with a rate row
+/// still violated by 0.42, and takes 12 cold.
+#[test]
+fn a_warm_start_that_stalls_is_given_up_for_the_cold_start() {
+    let f = fixtures::load("rti_vertical_plane_warm_off_path");
+    let p = &f.problem;
+    let (wx, wz) = f.warm.as_ref().expect("warm start");
+    let mut s = StageIpm::new();
+    s.setup(p, &QpSettings::default()).unwrap();
+    let (mut x, mut z) = (vec![0.0; p.n()], vec![0.0; p.m()]);
+    let cold = s.solve(p, None, &mut x, &mut z).unwrap();
+    assert_eq!(cold.status, QpStatus::Solved);
+    let x_cold = x.clone();
+    let warm = s.solve(p, Some((wx, wz)), &mut x, &mut z).unwrap();
+    assert_eq!(warm.status, QpStatus::Solved, "{warm:?} (cold: {cold:?})");
+    assert!(
+        warm.iterations <= 25 + cold.iterations + 2,
+        "{warm:?} {cold:?}"
+    );
+    let scale = x_cold.iter().fold(1.0_f64, |m, v| m.max(v.abs()));
+    let diff = x
+        .iter()
+        .zip(&x_cold)
+        .fold(0.0_f64, |m, (a, b)| m.max((a - b).abs()));
+    assert!(
+        diff <= 1e-6 * scale,
+        "warm and cold solutions differ by {diff:.2e}"
+    );
+}
