@@ -141,7 +141,11 @@ const WARM_MAX_RESIDUAL: f64 = 0.2;
 /// (a closed-loop RTI window of `paper.toml`'s vertical-plane: 69
 /// iterations warm, 12 cold, so it ended at the 50-iteration cap far from
 /// feasible). A cold solve of the planner's QPs takes 4–21 iterations.
-const WARM_GIVE_UP: u32 = 25;
+/// Replayed closed-loop windows (circle-yz seeds 1 and 3, circle-xy seed
+/// 17, T_w = 30 circle-yz and vertical-plane), QP iterations without the
+/// restart / with it after 25 / after 15: 16 543 / 16 663 / 16 068 in all,
+/// QPs ending at the cap 17 / 3 / 1, the SQP iterations within ±7 of 6 359.
+const WARM_GIVE_UP: u32 = 15;
 /// Reduced tolerances (a multiple of the tolerance) for
 /// [`QpStatus::AlmostSolved`] when the factorization breaks down late.
 const REDUCED: f64 = 1e3;
@@ -2146,7 +2150,10 @@ impl QpSolver for StageIpm {
             }
             if !cold && it == WARM_GIVE_UP && it < self.max_iter {
                 // A warm start this slow is worse than none: start again
-                // from the cold point (the iterations count on).
+                // from the cold point (the iterations count on), with the
+                // regularization as at the start of the solve (a breakdown
+                // on the warm path may have raised it).
+                self.delta = 1e-12 * (1.0 + pnorm);
                 if !self.cold_start(p) {
                     status = QpStatus::NumericalError;
                     break;

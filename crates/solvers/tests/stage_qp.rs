@@ -705,9 +705,22 @@ proptest! {
 /// `paper.toml` vertical-plane) took 69 interior-point iterations from its
 /// warm start, so it ended at the default 50-iteration cap with a rate row
 /// still violated by 0.42, and takes 12 cold.
+///
+/// And one whose warm path broke down and raised the regularization, with
+/// which it never converged (`t30_warm_raised_regularization`): the cold
+/// restart starts with the solve's initial regularization.
 #[test]
 fn a_warm_start_that_stalls_is_given_up_for_the_cold_start() {
-    let f = fixtures::load("rti_vertical_plane_warm_off_path");
+    for name in [
+        "rti_vertical_plane_warm_off_path",
+        "t30_warm_raised_regularization",
+    ] {
+        warm_start_given_up(name);
+    }
+}
+
+fn warm_start_given_up(name: &str) {
+    let f = fixtures::load(name);
     let p = &f.problem;
     let (wx, wz) = f.warm.as_ref().expect("warm start");
     let mut s = StageIpm::new();
@@ -717,7 +730,11 @@ fn a_warm_start_that_stalls_is_given_up_for_the_cold_start() {
     assert_eq!(cold.status, QpStatus::Solved);
     let x_cold = x.clone();
     let warm = s.solve(p, Some((wx, wz)), &mut x, &mut z).unwrap();
-    assert_eq!(warm.status, QpStatus::Solved, "{warm:?} (cold: {cold:?})");
+    assert_eq!(
+        warm.status,
+        QpStatus::Solved,
+        "{name}: {warm:?} (cold: {cold:?})"
+    );
     assert!(
         warm.iterations <= 25 + cold.iterations + 2,
         "{warm:?} {cold:?}"
@@ -729,6 +746,6 @@ fn a_warm_start_that_stalls_is_given_up_for_the_cold_start() {
         .fold(0.0_f64, |m, (a, b)| m.max((a - b).abs()));
     assert!(
         diff <= 1e-6 * scale,
-        "warm and cold solutions differ by {diff:.2e}"
+        "{name}: warm and cold solutions differ by {diff:.2e} ({warm:?}, {cold:?})"
     );
 }
