@@ -60,8 +60,9 @@ pub struct PlannerSettings {
     /// step that stops after one or a few QPs does not reach the region
     /// where the exact Hessian's quadratic convergence pays, while
     /// Gauss-Newton needs no second derivatives and no inertia test (it is
-    /// positive semidefinite by construction). Measured (`step_timing stage
-    /// 20 rti`, the bench's circle): about half the time per RTI step.
+    /// positive semidefinite by construction). Measured on the bench's
+    /// circle (stage backend, T_w = 20): 25 % fewer instructions per RTI
+    /// step (callgrind) and 91 against 143 µs (criterion, one run).
     pub rti_hessian: Option<HessianMode>,
     /// Stationarity tolerance on `‖∇_{q,σ} L‖∞`, relative to
     /// `max(1, ‖∇J‖∞)` — the objective's own gradient (the slack's penalty
