@@ -81,11 +81,13 @@
 //!   Step `0.99·α_max` for primal and dual together.
 //! * **Start**: cold — `x` from `(P + AᵀWA + δI)x = −q + AᵀWb` (`W = 1` on
 //!   inequality rows), `s = b − Ax` and `z = −s` shifted into the interior
-//!   (CVXOPT's rule, scaled by `‖q‖/‖b‖`). Warm — `x` and `z` given,
-//!   `s = b − Ax`; used only when the warm point's relative primal
-//!   infeasibility and dual residual are both ≤ 0.05 (otherwise the solve
-//!   starts cold: a point far from the path costs more iterations than the
-//!   cold start). Then each pair is raised to `s·z ≥ μ₀` with
+//!   (CVXOPT's rule). Warm — `x` and `z` given, `s = b − Ax`; used only
+//!   when the warm point's relative primal infeasibility and dual residual
+//!   are both ≤ 0.2 (`WARM_MAX_RESIDUAL`; otherwise the solve starts cold:
+//!   a point far from the path costs more iterations than the cold start),
+//!   and given up for the cold start, with δ reset, after `WARM_GIVE_UP` =
+//!   15 iterations without convergence (the iterations count on). Then each
+//!   pair is raised to `s·z ≥ μ₀` with
 //!   `μ₀ = max(θ_s·θ_z, Σ|s₀|·z_w / m)`, `θ_s = 1e-6·(1 + ‖b‖∞)`,
 //!   `θ_z = 1e-6·(1 + ‖q‖∞)/(1 + ‖b‖∞)`, by raising the relatively smaller
 //!   of the two: active rows keep their multiplier and get a small slack,
