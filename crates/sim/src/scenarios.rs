@@ -165,10 +165,6 @@ pub fn simulation_planner_for(
     })?;
     let mut settings = PlannerSettings::default().with_warm_start(WarmStart::Shift);
     settings.rti_iterations = sim.rti_iterations;
-    if let Some(h) = sim.hessian {
-        // (What the user sets holds in real-time iteration too.)
-        settings = settings.with_hessian(h).with_rti_hessian(None);
-    }
     configured_planner(&cfg.robot, backend, sim, settings, camera)
 }
 
@@ -176,14 +172,20 @@ pub fn simulation_planner_for(
 /// `settings`: the paper's terms with its weights and horizon, plus, for a
 /// tip-mounted `camera` and `weights.visibility` > 0, the [`Visibility`]
 /// cost and the handle of its offset palm − target
-/// ([`LoopSettings::look`]). Shared by `simulate`, replay and `sinew run`.
+/// ([`LoopSettings::look`]). `[simulation] hessian`, when set, replaces
+/// `settings`' Hessian in both modes. Shared by `simulate`, replay and
+/// `sinew run`.
 pub fn configured_planner(
     robot: &Robot,
     backend: Box<dyn QpSolver>,
     sim: &SimulationConfig,
-    settings: PlannerSettings,
+    mut settings: PlannerSettings,
     camera: Option<&CameraConfig>,
 ) -> Result<(SimPlanner, Option<LookOffset>), SimError> {
+    if let Some(h) = sim.hessian {
+        // (What the user sets holds in real-time iteration too.)
+        settings = settings.with_hessian(h).with_rti_hessian(None);
+    }
     let terms = sinew_core::terms::paper(robot, &weights(robot.dof(), sim))
         .map_err(sinew_core::planner::PlannerError::from)?;
     let mut builder = Planner::builder(robot.clone(), backend)
