@@ -385,17 +385,10 @@ pub(crate) fn simulation(
         };
     }
     if let Some(h) = &r.hessian {
-        s.hessian = Some(match h.as_str() {
-            "exact" => HessianMode::Exact,
-            "gauss-newton" => HessianMode::GaussNewton,
-            other => {
-                return Err(loc.invalid(
-                    span.clone(),
-                    "simulation.hessian",
-                    format!("must be \"exact\" or \"gauss-newton\", got {other:?}"),
-                ))
-            }
-        });
+        s.hessian = Some(
+            crate::window::hessian_mode(h)
+                .map_err(|reason| loc.invalid(span.clone(), "simulation.hessian", reason))?,
+        );
     }
     s.deadline = get(
         r.deadline_ms,

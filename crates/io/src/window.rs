@@ -175,16 +175,10 @@ impl SolverOptions {
             s.terminal_penalty = v;
         }
         // An explicit Hessian holds in real-time-iteration mode too.
-        match self.hessian.as_deref() {
+        match self.hessian.as_deref().map(hessian_mode) {
             None => s.hessian = HessianMode::Exact,
-            Some("exact") => (s.hessian, s.rti_hessian) = (HessianMode::Exact, None),
-            Some("gauss-newton") => (s.hessian, s.rti_hessian) = (HessianMode::GaussNewton, None),
-            Some(other) => {
-                return Err((
-                    "solver.hessian".into(),
-                    format!("must be \"exact\" or \"gauss-newton\", got {other:?}"),
-                ))
-            }
+            Some(Ok(h)) => (s.hessian, s.rti_hessian) = (h, None),
+            Some(Err(reason)) => return Err(("solver.hessian".into(), reason)),
         }
         if self.qp_max_iter.is_some() {
             s.qp.max_iter = self.qp_max_iter;
@@ -317,6 +311,18 @@ impl WindowFile {
             source,
         })?;
         WindowFile::from_str(&text, path, dof)
+    }
+}
+
+/// A QP Hessian by its name in WINDOW.json and TOML (`exact`,
+/// `gauss-newton`), or the reason it is not one.
+pub(crate) fn hessian_mode(name: &str) -> Result<HessianMode, String> {
+    match name {
+        "exact" => Ok(HessianMode::Exact),
+        "gauss-newton" => Ok(HessianMode::GaussNewton),
+        other => Err(format!(
+            "must be \"exact\" or \"gauss-newton\", got {other:?}"
+        )),
     }
 }
 
