@@ -381,14 +381,7 @@ impl QpSolver for BandedIpm {
             smax = smax.max(v);
         }
         self.tmp_m = ax;
-        let shift_s = if smin < 0.0 {
-            1.0 - smin
-        } else if smin < 1e-8 {
-            1.0
-        } else {
-            0.0
-        };
-        let shift_z = if smax > 0.0 { 1.0 + smax } else { 1.0 };
+        let (shift_s, shift_z) = crate::interior_shifts(smin, smax);
         let zscale = (1.0 + qnorm) / (1.0 + bnorm);
         match warm.filter(|(wx, wz)| wx.len() == n && wz.len() == m) {
             Some((_, wz)) => {

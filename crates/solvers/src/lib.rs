@@ -25,6 +25,22 @@ pub use crate::clarabel::ClarabelQp;
 pub use crate::osqp::OsqpQp;
 pub use crate::stage::StageIpm;
 
+/// The shifts that move a cold start's slacks and multipliers into the
+/// interior (CVXOPT's rule), from the smallest and largest of the slacks
+/// `s = b − Ax`: `(shift_s, shift_z)` with `s + shift_s > 0` and
+/// `−s + shift_z > 0` on every inequality row. Shared by the interior points.
+pub(crate) fn interior_shifts(smin: f64, smax: f64) -> (f64, f64) {
+    let shift_s = if smin < 0.0 {
+        1.0 - smin
+    } else if smin < 1e-8 {
+        1.0
+    } else {
+        0.0
+    };
+    let shift_z = if smax > 0.0 { 1.0 + smax } else { 1.0 };
+    (shift_s, shift_z)
+}
+
 /// The backends compiled into this build, by name.
 pub fn available() -> &'static [&'static str] {
     if cfg!(feature = "osqp") {

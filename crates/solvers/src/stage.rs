@@ -1418,14 +1418,7 @@ impl StageIpm {
             smin = smin.min(v);
             smax = smax.max(v);
         }
-        let shift_s = if smin < 0.0 {
-            1.0 - smin
-        } else if smin < 1e-8 {
-            1.0
-        } else {
-            0.0
-        };
-        let shift_z = if smax > 0.0 { 1.0 + smax } else { 1.0 };
+        let (shift_s, shift_z) = crate::interior_shifts(smin, smax);
 
         self.s[..me].fill(0.0);
         self.z[..me].fill(0.0);
