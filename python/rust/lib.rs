@@ -261,8 +261,11 @@ struct PlanReport {
     max_violation: Py<PyDict>,
     /// Largest violation of every constraint term by its name.
     violations: Py<PyDict>,
-    /// `{"stationarity", "feasibility", "complementarity"}` KKT residuals.
-    kkt: Py<PyDict>,
+    /// `{"stationarity", "feasibility", "complementarity"}` KKT residuals;
+    /// `None` where they were not evaluated at the plan (the last pass of a
+    /// real-time iteration, a plan kept from an earlier iterate, a failure
+    /// before any multipliers).
+    kkt: Option<Py<PyDict>>,
     /// Wall-clock time of the step [µs].
     solve_time_us: f64,
     /// The returned plan is the last feasible one, not the last iterate.
@@ -296,10 +299,16 @@ fn report_of(py: Python<'_>, p: &PlannerHandle) -> PyResult<PlanReport> {
     for v in &r.violations {
         viol.set_item(&v.name, v.max)?;
     }
-    let kkt = PyDict::new(py);
-    kkt.set_item("stationarity", r.kkt.stationarity)?;
-    kkt.set_item("feasibility", r.kkt.feasibility)?;
-    kkt.set_item("complementarity", r.kkt.complementarity)?;
+    let kkt = match r.kkt {
+        Some(k) => {
+            let d = PyDict::new(py);
+            d.set_item("stationarity", k.stationarity)?;
+            d.set_item("feasibility", k.feasibility)?;
+            d.set_item("complementarity", k.complementarity)?;
+            Some(d.unbind())
+        }
+        None => None,
+    };
     Ok(PlanReport {
         status: sinew_c::codes::plan_status_name(status_code(&r.status))
             .to_str()
@@ -312,7 +321,7 @@ fn report_of(py: Python<'_>, p: &PlannerHandle) -> PyResult<PlanReport> {
         terminal_slack: r.terminal_slack,
         max_violation: mv.unbind(),
         violations: viol.unbind(),
-        kkt: kkt.unbind(),
+        kkt,
         solve_time_us: r.solve_time.as_secs_f64() * 1e6,
         kept_previous: r.kept_previous,
         solver: p.solver_name(),

@@ -89,7 +89,7 @@ class PlanReport:
     terminal_slack: float
     max_violation: dict[str, float]
     violations: dict[str, float]
-    kkt: dict[str, float]
+    kkt: dict[str, float] | None
     solve_time_us: float
     kept_previous: bool
     solver: str

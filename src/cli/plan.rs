@@ -83,7 +83,7 @@ pub fn run(config: &Path, window: &Path, solver: Option<&str>, as_json: bool) ->
                 .map(|v| (v.name.clone(), json!(v.max)))
                 .collect::<serde_json::Map<_, _>>(),
             "failure": failure(&report.status),
-            "kkt": {"stationarity": report.kkt.stationarity, "feasibility": report.kkt.feasibility, "complementarity": report.kkt.complementarity},
+            "kkt": report.kkt.map(|k| json!({"stationarity": k.stationarity, "feasibility": k.feasibility, "complementarity": k.complementarity})),
         });
         outln!(
             "{}",

@@ -360,15 +360,17 @@ typedef struct SinewPlanReport {
    */
   double max_violation_terminal;
   /*
-   KKT stationarity residual.
+   KKT stationarity residual; NaN where it was not evaluated at the
+   plan (the last pass of a real-time iteration, a plan kept from an
+   earlier iterate, a failure before any multipliers).
    */
   double kkt_stationarity;
   /*
-   KKT feasibility residual.
+   KKT feasibility residual (NaN: not evaluated).
    */
   double kkt_feasibility;
   /*
-   KKT complementarity residual.
+   KKT complementarity residual (NaN: not evaluated).
    */
   double kkt_complementarity;
   /*

@@ -161,11 +161,13 @@ pub struct SinewPlanReport {
     pub max_violation_rate: f64,
     /// Terminal distance beyond `ε + σ` [m].
     pub max_violation_terminal: f64,
-    /// KKT stationarity residual.
+    /// KKT stationarity residual; NaN where it was not evaluated at the
+    /// plan (the last pass of a real-time iteration, a plan kept from an
+    /// earlier iterate, a failure before any multipliers).
     pub kkt_stationarity: f64,
-    /// KKT feasibility residual.
+    /// KKT feasibility residual (NaN: not evaluated).
     pub kkt_feasibility: f64,
-    /// KKT complementarity residual.
+    /// KKT complementarity residual (NaN: not evaluated).
     pub kkt_complementarity: f64,
     /// Wall-clock time of the step [µs].
     pub solve_time_us: f64,
@@ -743,9 +745,9 @@ fn fill_report(p: &PlannerHandle, o: &mut SinewPlanReport) {
         max_violation_travel: r.max_violation.travel,
         max_violation_rate: r.max_violation.rate,
         max_violation_terminal: r.max_violation.terminal,
-        kkt_stationarity: r.kkt.stationarity,
-        kkt_feasibility: r.kkt.feasibility,
-        kkt_complementarity: r.kkt.complementarity,
+        kkt_stationarity: r.kkt.map_or(f64::NAN, |k| k.stationarity),
+        kkt_feasibility: r.kkt.map_or(f64::NAN, |k| k.feasibility),
+        kkt_complementarity: r.kkt.map_or(f64::NAN, |k| k.complementarity),
         solve_time_us: r.solve_time.as_secs_f64() * 1e6,
         failure_node: match r.status {
             sinew_core::planner::PlanStatus::ModelFailure { node, .. } => node as i32,

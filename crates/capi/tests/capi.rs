@@ -283,7 +283,10 @@ fn plan_equals_the_rust_planner_on_window_json() {
         expected.status.as_str()
     );
     assert_eq!(report.objective_align, expected.term("align").unwrap());
-    assert_eq!(report.kkt_stationarity, expected.kkt.stationarity);
+    assert_eq!(
+        report.kkt_stationarity,
+        expected.kkt.expect("evaluated").stationarity
+    );
     assert_eq!(report.terminal_error, expected.terminal_error);
     assert!(report.solve_time_us > 0.0);
     assert_eq!(report.failure_node, -1);

@@ -145,12 +145,13 @@ pub struct ReportRecord {
     pub terminal_error: f64,
     /// Terminal slack [m].
     pub terminal_slack: f64,
-    /// KKT stationarity residual.
-    pub stationarity: f64,
-    /// KKT feasibility residual.
-    pub feasibility: f64,
-    /// KKT complementarity residual.
-    pub complementarity: f64,
+    /// KKT stationarity residual (`null`: not evaluated at the plan, see
+    /// `PlanReport::kkt`).
+    pub stationarity: Option<f64>,
+    /// KKT feasibility residual (`null`: not evaluated).
+    pub feasibility: Option<f64>,
+    /// KKT complementarity residual (`null`: not evaluated).
+    pub complementarity: Option<f64>,
     /// Wall-clock planning time [s].
     pub solve_time: f64,
     /// Whether the previous plan was kept.

@@ -139,14 +139,21 @@ fn main() {
         }
         sqp += rep.iterations;
         if std::env::var_os("VERBOSE").is_some() {
+            let kkt = rep.kkt.unwrap_or(sinew_core::planner::Kkt {
+                stationarity: f64::NAN,
+                feasibility: f64::NAN,
+                complementarity: f64::NAN,
+                scale: f64::NAN,
+                gap_scale: f64::NAN,
+            });
             eprintln!(
                 "{k} {:?} it {} kkt {:.2e} {:.2e} {:.2e} scale {:.1e} obj {:.4e} slack {:.2e}",
                 rep.status,
                 rep.iterations,
-                rep.kkt.stationarity,
-                rep.kkt.feasibility,
-                rep.kkt.complementarity,
-                rep.kkt.scale,
+                kkt.stationarity,
+                kkt.feasibility,
+                kkt.complementarity,
+                kkt.scale,
                 rep.objective,
                 rep.terminal_slack
             );

@@ -127,7 +127,7 @@ fn a_user_constraint_is_enforced_and_reported_by_name() {
         matches!(
             r.status.as_str(),
             "converged" | "terminal-relaxed" | "iteration-limit"
-        ) && r.kkt.stationarity <= 1e-4 * r.kkt.scale,
+        ) && r.kkt.is_some_and(|k| k.stationarity <= 1e-4 * k.scale),
         "{:?} after {} iterations, {:?}",
         r.status,
         r.iterations,

@@ -132,7 +132,8 @@ fn returned_plans_satisfy_kkt() {
             }
             row += d;
         }
-        assert!(rep.kkt.stationarity <= p.settings().tol_stationarity * rep.kkt.scale);
+        let kkt = rep.kkt.expect("a converged plan's KKT residuals");
+        assert!(kkt.stationarity <= p.settings().tol_stationarity * kkt.scale);
     }
 }
 
@@ -264,6 +265,64 @@ fn real_time_iteration_mode_caps_iterations() {
     assert_eq!(rep.iterations, 2);
     assert_eq!(rep.status, PlanStatus::IterationLimit);
     assert!(rep.max_violation.rate <= 1e-7 && rep.max_violation.curvature <= 1e-6);
+}
+
+/// A real-time iteration's report describes the plan it returns: its
+/// objective and limits are those of the returned trajectory (the last
+/// QP's step, whose tips the line search evaluated), and its KKT residuals,
+/// not evaluated there (the step ends without linearizing again), are
+/// reported missing, never as zeros or as the previous iterate's.
+#[test]
+fn real_time_iteration_reports_its_own_plan_and_no_kkt_it_did_not_evaluate() {
+    let dt = 1.0 / 30.0;
+    let centre = Vector3::new(0.25, 0.0, 0.40);
+    let mut p = planner(
+        sinew_solvers::StageIpm::new(),
+        20,
+        PlannerSettings::default().with_rti(1),
+    );
+    let mut check = planner(sinew_solvers::StageIpm::new(), 20, settings());
+    let mut w = fixed_target_window(&Q0, 20, dt, centre);
+    let mut terms = Vec::new();
+    let mut capped = 0;
+    for k in 0..40 {
+        for (i, t) in w.targets.iter_mut().enumerate() {
+            let a = (k + i) as f64 * dt;
+            *t = centre + Vector3::new(0.0, 0.08 * a.cos(), 0.08 * a.sin());
+        }
+        let rep = p.plan(&w).unwrap().clone();
+        match rep.status {
+            PlanStatus::IterationLimit => {
+                assert_eq!(rep.iterations, 1, "step {k}");
+                assert!(rep.kkt.is_none(), "step {k}: {:?}", rep.kkt);
+                capped += 1;
+            }
+            // Converged at the start (the shifted plan passed the test):
+            // its residuals were evaluated and hold.
+            PlanStatus::Converged => {
+                assert_eq!(rep.iterations, 0, "step {k}");
+                let kkt = rep.kkt.expect("evaluated");
+                assert!(kkt.stationarity <= 1e-8 * kkt.scale, "step {k}: {kkt:?}");
+            }
+            other => panic!("step {k}: {other:?}"),
+        }
+        let j = check
+            .evaluate_objective(&w, p.trajectory(), &mut terms)
+            .unwrap();
+        assert!(
+            (j - rep.objective).abs() <= 1e-12 * j.abs(),
+            "step {k}: reported {} against {j} for the returned plan",
+            rep.objective
+        );
+        let mv = rep.max_violation;
+        assert!(
+            mv.curvature <= 1e-6 && mv.rate <= 1e-6 && mv.travel <= 1e-9,
+            "step {k}: {mv:?}"
+        );
+        w.q_prev.copy_from_slice(&w.q_current);
+        w.q_current.copy_from_slice(p.node(1));
+    }
+    assert!(capped >= 20, "{capped} of 40 steps took their one QP");
 }
 
 #[test]
@@ -450,7 +509,8 @@ fn banded_plans_satisfy_kkt_and_limits() {
             rep.status
         );
         assert!(
-            rep.kkt.stationarity <= p.settings().tol_stationarity * rep.kkt.scale,
+            rep.kkt
+                .is_some_and(|k| k.stationarity <= p.settings().tol_stationarity * k.scale),
             "{name}: {:?}",
             rep.kkt
         );
@@ -716,7 +776,7 @@ fn warm_steps_on_a_known_circle_average_at_most_two_sqp_iterations() {
                 "step {k}: {:?}",
                 rep.stationarity_history
             );
-            assert!(rep.kkt.stationarity <= 1e-8 * rep.kkt.scale);
+            assert!(rep.kkt.is_some_and(|k| k.stationarity <= 1e-8 * k.scale));
         }
         if (30..120).contains(&k) {
             total += rep.iterations;

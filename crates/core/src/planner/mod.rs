@@ -475,7 +475,7 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
                 terminal_slack: 0.0,
                 max_violation: MaxViolation::default(),
                 violations,
-                kkt: Kkt::default(),
+                kkt: None,
                 solve_time: Duration::ZERO,
                 kept_previous: false,
                 stationarity_history: Vec::with_capacity(history),

@@ -126,8 +126,13 @@ pub struct PlanReport {
     /// The largest violation of every constraint term at the plan, by the
     /// term's name (a user's own term included), in its units.
     pub violations: Vec<TermViolation>,
-    /// KKT residuals.
-    pub kkt: Kkt,
+    /// KKT residuals of the returned plan, at its own linearization with
+    /// the last multipliers; `None` where they were not evaluated there: the
+    /// last pass of a real-time iteration (its plan is the last QP's step,
+    /// not linearized again; the next step's first KKT test is at the
+    /// shifted plan), a plan kept from an earlier iterate (`kept_previous`),
+    /// a step that failed before any multipliers existed.
+    pub kkt: Option<Kkt>,
     /// Wall-clock time of the step.
     pub solve_time: Duration,
     /// The returned plan is the last feasible one, not the last iterate.
@@ -160,11 +165,16 @@ impl PlanReport {
             ("max_violation.curvature", mv.curvature),
             ("max_violation.travel", mv.travel),
             ("max_violation.rate", mv.rate),
-            ("kkt.stationarity", self.kkt.stationarity),
-            ("kkt.feasibility", self.kkt.feasibility),
-            ("kkt.complementarity", self.kkt.complementarity),
         ];
-        if let Some((k, v)) = fixed.iter().find(|(_, v)| !v.is_finite()) {
+        let kkt = self.kkt.map(|k| {
+            [
+                ("kkt.stationarity", k.stationarity),
+                ("kkt.feasibility", k.feasibility),
+                ("kkt.complementarity", k.complementarity),
+            ]
+        });
+        let fixed = fixed.iter().chain(kkt.iter().flatten());
+        if let Some((k, v)) = fixed.clone().find(|(_, v)| !v.is_finite()) {
             return Some((k.to_string(), *v));
         }
         if let Some((k, v)) = self.objective_terms.iter().find(|(_, v)| !v.is_finite()) {

@@ -91,13 +91,37 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
         let status;
         let mut iterations = 0;
         let mut qp_iterations = 0;
-        let mut kkt = Kkt::default();
+        // The KKT residuals of the present iterate, once evaluated there
+        // (`None` after the iterate moves, until its next linearization).
+        let mut kkt: Option<Kkt> = None;
+        // Whether `tips`/`poses` (and `jacs`) hold the present iterate's.
+        let (mut tips_current, mut jacs_current) = (false, false);
+        let rti = self.settings.rti_iterations.is_some();
         loop {
+            // The last pass of a real-time iteration: the plan is the last
+            // QP's step; it is not linearized again only to report its KKT
+            // residuals (the next step's first linearization is at the
+            // shifted plan). Its Jacobians are kept for the next warm start
+            // (the line search's last trial evaluated them).
+            if rti && iterations >= max_iter && iterations > 0 {
+                if !jacs_current {
+                    if let Err((node, error)) = self.kinematics(false, true) {
+                        status = PlanStatus::ModelFailure { node, error };
+                        tips_current = false;
+                        break;
+                    }
+                    tips_current = true;
+                }
+                status = PlanStatus::IterationLimit;
+                break;
+            }
             // 1. Linearize at the present iterate.
             if let Err((node, error)) = self.kinematics(false, true) {
                 status = PlanStatus::ModelFailure { node, error };
+                tips_current = false;
                 break;
             }
+            tips_current = true;
             if iterations == 0 {
                 self.slack = self.elastic_slack();
             }
@@ -114,7 +138,7 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
             // 2. KKT test with the last multipliers.
             let (j0, v0) = self.objective_and_violation(false, self.slack);
             if have_z {
-                kkt = self.kkt(j0);
+                let kkt = *kkt.insert(self.kkt(j0));
                 if self.report.stationarity_history.len()
                     < self.report.stationarity_history.capacity()
                 {
@@ -152,7 +176,7 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
                 && have_z
             {
                 exact_phase = (iterations == 0 && warm_z)
-                    || (iterations >= 1 && kkt.stationarity <= 1e-3 * kkt.scale)
+                    || (iterations >= 1 && kkt.is_some_and(|k| k.stationarity <= 1e-3 * k.scale))
                     || iterations >= 4;
             }
             self.exact_now = exact_phase;
@@ -316,6 +340,10 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
                 * self.qp.b.len() as f64;
             let mut alpha = 1.0;
             let mut accepted = None;
+            // The last QP of a real-time iteration: the trial's Jacobians
+            // are the plan's (see the loop's top).
+            let last_rti = rti && iterations >= max_iter;
+            let mut trial_ok = false;
             for _ in 0..if self.settings.globalization { 12 } else { 1 } {
                 for jn in 1..=l.horizon as isize {
                     let s = l.store(jn);
@@ -335,7 +363,8 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
                     self.model
                         .project_to_curvature_limits(&mut self.trial[s..s + n]);
                 }
-                let ok = self.kinematics(true, false).is_ok();
+                let ok = self.kinematics(true, last_rti).is_ok();
+                trial_ok = ok;
                 // The trial slack is the QP's (σ + α·δσ), not the elastic
                 // one: a terminal violation of the trial point is priced in
                 // the merit at ν ≈ 1.1·|z_terminal| like any constraint's,
@@ -382,12 +411,19 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
                 }
                 alpha *= 0.5;
             }
+            // (The last trial evaluated is the accepted one: the tips are
+            // the new iterate's if its kinematics succeeded.)
             match accepted {
                 Some(slack) => {
                     std::mem::swap(&mut self.traj, &mut self.trial);
                     self.slack = slack;
+                    kkt = None;
+                    tips_current = trial_ok;
+                    jacs_current = trial_ok && last_rti;
                 }
                 None => {
+                    tips_current = false;
+                    jacs_current = false;
                     self.mu = (self.mu * 10.0)
                         .max(1e-4 * self.hscale)
                         .min(1e12 * self.hscale);
@@ -404,6 +440,14 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
             self.traj.copy_from_slice(&self.best);
             self.slack = best_slack;
             kept_previous = true;
+            kkt = None;
+            tips_current = false;
+        } else if matches!(
+            status,
+            PlanStatus::QpFailure { .. } | PlanStatus::ModelFailure { .. } | PlanStatus::TimeLimit
+        ) {
+            // (`feasible_now` evaluated the present iterate's tips.)
+            tips_current = true;
         }
         // The last multipliers warm-start the next step only if they are a
         // QP's (or the shifted ones that passed the KKT test) and finite.
@@ -413,7 +457,15 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
                 PlanStatus::QpFailure { .. } | PlanStatus::ModelFailure { .. }
             )
             && self.z.iter().all(|v| v.is_finite());
-        self.finish(status, iterations, qp_iterations, kkt, kept_previous, start);
+        self.finish(
+            status,
+            iterations,
+            qp_iterations,
+            kkt,
+            kept_previous,
+            tips_current,
+            start,
+        );
         Ok(&self.report)
     }
 
@@ -551,14 +603,17 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
         status: PlanStatus,
         iterations: usize,
         qp_iterations: u32,
-        kkt: Kkt,
+        kkt: Option<Kkt>,
         kept_previous: bool,
+        tips_current: bool,
         start: Instant,
     ) {
         let l = self.layout;
         // (A failure here leaves the last evaluated tips; the status already
         // says what went wrong.)
-        let _ = self.kinematics(false, false);
+        if !tips_current {
+            let _ = self.kinematics(false, false);
+        }
         let e = eval!(self, &self.traj, self.slack);
         let r = &mut self.report;
         r.objective_terms.clear();
