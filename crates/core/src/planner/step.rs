@@ -457,15 +457,12 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
                 PlanStatus::QpFailure { .. } | PlanStatus::ModelFailure { .. }
             )
             && self.z.iter().all(|v| v.is_finite());
-        self.finish(
-            status,
-            iterations,
-            qp_iterations,
-            kkt,
-            kept_previous,
-            tips_current,
-            start,
-        );
+        // (A failure here leaves the last evaluated tips; the status already
+        // says what went wrong.)
+        if !tips_current {
+            let _ = self.kinematics(false, false);
+        }
+        self.finish(status, iterations, qp_iterations, kkt, kept_previous, start);
         Ok(&self.report)
     }
 
@@ -598,6 +595,7 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
         true
     }
 
+    /// The report of the plan in `traj`, whose tips must be evaluated.
     pub(super) fn finish(
         &mut self,
         status: PlanStatus,
@@ -605,15 +603,9 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
         qp_iterations: u32,
         kkt: Option<Kkt>,
         kept_previous: bool,
-        tips_current: bool,
         start: Instant,
     ) {
         let l = self.layout;
-        // (A failure here leaves the last evaluated tips; the status already
-        // says what went wrong.)
-        if !tips_current {
-            let _ = self.kinematics(false, false);
-        }
         let e = eval!(self, &self.traj, self.slack);
         let r = &mut self.report;
         r.objective_terms.clear();

@@ -89,25 +89,36 @@ impl<M: KinematicModel + ?Sized> CostTerm<M> for Stencil {
     fn linearize(&mut self, e: &Eval<M>, grad: &mut [f64], hess: &mut [f64]) {
         let (first, coefs) = self.coefs();
         let l = e.layout;
+        let (n, len) = (l.n, coefs.len());
+        let traj = e.traj;
         let mut k = 0;
         for i in 0..l.horizon as isize {
-            for c in 0..l.n {
+            // The residual's nodes: their offsets in `traj` and, if free,
+            // their first variable (the pattern's order: a, then b ≥ a).
+            let mut at = [0usize; 3];
+            let mut var = [None; 3];
+            for a in 0..len {
+                let node = i + first + a as isize;
+                at[a] = l.store(node);
+                var[a] = l.var(node, 0);
+            }
+            for c in 0..n {
                 let (scale, w) = self.scale_weight(e, c);
-                let r: f64 = coefs
-                    .iter()
-                    .enumerate()
-                    .map(|(j, a)| a * e.node(i + first + j as isize)[c])
-                    .sum::<f64>()
-                    * scale;
-                for a in 0..coefs.len() {
-                    let na = i + first + a as isize;
-                    if let Some(va) = l.var(na, c) {
-                        grad[va] += 2.0 * w * r * coefs[a] * scale;
-                    }
-                    for b in a..coefs.len() {
-                        if l.var(na, c).is_some() && l.var(i + first + b as isize, c).is_some() {
-                            hess[k] = 2.0 * w * coefs[a] * coefs[b] * scale * scale;
-                            k += 1;
+                let mut r = 0.0;
+                for a in 0..len {
+                    r += coefs[a] * traj[at[a] + c];
+                }
+                r *= scale;
+                let g = 2.0 * w * r * scale;
+                let h = 2.0 * w * scale * scale;
+                for a in 0..len {
+                    if let Some(va) = var[a] {
+                        grad[va + c] += g * coefs[a];
+                        for b in a..len {
+                            if var[b].is_some() {
+                                hess[k] = h * coefs[a] * coefs[b];
+                                k += 1;
+                            }
                         }
                     }
                 }

@@ -22,8 +22,12 @@ pub struct TravelLimit {
     disp: Vec<f64>,
     jac: Vec<f64>,
     /// The model's map is linear: `jac` (taken once in `new`) is exact at
-    /// every node and is not re-evaluated.
+    /// every node and is not re-evaluated, and the displacements the term
+    /// needs are `d0 + jac·q`, row by row (a node's QP rows need 2 of the
+    /// paper robot's 12 actuators).
     linear: bool,
+    /// Displacements at `q = 0` (the linear map's offset).
+    d0: Vec<f64>,
 }
 
 impl TravelLimit {
@@ -71,7 +75,10 @@ impl TravelLimit {
             .iter()
             .map(|&(i, _, _)| (0..n).filter(|&c| jac[i * n + c] != 0.0).collect())
             .collect();
+        let mut d0 = vec![0.0; m];
+        let linear = linear && model.actuator_displacements(&vec![0.0; n], &mut d0).is_ok();
         TravelLimit {
+            d0,
             rows,
             limited,
             cols,
@@ -84,6 +91,29 @@ impl TravelLimit {
 
 /// Largest `|g·q|` over the curvature-feasible set, when `g` only touches
 /// coordinates inside norm-structured curvature blocks.
+impl TravelLimit {
+    /// The displacements of the actuators in `which` (the others in `disp`
+    /// are left as they are) at the node `q`; `false` if the model failed.
+    fn displacements<M: KinematicModel + ?Sized>(
+        model: &M,
+        linear: bool,
+        (d0, jac): (&[f64], &[f64]),
+        q: &[f64],
+        which: &[(usize, f64, f64)],
+        disp: &mut [f64],
+    ) -> bool {
+        if !linear {
+            return model.actuator_displacements(q, disp).is_ok();
+        }
+        let n = q.len();
+        for &(i, _, _) in which {
+            let row = &jac[i * n..(i + 1) * n];
+            disp[i] = d0[i] + row.iter().zip(q).map(|(a, b)| a * b).sum::<f64>();
+        }
+        true
+    }
+}
+
 fn implied_by_curvature<M: KinematicModel + ?Sized>(model: &M, g: &[f64]) -> Option<f64> {
     let mut covered = vec![false; g.len()];
     let mut bound = 0.0;
@@ -136,8 +166,19 @@ impl<M: KinematicModel + ?Sized> ConstraintTerm<M> for TravelLimit {
         let (mut k, mut row) = (0, 0);
         for j in 1..=e.layout.horizon as isize {
             let q = e.node(j);
-            let ok = e.model.actuator_displacements(q, &mut self.disp).is_ok()
-                && (self.linear || e.model.actuator_jacobian(q, &mut self.jac).is_ok());
+            let ok = if self.linear {
+                Self::displacements(
+                    e.model,
+                    true,
+                    (&self.d0, &self.jac),
+                    q,
+                    &self.rows,
+                    &mut self.disp,
+                )
+            } else {
+                e.model.actuator_displacements(q, &mut self.disp).is_ok()
+                    && e.model.actuator_jacobian(q, &mut self.jac).is_ok()
+            };
             for (r, &(i, lo, hi)) in self.rows.iter().enumerate() {
                 let d = if ok { self.disp[i] } else { f64::NAN };
                 for (sign, bound) in [(1.0, hi), (-1.0, -lo)] {
@@ -158,10 +199,14 @@ impl<M: KinematicModel + ?Sized> ConstraintTerm<M> for TravelLimit {
     }
     fn violation(&mut self, e: &Eval<M>, v: &mut Violation) {
         for j in 1..=e.layout.horizon as isize {
-            if e.model
-                .actuator_displacements(e.node(j), &mut self.disp)
-                .is_err()
-            {
+            if !Self::displacements(
+                e.model,
+                self.linear,
+                (&self.d0, &self.jac),
+                e.node(j),
+                &self.rows,
+                &mut self.disp,
+            ) {
                 v.add(f64::INFINITY);
                 continue;
             }
@@ -173,10 +218,14 @@ impl<M: KinematicModel + ?Sized> ConstraintTerm<M> for TravelLimit {
     }
     fn reported_violation(&mut self, e: &Eval<M>, v: &mut Violation) {
         for j in 1..=e.layout.horizon as isize {
-            if e.model
-                .actuator_displacements(e.node(j), &mut self.disp)
-                .is_err()
-            {
+            if !Self::displacements(
+                e.model,
+                self.linear,
+                (&self.d0, &self.jac),
+                e.node(j),
+                &self.limited,
+                &mut self.disp,
+            ) {
                 v.add(f64::INFINITY);
                 continue;
             }
