@@ -195,10 +195,11 @@ fn paper_edited(
 /// table (iteration-limit and failed steps used to be invisible).
 #[test]
 fn plan_statuses_are_counted() {
+    // (`examples/paper.toml` runs one real-time iteration per step.)
     let (dir, path) = paper_edited(
         "sinew-statuses-",
         "rti.toml",
-        "rti_iterations = 0 ",
+        "rti_iterations = 1 ",
         "rti_iterations = 1 ",
     );
     let run = |json: bool| {
@@ -228,7 +229,11 @@ fn plan_statuses_are_counted() {
     // One SQP iteration per step does not converge every step.
     let capped = st["iteration-limit"].as_u64().unwrap();
     assert!(capped > 0, "{st:?}");
-    assert_eq!(st["terminal-relaxed"], s["relaxed_steps"]);
+    // Relaxed: the `terminal-relaxed` plans and the capped ones whose
+    // terminal slack is positive.
+    let relaxed = s["relaxed_steps"].as_u64().unwrap();
+    let tr = st["terminal-relaxed"].as_u64().unwrap();
+    assert!(tr <= relaxed && relaxed <= tr + capped, "{relaxed} {st:?}");
     let table = run(false);
     assert!(table.contains("iter-cap"), "{table}");
     let row = table.lines().find(|l| l.starts_with("circle-yz")).unwrap();
@@ -236,6 +241,43 @@ fn plan_statuses_are_counted() {
         row.split_whitespace().any(|c| c == capped.to_string()),
         "{row}"
     );
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// The SQP run to its KKT tolerances each step (`rti_iterations = 0`, the
+/// converged mode beside `examples/paper.toml`'s real-time iteration) tracks
+/// within the same bounds, and its steps converge.
+#[test]
+fn the_converged_sqp_tracks_in_closed_loop_too() {
+    let (dir, path) = paper_edited(
+        "sinew-converged-",
+        "converged.toml",
+        "rti_iterations = 1 ",
+        "rti_iterations = 0 ",
+    );
+    let o = Command::new(env!("CARGO_BIN_EXE_sinew"))
+        .args([
+            "simulate",
+            &path.display().to_string(),
+            "--json",
+            "--scenario",
+            "circle-yz",
+            "--duration-scale",
+            "0.5",
+        ])
+        .output()
+        .expect("run sinew");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_str(&String::from_utf8_lossy(&o.stdout)).unwrap();
+    let s = &v["scenarios"][0];
+    assert_eq!(s["violations"], 0);
+    let max = s["error_cm"]["max"].as_f64().unwrap();
+    assert!(max <= 0.5, "max error {max} cm against the filtered target");
+    let st = s["statuses"].as_object().unwrap();
+    let steps = s["steps"].as_u64().unwrap();
+    let done = st["converged"].as_u64().unwrap() + st["terminal-relaxed"].as_u64().unwrap();
+    assert!(done * 10 >= steps * 9, "{st:?} of {steps}");
+    assert!(s["sqp_iterations"]["mean"].as_f64().unwrap() > 1.0, "{s:?}");
     std::fs::remove_dir_all(&dir).ok();
 }
 

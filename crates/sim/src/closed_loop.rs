@@ -165,7 +165,9 @@ pub struct Accumulator {
     pub steps: usize,
     /// Steps with a limit violated (plant state or command).
     pub violations: usize,
-    /// Steps whose plan relaxed the terminal constraint.
+    /// Steps whose plan relaxed the terminal constraint (`terminal-relaxed`,
+    /// or an `iteration-limit` plan, e.g. a real-time iteration's, with its
+    /// terminal slack σ above the feasibility tolerance).
     pub relaxed_steps: usize,
     /// Steps by planning status.
     pub statuses: StatusCounts,
@@ -668,13 +670,20 @@ pub fn run_loop_with<M, S, E>(
         let acquiring = approach.shape(!holding, &tip_nominal, &mut targets, dt);
         let w = window(settings, &q_prev, &q, &targets);
         let cpu_before = crate::cpu_time::thread_cpu_time();
-        let (status, plan_time, planned) = match planner.plan(&w) {
+        let tol_feasibility = planner.settings().tol_feasibility;
+        let (status, plan_time, planned, relaxed) = match planner.plan(&w) {
             Ok(r) => {
                 acc.sqp_iterations.push(r.iterations as f64);
                 acc.qp_iterations.push(f64::from(r.qp_iterations));
-                (r.status, r.solve_time, true)
+                // Relaxed: `terminal-relaxed`, or a plan stopped at its
+                // iteration cap (every real-time iteration) whose terminal
+                // slack σ is above the feasibility tolerance.
+                let relaxed = r.status == PlanStatus::TerminalRelaxed
+                    || (r.status == PlanStatus::IterationLimit
+                        && r.terminal_slack > tol_feasibility);
+                (r.status, r.solve_time, true, relaxed)
             }
-            Err(_) => (PlanStatus::InvalidWindow, Duration::ZERO, false),
+            Err(_) => (PlanStatus::InvalidWindow, Duration::ZERO, false, false),
         };
         let plan_cpu = cpu_before
             .zip(crate::cpu_time::thread_cpu_time())
@@ -730,7 +739,7 @@ pub fn run_loop_with<M, S, E>(
                 .any(|(d, (lo, hi))| *d < lo - 1e-6 || *d > hi + 1e-6);
         }
         acc.violations += violated as usize;
-        acc.relaxed_steps += (status == PlanStatus::TerminalRelaxed) as usize;
+        acc.relaxed_steps += relaxed as usize;
         acc.statuses.add(&status);
         let missed = plan_time.as_secs_f64() > settings.deadline;
         acc.deadline_misses += missed as usize;
