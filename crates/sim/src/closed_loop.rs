@@ -166,8 +166,9 @@ pub struct Accumulator {
     /// Steps with a limit violated (plant state or command).
     pub violations: usize,
     /// Steps whose plan relaxed the terminal constraint (`terminal-relaxed`,
-    /// or an `iteration-limit` plan, e.g. a real-time iteration's, with its
-    /// terminal slack σ above the feasibility tolerance).
+    /// or an `iteration-limit` plan, e.g. a real-time iteration's, that does
+    /// not reach its terminal ball: its terminal slack σ, or its distance
+    /// beyond ε + σ, above the feasibility tolerance).
     pub relaxed_steps: usize,
     /// Steps by planning status.
     pub statuses: StatusCounts,
@@ -676,11 +677,13 @@ pub fn run_loop_with<M, S, E>(
                 acc.sqp_iterations.push(r.iterations as f64);
                 acc.qp_iterations.push(f64::from(r.qp_iterations));
                 // Relaxed: `terminal-relaxed`, or a plan stopped at its
-                // iteration cap (every real-time iteration) whose terminal
-                // slack σ is above the feasibility tolerance.
+                // iteration cap (every real-time iteration) that does not
+                // reach its terminal ball: a terminal slack σ, or a
+                // distance beyond ε + σ, above the feasibility tolerance.
                 let relaxed = r.status == PlanStatus::TerminalRelaxed
                     || (r.status == PlanStatus::IterationLimit
-                        && r.terminal_slack > tol_feasibility);
+                        && (r.terminal_slack > tol_feasibility
+                            || r.max_violation.terminal > tol_feasibility));
                 (r.status, r.solve_time, true, relaxed)
             }
             Err(_) => (PlanStatus::InvalidWindow, Duration::ZERO, false, false),
