@@ -249,6 +249,9 @@ struct PlanReport {
     iterations: usize,
     /// Backend iterations, all QPs together.
     qp_iterations: u32,
+    /// QPs the backend stopped short of its tolerances (max-iterations,
+    /// almost-solved) whose iterates were taken as steps.
+    inexact_qps: u32,
     /// `J` of Eq. 16.
     objective: f64,
     /// `{"smooth": …, "align": …, "cont": …}`: the sums of `J`, weights included.
@@ -315,6 +318,7 @@ fn report_of(py: Python<'_>, p: &PlannerHandle) -> PyResult<PlanReport> {
             .unwrap_or("unknown"),
         iterations: r.iterations,
         qp_iterations: r.qp_iterations,
+        inexact_qps: r.inexact_qps,
         objective: r.objective,
         objective_terms: terms.unbind(),
         terminal_error: r.terminal_error,

@@ -83,6 +83,7 @@ class PlanReport:
     status: str
     iterations: int
     qp_iterations: int
+    inexact_qps: int
     objective: float
     objective_terms: dict[str, float]
     terminal_error: float

@@ -73,6 +73,7 @@ pub fn run(config: &Path, window: &Path, solver: Option<&str>, as_json: bool) ->
             "terminal_error": report.terminal_error,
             "terminal_slack": report.terminal_slack,
             "iterations": report.iterations,
+            "inexact_qps": report.inexact_qps,
             "status": report.status.as_str(),
             "solve_time_us": report.solve_time.as_secs_f64() * 1e6,
             "solver": planner.solver_name(),

@@ -27,6 +27,7 @@ pub fn scenario_json(r: &sinew::sim::ScenarioResult) -> serde_json::Value {
         "avg_angular_velocity_deg_s": r.avg_angular_velocity_deg_s,
         "violations": r.violations,
         "relaxed_steps": r.relaxed_steps,
+        "inexact_qp_steps": r.inexact_qp_steps,
         "statuses": r.statuses.entries().iter().map(|(k, n)| ((*k).to_string(), json!(n))).collect::<serde_json::Map<_, _>>(),
         "deadline_misses": r.deadline_misses,
         "worst_deadline_ratio": r.worst_deadline_ratio,

@@ -385,6 +385,11 @@ typedef struct SinewPlanReport {
    Constraint terms (`sinew_planner_violation` reads each by index).
    */
   uint32_t violation_count;
+  /*
+   QPs of the step the backend stopped short of its tolerances
+   (max-iterations, almost-solved) whose iterates were taken as steps.
+   */
+  uint32_t inexact_qps;
 } SinewPlanReport;
 
 /*

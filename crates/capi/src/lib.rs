@@ -175,6 +175,9 @@ pub struct SinewPlanReport {
     pub failure_node: i32,
     /// Constraint terms (`sinew_planner_violation` reads each by index).
     pub violation_count: u32,
+    /// QPs of the step the backend stopped short of its tolerances
+    /// (max-iterations, almost-solved) whose iterates were taken as steps.
+    pub inexact_qps: u32,
 }
 
 /// A filtered (or forecast) target.
@@ -754,6 +757,7 @@ fn fill_report(p: &PlannerHandle, o: &mut SinewPlanReport) {
             _ => -1,
         },
         violation_count: r.violations.len() as u32,
+        inexact_qps: r.inexact_qps,
     };
 }
 

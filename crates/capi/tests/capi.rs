@@ -291,6 +291,7 @@ fn plan_equals_the_rust_planner_on_window_json() {
     assert!(report.solve_time_us > 0.0);
     assert_eq!(report.failure_node, -1);
     assert_eq!(report.violation_count as usize, expected.violations.len());
+    assert_eq!(report.inexact_qps, expected.inexact_qps);
     for (i, v) in expected.violations.iter().enumerate() {
         let mut name = [0 as c_char; 32];
         let mut value = f64::NAN;

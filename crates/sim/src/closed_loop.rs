@@ -170,6 +170,8 @@ pub struct Accumulator {
     /// not reach its terminal ball: its terminal slack σ, or its distance
     /// beyond ε + σ, above the feasibility tolerance).
     pub relaxed_steps: usize,
+    /// Steps that took an inexact QP step (`PlanReport::inexact_qps` > 0).
+    pub inexact_qp_steps: usize,
     /// Steps by planning status.
     pub statuses: StatusCounts,
     /// Steps whose planning exceeded the deadline.
@@ -272,6 +274,9 @@ pub struct ScenarioResult {
     pub violations: usize,
     /// Steps whose plan relaxed the terminal constraint.
     pub relaxed_steps: usize,
+    /// Steps that took at least one QP step the backend had stopped short
+    /// of its tolerances (see `PlanReport::inexact_qps`).
+    pub inexact_qp_steps: usize,
     /// Steps by planning status (iteration-limit and failed steps included).
     pub statuses: StatusCounts,
     /// Steps whose planning exceeded the deadline.
@@ -377,6 +382,7 @@ impl Accumulator {
             avg_angular_velocity_deg_s: self.ang.mean(),
             violations: self.violations,
             relaxed_steps: self.relaxed_steps,
+            inexact_qp_steps: self.inexact_qp_steps,
             statuses: self.statuses,
             deadline_misses: self.deadline_misses,
             worst_deadline_ratio: self.worst_deadline_ratio,
@@ -676,6 +682,7 @@ pub fn run_loop_with<M, S, E>(
             Ok(r) => {
                 acc.sqp_iterations.push(r.iterations as f64);
                 acc.qp_iterations.push(f64::from(r.qp_iterations));
+                acc.inexact_qp_steps += usize::from(r.inexact_qps > 0);
                 // Relaxed: `terminal-relaxed`, or a plan stopped at its
                 // iteration cap (every real-time iteration) that does not
                 // reach its terminal ball: a terminal slack σ, or a

@@ -325,6 +325,37 @@ fn real_time_iteration_reports_its_own_plan_and_no_kkt_it_did_not_evaluate() {
     assert!(capped >= 20, "{capped} of 40 steps took their one QP");
 }
 
+/// A QP stopped at the backend's iteration cap is taken as an (inexact)
+/// step, and the report says so: `inexact_qps` counts it; a step whose QPs
+/// were all solved counts none.
+#[test]
+fn qps_stopped_at_their_cap_are_counted_in_the_report() {
+    let (_, w) = windows().into_iter().find(|(n, _)| *n == "far").unwrap();
+    let mut capped = settings();
+    capped.qp.max_iter = Some(2);
+    capped.max_iter = 3;
+    for (s, want_inexact) in [(capped, true), (settings(), false)] {
+        let mut p = planner(
+            sinew_solvers::StageIpm::new(),
+            20,
+            s.with_warm_start(WarmStart::Cold),
+        );
+        let rep = p.plan(&w).unwrap().clone();
+        assert!(rep.iterations >= 1, "{:?}", rep.status);
+        if want_inexact {
+            assert!(
+                rep.inexact_qps >= 1 && rep.inexact_qps as usize <= rep.iterations,
+                "{} inexact of {} QPs ({:?})",
+                rep.inexact_qps,
+                rep.iterations,
+                rep.status
+            );
+        } else {
+            assert_eq!(rep.inexact_qps, 0, "{:?}", rep.status);
+        }
+    }
+}
+
 #[test]
 fn time_budget_is_respected_with_a_status() {
     let (_, w) = windows()

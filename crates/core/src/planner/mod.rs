@@ -469,6 +469,7 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
                 status: PlanStatus::Converged,
                 iterations: 0,
                 qp_iterations: 0,
+                inexact_qps: 0,
                 objective: 0.0,
                 objective_terms: Vec::with_capacity(ncost),
                 terminal_error: 0.0,

@@ -113,6 +113,11 @@ pub struct PlanReport {
     pub iterations: usize,
     /// Backend iterations, all QPs together.
     pub qp_iterations: u32,
+    /// QPs of this step that the backend stopped short of its tolerances
+    /// (`max-iterations`, `almost-solved`) and whose iterates were taken
+    /// as steps anyway (the line search and the KKT test guard the SQP;
+    /// first-order backends stop at their cap routinely).
+    pub inexact_qps: u32,
     /// The objective of Eq. 16 (README) at the plan.
     pub objective: f64,
     /// Each cost term's value by name (`smooth`, `align`, `cont`, …).

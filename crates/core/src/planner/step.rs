@@ -91,6 +91,7 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
         let status;
         let mut iterations = 0;
         let mut qp_iterations = 0;
+        let mut inexact_qps = 0;
         // The KKT residuals of the present iterate, once evaluated there
         // (`None` after the iterate moves, until its next linearization).
         let mut kkt: Option<Kkt> = None;
@@ -262,6 +263,8 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
             };
             iterations += 1;
             qp_iterations += info.iterations;
+            inexact_qps +=
+                u32::from(info.status.is_usable() && info.status != crate::qp::QpStatus::Solved);
             if !info.status.is_usable() {
                 status = PlanStatus::QpFailure {
                     cause: QpFailureCause::Status(info.status),
@@ -462,6 +465,7 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
         if !tips_current {
             let _ = self.kinematics(false, false);
         }
+        self.report.inexact_qps = inexact_qps;
         self.finish(status, iterations, qp_iterations, kkt, kept_previous, start);
         Ok(&self.report)
     }
