@@ -250,7 +250,7 @@ struct PlanReport {
     /// Backend iterations, all QPs together.
     qp_iterations: u32,
     /// QPs the backend stopped short of its tolerances (max-iterations,
-    /// almost-solved) whose iterates were taken as steps.
+    /// almost-solved) whose iterates the SQP went on with.
     inexact_qps: u32,
     /// `J` of Eq. 16.
     objective: f64,
@@ -265,9 +265,10 @@ struct PlanReport {
     /// Largest violation of every constraint term by its name.
     violations: Py<PyDict>,
     /// `{"stationarity", "feasibility", "complementarity"}` KKT residuals;
-    /// `None` where they were not evaluated at the plan (the last pass of a
-    /// real-time iteration, a plan kept from an earlier iterate, a failure
-    /// before any multipliers).
+    /// `None` where they were not evaluated at the plan with the returned
+    /// multipliers (a real-time iteration that ends after its QP, a QP
+    /// failure, a plan kept from an earlier iterate, a failure before any
+    /// multipliers).
     kkt: Option<Py<PyDict>>,
     /// Wall-clock time of the step [µs].
     solve_time_us: f64,

@@ -361,8 +361,9 @@ typedef struct SinewPlanReport {
   double max_violation_terminal;
   /*
    KKT stationarity residual; NaN where it was not evaluated at the
-   plan (the last pass of a real-time iteration, a plan kept from an
-   earlier iterate, a failure before any multipliers).
+   plan with the returned multipliers (a real-time iteration that ends
+   after its QP, a QP failure, a plan kept from an earlier iterate, a
+   failure before any multipliers).
    */
   double kkt_stationarity;
   /*
@@ -387,7 +388,7 @@ typedef struct SinewPlanReport {
   uint32_t violation_count;
   /*
    QPs of the step the backend stopped short of its tolerances
-   (max-iterations, almost-solved) whose iterates were taken as steps.
+   (max-iterations, almost-solved) whose iterates the SQP went on with.
    */
   uint32_t inexact_qps;
 } SinewPlanReport;

@@ -162,8 +162,9 @@ pub struct SinewPlanReport {
     /// Terminal distance beyond `ε + σ` [m].
     pub max_violation_terminal: f64,
     /// KKT stationarity residual; NaN where it was not evaluated at the
-    /// plan (the last pass of a real-time iteration, a plan kept from an
-    /// earlier iterate, a failure before any multipliers).
+    /// plan with the returned multipliers (a real-time iteration that ends
+    /// after its QP, a QP failure, a plan kept from an earlier iterate, a
+    /// failure before any multipliers).
     pub kkt_stationarity: f64,
     /// KKT feasibility residual (NaN: not evaluated).
     pub kkt_feasibility: f64,
@@ -176,7 +177,7 @@ pub struct SinewPlanReport {
     /// Constraint terms (`sinew_planner_violation` reads each by index).
     pub violation_count: u32,
     /// QPs of the step the backend stopped short of its tolerances
-    /// (max-iterations, almost-solved) whose iterates were taken as steps.
+    /// (max-iterations, almost-solved) whose iterates the SQP went on with.
     pub inexact_qps: u32,
 }
 

@@ -272,10 +272,12 @@ pub struct ScenarioResult {
     pub avg_angular_velocity_deg_s: Option<f64>,
     /// Steps with a limit violated (plan or plant).
     pub violations: usize,
-    /// Steps whose plan relaxed the terminal constraint.
+    /// Steps whose plan relaxed the terminal constraint (`terminal-relaxed`,
+    /// or an `iteration-limit` plan that misses its terminal ball; see the
+    /// accumulator's `relaxed_steps`).
     pub relaxed_steps: usize,
-    /// Steps that took at least one QP step the backend had stopped short
-    /// of its tolerances (see `PlanReport::inexact_qps`).
+    /// Steps with at least one QP the backend had stopped short of its
+    /// tolerances (see `PlanReport::inexact_qps`).
     pub inexact_qp_steps: usize,
     /// Steps by planning status (iteration-limit and failed steps included).
     pub statuses: StatusCounts,

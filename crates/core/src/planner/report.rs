@@ -114,9 +114,10 @@ pub struct PlanReport {
     /// Backend iterations, all QPs together.
     pub qp_iterations: u32,
     /// QPs of this step that the backend stopped short of its tolerances
-    /// (`max-iterations`, `almost-solved`) and whose iterates were taken
-    /// as steps anyway (the line search and the KKT test guard the SQP;
-    /// first-order backends stop at their cap routinely).
+    /// (`max-iterations`, `almost-solved`) but whose iterates were usable,
+    /// so the SQP went on with them (the line search and the KKT test
+    /// guard it; first-order backends stop at their cap routinely),
+    /// whether or not the line search then accepted their step.
     pub inexact_qps: u32,
     /// The objective of Eq. 16 (README) at the plan.
     pub objective: f64,
@@ -132,11 +133,13 @@ pub struct PlanReport {
     /// term's name (a user's own term included), in its units.
     pub violations: Vec<TermViolation>,
     /// KKT residuals of the returned plan, at its own linearization with
-    /// the last multipliers; `None` where they were not evaluated there: the
-    /// last pass of a real-time iteration (its plan is the last QP's step,
-    /// not linearized again; the next step's first KKT test is at the
-    /// shifted plan), a plan kept from an earlier iterate (`kept_previous`),
-    /// a step that failed before any multipliers existed.
+    /// the multipliers the step returns; `None` where they were not
+    /// evaluated so: a real-time iteration that ends after a QP (its plan
+    /// is that QP's step, not linearized again; the next step's first KKT
+    /// test is at the shifted plan), any step that ends after a QP without
+    /// linearizing again (a QP failure, a rejected last step), a plan kept
+    /// from an earlier iterate (`kept_previous`), a step that failed before
+    /// any multipliers existed.
     pub kkt: Option<Kkt>,
     /// Wall-clock time of the step.
     pub solve_time: Duration,
@@ -178,8 +181,8 @@ impl PlanReport {
                 ("kkt.complementarity", k.complementarity),
             ]
         });
-        let fixed = fixed.iter().chain(kkt.iter().flatten());
-        if let Some((k, v)) = fixed.clone().find(|(_, v)| !v.is_finite()) {
+        let mut fixed = fixed.iter().chain(kkt.iter().flatten());
+        if let Some((k, v)) = fixed.find(|(_, v)| !v.is_finite()) {
             return Some((k.to_string(), *v));
         }
         if let Some((k, v)) = self.objective_terms.iter().find(|(_, v)| !v.is_finite()) {

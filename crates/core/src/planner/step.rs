@@ -263,6 +263,8 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
             };
             iterations += 1;
             qp_iterations += info.iterations;
+            // (The KKT figures were of the multipliers this QP replaced.)
+            kkt = None;
             inexact_qps +=
                 u32::from(info.status.is_usable() && info.status != crate::qp::QpStatus::Solved);
             if !info.status.is_usable() {
@@ -420,7 +422,6 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
                 Some(slack) => {
                     std::mem::swap(&mut self.traj, &mut self.trial);
                     self.slack = slack;
-                    kkt = None;
                     tips_current = trial_ok;
                     jacs_current = trial_ok && last_rti;
                 }
@@ -462,8 +463,10 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
             && self.z.iter().all(|v| v.is_finite());
         // (A failure here leaves the last evaluated tips; the status already
         // says what went wrong.)
+        // (With the Jacobians: the next warm start reads the returned
+        // plan's.)
         if !tips_current {
-            let _ = self.kinematics(false, false);
+            let _ = self.kinematics(false, true);
         }
         self.report.inexact_qps = inexact_qps;
         self.finish(status, iterations, qp_iterations, kkt, kept_previous, start);

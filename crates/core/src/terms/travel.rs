@@ -39,7 +39,8 @@ impl TravelLimit {
         model.actuator_limits(&mut lim);
         let mut jac = vec![0.0; m * n];
         let q: Vec<f64> = (0..n).map(|i| 0.1 + 0.037 * i as f64).collect();
-        let _ = model.actuator_jacobian(&q, &mut jac);
+        let jac_ok =
+            model.actuator_jacobian(&q, &mut jac).is_ok() && jac.iter().all(|v| v.is_finite());
         let linear = model.actuators_linear();
         let row = |i: usize| &jac[i * n..(i + 1) * n];
         let same = |a: &[f64], b: &[f64], sign: f64| {
@@ -75,8 +76,14 @@ impl TravelLimit {
             .iter()
             .map(|&(i, _, _)| (0..n).filter(|&c| jac[i * n + c] != 0.0).collect())
             .collect();
+        // The row-by-row evaluation `d0 + jac·q` only with a map that gave
+        // a finite offset and Jacobian (otherwise every node asks the model,
+        // which reports its own failures).
         let mut d0 = vec![0.0; m];
-        let linear = linear && model.actuator_displacements(&vec![0.0; n], &mut d0).is_ok();
+        let linear = linear
+            && jac_ok
+            && model.actuator_displacements(&vec![0.0; n], &mut d0).is_ok()
+            && d0.iter().all(|v| v.is_finite());
         TravelLimit {
             d0,
             rows,
@@ -89,8 +96,6 @@ impl TravelLimit {
     }
 }
 
-/// Largest `|g·q|` over the curvature-feasible set, when `g` only touches
-/// coordinates inside norm-structured curvature blocks.
 impl TravelLimit {
     /// The displacements of the actuators in `which` (the others in `disp`
     /// are left as they are) at the node `q`; `false` if the model failed.
@@ -114,6 +119,8 @@ impl TravelLimit {
     }
 }
 
+/// Largest `|g·q|` over the curvature-feasible set, when `g` only touches
+/// coordinates inside norm-structured curvature blocks.
 fn implied_by_curvature<M: KinematicModel + ?Sized>(model: &M, g: &[f64]) -> Option<f64> {
     let mut covered = vec![false; g.len()];
     let mut bound = 0.0;
