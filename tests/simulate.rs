@@ -3,14 +3,17 @@
 use std::process::Command;
 
 fn simulate(args: &[&str]) -> serde_json::Value {
+    simulate_file(
+        "examples/paper.toml",
+        &[&["--duration-scale", "0.3"], args].concat(),
+    )
+}
+
+/// `sinew simulate CONFIG --json ARGS` (CONFIG relative to the package or
+/// absolute), its JSON.
+fn simulate_file(config: &str, args: &[&str]) -> serde_json::Value {
     let o = Command::new(env!("CARGO_BIN_EXE_sinew"))
-        .args([
-            "simulate",
-            "examples/paper.toml",
-            "--json",
-            "--duration-scale",
-            "0.3",
-        ])
+        .args(["simulate", config, "--json"])
         .args(args)
         .current_dir(env!("CARGO_MANIFEST_DIR"))
         .output()
@@ -255,20 +258,10 @@ fn the_converged_sqp_tracks_in_closed_loop_too() {
         "rti_iterations = 1 ",
         "rti_iterations = 0 ",
     );
-    let o = Command::new(env!("CARGO_BIN_EXE_sinew"))
-        .args([
-            "simulate",
-            &path.display().to_string(),
-            "--json",
-            "--scenario",
-            "circle-yz",
-            "--duration-scale",
-            "0.5",
-        ])
-        .output()
-        .expect("run sinew");
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let v: serde_json::Value = serde_json::from_str(&String::from_utf8_lossy(&o.stdout)).unwrap();
+    let v = simulate_file(
+        &path.display().to_string(),
+        &["--scenario", "circle-yz", "--duration-scale", "0.5"],
+    );
     let s = &v["scenarios"][0];
     assert_eq!(s["violations"], 0);
     let max = s["error_cm"]["max"].as_f64().unwrap();
@@ -292,19 +285,10 @@ fn a_long_latency_does_not_hold_the_target() {
         "latency = 0.03 ",
         "latency = 0.3 ",
     );
-    let o = Command::new(env!("CARGO_BIN_EXE_sinew"))
-        .args([
-            "simulate",
-            &path.display().to_string(),
-            "--json",
-            "--duration-scale",
-            "0.3",
-        ])
-        .args(["--scenario", "circle-xy"])
-        .output()
-        .expect("run sinew");
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let v = simulate_file(
+        &path.display().to_string(),
+        &["--duration-scale", "0.3", "--scenario", "circle-xy"],
+    );
     let s = &v["scenarios"][0];
     // (The only steps without a target are the first ones after the
     // warm-up, before the first frames, 0.3 s late, confirm the hand.)

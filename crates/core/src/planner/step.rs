@@ -461,10 +461,10 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
                 PlanStatus::QpFailure { .. } | PlanStatus::ModelFailure { .. }
             )
             && self.z.iter().all(|v| v.is_finite());
-        // (A failure here leaves the last evaluated tips; the status already
-        // says what went wrong.)
-        // (With the Jacobians: the next warm start reads the returned
-        // plan's.)
+        // The returned plan's tips, and its Jacobians for the next warm
+        // start, where the last kinematics were not its own. (A failure
+        // here leaves the last evaluated tips; the status says what went
+        // wrong.)
         if !tips_current {
             let _ = self.kinematics(false, true);
         }

@@ -94,28 +94,47 @@ impl TravelLimit {
             linear,
         }
     }
-}
 
-impl TravelLimit {
-    /// The displacements of the actuators in `which` (the others in `disp`
-    /// are left as they are) at the node `q`; `false` if the model failed.
+    /// The displacements at the node `q` of the actuators in the QP rows
+    /// (`all`: of every limited actuator; the others in `disp` are left as
+    /// they are); `false` if the model failed.
     fn displacements<M: KinematicModel + ?Sized>(
+        &mut self,
         model: &M,
-        linear: bool,
-        (d0, jac): (&[f64], &[f64]),
         q: &[f64],
-        which: &[(usize, f64, f64)],
-        disp: &mut [f64],
+        all: bool,
     ) -> bool {
-        if !linear {
-            return model.actuator_displacements(q, disp).is_ok();
+        if !self.linear {
+            return model.actuator_displacements(q, &mut self.disp).is_ok();
         }
         let n = q.len();
+        let which = if all { &self.limited } else { &self.rows };
         for &(i, _, _) in which {
-            let row = &jac[i * n..(i + 1) * n];
-            disp[i] = d0[i] + row.iter().zip(q).map(|(a, b)| a * b).sum::<f64>();
+            let row = &self.jac[i * n..(i + 1) * n];
+            self.disp[i] = self.d0[i] + row.iter().zip(q).map(|(a, b)| a * b).sum::<f64>();
         }
         true
+    }
+
+    /// Add every node's violations of the QP rows' limits (`all`: of every
+    /// limited actuator's) to `v`.
+    fn add_violations<M: KinematicModel + ?Sized>(
+        &mut self,
+        e: &Eval<M>,
+        all: bool,
+        v: &mut Violation,
+    ) {
+        for j in 1..=e.layout.horizon as isize {
+            if !self.displacements(e.model, e.node(j), all) {
+                v.add(f64::INFINITY);
+                continue;
+            }
+            let which = if all { &self.limited } else { &self.rows };
+            for &(i, lo, hi) in which {
+                v.add(self.disp[i] - hi);
+                v.add(lo - self.disp[i]);
+            }
+        }
     }
 }
 
@@ -174,14 +193,7 @@ impl<M: KinematicModel + ?Sized> ConstraintTerm<M> for TravelLimit {
         for j in 1..=e.layout.horizon as isize {
             let q = e.node(j);
             let ok = if self.linear {
-                Self::displacements(
-                    e.model,
-                    true,
-                    (&self.d0, &self.jac),
-                    q,
-                    &self.rows,
-                    &mut self.disp,
-                )
+                self.displacements(e.model, q, false)
             } else {
                 e.model.actuator_displacements(q, &mut self.disp).is_ok()
                     && e.model.actuator_jacobian(q, &mut self.jac).is_ok()
@@ -205,41 +217,9 @@ impl<M: KinematicModel + ?Sized> ConstraintTerm<M> for TravelLimit {
         }
     }
     fn violation(&mut self, e: &Eval<M>, v: &mut Violation) {
-        for j in 1..=e.layout.horizon as isize {
-            if !Self::displacements(
-                e.model,
-                self.linear,
-                (&self.d0, &self.jac),
-                e.node(j),
-                &self.rows,
-                &mut self.disp,
-            ) {
-                v.add(f64::INFINITY);
-                continue;
-            }
-            for &(i, lo, hi) in &self.rows {
-                v.add(self.disp[i] - hi);
-                v.add(lo - self.disp[i]);
-            }
-        }
+        self.add_violations(e, false, v);
     }
     fn reported_violation(&mut self, e: &Eval<M>, v: &mut Violation) {
-        for j in 1..=e.layout.horizon as isize {
-            if !Self::displacements(
-                e.model,
-                self.linear,
-                (&self.d0, &self.jac),
-                e.node(j),
-                &self.limited,
-                &mut self.disp,
-            ) {
-                v.add(f64::INFINITY);
-                continue;
-            }
-            for &(i, lo, hi) in &self.limited {
-                v.add(self.disp[i] - hi);
-                v.add(lo - self.disp[i]);
-            }
-        }
+        self.add_violations(e, true, v);
     }
 }
