@@ -78,6 +78,12 @@ pub trait Estimator {
     fn confirmed(&self) -> bool {
         self.state().is_some()
     }
+    /// How far [m per m/s] the motion model carries the present velocity in
+    /// `h` seconds (the forecast moves by `velocity · velocity_reach(h)`). By
+    /// default `h`: constant velocity.
+    fn velocity_reach(&self, h: f64) -> f64 {
+        h
+    }
     /// Forget everything.
     fn reset(&mut self);
 }
@@ -85,8 +91,20 @@ pub trait Estimator {
 /// Settings of [`PoseEkf`]. All noise figures are standard deviations.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct EkfSettings {
-    /// White-acceleration noise density of the constant-velocity model [m/s²/√Hz].
+    /// Density `q` of the white noise driving the velocity [m/s²/√Hz]: the
+    /// constant-velocity model's white acceleration, or the
+    /// Ornstein–Uhlenbeck velocity's noise (see `velocity_time_constant`).
     pub accel_noise: f64,
+    /// Correlation time `τ` of the target's velocity [s]. Finite: the
+    /// velocity is an Ornstein–Uhlenbeck process, `dv = −v/τ dt + q dW`
+    /// (Singer's manoeuvring-target model; the position is its integral):
+    /// a hand's velocity does not persist, it turns and reverses, so a
+    /// forecast `h` ahead moves the target by `v·τ(1 − e^{−h/τ})` (never
+    /// more than `v·τ`) instead of `v·h`, and the velocity estimate, which
+    /// carries the depth noise of the hand-width measurement, is
+    /// extrapolated less far. `f64::INFINITY` (the default): the
+    /// constant-velocity model (`v·h`, white acceleration `q`).
+    pub velocity_time_constant: f64,
     /// White angular-acceleration noise density [rad/s²/√Hz].
     pub angular_accel_noise: f64,
     /// Orientation measurement noise [rad].
@@ -121,6 +139,7 @@ impl Default for EkfSettings {
     fn default() -> Self {
         EkfSettings {
             accel_noise: 0.3,
+            velocity_time_constant: f64::INFINITY,
             angular_accel_noise: 3.0,
             orientation_noise: 0.15,
             initial_velocity_std: 0.5,
@@ -285,7 +304,9 @@ pub fn normal_quantile(p: f64) -> f64 {
 
 type M12 = SMatrix<f64, 12, 12>;
 
-/// Error-state EKF with a constant-velocity, constant-angular-velocity model.
+/// Error-state EKF with a constant-velocity (or, with a finite
+/// [`EkfSettings::velocity_time_constant`], Ornstein–Uhlenbeck velocity),
+/// constant-angular-velocity model.
 ///
 /// Nominal state `(p, v, q, ω)`; error state `(δp, δv, δθ, δω)` with the
 /// orientation error a body-frame rotation vector, `q_true = q ⊗ Exp(δθ)`.
@@ -406,14 +427,92 @@ impl PoseEkf {
     }
 }
 
-/// Transition and process noise of the error state over `dt`.
-fn transition(omega: &Vector3<f64>, dt: f64, sa: f64, sw: f64) -> (M12, M12) {
+/// The translational motion model over `h` seconds, per axis: the mean
+/// moves as `p ← p + reach·v`, `v ← decay·v`, and the process noise adds
+/// `q²·[[pp, pv], [pv, vv]]` to the (position, velocity) covariance.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct VelocityModel {
+    /// Distance factor of the velocity [s]: `h` (constant velocity) or
+    /// `τ(1 − e^{−h/τ})`.
+    pub reach: f64,
+    /// Velocity factor: 1 or `e^{−h/τ}`.
+    pub decay: f64,
+    /// Process-noise factors [s³, s², s]: `h³/3, h²/2, h` (constant
+    /// velocity) or the integrals of the Ornstein–Uhlenbeck kernel,
+    /// `τ³(x − 2(1 − e^{−x}) + (1 − e^{−2x})/2)`, `τ²(1 − e^{−x})²/2`,
+    /// `τ(1 − e^{−2x})/2` with `x = h/τ`.
+    pub pp: f64,
+    /// See `pp`.
+    pub pv: f64,
+    /// See `pp`.
+    pub vv: f64,
+}
+
+impl VelocityModel {
+    /// The model over `h ≥ 0` seconds with velocity correlation time `tau`
+    /// [s] (`f64::INFINITY`: constant velocity). Accurate to rounding for
+    /// every `h/τ`: below `x = h/τ = 0.5` the position term
+    /// `x − 2(1 − e^{−x}) + (1 − e^{−2x})/2`, which cancels to `x³/3`, is
+    /// summed as its series `Σ_{k≥3} (−1)^{k+1}(2^{k−1} − 2) x^k/k!`.
+    /// (A `tau` that is not a positive number is taken as ∞.)
+    pub fn new(h: f64, tau: f64) -> Self {
+        if !(tau > 0.0 && tau.is_finite()) {
+            return VelocityModel {
+                reach: h,
+                decay: 1.0,
+                pp: h * h * h / 3.0,
+                pv: h * h / 2.0,
+                vv: h,
+            };
+        }
+        let x = h / tau;
+        let one_minus_a = -(-x).exp_m1(); // 1 − e^{−x}
+        let one_minus_a2 = -(-2.0 * x).exp_m1(); // 1 − e^{−2x}
+        if x > 50.0 {
+            // e^{−x} < 2e-22: the asymptotes, exact to rounding (and free of
+            // 0·∞ when τ is tiny and h/τ overflows).
+            return VelocityModel {
+                reach: tau,
+                decay: (-x).exp(),
+                pp: tau * tau * h - 1.5 * tau * tau * tau,
+                pv: 0.5 * tau * tau,
+                vv: 0.5 * tau,
+            };
+        }
+        let bracket = if x < 0.5 {
+            // Terms k = 3 … 24: the last is below 1e-22 of the first.
+            let (mut sum, mut term, mut pow2) = (0.0, x * x / 2.0, 2.0_f64);
+            for k in 3..=24 {
+                term *= x / k as f64; // x^k / k!
+                pow2 *= 2.0; // 2^{k−1}
+                let sign = if k % 2 == 1 { 1.0 } else { -1.0 };
+                sum += sign * (pow2 - 2.0) * term;
+            }
+            sum
+        } else {
+            x - 2.0 * one_minus_a + 0.5 * one_minus_a2
+        };
+        VelocityModel {
+            reach: tau * one_minus_a,
+            decay: (-x).exp(),
+            pp: tau * tau * tau * bracket,
+            pv: 0.5 * tau * tau * one_minus_a * one_minus_a,
+            vv: 0.5 * tau * one_minus_a2,
+        }
+    }
+}
+
+/// Transition and process noise of the error state over `dt` (`tau`: the
+/// velocity's correlation time, see [`VelocityModel`]).
+fn transition(omega: &Vector3<f64>, dt: f64, sa: f64, sw: f64, tau: f64) -> (M12, M12) {
     let mut f = M12::identity();
     let rot = UnitQuaternion::from_scaled_axis(omega * dt)
         .to_rotation_matrix()
         .into_inner();
+    let vm = VelocityModel::new(dt, tau);
     for i in 0..3 {
-        f[(i, 3 + i)] = dt;
+        f[(i, 3 + i)] = vm.reach;
+        f[(3 + i, 3 + i)] = vm.decay;
         f[(6 + i, 9 + i)] = dt;
     }
     f.fixed_view_mut::<3, 3>(6, 6).copy_from(&rot.transpose());
@@ -421,10 +520,10 @@ fn transition(omega: &Vector3<f64>, dt: f64, sa: f64, sw: f64) -> (M12, M12) {
     let (d3, d2, d1) = (dt * dt * dt / 3.0, dt * dt / 2.0, dt);
     for i in 0..3 {
         let (a, w) = (sa * sa, sw * sw);
-        q[(i, i)] = a * d3;
-        q[(i, 3 + i)] = a * d2;
-        q[(3 + i, i)] = a * d2;
-        q[(3 + i, 3 + i)] = a * d1;
+        q[(i, i)] = a * vm.pp;
+        q[(i, 3 + i)] = a * vm.pv;
+        q[(3 + i, i)] = a * vm.pv;
+        q[(3 + i, 3 + i)] = a * vm.vv;
         q[(6 + i, 6 + i)] = w * d3;
         q[(6 + i, 9 + i)] = w * d2;
         q[(9 + i, 6 + i)] = w * d2;
@@ -444,8 +543,11 @@ impl Estimator for PoseEkf {
             if !(dt > 0.0 && dt.is_finite()) {
                 return;
             }
-            let (f, q) = transition(&s.angular_velocity, dt, sa, sw);
-            s.position += s.velocity * dt;
+            let tau = self.settings.velocity_time_constant;
+            let (f, q) = transition(&s.angular_velocity, dt, sa, sw, tau);
+            let vm = VelocityModel::new(dt, tau);
+            s.position += s.velocity * vm.reach;
+            s.velocity *= vm.decay;
             s.orientation *= UnitQuaternion::from_scaled_axis(s.angular_velocity * dt);
             s.covariance = f * s.covariance * f.transpose() + q;
             s.t = t;
@@ -560,21 +662,27 @@ impl Estimator for PoseEkf {
     fn forecast(&self, t: f64) -> Option<(Vector3<f64>, Matrix3<f64>)> {
         let s = self.state.as_ref()?;
         let dt = (t - s.t).max(0.0);
+        let tau = self.settings.velocity_time_constant;
         let (f, q) = transition(
             &s.angular_velocity,
             dt,
             self.settings.accel_noise,
             self.settings.angular_accel_noise,
+            tau,
         );
         let p = f * s.covariance * f.transpose() + q;
         Some((
-            s.position + s.velocity * dt,
+            s.position + s.velocity * VelocityModel::new(dt, tau).reach,
             p.fixed_view::<3, 3>(0, 0).into_owned(),
         ))
     }
 
     fn confirmed(&self) -> bool {
         self.state.is_some() && !self.tentative()
+    }
+
+    fn velocity_reach(&self, h: f64) -> f64 {
+        VelocityModel::new(h.max(0.0), self.settings.velocity_time_constant).reach
     }
 
     fn reset(&mut self) {
@@ -764,5 +872,186 @@ mod tests {
         );
         let s = f.state().unwrap();
         assert!(s.position.norm() < 0.01, "{}", s.position);
+    }
+}
+
+#[cfg(test)]
+mod velocity_model_tests {
+    use super::*;
+    use nalgebra::{Matrix2, Vector2};
+    use proptest::prelude::*;
+
+    /// `∫₀^h g(s) g(s)ᵀ ds`, `g(s) = (τ(1 − e^{−s/τ}), e^{−s/τ})` (the
+    /// response at `h` to a unit velocity impulse at `h − s`), by composite
+    /// Gauss–Legendre quadrature (5 points on each of 2000 panels).
+    fn quadrature(h: f64, tau: f64) -> Matrix2<f64> {
+        let nodes = [
+            (0.0, 128.0 / 225.0),
+            (-0.538_469_310_105_683_1, 0.478_628_670_499_366_5),
+            (0.538_469_310_105_683_1, 0.478_628_670_499_366_5),
+            (-0.906_179_845_938_664, 0.236_926_885_056_189_1),
+            (0.906_179_845_938_664, 0.236_926_885_056_189_1),
+        ];
+        let panels = 2000;
+        let w = h / panels as f64;
+        let mut m = Matrix2::zeros();
+        for k in 0..panels {
+            let mid = (k as f64 + 0.5) * w;
+            for (x, wt) in nodes {
+                let s = mid + 0.5 * w * x;
+                let g = Vector2::new(-tau * (-s / tau).exp_m1(), (-s / tau).exp());
+                m += g * g.transpose() * (0.5 * w * wt);
+            }
+        }
+        m
+    }
+
+    fn rel(a: f64, b: f64) -> f64 {
+        (a - b).abs() / a.abs().max(b.abs()).max(1e-300)
+    }
+
+    #[test]
+    fn process_noise_is_the_integral_of_the_kernel() {
+        // h/τ from 1e-6 (series) through 0.5 (the switch) to 60 (asymptotes).
+        for (h, tau) in [
+            (1.0 / 30.0, 3.3e4),
+            (1.0 / 30.0, 1.0),
+            (0.3, 1.0),
+            (0.5, 1.0),
+            (0.5000001, 1.0),
+            (0.7, 0.35),
+            (2.0, 0.5),
+            (3.0, 0.05),
+        ] {
+            let vm = VelocityModel::new(h, tau);
+            let q = quadrature(h, tau);
+            for (got, want, what) in [
+                (vm.pp, q[(0, 0)], "pp"),
+                (vm.pv, q[(0, 1)], "pv"),
+                (vm.vv, q[(1, 1)], "vv"),
+            ] {
+                assert!(
+                    rel(got, want) < 1e-11,
+                    "h {h} τ {tau} {what}: {got:e} vs {want:e}"
+                );
+            }
+            assert!(rel(vm.reach, -tau * (-h / tau).exp_m1()) < 1e-15);
+            assert!(rel(vm.decay, (-h / tau).exp()) < 1e-15);
+        }
+    }
+
+    #[test]
+    fn a_long_correlation_time_is_the_constant_velocity_model() {
+        let h = 0.04;
+        let cv = VelocityModel::new(h, f64::INFINITY);
+        assert_eq!(
+            (cv.reach, cv.decay, cv.pp, cv.pv, cv.vv),
+            (h, 1.0, h * h * h / 3.0, h * h / 2.0, h)
+        );
+        let ou = VelocityModel::new(h, 1e9);
+        for (a, b) in [
+            (ou.reach, cv.reach),
+            (ou.pp, cv.pp),
+            (ou.pv, cv.pv),
+            (ou.vv, cv.vv),
+        ] {
+            assert!(rel(a, b) < 1e-9, "{a:e} vs {b:e}");
+        }
+        // Not a positive number: constant velocity too.
+        for tau in [0.0, -1.0, f64::NAN] {
+            assert_eq!(VelocityModel::new(h, tau), cv);
+        }
+    }
+
+    #[test]
+    fn the_series_and_the_closed_form_meet_at_the_switch() {
+        for tau in [0.01, 1.0, 100.0] {
+            let (a, b) = (
+                VelocityModel::new(0.5 * tau * (1.0 - 1e-15), tau),
+                VelocityModel::new(0.5 * tau, tau),
+            );
+            assert!(rel(a.pp, b.pp) < 1e-13, "τ {tau}: {:e} vs {:e}", a.pp, b.pp);
+            let (a, b) = (
+                VelocityModel::new(50.0 * tau, tau),
+                VelocityModel::new(50.0 * tau * (1.0 + 1e-15), tau),
+            );
+            assert!(rel(a.pp, b.pp) < 1e-13 && rel(a.vv, b.vv) < 1e-13);
+        }
+        // A τ so small that h/τ overflows: finite, no 0·∞.
+        let vm = VelocityModel::new(1.0, 1e-320);
+        assert!([vm.reach, vm.decay, vm.pp, vm.pv, vm.vv]
+            .iter()
+            .all(|v| v.is_finite() && *v >= 0.0));
+    }
+
+    fn propagate(
+        vm: &VelocityModel,
+        x: Vector2<f64>,
+        p: Matrix2<f64>,
+    ) -> (Vector2<f64>, Matrix2<f64>) {
+        let f = Matrix2::new(1.0, vm.reach, 0.0, vm.decay);
+        let q = Matrix2::new(vm.pp, vm.pv, vm.pv, vm.vv);
+        (f * x, f * p * f.transpose() + q)
+    }
+
+    proptest! {
+        /// The model is the exact discretization of a linear SDE, so
+        /// predicting over h₁ then h₂ is predicting over h₁ + h₂ (mean and
+        /// covariance), and the covariance it adds is positive semidefinite.
+        #[test]
+        fn predicting_in_two_steps_is_predicting_in_one(
+            h1 in 1e-4f64..2.0,
+            h2 in 1e-4f64..2.0,
+            tau in prop_oneof![Just(f64::INFINITY), 0.02f64..50.0],
+            p0 in 0.0f64..1.0,
+            v0 in -2.0f64..2.0,
+            spp in 1e-6f64..1e-2,
+            svv in 1e-6f64..1.0,
+            corr in -0.9f64..0.9,
+        ) {
+            let x = Vector2::new(p0, v0);
+            let p = Matrix2::new(spp, corr * (spp * svv).sqrt(), corr * (spp * svv).sqrt(), svv);
+            let (x1, p1) = propagate(&VelocityModel::new(h1, tau), x, p);
+            let (x2, p2) = propagate(&VelocityModel::new(h2, tau), x1, p1);
+            let (xd, pd) = propagate(&VelocityModel::new(h1 + h2, tau), x, p);
+            prop_assert!((x2 - xd).abs().max() <= 1e-12 * (1.0 + xd.abs().max()));
+            prop_assert!((p2 - pd).abs().max() <= 1e-11 * pd.abs().max(), "{p2} vs {pd}");
+            let vm = VelocityModel::new(h1, tau);
+            prop_assert!(vm.pp >= 0.0 && vm.vv >= 0.0);
+            prop_assert!(vm.pp * vm.vv - vm.pv * vm.pv >= -1e-12 * vm.pp * vm.vv);
+        }
+    }
+
+    #[test]
+    fn the_forecast_carries_the_velocity_at_most_tau_far() {
+        let tau = 0.8;
+        let mut f = PoseEkf::new(EkfSettings {
+            velocity_time_constant: tau,
+            ..EkfSettings::default()
+        });
+        let v = Vector3::new(0.2, -0.1, 0.05);
+        let cov = Matrix3::identity() * 1e-8;
+        for k in 0..120 {
+            let t = k as f64 / 30.0;
+            f.update(&TargetMeasurement {
+                t,
+                position: Vector3::new(0.1, 0.0, 0.5) + v * t,
+                position_cov: cov,
+                orientation: None,
+            });
+        }
+        let s = *f.state().unwrap();
+        for h in [0.1, 0.5, 2.0, 100.0] {
+            let (p, _) = f.forecast(s.t + h).unwrap();
+            let want = s.position + s.velocity * tau * (1.0 - (-h / tau).exp());
+            assert!((p - want).norm() < 1e-12, "h {h}: {p} vs {want}");
+            assert!((p - s.position).norm() <= s.velocity.norm() * tau + 1e-12);
+            assert!((f.velocity_reach(h) - tau * (1.0 - (-h / tau).exp())).abs() < 1e-15);
+        }
+        // The constant-velocity filter's reach is the time itself.
+        assert_eq!(
+            PoseEkf::new(EkfSettings::default()).velocity_reach(0.7),
+            0.7
+        );
     }
 }

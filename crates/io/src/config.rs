@@ -70,6 +70,7 @@ struct RawVision {
 #[serde(deny_unknown_fields)]
 struct RawEstimator {
     accel_noise: Option<Spanned<f64>>,
+    velocity_time_constant: Option<Spanned<f64>>,
     angular_accel_noise: Option<Spanned<f64>>,
     orientation_noise: Option<Spanned<f64>>,
     initial_velocity_std: Option<Spanned<f64>>,
@@ -249,6 +250,17 @@ fn estimator(
             d.accel_noise,
             false,
         )?,
+        // (`inf` is the constant-velocity model, as when absent.)
+        velocity_time_constant: match &e.velocity_time_constant {
+            Some(v) if *v.get_ref() == f64::INFINITY => f64::INFINITY,
+            v => opt_positive(
+                loc,
+                v,
+                "estimator.velocity_time_constant",
+                d.velocity_time_constant,
+                false,
+            )?,
+        },
         angular_accel_noise: opt_positive(
             loc,
             &e.angular_accel_noise,

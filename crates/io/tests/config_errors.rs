@@ -83,6 +83,8 @@ fn bad_files_are_rejected_with_location_key_and_reason() {
         (format!("{}\n[estimator]\ngate_probability = 1.5\n", file(SEGMENT)), 12, vec!["estimator.gate_probability", "(0, 1)"]),
         (format!("{}\n[estimator]\naccel_noise = nan\n", file(SEGMENT)), 12, vec!["estimator.accel_noise", "finite"]),
         (format!("{}\n[estimator]\nmax_consecutive_rejections = 0\n", file(SEGMENT)), 12, vec!["estimator.max_consecutive_rejections"]),
+        (format!("{}\n[estimator]\nvelocity_time_constant = 0.0\n", file(SEGMENT)), 12, vec!["estimator.velocity_time_constant", "> 0"]),
+        (format!("{}\n[estimator]\nvelocity_time_constant = -inf\n", file(SEGMENT)), 12, vec!["estimator.velocity_time_constant", "finite"]),
         (format!("{}\n[estimator]\nwhatever = 1.0\n", file(SEGMENT)), 12, vec!["unknown field", "whatever"]),
         // (Errors in a table name the key's line.)
         (format!("{}\n[simulation]\ndrop_probability = 1.5\n", file(SEGMENT)), 12, vec!["simulation.drop_probability", "probability in [0, 1]"]),
@@ -141,6 +143,25 @@ fn the_paper_example_is_valid() {
     .unwrap();
     assert!(c.camera.is_some());
     assert_eq!(sinew_core::KinematicModel::dof(&c.robot), 6);
+    // The target filter's motion model: an Ornstein–Uhlenbeck velocity.
+    assert_eq!(c.estimator.accel_noise, 0.06);
+    assert_eq!(c.estimator.velocity_time_constant, 1.0);
+    // Absent, the constant-velocity model.
+    let plain = Config::from_str(
+        &format!("{}\n[estimator]\naccel_noise = 0.1\n", file(SEGMENT)),
+        Path::new("plain.toml"),
+    )
+    .unwrap();
+    assert!(plain.estimator.velocity_time_constant.is_infinite());
+    let inf = Config::from_str(
+        &format!(
+            "{}\n[estimator]\nvelocity_time_constant = inf\n",
+            file(SEGMENT)
+        ),
+        Path::new("inf.toml"),
+    )
+    .unwrap();
+    assert_eq!(inf.estimator.velocity_time_constant, f64::INFINITY);
 }
 
 #[test]

@@ -41,6 +41,10 @@ pub struct Track<E> {
     /// Filtered position right after the last accepted measurement [m,
     /// world] (the anchor of [`bounded_forecast`](Self::bounded_forecast)).
     pub anchor: Option<Vector3<f64>>,
+    /// Filtered velocity at the anchor [m/s, world] (the held point's:
+    /// the filter's own velocity changes after it under a decaying motion
+    /// model).
+    pub anchor_velocity: Option<Vector3<f64>>,
     /// The outcomes of the last [`RECENT`] measurements, newest in bit 0
     /// (1: accepted), and how many of those bits are filled.
     pub recent: (u16, u8),
@@ -120,12 +124,14 @@ impl<E: Estimator> Track<E> {
         now - self.last_arrival > lim.hold_after
     }
 
-    /// The held point: the anchor moved by the filter's velocity (at most
-    /// `max_hand_speed`) from its capture time to `last_arrival + hold_after`.
+    /// The held point: the anchor moved by the anchor's velocity (at most
+    /// `max_hand_speed`) from its capture time to `last_arrival + hold_after`,
+    /// as far as the filter's motion model carries it
+    /// ([`Estimator::velocity_reach`]).
     fn held_point(&self, lim: &ForecastLimits) -> Option<Vector3<f64>> {
         let s = self.filter.state()?;
         let a = self.anchor.unwrap_or(s.position);
-        let v = s.velocity;
+        let v = self.anchor_velocity.unwrap_or(s.velocity);
         let speed = v.norm();
         let v = if speed > lim.max_hand_speed {
             v * (lim.max_hand_speed / speed)
@@ -133,7 +139,7 @@ impl<E: Estimator> Track<E> {
             v
         };
         let span = (self.last_arrival - self.last_seen).max(0.0) + lim.hold_after;
-        Some(a + v * span)
+        Some(a + v * self.filter.velocity_reach(span))
     }
 }
 
@@ -227,6 +233,7 @@ impl<E: Estimator + Clone> Tracker<E> {
                         last_arrival: now,
                         mean_score: h.score,
                         anchor: None,
+                        anchor_velocity: None,
                         recent: (0, 0),
                     });
                     self.next_id += 1;
@@ -246,6 +253,7 @@ impl<E: Estimator + Clone> Tracker<E> {
                     tr.last_seen = t;
                     tr.last_arrival = now;
                     tr.anchor = tr.filter.state().map(|s| s.position);
+                    tr.anchor_velocity = tr.filter.state().map(|s| s.velocity);
                     tr.mean_score += (h.score - tr.mean_score) / tr.accepted as f64;
                 }
                 UpdateOutcome::Rejected { .. } => tr.rejected += 1,
@@ -413,9 +421,21 @@ mod tests {
     /// stays within `max_extrapolation` of the last estimate and holds
     /// still after `hold_after`); while measured, the forecast is the
     /// filter's own.
+    ///
+    /// With either motion model: constant velocity, and an
+    /// Ornstein–Uhlenbeck velocity, whose held point the velocity reaches
+    /// only `τ(1 − e^{−0.3/τ})` towards.
     #[test]
     fn a_lost_hand_is_not_extrapolated_across_the_workspace() {
-        let settings = EkfSettings::default();
+        for tau in [f64::INFINITY, 0.8] {
+            lost_hand_holds(EkfSettings {
+                velocity_time_constant: tau,
+                ..EkfSettings::default()
+            });
+        }
+    }
+
+    fn lost_hand_holds(settings: EkfSettings) {
         let mut tr = Tracker::new(PoseEkf::new(settings), settings.reinit_after, 4);
         let lim = ForecastLimits::default();
         let cov = Matrix3::identity() * 1e-6;
@@ -463,8 +483,15 @@ mod tests {
             }
         }
         let h = held.unwrap();
-        // Held where the hand would be 0.3 s after it was last seen.
-        assert!((h - (anchor + v * lim.hold_after)).norm() < 0.01, "{h}");
+        // Held where the hand would be 0.3 s after it was last seen, as far
+        // as the motion model carries its velocity.
+        let tau = settings.velocity_time_constant;
+        let reach = if tau.is_finite() {
+            tau * (1.0 - (-lim.hold_after / tau).exp())
+        } else {
+            lim.hold_after
+        };
+        assert!((h - (anchor + v * reach)).norm() < 0.005, "τ {tau}: {h}");
     }
 
     /// A steady camera latency longer than `hold_after` is not a lost hand:
