@@ -7,8 +7,10 @@ width with 3.48 % noise per frame (the 3 % width jitter of examples/paper.toml
 and 2 px landmark noise on a ~160 px knuckle distance), 30 frames/s, forecast
 0.3 s + one control step ahead (what the planner's node 1 sees). Prints, over
 20 seeds of 260 frames, the worst and the mean of the maximum forecast errors
-of a constant-velocity Kalman filter (white acceleration q, as sinew's EKF)
-and of interacting-multiple-model filters over constant-velocity models.
+of a constant-velocity Kalman filter (white acceleration q, as sinew's EKF
+without `velocity_time_constant`), of the Ornstein-Uhlenbeck velocity filter
+(`velocity_time_constant` tau: dv = -v/tau dt + q dW, discretized exactly) and
+of interacting-multiple-model filters over constant-velocity models.
 
     python3 tools/latency_depth_study.py      # needs numpy (requirements-dev.txt)
 """
@@ -31,6 +33,28 @@ def cv(z, r, q):
         k = p[:, 0] / (p[0, 0] + r)
         x, p = x + k * (zk - x[0]), p - np.outer(k, p[0, :])
         out.append((F_AHEAD @ x)[0])
+    return np.array(out)
+
+
+def ou(z, r, q, tau):
+    """The Ornstein-Uhlenbeck velocity filter (sinew's VelocityModel)."""
+    def model(h):
+        a = np.exp(-h / tau)
+        f = np.array([[1, tau * (1 - a)], [0, a]])
+        x = h / tau
+        qm = q * q * np.array([
+            [tau**3 * (x - 2 * (1 - a) + (1 - a * a) / 2), tau**2 * (1 - a) ** 2 / 2],
+            [tau**2 * (1 - a) ** 2 / 2, tau * (1 - a * a) / 2],
+        ])
+        return f, qm
+    f, qm = model(DT)
+    f_ahead, _ = model(AHEAD)
+    x, p, out = np.array([z[0], 0.0]), np.diag([r, 0.25]), []
+    for zk in z[1:]:
+        x, p = f @ x, f @ p @ f.T + qm
+        k = p[:, 0] / (p[0, 0] + r)
+        x, p = x + k * (zk - x[0]), p - np.outer(k, p[0, :])
+        out.append((f_ahead @ x)[0])
     return np.array(out)
 
 
@@ -68,6 +92,8 @@ def main():
     filters = [
         ("constant velocity, q = 0.05", lambda z: cv(z, r, 0.05)),
         ("constant velocity, q = 0.03", lambda z: cv(z, r, 0.03)),
+        ("Ornstein-Uhlenbeck, q = 0.06, tau = 1 s (examples/paper.toml)", lambda z: ou(z, r, 0.06, 1.0)),
+        ("Ornstein-Uhlenbeck, q = 0.05, tau = 0.5 s", lambda z: ou(z, r, 0.05, 0.5)),
         ("IMM, q = {0.01, 0.3}", lambda z: imm(z, r, [0.01, 0.3])),
         ("IMM, q = {0.005, 0.05, 0.5}", lambda z: imm(z, r, [0.005, 0.05, 0.5])),
     ]
