@@ -650,9 +650,11 @@ int32_t sinew_estimator_state(struct SinewEstimator *estimator,
                               struct SinewTarget *target);
 
 /*
- The target forecast to time `t` (Eq. 14; constant velocity from the
- filtered state): position into `target->position`, its covariance into
- `target->position_cov`, the state's velocity, `target->t` = `t`.
+ The target forecast to time `t` (Eq. 14; the filter's motion model from
+ the filtered state: constant velocity, or the Ornstein–Uhlenbeck
+ velocity of `[estimator] velocity_time_constant`): position into
+ `target->position`, its covariance into `target->position_cov`, the
+ present state's velocity (not extrapolated), `target->t` = `t`.
  */
 int32_t sinew_estimator_forecast(struct SinewEstimator *estimator,
                                  double t,

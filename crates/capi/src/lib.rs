@@ -1088,9 +1088,11 @@ fn no_estimate() -> Error {
     )
 }
 
-/// The target forecast to time `t` (Eq. 14; constant velocity from the
-/// filtered state): position into `target->position`, its covariance into
-/// `target->position_cov`, the state's velocity, `target->t` = `t`.
+/// The target forecast to time `t` (Eq. 14; the filter's motion model from
+/// the filtered state: constant velocity, or the Ornstein–Uhlenbeck
+/// velocity of `[estimator] velocity_time_constant`): position into
+/// `target->position`, its covariance into `target->position_cov`, the
+/// present state's velocity (not extrapolated), `target->t` = `t`.
 #[no_mangle]
 pub unsafe extern "C" fn sinew_estimator_forecast(
     estimator: *mut SinewEstimator,

@@ -451,12 +451,16 @@ pub struct VelocityModel {
 impl VelocityModel {
     /// The model over `h ≥ 0` seconds with velocity correlation time `tau`
     /// [s] (`f64::INFINITY`: constant velocity). Accurate to rounding for
-    /// every `h/τ`: below `x = h/τ = 0.5` the position term
-    /// `x − 2(1 − e^{−x}) + (1 − e^{−2x})/2`, which cancels to `x³/3`, is
-    /// summed as its series `Σ_{k≥3} (−1)^{k+1}(2^{k−1} − 2) x^k/k!`.
+    /// every `h/τ` and finite for every finite `h` and `τ` (up to
+    /// `f64::MAX`): below `x = h/τ = 0.5` the position term
+    /// `τ³(x − 2(1 − e^{−x}) + (1 − e^{−2x})/2)`, which cancels to `h³/3`,
+    /// is summed as `h³ Σ_{k≥3} (−1)^{k+1}(2^{k−1} − 2) x^{k−3}/k!` (no `τ³`
+    /// to overflow), and `pv = reach²/2`.
     /// (A `tau` that is not a positive number is taken as ∞.)
     pub fn new(h: f64, tau: f64) -> Self {
-        if !(tau > 0.0 && tau.is_finite()) {
+        // (Below h/τ = 1e-17 the model's corrections to constant velocity,
+        // of relative size h/τ, are below rounding.)
+        if !(tau > 0.0 && tau.is_finite()) || h / tau < 1e-17 {
             return VelocityModel {
                 reach: h,
                 decay: 1.0,
@@ -479,24 +483,26 @@ impl VelocityModel {
                 vv: 0.5 * tau,
             };
         }
-        let bracket = if x < 0.5 {
-            // Terms k = 3 … 24: the last is below 1e-22 of the first.
-            let (mut sum, mut term, mut pow2) = (0.0, x * x / 2.0, 2.0_f64);
+        let reach = tau * one_minus_a;
+        let pp = if x < 0.5 {
+            // h³ Σ_{k=3…24} (−1)^{k+1}(2^{k−1} − 2) x^{k−3}/k!: the last term
+            // is below 1e-22 of the first.
+            let (mut sum, mut term, mut pow2) = (0.0, 1.0 / 6.0, 4.0_f64);
             for k in 3..=24 {
-                term *= x / k as f64; // x^k / k!
-                pow2 *= 2.0; // 2^{k−1}
                 let sign = if k % 2 == 1 { 1.0 } else { -1.0 };
-                sum += sign * (pow2 - 2.0) * term;
+                sum += sign * (pow2 - 2.0) * term; // term = x^{k−3}/k!
+                term *= x / (k + 1) as f64;
+                pow2 *= 2.0; // 2^{k}
             }
-            sum
+            h * h * h * sum
         } else {
-            x - 2.0 * one_minus_a + 0.5 * one_minus_a2
+            tau * tau * tau * (x - 2.0 * one_minus_a + 0.5 * one_minus_a2)
         };
         VelocityModel {
-            reach: tau * one_minus_a,
+            reach,
             decay: (-x).exp(),
-            pp: tau * tau * tau * bracket,
-            pv: 0.5 * tau * tau * one_minus_a * one_minus_a,
+            pp,
+            pv: 0.5 * reach * reach,
             vv: 0.5 * tau * one_minus_a2,
         }
     }
@@ -982,6 +988,28 @@ mod velocity_model_tests {
         assert!([vm.reach, vm.decay, vm.pp, vm.pv, vm.vv]
             .iter()
             .all(|v| v.is_finite() && *v >= 0.0));
+        // A τ so large that τ³ overflows: finite, the constant-velocity
+        // model to rounding, also at h = 0.
+        for tau in [1e103, 1e200, f64::MAX] {
+            for h in [0.0, 1.0 / 30.0, 2.0] {
+                let (vm, cv) = (
+                    VelocityModel::new(h, tau),
+                    VelocityModel::new(h, f64::INFINITY),
+                );
+                for (a, b) in [
+                    (vm.reach, cv.reach),
+                    (vm.decay, cv.decay),
+                    (vm.pp, cv.pp),
+                    (vm.pv, cv.pv),
+                    (vm.vv, cv.vv),
+                ] {
+                    assert!(
+                        a.is_finite() && (a - b).abs() <= 1e-15 * b.abs(),
+                        "τ {tau:e} h {h}: {a:e} vs {b:e}"
+                    );
+                }
+            }
+        }
     }
 
     fn propagate(
@@ -1019,6 +1047,48 @@ mod velocity_model_tests {
             let vm = VelocityModel::new(h1, tau);
             prop_assert!(vm.pp >= 0.0 && vm.vv >= 0.0);
             prop_assert!(vm.pp * vm.vv - vm.pv * vm.pv >= -1e-12 * vm.pp * vm.vv);
+        }
+    }
+
+    /// `predict` moves the state's mean and covariance by the model:
+    /// `p += reach·v`, `v ·= decay`, `P ← F P Fᵀ + q² Q` on each axis's
+    /// (position, velocity) block.
+    #[test]
+    fn predict_follows_the_velocity_model() {
+        let (tau, q) = (0.8, 0.06);
+        let mut f = PoseEkf::new(EkfSettings {
+            accel_noise: q,
+            velocity_time_constant: tau,
+            ..EkfSettings::default()
+        });
+        let cov = Matrix3::identity() * 1e-4;
+        for (k, v) in [(0, 0.0), (1, 0.01), (2, 0.03)] {
+            f.update(&TargetMeasurement {
+                t: k as f64 / 30.0,
+                position: Vector3::new(0.1 + v, 0.0, 0.5 - v),
+                position_cov: cov,
+                orientation: None,
+            });
+        }
+        let s0 = *f.state().unwrap();
+        assert!(s0.velocity.norm() > 0.1, "{}", s0.velocity);
+        let h = 0.27;
+        f.predict(s0.t + h);
+        let s1 = *f.state().unwrap();
+        let vm = VelocityModel::new(h, tau);
+        assert!((s1.position - (s0.position + s0.velocity * vm.reach)).norm() < 1e-15);
+        assert!((s1.velocity - s0.velocity * vm.decay).norm() < 1e-15);
+        let fm = Matrix2::new(1.0, vm.reach, 0.0, vm.decay);
+        let qm = Matrix2::new(vm.pp, vm.pv, vm.pv, vm.vv) * (q * q);
+        for i in 0..3 {
+            let block = |c: &SMatrix<f64, 12, 12>| {
+                Matrix2::new(c[(i, i)], c[(i, 3 + i)], c[(3 + i, i)], c[(3 + i, 3 + i)])
+            };
+            let want = fm * block(&s0.covariance) * fm.transpose() + qm;
+            assert!(
+                (block(&s1.covariance) - want).abs().max() < 1e-15,
+                "axis {i}"
+            );
         }
     }
 

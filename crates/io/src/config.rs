@@ -253,6 +253,16 @@ fn estimator(
         // (`inf` is the constant-velocity model, as when absent.)
         velocity_time_constant: match &e.velocity_time_constant {
             Some(v) if *v.get_ref() == f64::INFINITY => f64::INFINITY,
+            Some(v) if !(*v.get_ref() > 0.0) => {
+                return Err(loc.invalid(
+                    v.span(),
+                    "estimator.velocity_time_constant",
+                    format!(
+                        "must be a number > 0 [s] (inf: constant velocity), got {}",
+                        v.get_ref()
+                    ),
+                ))
+            }
             v => opt_positive(
                 loc,
                 v,

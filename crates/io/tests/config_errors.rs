@@ -84,7 +84,8 @@ fn bad_files_are_rejected_with_location_key_and_reason() {
         (format!("{}\n[estimator]\naccel_noise = nan\n", file(SEGMENT)), 12, vec!["estimator.accel_noise", "finite"]),
         (format!("{}\n[estimator]\nmax_consecutive_rejections = 0\n", file(SEGMENT)), 12, vec!["estimator.max_consecutive_rejections"]),
         (format!("{}\n[estimator]\nvelocity_time_constant = 0.0\n", file(SEGMENT)), 12, vec!["estimator.velocity_time_constant", "> 0"]),
-        (format!("{}\n[estimator]\nvelocity_time_constant = -inf\n", file(SEGMENT)), 12, vec!["estimator.velocity_time_constant", "finite"]),
+        (format!("{}\n[estimator]\nvelocity_time_constant = 2e6\n", file(SEGMENT)), 12, vec!["estimator.velocity_time_constant", "at most"]),
+        (format!("{}\n[estimator]\nvelocity_time_constant = -inf\n", file(SEGMENT)), 12, vec!["estimator.velocity_time_constant", "inf: constant velocity"]),
         (format!("{}\n[estimator]\nwhatever = 1.0\n", file(SEGMENT)), 12, vec!["unknown field", "whatever"]),
         // (Errors in a table name the key's line.)
         (format!("{}\n[simulation]\ndrop_probability = 1.5\n", file(SEGMENT)), 12, vec!["simulation.drop_probability", "probability in [0, 1]"]),
