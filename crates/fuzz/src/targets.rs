@@ -258,7 +258,9 @@ pub fn window(
 
 /// A mutated landmark stream: `len` consecutive fixture frames from
 /// `start`, each edit applied to the frame it picks, some lines replaced
-/// by garbage, then through `filter`.
+/// by garbage, then through `filter` (an odd `start` with
+/// `examples/paper.toml`'s filter, the Ornstein–Uhlenbeck velocity; an even
+/// one with the circle fixture's, constant velocity).
 pub fn stream(
     c: &Corpus,
     start: usize,
@@ -286,7 +288,12 @@ pub fn stream(
         return Err("the circle fixture has no camera".into());
     };
     let mut reader = LandmarkReader::new(&text[..]);
-    let mut pipeline = IntentPipeline::new(camera, cfg.vision, cfg.estimator);
+    let estimator = if start % 2 == 1 {
+        c.paper.estimator
+    } else {
+        cfg.estimator
+    };
+    let mut pipeline = IntentPipeline::new(camera, cfg.vision, estimator);
     let q0 = vec![0.0; cfg.robot.dof()];
     let (mut raw, mut filt) = (MotionAccumulator::default(), MotionAccumulator::default());
     let mut accepted = 0;
