@@ -226,7 +226,9 @@ def test_receding_horizon_loop(robot):
 
 
 def test_estimator_measurements_forecast_and_plan(robot):
-    est = sinew.Estimator(robot)
+    # A constant-velocity filter (the circle fixture's) learns a steady
+    # motion and forecasts it at that velocity.
+    est = sinew.Estimator(sinew.Robot.from_toml(ROOT / "tests" / "data" / "circle_yz.toml"))
     assert est.state is None
     with pytest.raises(sinew.NoEstimateError):
         est.forecast(0.0)
@@ -247,6 +249,16 @@ def test_estimator_measurements_forecast_and_plan(robot):
         est.feed_measurement(3.0, [0.3, 0.2, 0.4], -np.eye(3))
     with pytest.raises(sinew.LengthError):
         est.feed_measurement(3.0, [0.3, 0.2])
+    # examples/paper.toml's filter, an Ornstein-Uhlenbeck velocity with
+    # tau = 1 s: the forecast carries the velocity tau (1 - e^(-h/tau)) far.
+    ou = sinew.Estimator(robot)
+    for k in range(60):
+        ou.feed_measurement(k / 30, [0.3, 0.1 * k / 30, 0.4])
+    s = ou.state
+    w = ou.forecast_window(s.t, 0.05, 11)
+    reach = 1.0 * (1.0 - np.exp(-0.5 / 1.0))
+    assert abs(w[10, 1] - w[0, 1] - s.velocity[1] * reach) < 1e-9
+    assert 0.05 < s.velocity[1] < 0.1
 
 
 def test_estimator_landmark_frames():
