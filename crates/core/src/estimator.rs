@@ -470,8 +470,6 @@ impl VelocityModel {
             };
         }
         let x = h / tau;
-        let one_minus_a = -(-x).exp_m1(); // 1 − e^{−x}
-        let one_minus_a2 = -(-2.0 * x).exp_m1(); // 1 − e^{−2x}
         if x > 50.0 {
             // e^{−x} < 2e-22: the asymptotes, exact to rounding (and free of
             // 0·∞ when τ is tiny and h/τ overflows).
@@ -483,6 +481,8 @@ impl VelocityModel {
                 vv: 0.5 * tau,
             };
         }
+        let one_minus_a = -(-x).exp_m1(); // 1 − e^{−x}
+        let one_minus_a2 = -(-2.0 * x).exp_m1(); // 1 − e^{−2x}
         let reach = tau * one_minus_a;
         let pp = if x < 0.5 {
             // h³ Σ_{k=3…24} (−1)^{k+1}(2^{k−1} − 2) x^{k−3}/k!: the last term
@@ -508,14 +508,13 @@ impl VelocityModel {
     }
 }
 
-/// Transition and process noise of the error state over `dt` (`tau`: the
-/// velocity's correlation time, see [`VelocityModel`]).
-fn transition(omega: &Vector3<f64>, dt: f64, sa: f64, sw: f64, tau: f64) -> (M12, M12) {
+/// Transition and process noise of the error state over `dt` (`vm`: the
+/// translational model over `dt`, see [`VelocityModel`]).
+fn transition(omega: &Vector3<f64>, dt: f64, sa: f64, sw: f64, vm: &VelocityModel) -> (M12, M12) {
     let mut f = M12::identity();
     let rot = UnitQuaternion::from_scaled_axis(omega * dt)
         .to_rotation_matrix()
         .into_inner();
-    let vm = VelocityModel::new(dt, tau);
     for i in 0..3 {
         f[(i, 3 + i)] = vm.reach;
         f[(3 + i, 3 + i)] = vm.decay;
@@ -549,9 +548,8 @@ impl Estimator for PoseEkf {
             if !(dt > 0.0 && dt.is_finite()) {
                 return;
             }
-            let tau = self.settings.velocity_time_constant;
-            let (f, q) = transition(&s.angular_velocity, dt, sa, sw, tau);
-            let vm = VelocityModel::new(dt, tau);
+            let vm = VelocityModel::new(dt, self.settings.velocity_time_constant);
+            let (f, q) = transition(&s.angular_velocity, dt, sa, sw, &vm);
             s.position += s.velocity * vm.reach;
             s.velocity *= vm.decay;
             s.orientation *= UnitQuaternion::from_scaled_axis(s.angular_velocity * dt);
@@ -668,17 +666,17 @@ impl Estimator for PoseEkf {
     fn forecast(&self, t: f64) -> Option<(Vector3<f64>, Matrix3<f64>)> {
         let s = self.state.as_ref()?;
         let dt = (t - s.t).max(0.0);
-        let tau = self.settings.velocity_time_constant;
+        let vm = VelocityModel::new(dt, self.settings.velocity_time_constant);
         let (f, q) = transition(
             &s.angular_velocity,
             dt,
             self.settings.accel_noise,
             self.settings.angular_accel_noise,
-            tau,
+            &vm,
         );
         let p = f * s.covariance * f.transpose() + q;
         Some((
-            s.position + s.velocity * VelocityModel::new(dt, tau).reach,
+            s.position + s.velocity * vm.reach,
             p.fixed_view::<3, 3>(0, 0).into_owned(),
         ))
     }
