@@ -315,3 +315,73 @@ fn the_runaway_seeds_stay_near_the_true_palm() {
         assert_eq!(s["violations"], 0, "seed {seed}");
     }
 }
+
+/// Issue 13's richer scenarios (`examples/scenes.toml`): a waypoint path
+/// with a speed profile, a CSV path, a tilted plane, occlusion bursts, a
+/// second hand and a turning palm all run, count their events, and are
+/// followed within the paper's bounds; the second hand does not steal the
+/// target.
+#[test]
+fn richer_scenarios_run_count_their_events_and_are_followed() {
+    let v = simulate_file("examples/scenes.toml", &["--seed", "3"]);
+    let list = v["scenarios"].as_array().unwrap();
+    let get = |name: &str| {
+        list.iter()
+            .find(|s| s["name"] == name)
+            .unwrap_or_else(|| panic!("{name} missing"))
+    };
+    for s in list {
+        let name = s["name"].as_str().unwrap();
+        assert_eq!(s["violations"], 0, "{name}");
+        // (After an occlusion burst the filtered target jumps to the hand
+        // by what the forecast lagged, up to ~3 cm: the tip follows within
+        // its rate limits. 0.74 cm at this seed.)
+        let bound = if name == "occluded" { 2.0 } else { 0.5 };
+        let err = s["error_cm"]["max"].as_f64().unwrap();
+        assert!(err <= bound, "{name}: {err} cm vs the filtered target");
+        let truth = s["tracking_true_error_cm"]["max"].as_f64().unwrap();
+        assert!(truth <= 4.0, "{name}: {truth} cm vs the true palm");
+    }
+    // Bursts of 0.3 s and 1.2 s at 30 Hz: 45 frames without the hand; the
+    // robot holds in the long one.
+    let occ = get("occluded");
+    assert_eq!(occ["occluded_frames"], 45, "{occ}");
+    assert!(occ["dropped_frames"].as_u64().unwrap() >= 45, "{occ}");
+    assert!(occ["hold_steps"].as_u64().unwrap() > 0, "{occ}");
+    assert_eq!(get("waypoints")["occluded_frames"], 0);
+    // The second hand is in view for most of its 3 s (90 frames), 10–20 cm
+    // from the first: following it would put the tip that far off.
+    let two = get("second-hand");
+    assert!(two["second_hand_frames"].as_u64().unwrap() >= 80, "{two}");
+    assert!(
+        two["tracking_true_error_cm"]["max"].as_f64().unwrap() <= 3.0,
+        "{two}"
+    );
+    assert_eq!(get("turning-palm")["out_of_view_frames"], 0);
+}
+
+/// A palm turned beyond the detection model's 75° is not detected: the
+/// turning palm's frames at ±83° include edge-on ones, counted out of view
+/// (the rotation is applied to the rendered hand).
+#[test]
+fn a_palm_turned_edge_on_is_out_of_view() {
+    let text =
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/examples/scenes.toml"))
+            .unwrap()
+            .replace("amplitude = 0.87", "amplitude = 1.45");
+    let dir = std::env::temp_dir().join(format!("sinew-turn{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("scenes.toml");
+    std::fs::write(&path, text).unwrap();
+    std::fs::copy(
+        concat!(env!("CARGO_MANIFEST_DIR"), "/examples/scenes-path.csv"),
+        dir.join("scenes-path.csv"),
+    )
+    .unwrap();
+    let v = simulate_file(path.to_str().unwrap(), &["--scenario", "turning-palm"]);
+    let s = &v["scenarios"][0];
+    let out = s["out_of_view_frames"].as_u64().unwrap();
+    assert!(out > 20, "{s}");
+    assert_eq!(s["violations"], 0);
+    std::fs::remove_dir_all(&dir).ok();
+}

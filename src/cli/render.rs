@@ -45,6 +45,8 @@ pub fn scenario_json(r: &sinew::sim::ScenarioResult) -> serde_json::Value {
         "dropped_frames": r.dropped_frames,
         "out_of_view_frames": r.out_of_view_frames.map(|(o, _)| o),
         "palm_outside_image_frames": r.out_of_view_frames.map(|(_, c)| c),
+        "occluded_frames": r.scene_frames.map(|(o, _)| o),
+        "second_hand_frames": r.scene_frames.map(|(_, s)| s),
         "filter": filter,
     })
 }

@@ -4,7 +4,8 @@
 //!
 //! - [`config`]: the robot/camera/vision/estimator/simulation TOML, with
 //!   `file:line:column` errors ([`locate`]); [`scenario`]: its `[simulation]`
-//!   and `[[scenario]]` sections;
+//!   and `[[scenario]]` sections, [`waypoints`]: waypoint paths and their
+//!   CSV;
 //! - [`window`]: planning windows (WINDOW.json);
 //! - [`landmarks`]: MediaPipe landmark streams (JSON lines);
 //! - [`ports`]: the closed loop's [`FrameSource`](ports::FrameSource) and
@@ -28,6 +29,7 @@ pub mod locate;
 pub mod plot;
 pub mod ports;
 pub mod scenario;
+pub mod waypoints;
 pub mod window;
 
 pub use config::{Config, ConfigError};

@@ -57,6 +57,11 @@ impl<'a> Locator<'a> {
         Locator { file, text }
     }
 
+    /// The file the text was read from.
+    pub fn file(&self) -> &Path {
+        self.file
+    }
+
     /// 1-based (line, column) of a byte offset.
     pub fn line_column(&self, offset: usize) -> (usize, usize) {
         let offset = offset.min(self.text.len());

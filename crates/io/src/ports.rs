@@ -24,6 +24,12 @@ pub trait FrameSource {
     fn out_of_view(&self) -> Option<(usize, usize)> {
         None
     }
+    /// Frames so far in which the scene hid the hand (an occlusion burst;
+    /// counted in [`dropped`](Self::dropped) too), and frames that showed a
+    /// second hand; `None` when the source cannot know.
+    fn scene_frames(&self) -> Option<(usize, usize)> {
+        None
+    }
 }
 
 /// Where configuration commands go.
@@ -43,6 +49,9 @@ impl<T: FrameSource + ?Sized> FrameSource for &mut T {
     }
     fn out_of_view(&self) -> Option<(usize, usize)> {
         (**self).out_of_view()
+    }
+    fn scene_frames(&self) -> Option<(usize, usize)> {
+        (**self).scene_frames()
     }
 }
 

@@ -2,7 +2,8 @@
 //! the paper's experiments (see the README for the schema).
 
 use crate::locate::{ConfigError, Locator};
-use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use crate::waypoints::Waypoints;
+use nalgebra::{Isometry3, Translation3, Unit, UnitQuaternion, Vector3};
 use serde::Deserialize;
 use sinew_core::planner::HessianMode;
 use toml::Spanned;
@@ -35,8 +36,9 @@ impl Default for NoiseModel {
     }
 }
 
-/// Plane of a planar palm motion, spanned by two world axes.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// Plane of a planar palm motion, spanned by two world axes or by any two
+/// orthonormal directions.
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Plane {
     /// y and z (vertical, facing x).
     Yz,
@@ -44,6 +46,9 @@ pub enum Plane {
     Xy,
     /// x and z (vertical, facing y).
     Xz,
+    /// Spanned by two orthonormal world directions `(u, v)` (`plane_axes`;
+    /// the second is made orthogonal to the first when parsed).
+    Axes(Vector3<f64>, Vector3<f64>),
 }
 
 impl Plane {
@@ -53,6 +58,7 @@ impl Plane {
             Plane::Yz => (Vector3::y(), Vector3::z()),
             Plane::Xy => (Vector3::x(), Vector3::y()),
             Plane::Xz => (Vector3::x(), Vector3::z()),
+            Plane::Axes(u, v) => (*u, *v),
         }
     }
 }
@@ -98,6 +104,39 @@ pub enum Motion {
         /// Peak path speed [m/s].
         speed: f64,
     },
+    /// Through waypoints at given times (`waypoints` with `times` or
+    /// `speed`, or a `csv` file of `t,x,y,z`).
+    Path(Waypoints),
+}
+
+/// A second hand in view for part of a run (`second_hand = { start,
+/// length, position, velocity, hand }`): a distractor the tracker must not
+/// follow instead of the first.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SecondHand {
+    /// Time it enters the view, from the start of each run [s].
+    pub start: f64,
+    /// How long it stays [s].
+    pub length: f64,
+    /// Its palm centre when it enters [m, world].
+    pub position: Vector3<f64>,
+    /// Its velocity [m/s, world] (constant).
+    pub velocity: Vector3<f64>,
+    /// Right hand (`hand = "right"`, the first hand's handedness) or left.
+    pub right: bool,
+}
+
+/// A palm turning back and forth (`rotation = { axis, amplitude, period
+/// }`): its orientation is the start orientation turned by
+/// `amplitude·sin(2πt/period)` about the world `axis`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PalmRotation {
+    /// Axis [world].
+    pub axis: Unit<Vector3<f64>>,
+    /// Amplitude [rad].
+    pub amplitude: f64,
+    /// Period [s].
+    pub period: f64,
 }
 
 /// A camera placement for a scenario.
@@ -123,6 +162,13 @@ pub struct Scenario {
     /// The target is the palm moved back by this distance along the approach
     /// axis (the camera's depth axis at the start) [m].
     pub standoff: f64,
+    /// Occlusion bursts `(start, length)` [s] from the start of each run:
+    /// frames captured then have no hand (`occlusions = [[start, length], …]`).
+    pub occlusions: Vec<(f64, f64)>,
+    /// A second hand entering the view.
+    pub second_hand: Option<SecondHand>,
+    /// The palm turning back and forth.
+    pub rotation: Option<PalmRotation>,
 }
 
 /// Smallest accepted control (and camera) rate [Hz].
@@ -305,10 +351,36 @@ pub(crate) struct RawScenario {
     distance: Option<f64>,
     amplitude: Option<f64>,
     period: Option<f64>,
+    plane_axes: Option<Vec<Vec<f64>>>,
+    waypoints: Option<Vec<Vec<f64>>>,
+    times: Option<Vec<f64>>,
+    csv: Option<String>,
+    repeat: Option<bool>,
+    occlusions: Option<Vec<Vec<f64>>>,
+    second_hand: Option<RawSecondHand>,
+    rotation: Option<RawRotation>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct RawSecondHand {
+    start: f64,
+    length: f64,
+    position: Vec<f64>,
+    velocity: Option<Vec<f64>>,
+    hand: Option<String>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct RawRotation {
+    axis: Vec<f64>,
+    amplitude: f64,
+    period: f64,
 }
 
 /// The scenario kinds.
-const KINDS: &[&str] = &["depth", "circle", "figure8"];
+const KINDS: &[&str] = &["depth", "circle", "figure8", "path"];
 
 /// An accepted range of a number and how to say it.
 type Bound = (f64, f64, &'static str);
@@ -489,13 +561,19 @@ fn vec3(
 
 /// The keys of a `[[scenario]]` that only some kinds take: (key, set?,
 /// the kinds it applies to).
-fn kind_keys(r: &RawScenario) -> [(&'static str, bool, &'static [&'static str]); 10] {
+fn kind_keys(r: &RawScenario) -> [(&'static str, bool, &'static [&'static str]); 15] {
     const MOVING: &[&str] = &["circle", "figure8"];
     const DEPTH: &[&str] = &["depth"];
+    const PATH: &[&str] = &["path"];
     [
         ("plane", r.plane.is_some(), MOVING),
+        ("plane_axes", r.plane_axes.is_some(), MOVING),
         ("centre", r.centre.is_some(), MOVING),
-        ("speed", r.speed.is_some(), MOVING),
+        ("speed", r.speed.is_some(), &["circle", "figure8", "path"]),
+        ("waypoints", r.waypoints.is_some(), PATH),
+        ("times", r.times.is_some(), PATH),
+        ("csv", r.csv.is_some(), PATH),
+        ("repeat", r.repeat.is_some(), PATH),
         ("radius", r.radius.is_some(), &["circle"]),
         ("size", r.size.is_some(), &["figure8"]),
         ("directions", r.directions.is_some(), DEPTH),
@@ -554,6 +632,17 @@ pub(crate) fn scenarios(
             (f64::MIN_POSITIVE, MAX_DURATION, "a time in (0, 1e6] s"),
         )?;
         let plane = match r.plane.as_deref() {
+            _ if r.plane_axes.is_some() => {
+                if r.plane.is_some() {
+                    return Err(loc.invalid(
+                        span.clone(),
+                        key("plane_axes"),
+                        "give `plane` or `plane_axes`, not both",
+                    ));
+                }
+                plane_axes(r.plane_axes.as_deref().unwrap_or_default())
+                    .map_err(|why| loc.invalid(span.clone(), key("plane_axes"), why))?
+            }
             None | Some("yz") => Plane::Yz,
             Some("xy") => Plane::Xy,
             Some("xz") => Plane::Xz,
@@ -602,11 +691,14 @@ pub(crate) fn scenarios(
                 size: pos(r.size, "size", 0.06)?,
                 speed: pos(r.speed, "speed", 0.1)?,
             },
+            "path" => Motion::Path(path(loc, &span, i, r)?),
             k => {
                 return Err(loc.invalid(
                     span.clone(),
                     key("kind"),
-                    format!("unknown kind {k:?}; use \"depth\", \"circle\" or \"figure8\""),
+                    format!(
+                        "unknown kind {k:?}; use \"depth\", \"circle\", \"figure8\" or \"path\""
+                    ),
                 ))
             }
         };
@@ -672,12 +764,33 @@ pub(crate) fn scenarios(
             0.0,
             (0.0, 2.0, "a distance in [0, 2] m"),
         )?;
+        let occlusions = match &r.occlusions {
+            None => Vec::new(),
+            Some(list) => {
+                intervals(list).map_err(|why| loc.invalid(span.clone(), key("occlusions"), why))?
+            }
+        };
+        let second_hand = r
+            .second_hand
+            .as_ref()
+            .map(|h| {
+                second_hand(h).map_err(|why| loc.invalid(span.clone(), key("second_hand"), why))
+            })
+            .transpose()?;
+        let rotation = r
+            .rotation
+            .as_ref()
+            .map(|h| rotation(h).map_err(|why| loc.invalid(span.clone(), key("rotation"), why)))
+            .transpose()?;
         let scenario = Scenario {
             name: r.name.clone(),
             motion,
             duration,
             camera,
             standoff,
+            occlusions,
+            second_hand,
+            rotation,
         };
         scenario
             .check_steps(control_rate)
@@ -685,4 +798,185 @@ pub(crate) fn scenarios(
         out.push(scenario);
     }
     Ok(out)
+}
+
+/// `plane_axes = [[u], [v]]`: two directions, the second made orthogonal to
+/// the first, both unit.
+fn plane_axes(v: &[Vec<f64>]) -> Result<Plane, String> {
+    let [u, w] = v else {
+        return Err(format!(
+            "needs two directions [[ux, uy, uz], [vx, vy, vz]], got {} entries",
+            v.len()
+        ));
+    };
+    let (u, w) = (direction(u)?, direction(w)?);
+    let w = w - u * u.dot(&w);
+    if w.norm() < 1e-6 {
+        return Err("the two directions are parallel: they must span a plane".into());
+    }
+    Ok(Plane::Axes(u, w.normalize()))
+}
+
+/// A unit direction from three finite numbers, not all zero.
+fn direction(v: &[f64]) -> Result<Vector3<f64>, String> {
+    match v {
+        [x, y, z] if v.iter().all(|c| c.is_finite() && c.abs() <= 1e3) => {
+            let d = Vector3::new(*x, *y, *z);
+            if d.norm() < 1e-9 {
+                Err(format!("a direction must not be zero, got {v:?}"))
+            } else {
+                Ok(d.normalize())
+            }
+        }
+        _ => Err(format!(
+            "a direction needs 3 finite numbers within ±1e3, got {v:?}"
+        )),
+    }
+}
+
+/// A position [m] from three finite numbers within ±1e3.
+fn point(v: &[f64], what: &str) -> Result<Vector3<f64>, String> {
+    match v {
+        [x, y, z] if v.iter().all(|c| c.is_finite() && c.abs() <= 1e3) => {
+            Ok(Vector3::new(*x, *y, *z))
+        }
+        _ => Err(format!(
+            "{what} needs 3 finite numbers within ±1e3, got {v:?}"
+        )),
+    }
+}
+
+/// Most occlusion bursts of a scenario.
+pub const MAX_OCCLUSIONS: usize = 10_000;
+
+/// `[[start, length], …]` [s]: starts in [0, 1e6], lengths in (0, 1e6].
+fn intervals(list: &[Vec<f64>]) -> Result<Vec<(f64, f64)>, String> {
+    if list.len() > MAX_OCCLUSIONS {
+        return Err(format!(
+            "at most {MAX_OCCLUSIONS} bursts, got {}",
+            list.len()
+        ));
+    }
+    list.iter()
+        .enumerate()
+        .map(|(k, v)| match v[..] {
+            [start, length]
+                if start.is_finite()
+                    && (0.0..=MAX_DURATION).contains(&start)
+                    && length.is_finite()
+                    && length > 0.0
+                    && length <= MAX_DURATION =>
+            {
+                Ok((start, length))
+            }
+            _ => Err(format!(
+                "burst {k} must be [start, length] in s (start in [0, 1e6], length in (0, 1e6]), got {v:?}"
+            )),
+        })
+        .collect()
+}
+
+fn second_hand(h: &RawSecondHand) -> Result<SecondHand, String> {
+    let (start, length) = intervals(&[vec![h.start, h.length]]).map_err(|_| {
+        format!(
+            "start must be in [0, 1e6] s and length in (0, 1e6] s, got start {:?}, length {:?}",
+            h.start, h.length
+        )
+    })?[0];
+    Ok(SecondHand {
+        start,
+        length,
+        position: point(&h.position, "position")?,
+        velocity: match &h.velocity {
+            None => Vector3::zeros(),
+            Some(v) => point(v, "velocity")?,
+        },
+        right: match h.hand.as_deref() {
+            None | Some("right") => true,
+            Some("left") => false,
+            Some(o) => return Err(format!("hand must be \"right\" or \"left\", got {o:?}")),
+        },
+    })
+}
+
+fn rotation(r: &RawRotation) -> Result<PalmRotation, String> {
+    let axis = Unit::new_normalize(direction(&r.axis).map_err(|e| format!("axis: {e}"))?);
+    if !(r.amplitude.is_finite() && (0.0..=std::f64::consts::PI).contains(&r.amplitude)) {
+        return Err(format!(
+            "amplitude must be an angle in [0, π] rad, got {:?}",
+            r.amplitude
+        ));
+    }
+    if !(r.period.is_finite() && r.period > 0.0 && r.period <= MAX_DURATION) {
+        return Err(format!(
+            "period must be a time in (0, 1e6] s, got {:?}",
+            r.period
+        ));
+    }
+    Ok(PalmRotation {
+        axis,
+        amplitude: r.amplitude,
+        period: r.period,
+    })
+}
+
+/// The waypoints of a `kind = "path"` scenario: `waypoints` with `times`
+/// or `speed`, or `csv` (relative to the configuration's directory).
+fn path(
+    loc: &Locator,
+    span: &std::ops::Range<usize>,
+    i: usize,
+    r: &RawScenario,
+) -> Result<Waypoints, ConfigError> {
+    let key = |k: &str| format!("scenario[{i}].{k}");
+    let err = |k: &str, why: String| loc.invalid(span.clone(), key(k), why);
+    let repeat = r.repeat.unwrap_or(false);
+    match (&r.waypoints, &r.csv) {
+        (Some(_), Some(_)) => Err(err("csv", "give `waypoints` or `csv`, not both".into())),
+        (None, None) => Err(err(
+            "kind",
+            "a path needs `waypoints` (with `times` or `speed`) or `csv`".into(),
+        )),
+        (Some(list), None) => {
+            if list.len() > crate::waypoints::MAX_WAYPOINTS {
+                return Err(err(
+                    "waypoints",
+                    format!("at most {} waypoints", crate::waypoints::MAX_WAYPOINTS),
+                ));
+            }
+            let points = list
+                .iter()
+                .enumerate()
+                .map(|(k, v)| point(v, &format!("waypoint {k}")))
+                .collect::<Result<Vec<_>, _>>()
+                .map_err(|why| err("waypoints", why))?;
+            match (&r.times, r.speed) {
+                (Some(_), Some(_)) => Err(err("speed", "give `times` or `speed`, not both".into())),
+                (None, None) => Err(err(
+                    "waypoints",
+                    "needs `times` (one per waypoint) or a `speed`".into(),
+                )),
+                (Some(times), None) => {
+                    Waypoints::new(points, times.clone(), repeat).map_err(|why| err("times", why))
+                }
+                (None, Some(speed)) => {
+                    let speed = bounded(loc, span, key("speed"), Some(speed), 0.1, POSITIVE)?;
+                    Waypoints::with_speed(points, speed, repeat)
+                        .map_err(|why| err("waypoints", why))
+                }
+            }
+        }
+        (None, Some(file)) => {
+            for (k, set) in [("times", r.times.is_some()), ("speed", r.speed.is_some())] {
+                if set {
+                    return Err(err(k, "the csv gives the times; remove this key".into()));
+                }
+            }
+            let base = loc.file().parent().unwrap_or(std::path::Path::new(""));
+            let path = base.join(file);
+            let (times, points) = crate::waypoints::read_csv(&path)?;
+            Waypoints::new(points, times, repeat)
+                .map_err(|why| err("csv", format!("{}: {why}", path.display())))
+        }
+    }
 }

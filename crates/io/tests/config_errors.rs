@@ -30,6 +30,12 @@ fn valid_file_parses() {
     assert!(c.camera.is_none());
 }
 
+/// The robot file plus one `[[scenario]]` named "a" with `body` (its first
+/// key on line 13).
+fn sc(body: &str) -> String {
+    format!("{}\n[[scenario]]\nname = \"a\"\n{body}", file(SEGMENT))
+}
+
 #[test]
 fn bad_files_are_rejected_with_location_key_and_reason() {
     let camera = "\n[camera]\nmount = \"tip\"\nwidth = 640\nheight = 480\nfx = 500.0\nfy = 500.0\ncx = 320.0\ncy = 240.0\n";
@@ -111,6 +117,35 @@ fn bad_files_are_rejected_with_location_key_and_reason() {
         (format!("{}\n[[scenario]]\nname = \"a\"\nkind = \"circle\"\nbend = 0.3\nduration = 1.0\n", file(SEGMENT)), 14, vec!["scenario[0].bend", "only to depth"]),
         (format!("{}\n[[scenario]]\nname = \"a\"\nkind = \"circle\"\ncamera = \"tip\"\ncamera_rpy = [0.0, 0.0, 0.0]\nduration = 1.0\n", file(SEGMENT)), 15, vec!["scenario[0].camera_rpy", "tip camera"]),
         (format!("{}{}\n[[scenario]]\nname = \"a\"\nkind = \"circle\"\ncamera = \"tip\"\nduration = 1.0\n", file(SEGMENT), camera.replace("\"tip\"", "\"world\"")), 23, vec!["scenario[0].camera", "world-mounted"]),
+        // Issue 13: richer scenarios (waypoint paths, any plane, occlusions,
+        // a second hand, a turning palm).
+        (sc("kind = \"path\"\nduration = 1.0\n"), 13, vec!["scenario[0].kind", "needs `waypoints`"]),
+        (sc("kind = \"path\"\nwaypoints = [[0.2, 0.0, 0.4], [0.3, 0.0, 0.4]]\nduration = 1.0\n"), 14, vec!["scenario[0].waypoints", "`times`"]),
+        (sc("kind = \"path\"\nwaypoints = [[0.2, 0.0, 0.4], [0.3, 0.0, 0.4]]\ntimes = [0.0]\nduration = 1.0\n"), 15, vec!["scenario[0].times", "one time per waypoint"]),
+        (sc("kind = \"path\"\nwaypoints = [[0.2, 0.0, 0.4], [0.3, 0.0, 0.4]]\ntimes = [0.0, 1.0]\nspeed = 0.1\nduration = 1.0\n"), 16, vec!["scenario[0].speed", "not both"]),
+        (sc("kind = \"path\"\nwaypoints = [[0.2, 0.0, 0.4], [0.3, 0.0]]\nspeed = 0.1\nduration = 1.0\n"), 14, vec!["scenario[0].waypoints", "waypoint 1 needs 3 finite numbers"]),
+        (sc("kind = \"path\"\nwaypoints = [[0.2, 0.0, 0.4], [0.3, 0.0, 0.4]]\ntimes = [0.0, 0.0]\nduration = 1.0\n"), 15, vec!["scenario[0].times", "increase strictly"]),
+        (sc("kind = \"path\"\nwaypoints = [[0.2, 0.0, 0.4], [0.3, 0.0, 0.4]]\ntimes = [0.0, 1.0]\nrepeat = true\nduration = 1.0\n"), 15, vec!["scenario[0].times", "closed"]),
+        (sc("kind = \"path\"\nwaypoints = [[0.2, 0.0, 0.4], [0.3, 0.0, 0.4]]\nspeed = 0.0\nduration = 1.0\n"), 15, vec!["scenario[0].speed", "> 0"]),
+        (sc("kind = \"path\"\nwaypoints = [[0.2, 0.0, 0.4]]\ncsv = \"p.csv\"\nduration = 1.0\n"), 15, vec!["scenario[0].csv", "not both"]),
+        (sc("kind = \"path\"\ncsv = \"p.csv\"\nspeed = 0.2\nduration = 1.0\n"), 15, vec!["scenario[0].speed", "the csv gives the times"]),
+        (sc("kind = \"path\"\nradius = 0.1\nduration = 1.0\n"), 14, vec!["scenario[0].radius", "does not apply to a \"path\""]),
+        (sc("kind = \"circle\"\nrepeat = true\nduration = 1.0\n"), 14, vec!["scenario[0].repeat", "only to path"]),
+        (sc("kind = \"path\"\nplane = \"xy\"\nduration = 1.0\n"), 14, vec!["scenario[0].plane", "does not apply"]),
+        (sc("kind = \"circle\"\nplane_axes = [[0.0, 1.0, 0.0], [0.0, 2.0, 0.0]]\nduration = 1.0\n"), 14, vec!["scenario[0].plane_axes", "parallel"]),
+        (sc("kind = \"circle\"\nplane_axes = [[0.0, 1.0, 0.0]]\nduration = 1.0\n"), 14, vec!["scenario[0].plane_axes", "two directions"]),
+        (sc("kind = \"circle\"\nplane_axes = [[0.0, 0.0, 0.0], [0.0, 1.0, 0.0]]\nduration = 1.0\n"), 14, vec!["scenario[0].plane_axes", "not be zero"]),
+        (sc("kind = \"circle\"\nplane = \"xy\"\nplane_axes = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]]\nduration = 1.0\n"), 15, vec!["scenario[0].plane_axes", "not both"]),
+        (sc("kind = \"circle\"\nocclusions = [[1.0, 0.5], [2.0]]\nduration = 1.0\n"), 14, vec!["scenario[0].occlusions", "burst 1"]),
+        (sc("kind = \"circle\"\nocclusions = [[-1.0, 0.5]]\nduration = 1.0\n"), 14, vec!["scenario[0].occlusions", "burst 0"]),
+        (sc("kind = \"circle\"\nocclusions = [[1.0, 0.0]]\nduration = 1.0\n"), 14, vec!["scenario[0].occlusions", "length in (0, 1e6]"]),
+        (sc("kind = \"circle\"\nsecond_hand = { start = 1.0, length = 2.0, position = [0.3, 0.1, 0.4], hand = \"middle\" }\nduration = 1.0\n"), 14, vec!["scenario[0].second_hand", "\"right\" or \"left\""]),
+        (sc("kind = \"circle\"\nsecond_hand = { start = 1.0, length = -2.0, position = [0.3, 0.1, 0.4] }\nduration = 1.0\n"), 14, vec!["scenario[0].second_hand", "length"]),
+        (sc("kind = \"circle\"\nsecond_hand = { start = 1.0, length = 2.0, position = [0.3, 0.1] }\nduration = 1.0\n"), 14, vec!["scenario[0].second_hand", "position needs 3"]),
+        (sc("kind = \"circle\"\nsecond_hand = { start = 1.0, length = 2.0, position = [0.3, 0.1, 0.4], size = 2 }\nduration = 1.0\n"), 14, vec!["unknown field `size`"]),
+        (sc("kind = \"circle\"\nrotation = { axis = [0.0, 0.0, 1.0], amplitude = 4.0, period = 2.0 }\nduration = 1.0\n"), 14, vec!["scenario[0].rotation", "[0, π]"]),
+        (sc("kind = \"circle\"\nrotation = { axis = [0.0, 0.0, 0.0], amplitude = 0.5, period = 2.0 }\nduration = 1.0\n"), 14, vec!["scenario[0].rotation", "axis"]),
+        (sc("kind = \"circle\"\nrotation = { axis = [0.0, 0.0, 1.0], amplitude = 0.5, period = 0.0 }\nduration = 1.0\n"), 14, vec!["scenario[0].rotation", "period"]),
     ];
     for (i, (text, line, fragments)) in cases.iter().enumerate() {
         let err = Config::from_str(text, Path::new("bad.toml"))
@@ -220,4 +255,77 @@ fn a_scenario_without_camera_uses_the_configured_mount() {
         .find(|s| s.name == "eight-direction")
         .unwrap();
     assert_eq!(eight.camera, ScenarioCamera::Tip);
+}
+
+#[test]
+fn richer_scenarios_parse_to_what_they_say() {
+    use sinew_io::scenario::{Motion, Plane};
+    let text = format!(
+        "{}\n[[scenario]]\nname = \"p\"\nkind = \"path\"\nwaypoints = [[0.2, 0.0, 0.4], [0.2, 0.1, 0.4], [0.2, 0.1, 0.5]]\nspeed = 0.1\nrepeat = true\nduration = 5.0\nocclusions = [[1.0, 0.5], [3.0, 0.25]]\nsecond_hand = {{ start = 2.0, length = 1.5, position = [0.3, -0.1, 0.4], velocity = [0.0, 0.05, 0.0], hand = \"left\" }}\nrotation = {{ axis = [0.0, 0.0, 2.0], amplitude = 0.6, period = 3.0 }}\n\n[[scenario]]\nname = \"c\"\nkind = \"circle\"\nplane_axes = [[0.0, 1.0, 1.0], [0.0, 0.0, 1.0]]\nduration = 1.0\n",
+        file(SEGMENT)
+    );
+    let c = Config::from_str(&text, Path::new("ok.toml")).unwrap();
+    let p = &c.scenarios[0];
+    let Motion::Path(w) = &p.motion else {
+        panic!("{:?}", p.motion)
+    };
+    // Closed back to the first waypoint: chords 0.1, 0.1 and √2·0.1 at 0.1 m/s.
+    assert_eq!(w.points().len(), 4);
+    assert!(w.repeats());
+    assert!((w.end_time() - (2.0 + 2f64.sqrt())).abs() < 1e-12);
+    assert_eq!(p.occlusions, vec![(1.0, 0.5), (3.0, 0.25)]);
+    let h = p.second_hand.unwrap();
+    assert_eq!((h.start, h.length, h.right), (2.0, 1.5, false));
+    assert_eq!(h.velocity, nalgebra::Vector3::new(0.0, 0.05, 0.0));
+    let r = p.rotation.unwrap();
+    assert_eq!(
+        (r.axis.into_inner(), r.amplitude, r.period),
+        (nalgebra::Vector3::z(), 0.6, 3.0)
+    );
+    let Motion::Circle {
+        plane: Plane::Axes(u, v),
+        ..
+    } = c.scenarios[1].motion
+    else {
+        panic!("{:?}", c.scenarios[1].motion)
+    };
+    assert!((u.norm() - 1.0).abs() < 1e-15 && (v.norm() - 1.0).abs() < 1e-15);
+    assert!(u.dot(&v).abs() < 1e-15);
+    assert!((u - nalgebra::Vector3::new(0.0, 1.0, 1.0) / 2f64.sqrt()).norm() < 1e-15);
+}
+
+#[test]
+fn a_path_csv_is_read_beside_the_config_and_its_errors_name_the_csv() {
+    let dir = std::env::temp_dir().join(format!("sinew-path-csv-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::write(
+        dir.join("p.csv"),
+        "t,x,y,z\n0,0.2,0,0.4\n1,0.2,0.1,0.4\n2.5,0.25,0.1,0.45\n",
+    )
+    .unwrap();
+    std::fs::write(dir.join("bad.csv"), "0,0.2,0,0.4\n1,0.2,x,0.4\n").unwrap();
+    let cfg = |csv: &str| {
+        format!(
+            "{}\n[[scenario]]\nname = \"p\"\nkind = \"path\"\ncsv = \"{csv}\"\nduration = 3.0\n",
+            file(SEGMENT)
+        )
+    };
+    let toml = dir.join("robot.toml");
+    std::fs::write(&toml, cfg("p.csv")).unwrap();
+    let c = Config::load(&toml).unwrap();
+    let sinew_io::scenario::Motion::Path(w) = &c.scenarios[0].motion else {
+        panic!()
+    };
+    assert_eq!(w.times(), &[0.0, 1.0, 2.5]);
+    assert_eq!(w.points()[2], nalgebra::Vector3::new(0.25, 0.1, 0.45));
+    std::fs::write(&toml, cfg("bad.csv")).unwrap();
+    let e = Config::load(&toml).unwrap_err().to_string();
+    assert!(e.contains("bad.csv:2:1: `y`: not a finite number"), "{e}");
+    std::fs::write(&toml, cfg("missing.csv")).unwrap();
+    let e = Config::load(&toml).unwrap_err();
+    assert!(
+        matches!(e, ConfigError::Io { .. }) && e.to_string().contains("missing.csv"),
+        "{e}"
+    );
+    std::fs::remove_dir_all(&dir).ok();
 }

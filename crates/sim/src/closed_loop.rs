@@ -193,6 +193,9 @@ pub struct Accumulator {
     /// Camera frames with the hand out of view, and of those the frames with
     /// the palm centre outside the image (`None`: the source cannot tell).
     pub out_of_view_frames: Option<(usize, usize)>,
+    /// Camera frames the scene hid the hand in (occlusion bursts) and frames
+    /// that showed a second hand (`None`: the source cannot tell).
+    pub scene_frames: Option<(usize, usize)>,
     /// Gate rejections in the filter.
     pub rejected: usize,
     /// Hands measured too uncertainly to follow (`[vision] max_depth_std`).
@@ -301,6 +304,10 @@ pub struct ScenarioResult {
     /// of those the frames with the palm centre outside the image; `None`
     /// when the source cannot tell.
     pub out_of_view_frames: Option<(usize, usize)>,
+    /// Camera frames the scenario hid the hand in (occlusion bursts; counted
+    /// in `dropped_frames` too) and frames that showed a second hand; `None`
+    /// when the source cannot tell.
+    pub scene_frames: Option<(usize, usize)>,
     /// Gate rejections in the filter.
     pub rejected: usize,
     /// Hands measured too uncertainly to follow (`[vision] max_depth_std`).
@@ -393,6 +400,7 @@ impl Accumulator {
             steps_without_target: self.steps_without_target,
             dropped_frames: self.dropped_frames,
             out_of_view_frames: self.out_of_view_frames,
+            scene_frames: self.scene_frames,
             rejected: self.rejected,
             uncertain_hands: self.uncertain_hands,
             hold_steps: self.hold_steps,
@@ -868,6 +876,11 @@ pub fn run_loop_with<M, S, E>(
         let (ao, ac) = acc.out_of_view_frames.get_or_insert((0, 0));
         *ao += o;
         *ac += c;
+    }
+    if let Some((o, s)) = source.scene_frames() {
+        let (ao, as_) = acc.scene_frames.get_or_insert((0, 0));
+        *ao += o;
+        *as_ += s;
     }
     acc.rejected += pipeline.counts.rejected - rejected_before;
     acc.uncertain_hands += pipeline.counts.uncertain_hands - uncertain_before;

@@ -233,6 +233,7 @@ fn setup(cfg: &Config, sc: &Scenario, direction: usize, solver: &str) -> Result<
                 origin,
                 axis,
                 rotation: wc.rotation * face,
+                turn: sc.rotation,
             };
             // The target starts at the tip: standoff = palm-to-tip along the axis.
             let standoff = (origin + axis * *distance - tip).dot(&axis);
@@ -254,6 +255,7 @@ fn setup(cfg: &Config, sc: &Scenario, direction: usize, solver: &str) -> Result<
                 origin: Vector3::zeros(),
                 axis,
                 rotation: wc.rotation * face,
+                turn: sc.rotation,
             };
             let target0 = path.position(0.0) - axis * sc.standoff;
             let mut guess = vec![0.0; n];
@@ -403,7 +405,9 @@ pub fn run_with(
             ),
             sim.latency,
         )
-        .with_stall(sim.camera_stall);
+        .with_stall(sim.camera_stall)
+        .with_occlusions(&sc.occlusions)
+        .with_second_hand(sc.second_hand);
         let mut plant = SimulatedRobot::new(plant_model.clone(), &s.q0, sim.actuator_lag);
         let mut pipeline = IntentPipeline::new(s.camera.clone(), cfg.vision, cfg.estimator);
         let truth = Truth {

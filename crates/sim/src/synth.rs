@@ -53,7 +53,21 @@ pub fn render(
     camera_from_palm: &Isometry3<f64>,
     width: f64,
 ) -> Option<[[f64; 3]; LANDMARKS]> {
-    let model = hand_model(width);
+    render_hand(intr, camera_from_palm, width, true)
+}
+
+/// [`render`] for a right hand (`right`) or a left one (the right hand's
+/// model mirrored across the palm's y axis).
+pub fn render_hand(
+    intr: &Intrinsics,
+    camera_from_palm: &Isometry3<f64>,
+    width: f64,
+    right: bool,
+) -> Option<[[f64; 3]; LANDMARKS]> {
+    let mut model = hand_model(width);
+    if !right {
+        model.iter_mut().for_each(|p| p.x = -p.x);
+    }
     let pts = model.map(|p| camera_from_palm.transform_point(&p.into()).coords);
     let z0 = pts[0].z;
     let mut out = [[0.0; 3]; LANDMARKS];
@@ -82,6 +96,8 @@ pub enum FrameFate {
         /// The palm centre itself was outside the image.
         centre_outside: bool,
     },
+    /// The scenario hid the hand (an occlusion burst): no detection.
+    Occluded,
 }
 
 /// Fewest pixels between the index and little-finger knuckles for a
@@ -187,28 +203,51 @@ impl SyntheticCamera {
             };
             fate = FrameFate::Outlier;
         }
-        // A hand that looks `scale` times bigger: same rays, scaled model.
-        let Some(mut lm) = render(
+        match self.noisy_hand(camera_from_palm, scale, true) {
+            Ok(hand) => frame.hands.push(hand),
+            Err(f) => return (frame, f),
+        }
+        (frame, fate)
+    }
+
+    /// Another hand in the same frame (a second person's, say) at
+    /// `camera_from_palm`: its own size jitter and landmark noise, no drop
+    /// or outlier; `None` when it is not in view.
+    pub fn extra_hand(&mut self, camera_from_palm: &Isometry3<f64>, right: bool) -> Option<Hand> {
+        let scale = 1.0 + self.noise.width_jitter * self.gauss();
+        self.noisy_hand(camera_from_palm, scale, right).ok()
+    }
+
+    /// A hand that looks `scale` times bigger (same rays, scaled model),
+    /// with landmark noise; why it is not detected otherwise.
+    fn noisy_hand(
+        &mut self,
+        camera_from_palm: &Isometry3<f64>,
+        scale: f64,
+        right: bool,
+    ) -> Result<Hand, FrameFate> {
+        let (w, h) = (self.intrinsics.width, self.intrinsics.height);
+        let Some(mut lm) = render_hand(
             &self.intrinsics,
             camera_from_palm,
             self.hand_width * scale.max(0.2),
+            right,
         ) else {
-            return (frame, FrameFate::Dropped);
+            return Err(FrameFate::Dropped);
         };
         if let Err(centre_outside) = visible(&self.intrinsics, camera_from_palm, &lm) {
-            return (frame, FrameFate::OutOfView { centre_outside });
+            return Err(FrameFate::OutOfView { centre_outside });
         }
         for p in lm.iter_mut() {
             p[0] += self.noise.pixel_std * self.gauss() / w as f64;
             p[1] += self.noise.pixel_std * self.gauss() / h as f64;
         }
-        frame.hands.push(Hand {
-            right: true,
+        Ok(Hand {
+            right,
             score: 0.95,
             landmarks: lm,
             world_landmarks: None,
-        });
-        (frame, fate)
+        })
     }
 }
 

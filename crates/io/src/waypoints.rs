@@ -1,0 +1,465 @@
+//! Palm paths through waypoints (`kind = "path"` scenarios): a C¹
+//! piecewise-cubic curve through positions at given times, and the CSV
+//! format that gives them (`t,x,y,z` per line).
+
+use crate::locate::ConfigError;
+use nalgebra::Vector3;
+use std::io::Read;
+use std::path::Path;
+
+/// Most waypoints a path may have.
+pub const MAX_WAYPOINTS: usize = 100_000;
+/// Largest accepted path CSV [bytes].
+pub const MAX_CSV_BYTES: u64 = 16 << 20;
+/// Largest coordinate of a waypoint [m] (as for every position of a config).
+pub const MAX_COORDINATE: f64 = 1e3;
+/// Largest waypoint time [s].
+pub const MAX_TIME: f64 = 1e6;
+
+/// A palm path through `points[i]` [m, world] at `times[i]` [s]: a cubic
+/// Hermite curve on each interval, its velocity at an interior waypoint the
+/// three-point estimate `((t₊−t)·s₋ + (t−t₋)·s₊)/(t₊−t₋)` of the two
+/// neighbouring chords' slopes `s₋`, `s₊` (exact for a quadratic motion),
+/// so the position and the velocity are continuous. A path that does not
+/// repeat starts and ends at rest (velocity 0 at the first and last
+/// waypoint) and holds its last waypoint after its last time (its first
+/// before time 0). A repeating path is closed (its last waypoint is its
+/// first) and runs round again with period `times.last()`, its velocity
+/// continuous across the join.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Waypoints {
+    points: Vec<Vector3<f64>>,
+    times: Vec<f64>,
+    /// Velocity at each waypoint [m/s].
+    velocities: Vec<Vector3<f64>>,
+    repeat: bool,
+}
+
+impl Waypoints {
+    /// The path through `points` at `times` (starting at 0, strictly
+    /// increasing); the reason otherwise. With `repeat`, the last point
+    /// must equal the first.
+    pub fn new(points: Vec<Vector3<f64>>, times: Vec<f64>, repeat: bool) -> Result<Self, String> {
+        check_points(&points)?;
+        if times.len() != points.len() {
+            return Err(format!(
+                "{} times for {} waypoints: give one time per waypoint",
+                times.len(),
+                points.len()
+            ));
+        }
+        if times[0] != 0.0 {
+            return Err(format!("the first time must be 0 s, got {:?}", times[0]));
+        }
+        for (i, w) in times.windows(2).enumerate() {
+            if !(w[1].is_finite() && w[1] > w[0] && w[1] <= MAX_TIME) {
+                return Err(format!(
+                    "times must increase strictly up to {MAX_TIME:e} s: times[{}] = {:?} after {:?}",
+                    i + 1,
+                    w[1],
+                    w[0]
+                ));
+            }
+        }
+        let n = points.len();
+        if repeat && (points[n - 1] - points[0]).norm() > 1e-9 {
+            return Err(format!(
+                "a repeating path is closed: its last waypoint {:?} must equal its first {:?}",
+                points[n - 1].as_slice(),
+                points[0].as_slice()
+            ));
+        }
+        let mut velocities = vec![Vector3::zeros(); n];
+        let slope = |a: usize, b: usize| (points[b] - points[a]) / (times[b] - times[a]);
+        for i in 1..n - 1 {
+            let (h0, h1) = (times[i] - times[i - 1], times[i + 1] - times[i]);
+            velocities[i] = (slope(i - 1, i) * h1 + slope(i, i + 1) * h0) / (h0 + h1);
+        }
+        if repeat && n >= 3 {
+            // Across the join: the last interval before it, the first after.
+            let (h0, h1) = (times[n - 1] - times[n - 2], times[1]);
+            let v = (slope(n - 2, n - 1) * h1 + slope(0, 1) * h0) / (h0 + h1);
+            velocities[0] = v;
+            velocities[n - 1] = v;
+        }
+        Ok(Waypoints {
+            points,
+            times,
+            velocities,
+            repeat,
+        })
+    }
+
+    /// The path through `points` at a path speed of `speed` [m/s] along
+    /// its chords (waypoint times from the chord lengths; consecutive
+    /// points must differ). With `repeat`, the path is closed back to the
+    /// first point (appended if the last one is not it).
+    pub fn with_speed(
+        mut points: Vec<Vector3<f64>>,
+        speed: f64,
+        repeat: bool,
+    ) -> Result<Self, String> {
+        check_points(&points)?;
+        if repeat && (points[points.len() - 1] - points[0]).norm() > 1e-9 {
+            points.push(points[0]);
+        }
+        let mut times = vec![0.0];
+        for (i, w) in points.windows(2).enumerate() {
+            let d = (w[1] - w[0]).norm();
+            if d < 1e-6 {
+                return Err(format!(
+                    "waypoints {i} and {} coincide: with a speed, consecutive waypoints must be apart (or give `times`)",
+                    i + 1
+                ));
+            }
+            times.push(times[i] + d / speed);
+        }
+        Waypoints::new(points, times, repeat)
+    }
+
+    /// The waypoints [m, world].
+    pub fn points(&self) -> &[Vector3<f64>] {
+        &self.points
+    }
+
+    /// The waypoint times [s].
+    pub fn times(&self) -> &[f64] {
+        &self.times
+    }
+
+    /// Whether the path runs round again after its last time.
+    pub fn repeats(&self) -> bool {
+        self.repeat
+    }
+
+    /// Time of the last waypoint (the period of a repeating path) [s].
+    pub fn end_time(&self) -> f64 {
+        self.times[self.times.len() - 1]
+    }
+
+    /// The interval `i` and the local time `s ∈ [0, 1]` of time `t` (clamped
+    /// or wrapped), with the interval's length [s].
+    fn locate(&self, t: f64) -> (usize, f64, f64) {
+        let end = self.end_time();
+        let t = if self.repeat {
+            t.rem_euclid(end)
+        } else {
+            t.clamp(0.0, end)
+        };
+        let t = if t.is_finite() { t } else { 0.0 };
+        // The interval [times[i], times[i+1]] holding t.
+        let i = match self.times.partition_point(|&ti| ti <= t) {
+            0 => 0,
+            k => (k - 1).min(self.times.len() - 2),
+        };
+        let h = self.times[i + 1] - self.times[i];
+        (i, ((t - self.times[i]) / h).clamp(0.0, 1.0), h)
+    }
+
+    /// Position at time `t` [s] → [m, world].
+    pub fn position(&self, t: f64) -> Vector3<f64> {
+        let (i, s, h) = self.locate(t);
+        let (s2, s3) = (s * s, s * s * s);
+        let h00 = 2.0 * s3 - 3.0 * s2 + 1.0;
+        let h10 = s3 - 2.0 * s2 + s;
+        let h01 = -2.0 * s3 + 3.0 * s2;
+        let h11 = s3 - s2;
+        self.points[i] * h00
+            + self.velocities[i] * (h10 * h)
+            + self.points[i + 1] * h01
+            + self.velocities[i + 1] * (h11 * h)
+    }
+
+    /// Velocity at time `t` [s] → [m/s, world] (0 outside a path that does
+    /// not repeat).
+    pub fn velocity(&self, t: f64) -> Vector3<f64> {
+        if !self.repeat && (t <= 0.0 || t >= self.end_time()) {
+            return Vector3::zeros();
+        }
+        let (i, s, h) = self.locate(t);
+        let s2 = s * s;
+        let d00 = 6.0 * s2 - 6.0 * s;
+        let d10 = 3.0 * s2 - 4.0 * s + 1.0;
+        let d01 = -6.0 * s2 + 6.0 * s;
+        let d11 = 3.0 * s2 - 2.0 * s;
+        (self.points[i] * d00 + self.points[i + 1] * d01) / h
+            + self.velocities[i] * d10
+            + self.velocities[i + 1] * d11
+    }
+}
+
+fn check_points(points: &[Vector3<f64>]) -> Result<(), String> {
+    if points.len() < 2 || points.len() > MAX_WAYPOINTS {
+        return Err(format!(
+            "needs 2 to {MAX_WAYPOINTS} waypoints, got {}",
+            points.len()
+        ));
+    }
+    if let Some((i, p)) = points
+        .iter()
+        .enumerate()
+        .find(|(_, p)| !p.iter().all(|v| v.is_finite() && v.abs() <= MAX_COORDINATE))
+    {
+        return Err(format!(
+            "waypoint {i} {:?}: coordinates must be finite and within ±{MAX_COORDINATE:e} m",
+            p.as_slice()
+        ));
+    }
+    Ok(())
+}
+
+/// Read a path CSV: one waypoint per line as `t,x,y,z` (time [s], position
+/// [m, world]); blank lines and lines starting with `#` are skipped, and the
+/// first other line may be the header `t,x,y,z`. Returns (times, points);
+/// an error names the file and line. Only a regular file of at most
+/// [`MAX_CSV_BYTES`] is read.
+pub fn read_csv(path: &Path) -> Result<(Vec<f64>, Vec<Vector3<f64>>), ConfigError> {
+    let invalid = |line: usize, key: &str, reason: String| ConfigError::Invalid {
+        file: path.to_path_buf(),
+        line,
+        column: 1,
+        key: key.into(),
+        reason,
+    };
+    let io = |source| ConfigError::Io {
+        file: path.to_path_buf(),
+        source,
+    };
+    let meta = std::fs::metadata(path).map_err(io)?;
+    if !meta.is_file() {
+        return Err(invalid(1, "csv", "is not a regular file".into()));
+    }
+    let mut text = String::new();
+    std::fs::File::open(path)
+        .map_err(io)?
+        .take(MAX_CSV_BYTES + 1)
+        .read_to_string(&mut text)
+        .map_err(io)?;
+    if text.len() as u64 > MAX_CSV_BYTES {
+        return Err(invalid(
+            1,
+            "csv",
+            format!("is larger than {MAX_CSV_BYTES} bytes"),
+        ));
+    }
+    let (mut times, mut points) = (Vec::new(), Vec::new());
+    let mut header_allowed = true;
+    for (k, raw) in text.lines().enumerate() {
+        let line = k + 1;
+        let l = raw.trim();
+        if l.is_empty() || l.starts_with('#') {
+            continue;
+        }
+        let fields: Vec<&str> = l.split(',').map(str::trim).collect();
+        if std::mem::take(&mut header_allowed)
+            && fields
+                .iter()
+                .map(|f| f.to_ascii_lowercase())
+                .eq(["t", "x", "y", "z"])
+        {
+            continue;
+        }
+        if fields.len() != 4 {
+            return Err(invalid(
+                line,
+                "t,x,y,z",
+                format!(
+                    "needs 4 comma-separated numbers, got {} fields",
+                    fields.len()
+                ),
+            ));
+        }
+        let mut v = [0.0; 4];
+        for (j, (f, name)) in fields.iter().zip(["t", "x", "y", "z"]).enumerate() {
+            v[j] = f
+                .parse::<f64>()
+                .ok()
+                .filter(|x| x.is_finite())
+                .ok_or_else(|| invalid(line, name, format!("not a finite number: {f:?}")))?;
+        }
+        if let Some(&last) = times.last() {
+            if v[0] <= last {
+                return Err(invalid(
+                    line,
+                    "t",
+                    format!("times must increase strictly: {} after {last}", v[0]),
+                ));
+            }
+        }
+        if points.len() >= MAX_WAYPOINTS {
+            return Err(invalid(
+                line,
+                "t,x,y,z",
+                format!("more than {MAX_WAYPOINTS} waypoints"),
+            ));
+        }
+        times.push(v[0]);
+        points.push(Vector3::new(v[1], v[2], v[3]));
+    }
+    Ok((times, points))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn square() -> Vec<Vector3<f64>> {
+        vec![
+            Vector3::new(0.0, 0.0, 0.0),
+            Vector3::new(0.1, 0.0, 0.0),
+            Vector3::new(0.1, 0.1, 0.0),
+            Vector3::new(0.0, 0.1, 0.0),
+        ]
+    }
+
+    #[test]
+    fn passes_through_its_waypoints_at_their_times_at_rest_at_the_ends() {
+        let w = Waypoints::new(square(), vec![0.0, 1.0, 1.5, 3.0], false).unwrap();
+        for (p, &t) in w.points().iter().zip(w.times()) {
+            assert!((w.position(t) - p).norm() < 1e-15, "t = {t}");
+        }
+        assert_eq!(w.velocity(0.0), Vector3::zeros());
+        assert_eq!(w.velocity(3.0), Vector3::zeros());
+        // Holds outside.
+        assert!((w.position(-1.0) - square()[0]).norm() < 1e-15);
+        assert!((w.position(10.0) - square()[3]).norm() < 1e-15);
+        assert!((w.position(f64::NAN) - square()[0]).norm() < 1e-15);
+    }
+
+    #[test]
+    fn a_quadratic_motion_is_reproduced_between_interior_waypoints() {
+        // p(t) = a t² + b t: the three-point velocities are exact, so the
+        // cubic Hermite pieces reproduce it away from the resting ends.
+        let (a, b) = (Vector3::new(0.1, -0.2, 0.05), Vector3::new(0.3, 0.0, -0.1));
+        let times: Vec<f64> = vec![0.0, 0.4, 1.0, 1.3, 2.0, 2.2, 3.0];
+        let pts = times.iter().map(|&t| a * t * t + b * t).collect();
+        let w = Waypoints::new(pts, times, false).unwrap();
+        for k in 0..=100 {
+            let t = 0.4 + 1.8 * k as f64 / 100.0;
+            let err = (w.position(t) - (a * t * t + b * t)).norm();
+            assert!(err < 1e-14, "t = {t}: {err}");
+            let verr = (w.velocity(t) - (a * 2.0 * t + b)).norm();
+            assert!(verr < 1e-13, "t = {t}: {verr}");
+        }
+    }
+
+    #[test]
+    fn a_speed_gives_chord_times_and_a_repeat_closes_the_path() {
+        let w = Waypoints::with_speed(square(), 0.1, true).unwrap();
+        assert_eq!(w.points().len(), 5);
+        assert!((w.end_time() - 4.0).abs() < 1e-12);
+        assert!((w.position(4.0 + 1.0) - w.position(1.0)).norm() < 1e-15);
+        // Continuous velocity across the join.
+        let (before, after) = (w.velocity(4.0 - 1e-9), w.velocity(1e-9));
+        assert!((before - after).norm() < 1e-6, "{before} {after}");
+        assert!(w.velocity(0.0).norm() > 0.05);
+    }
+
+    #[test]
+    fn bad_paths_are_rejected_with_the_reason() {
+        let cases: Vec<(Result<Waypoints, String>, &str)> = vec![
+            (
+                Waypoints::new(vec![Vector3::zeros()], vec![0.0], false),
+                "2 to",
+            ),
+            (
+                Waypoints::new(square(), vec![0.0, 1.0, 2.0], false),
+                "one time per",
+            ),
+            (
+                Waypoints::new(square(), vec![0.5, 1.0, 2.0, 3.0], false),
+                "first time",
+            ),
+            (
+                Waypoints::new(square(), vec![0.0, 1.0, 1.0, 3.0], false),
+                "increase strictly",
+            ),
+            (
+                Waypoints::new(square(), vec![0.0, 1.0, f64::NAN, 3.0], false),
+                "increase strictly",
+            ),
+            (
+                Waypoints::new(square(), vec![0.0, 1.0, 2.0, 3.0], true),
+                "closed",
+            ),
+            (
+                Waypoints::new(
+                    vec![Vector3::zeros(), Vector3::new(f64::INFINITY, 0.0, 0.0)],
+                    vec![0.0, 1.0],
+                    false,
+                ),
+                "finite",
+            ),
+            (
+                Waypoints::with_speed(vec![Vector3::zeros(), Vector3::zeros()], 1.0, false),
+                "coincide",
+            ),
+        ];
+        for (r, want) in cases {
+            let e = r.expect_err(want);
+            assert!(e.contains(want), "{e:?} should say {want:?}");
+        }
+    }
+
+    #[test]
+    fn csv_rows_header_comments_and_errors_with_their_line() {
+        let dir = std::env::temp_dir().join(format!("sinew-csv-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let good = dir.join("good.csv");
+        std::fs::write(
+            &good,
+            "# a path\nt, x, y, z\n0,0.1,0,0.4\n\n1.5,0.2,0.1,0.4\n",
+        )
+        .unwrap();
+        let (t, p) = read_csv(&good).unwrap();
+        assert_eq!(t, vec![0.0, 1.5]);
+        assert_eq!(p[1], Vector3::new(0.2, 0.1, 0.4));
+        let cases = [
+            ("0,0,0,0\n1,0,0\n", 2, "4 comma-separated"),
+            ("0,0,0,0\n1,0,nan,0\n", 2, "`y`"),
+            ("0,0,0,0\n0,1,0,0\n", 2, "increase strictly"),
+            ("0,0,0,0\nt,x,y,z\n", 2, "`t`"),
+        ];
+        for (i, (text, line, want)) in cases.iter().enumerate() {
+            let f = dir.join(format!("bad{i}.csv"));
+            std::fs::write(&f, text).unwrap();
+            let e = read_csv(&f).unwrap_err().to_string();
+            assert!(
+                e.contains(&format!("bad{i}.csv:{line}:")) && e.contains(want),
+                "{e}"
+            );
+        }
+        assert!(read_csv(&dir)
+            .unwrap_err()
+            .to_string()
+            .contains("regular file"));
+        assert!(read_csv(&dir.join("missing.csv")).is_err());
+        std::fs::remove_dir_all(&dir).ok();
+    }
+
+    proptest! {
+        /// Position and velocity are continuous at every waypoint, and the
+        /// velocity is the position's derivative.
+        #[test]
+        fn the_path_is_c1(
+            gaps in proptest::collection::vec(0.05f64..2.0, 2..8),
+            coords in proptest::collection::vec(-0.5f64..0.5, 27),
+        ) {
+            let mut times = vec![0.0];
+            for g in &gaps { times.push(times.last().unwrap() + g); }
+            let pts: Vec<_> = (0..times.len())
+                .map(|i| Vector3::new(coords[3 * i], coords[3 * i + 1], coords[3 * i + 2]))
+                .collect();
+            let w = Waypoints::new(pts, times.clone(), false).unwrap();
+            for &t in &times[1..times.len() - 1] {
+                let e = 1e-9;
+                prop_assert!((w.position(t - e) - w.position(t + e)).norm() < 1e-7);
+                prop_assert!((w.velocity(t - e) - w.velocity(t + e)).norm() < 1e-6);
+            }
+            let (t, h) = (0.5 * (times[0] + times[1]), 1e-6);
+            let fd = (w.position(t + h) - w.position(t - h)) / (2.0 * h);
+            prop_assert!((fd - w.velocity(t)).norm() < 1e-6 * (1.0 + fd.norm()));
+        }
+    }
+}
