@@ -325,6 +325,42 @@ fn real_time_iteration_reports_its_own_plan_and_no_kkt_it_did_not_evaluate() {
     assert!(capped >= 20, "{capped} of 40 steps took their one QP");
 }
 
+/// A real-time iteration whose warm start breaks a limit repairs it in its
+/// one QP. Here a fast target keeps the plan at its rate limits, then the
+/// control rate doubles with the target's per-node steps unchanged (it now
+/// moves twice as fast): the shifted plan's node steps are twice what the
+/// limits allow at the new `dt`, and meeting them costs alignment. Until
+/// the merit priced the start's violation on a step's first iteration (it
+/// was priced at ν = 0 there), the line search rejected such steps and the
+/// plan came back with its warm start's violation.
+#[test]
+fn a_real_time_iteration_repairs_a_warm_start_that_breaks_a_limit() {
+    let centre = Vector3::new(0.25, 0.0, 0.40);
+    let mut p = planner(
+        sinew_solvers::StageIpm::new(),
+        20,
+        PlannerSettings::default().with_rti(1),
+    );
+    let mut w = fixed_target_window(&Q0, 20, 1.0 / 30.0, centre);
+    for k in 0..40 {
+        if k == 20 {
+            w.dt = 1.0 / 60.0;
+        }
+        // 1/6 rad of the circle per node: 0.4 m/s at 30 Hz, 0.8 at 60.
+        for (i, t) in w.targets.iter_mut().enumerate() {
+            let a = (k + i) as f64 / 6.0;
+            *t = centre + Vector3::new(0.0, 0.08 * a.cos(), 0.08 * a.sin());
+        }
+        let rep = p.plan(&w).unwrap().clone();
+        let mv = rep.max_violation;
+        // (Within the real-time QP tolerance, 1e-6: 3e-5 rad/s at 60 Hz is
+        // 6e-7 rad per node. The old merit left 1.9 rad/s at step 20.)
+        assert!(mv.rate <= 1e-4 && mv.curvature <= 1e-6, "step {k}: {mv:?}");
+        w.q_prev.copy_from_slice(&w.q_current);
+        w.q_current.copy_from_slice(p.node(1));
+    }
+}
+
 /// A QP stopped at the backend's iteration cap is taken as an (inexact)
 /// step, and the report says so: `inexact_qps` counts it; a step whose QPs
 /// were all solved counts none.

@@ -93,6 +93,11 @@ pub struct Planner<M: KinematicModel, S: QpSolver> {
     kinds: Vec<ConstraintKind>,
     /// Merit penalty per constraint term.
     nu: Vec<f64>,
+    /// Each constraint term's violation sum (beyond the dead zone) at the
+    /// point of the last [`objective_and_violation`](Self::objective_and_violation),
+    /// unweighted: the merit is repriced when ν changes without evaluating
+    /// the terms again.
+    viol_sum: Vec<f64>,
     /// Present Levenberg damping μ.
     mu: f64,
     /// Mean Gauss-Newton Hessian diagonal (scale for μ).
@@ -117,6 +122,9 @@ pub struct Planner<M: KinematicModel, S: QpSolver> {
     /// The present step's warm start after the shift and the targets'
     /// follow-up, before a predicted correction (`add_predicted_correction`).
     warm_guess: Vec<f64>,
+    /// The model's rate limit of each coordinate [unit of q per second]:
+    /// the warm start's follow-up moves a node by at most one step's worth.
+    rate_limit: Vec<f64>,
     /// The corrections (solution − `warm_guess`) of the last two
     /// consistent warm steps, and how many of them are usable (0 … 2).
     warm_corr: Vec<f64>,
@@ -241,6 +249,8 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
         let n = model.dof();
         let layout = Layout { n, horizon };
         let nvar = layout.nvar();
+        let mut rate_limit = vec![f64::INFINITY; n];
+        model.rate_limits(&mut rate_limit);
         // Second-order cones stay exact in the QP only with Gauss-Newton
         // Hessians (also those of a backend whose multipliers are too
         // inaccurate for the exact Hessian). With the exact Hessian the QP's P must stay positive
@@ -404,6 +414,7 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
             row_range,
             node_rows,
             nu: vec![0.0; kinds.len()],
+            viol_sum: vec![0.0; kinds.len()],
             mu: 0.0,
             hscale: 1.0,
             hd: vec![0.0; nvar],
@@ -431,6 +442,7 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
             old_dt: f64::NAN,
             old_terminal_tolerance: f64::NAN,
             warm_guess: vec![0.0; traj_len],
+            rate_limit,
             warm_corr: vec![0.0; traj_len],
             warm_corr_prev: vec![0.0; traj_len],
             warm_corrections: 0,
@@ -617,23 +629,29 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
     }
 
     /// Objective (Eq. 16) and penalty-weighted violation `Σ ν_t·viol_t` at
-    /// `traj`/`slack`; tips must be evaluated.
+    /// `traj`/`slack`; tips must be evaluated. Each `viol_t` is kept in
+    /// `viol_sum` ([`priced_violation`](Self::priced_violation)).
     fn objective_and_violation(&mut self, use_trial: bool, slack: f64) -> (f64, f64) {
         let traj = if use_trial { &self.trial } else { &self.traj };
         let e = eval!(self, traj, slack);
         let j: f64 = self.costs.iter_mut().map(|c| c.value(&e)).sum();
         let tol = self.settings.tol_feasibility;
-        let v: f64 = self
-            .constraints
-            .iter_mut()
-            .zip(&self.nu)
-            .map(|(c, nu)| {
-                let mut v = Violation::with_dead_zone(tol);
-                c.violation(&e, &mut v);
-                nu * v.sum
-            })
-            .sum();
-        (j, v)
+        for (c, sum) in self.constraints.iter_mut().zip(self.viol_sum.iter_mut()) {
+            let mut v = Violation::with_dead_zone(tol);
+            c.violation(&e, &mut v);
+            *sum = v.sum;
+        }
+        (j, self.priced_violation())
+    }
+
+    /// `Σ ν_t·viol_t` of the last [`objective_and_violation`](Self::objective_and_violation)'s
+    /// point at the present ν.
+    fn priced_violation(&self) -> f64 {
+        self.nu
+            .iter()
+            .zip(&self.viol_sum)
+            .map(|(nu, v)| nu * v)
+            .sum()
     }
 
     /// The elastic terminal slack `σ = max(0, ‖f_FK(q_T) − p_T‖ − ε)` of the

@@ -10,6 +10,10 @@ const WARM_TIP_CAP: f64 = 0.02;
 /// for which the forecast counts as consistent (see
 /// `add_predicted_correction`).
 const WARM_CONSISTENT: f64 = 1e-5;
+/// Largest move of a node by the warm start's follow-up of its target, in
+/// control steps at the rate limits (per coordinate, the move scaled as a
+/// whole; see `warm_follow_targets`).
+pub(super) const WARM_RATE_STEPS: f64 = 2.0;
 /// Largest difference of `q_current` (and `q_prev`) from the previous
 /// plan's nodes 1 (and 0), per coordinate [rad for PCC bending vectors],
 /// for which the start counts as the one planned.
@@ -137,7 +141,7 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
                 best_feasible = true;
             }
             // 2. KKT test with the last multipliers.
-            let (j0, v0) = self.objective_and_violation(false, self.slack);
+            let (j0, _) = self.objective_and_violation(false, self.slack);
             if have_z {
                 let kkt = *kkt.insert(self.kkt(j0));
                 if self.report.stationarity_history.len()
@@ -292,12 +296,17 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
                 self.nu[t] = need.max(0.5 * (self.nu[t] + need));
             }
             let dslack = self.x[l.slack()];
-            // (ν grew: the violation part of φ at the iterate again.)
-            let v0 = if v0 > 0.0 {
-                self.objective_and_violation(false, self.slack).1
-            } else {
-                v0
-            };
+            // The iterate's violations priced at the new ν (`viol_sum`
+            // still holds the iterate's: the KKT test above evaluated it
+            // last). Until 2026-12-20 this was skipped whenever the old
+            // price was 0 — always on the first iteration of a step, whose
+            // ν starts at 0 — so the merit saw no violation at an
+            // infeasible start, rejected the steps that repaired it, and a
+            // real-time iteration returned its infeasible warm start:
+            // seen as a plan 50 rad/s over its rate limits for a second,
+            // the tip drifting 16 cm from the target in joint-space
+            // extrapolation (paper.toml, seed 2, circle-yz).
+            let v0 = self.priced_violation();
             let phi0 = j0 + rho * self.slack + v0;
             // Predicted reduction of the QP model (its constraints hold, so
             // the linearized violation is zero after the step).
@@ -480,13 +489,15 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
     /// extrapolation's own tip move) by a damped least-squares correction
     /// with the previous plan's Jacobian of the node it came from (the tip
     /// move capped at [`WARM_TIP_CAP`]: a guess only; a jumping target is
-    /// the SQP's to follow), and moved back onto the curvature limits. A
+    /// the SQP's to follow; each node moved by at most `WARM_RATE_STEPS`
+    /// control steps at its rate limits), and moved back onto the curvature
+    /// limits. A
     /// forecast that moved (a new measurement, the depth noise of a hand
     /// width) thus moves the whole shifted plan with it, not only its end.
     /// (After a step that kept its best feasible iterate, the Jacobians are
     /// those of its last linearization: a guess only, like the rest.)
     /// Returns the largest move of a shifted node's (1 … T−1) target [m].
-    fn warm_follow_targets(&mut self) -> f64 {
+    pub(super) fn warm_follow_targets(&mut self) -> f64 {
         let mut moved = 0.0_f64;
         let l = self.layout;
         let (n, t) = (l.n, l.horizon as isize);
@@ -520,10 +531,24 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
                 }
             }
             if let Some(y) = jjt.try_inverse().map(|m| m * want) {
-                if y.iter().all(|v| v.is_finite()) {
+                // The node moves by at most `WARM_RATE_STEPS` control steps
+                // at its rate limits (the move scaled as a whole): near a
+                // singular Jacobian the least-squares move of a 2 cm tip
+                // step is a joint jump (seen: 0.99 rad at node 18 of a
+                // tilted-circle window, examples/scenes.toml seed 2, which
+                // a real-time iteration's one QP then had to undo).
+                let mut scale: f64 = 1.0;
+                for c in 0..n {
+                    let d = jac[(0, c)] * y.x + jac[(1, c)] * y.y + jac[(2, c)] * y.z;
+                    let cap = WARM_RATE_STEPS * self.rate_limit[c] * self.window.dt;
+                    if d.abs() * scale > cap {
+                        scale = cap / d.abs();
+                    }
+                }
+                if y.iter().all(|v| v.is_finite()) && scale.is_finite() {
                     for c in 0..n {
                         self.traj[s + c] +=
-                            jac[(0, c)] * y.x + jac[(1, c)] * y.y + jac[(2, c)] * y.z;
+                            scale * (jac[(0, c)] * y.x + jac[(1, c)] * y.y + jac[(2, c)] * y.z);
                     }
                 }
             }

@@ -91,9 +91,9 @@ impl KinematicModel for Arm {
         out[0] = 0.0;
         out[1] = angle;
     }
-    // The arm has no rate limits and no actuators.
+    // The arm has rate limits of 2 rad/s and no actuators.
     fn rate_limits(&self, out: &mut [f64]) {
-        out.fill(f64::INFINITY);
+        out.fill(2.0);
     }
     fn actuator_count(&self) -> usize {
         0
@@ -234,4 +234,50 @@ fn gradient_hessian_and_constraint_rows_match_finite_differences() {
     hess.sym_upper_mul_add(&d, &mut y);
     let quad: f64 = d.iter().zip(&y).map(|(a, b)| a * b).sum();
     assert!(quad > 0.0);
+}
+
+/// The warm start's follow-up of a moved target moves no node by more than
+/// `WARM_RATE_STEPS` control steps at its rate limits: near a singular
+/// Jacobian (the arm's pitch b ≈ 0: the yaw moves the tip by 0.5·sin b) the
+/// least-squares move of a 2 cm tip step would be a jump of radians.
+#[test]
+fn the_warm_start_follows_a_target_by_at_most_two_steps_of_its_rate_limits() {
+    let t = 4;
+    let weights = Weights::uniform(2, 1e-4, 1.0, 1.0, 10.0, 0.1);
+    let mut p = Planner::paper(Arm, Never, t, PlannerSettings::default(), &weights).unwrap();
+    let mut w = window(t);
+    w.dt = 0.05;
+    p.load_window(&w).unwrap();
+    let q = [0.3, 1e-3];
+    for i in 0..=t {
+        let s = p.layout.store(i as isize);
+        p.prev[s..s + 2].copy_from_slice(&q);
+        p.traj[s..s + 2].copy_from_slice(&q);
+        p.jacs[i].fill(0.0);
+        Arm.tip_pose_jacobian(&q, &mut p.jacs[i]).unwrap();
+    }
+    // Every target 2 cm sideways of the tip: along the yaw's tiny direction.
+    let tip = Arm.tip_pose(&q).unwrap().translation.vector;
+    let side = Vector3::new(-(0.3f64).sin(), (0.3f64).cos(), 0.0) * 0.02;
+    for (o, n) in p.old_targets.iter_mut().zip(p.window.targets.iter_mut()) {
+        *o = tip;
+        *n = tip + side;
+    }
+    p.warm_follow_targets();
+    // Two control steps at 2 rad/s.
+    assert_eq!(super::step::WARM_RATE_STEPS, 2.0);
+    let cap = 2.0 * 2.0 * w.dt;
+    for j in 1..=t as isize {
+        let s = p.layout.store(j);
+        for c in 0..2 {
+            let d = (p.traj[s + c] - q[c]).abs();
+            assert!(d <= cap + 1e-12, "node {j} coordinate {c} moved {d} rad");
+        }
+    }
+    // (Uncapped, the yaw would move by 0.02 / (0.5·sin 1e-3) = 40 rad.)
+    let s = p.layout.store(1);
+    assert!(
+        (p.traj[s] - q[0]).abs() > 0.5 * cap,
+        "the follow-up still moves the node"
+    );
 }
