@@ -52,7 +52,12 @@ const CONFIGS: &[&str] = &[
     include_str!("../../../examples/robot-4seg.toml"),
     include_str!("../../../examples/tool.toml"),
     include_str!("../../../tests/data/circle_yz.toml"),
+    include_str!("../../../examples/scenes.toml"),
 ];
+/// Where a mutated configuration is said to be read from: beside the
+/// examples, so `examples/scenes.toml`'s `csv = "scenes-path.csv"` (and a
+/// mutated path) is read relative to the examples folder.
+const CONFIG_FILE: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../../examples/fuzz.toml");
 const WINDOW: &str = include_str!("../../../examples/window.json");
 const IPOPT_WINDOWS: &str = include_str!("../../../tests/data/windows_ipopt.json");
 const STREAM: &str = include_str!("../../../tests/data/circle_yz.jsonl");
@@ -115,7 +120,7 @@ pub fn config(
     let Ok(text) = std::str::from_utf8(&text) else {
         return Ok(Outcome::Rejected);
     };
-    let Ok(cfg) = Config::from_str(text, Path::new("fuzz.toml")) else {
+    let Ok(cfg) = Config::from_str(text, Path::new(CONFIG_FILE)) else {
         return Ok(Outcome::Rejected);
     };
     // `check`'s summary.
