@@ -29,6 +29,23 @@ fn check_accepts_the_paper_robot() {
 }
 
 #[test]
+fn check_describes_every_scenario_and_its_events() {
+    let o = sinew(&["check", "examples/scenes.toml"]);
+    assert!(o.status.success(), "{o:?}");
+    let out = stdout(&o);
+    for line in [
+        "scenario \"waypoints\": path of 5 waypoints over 4.00 s (repeating), peak speed 0.273 m/s",
+        "scenario \"csv-path\": path of 25 waypoints over 6.00 s",
+        "scenario \"tilted-circle\": circle r = 0.080 m in the plane spanned by [0.000, 1.000, 0.000] and [0.500, 0.000, 0.866]",
+        "2 occlusion bursts (1.50 s)",
+        "a second right hand from 2.00 s to 5.00 s",
+        "the palm turning ±49.8° every 2.00 s",
+    ] {
+        assert!(out.contains(line), "{line:?} missing from\n{out}");
+    }
+}
+
+#[test]
 fn check_rejects_a_bad_file_with_its_location() {
     let dir = tmp("bad");
     let f = dir.join("bad.toml");

@@ -42,6 +42,9 @@ pub fn run(path: &Path) -> CliResult {
         ),
         None => outln!("camera: none"),
     }
+    for sc in &cfg.scenarios {
+        outln!("scenario {:?}: {}", sc.name, describe(sc));
+    }
     if let Some(h) = hw {
         outln!(
             "hardware: {} motors (ids {:?}) on {} at {} bit/s",
@@ -52,4 +55,82 @@ pub fn run(path: &Path) -> CliResult {
         );
     }
     Ok(())
+}
+
+/// One line about a scenario: its motion, duration, camera and events.
+fn describe(sc: &sinew::io::scenario::Scenario) -> String {
+    use sinew::io::scenario::{Motion, Plane, ScenarioCamera};
+    let plane = |p: &Plane| match p {
+        Plane::Yz => "the yz-plane".to_string(),
+        Plane::Xy => "the xy-plane".to_string(),
+        Plane::Xz => "the xz-plane".to_string(),
+        Plane::Axes(u, v) => format!(
+            "the plane spanned by [{:.3}, {:.3}, {:.3}] and [{:.3}, {:.3}, {:.3}]",
+            u.x, u.y, u.z, v.x, v.y, v.z
+        ),
+    };
+    let mut s = match &sc.motion {
+        Motion::Depth {
+            directions,
+            distance,
+            amplitude,
+            period,
+            ..
+        } => format!(
+            "depth, {directions} directions × {:.2} s, palm {distance:.3} m from the camera ± {amplitude:.3} m every {period:.2} s",
+            sc.duration
+        ),
+        Motion::Circle {
+            plane: p,
+            radius,
+            speed,
+            ..
+        } => format!(
+            "circle r = {radius:.3} m in {} at {speed:.3} m/s, {:.2} s",
+            plane(p),
+            sc.duration
+        ),
+        Motion::Figure8 {
+            plane: p,
+            size,
+            speed,
+            ..
+        } => format!(
+            "figure8 half-width {size:.3} m in {} at {speed:.3} m/s peak, {:.2} s",
+            plane(p),
+            sc.duration
+        ),
+        Motion::Path(w) => format!(
+            "path of {} waypoints over {:.2} s{}, peak speed {:.3} m/s, {:.2} s",
+            w.points().len(),
+            w.end_time(),
+            if w.repeats() { " (repeating)" } else { "" },
+            w.peak_speed(),
+            sc.duration
+        ),
+    };
+    s += match sc.camera {
+        ScenarioCamera::Tip => ", tip camera",
+        ScenarioCamera::World(_) => ", world camera",
+    };
+    if !sc.occlusions.is_empty() {
+        let total: f64 = sc.occlusions.iter().map(|(_, l)| l).sum();
+        s += &format!(", {} occlusion bursts ({total:.2} s)", sc.occlusions.len());
+    }
+    if let Some(h) = &sc.second_hand {
+        s += &format!(
+            ", a second {} hand from {:.2} s to {:.2} s",
+            if h.right { "right" } else { "left" },
+            h.start,
+            h.start + h.length
+        );
+    }
+    if let Some(r) = &sc.rotation {
+        s += &format!(
+            ", the palm turning ±{:.1}° every {:.2} s",
+            r.amplitude.to_degrees(),
+            r.period
+        );
+    }
+    s
 }

@@ -137,6 +137,19 @@ impl Waypoints {
         self.times[self.times.len() - 1]
     }
 
+    /// Largest speed along the path [m/s], sampled at 32 points of every
+    /// interval (the velocity is a quadratic in time on each).
+    pub fn peak_speed(&self) -> f64 {
+        let mut peak = 0.0_f64;
+        for w in self.times.windows(2) {
+            for k in 0..=32 {
+                let t = w[0] + (w[1] - w[0]) * k as f64 / 32.0;
+                peak = peak.max(self.velocity(t).norm());
+            }
+        }
+        peak
+    }
+
     /// The interval `i` and the local time `s ∈ [0, 1]` of time `t` (clamped
     /// or wrapped), with the interval's length [s].
     fn locate(&self, t: f64) -> (usize, f64, f64) {
@@ -345,6 +358,19 @@ mod tests {
     }
 
     #[test]
+    fn the_peak_speed_is_the_largest_velocity_on_the_path() {
+        // Rest to rest over one chord of 0.1 m in 1 s: the cubic's peak
+        // speed is 1.5 × the mean, at the middle.
+        let w = Waypoints::new(
+            vec![Vector3::zeros(), Vector3::new(0.1, 0.0, 0.0)],
+            vec![0.0, 1.0],
+            false,
+        )
+        .unwrap();
+        assert!((w.peak_speed() - 0.15).abs() < 1e-12, "{}", w.peak_speed());
+    }
+
+    #[test]
     fn a_speed_gives_chord_times_and_a_repeat_closes_the_path() {
         let w = Waypoints::with_speed(square(), 0.1, true).unwrap();
         assert_eq!(w.points().len(), 5);
@@ -452,10 +478,15 @@ mod tests {
                 .map(|i| Vector3::new(coords[3 * i], coords[3 * i + 1], coords[3 * i + 2]))
                 .collect();
             let w = Waypoints::new(pts, times.clone(), false).unwrap();
+            // Across 2e-9 s the velocity moves by at most the cubic's
+            // acceleration (≤ 6·|Δp|/h² ≈ 10/h² here) times 2e-9; a kink
+            // would jump it by |Δp|/h.
+            let h_min = gaps.iter().fold(f64::INFINITY, |m, g| m.min(*g));
+            let tol_v = 1e-7 * (1.0 + 1.0 / (h_min * h_min));
             for &t in &times[1..times.len() - 1] {
                 let e = 1e-9;
                 prop_assert!((w.position(t - e) - w.position(t + e)).norm() < 1e-7);
-                prop_assert!((w.velocity(t - e) - w.velocity(t + e)).norm() < 1e-6);
+                prop_assert!((w.velocity(t - e) - w.velocity(t + e)).norm() < tol_v);
             }
             let (t, h) = (0.5 * (times[0] + times[1]), 1e-6);
             let fd = (w.position(t + h) - w.position(t - h)) / (2.0 * h);
