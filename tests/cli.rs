@@ -37,7 +37,7 @@ fn check_describes_every_scenario_and_its_events() {
         "scenario \"waypoints\": path of 5 waypoints over 4.00 s (repeating), peak speed 0.273 m/s",
         "scenario \"csv-path\": path of 25 waypoints over 6.00 s",
         "scenario \"tilted-circle\": circle r = 0.080 m in the plane spanned by [0.000, 1.000, 0.000] and [0.500, 0.000, 0.866]",
-        "2 occlusion bursts (1.50 s)",
+        "2 occlusion bursts (1.50 s of each run hidden)",
         "a second right hand from 2.00 s to 5.00 s",
         "the palm turning ±49.8° every 2.00 s",
     ] {

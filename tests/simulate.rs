@@ -335,7 +335,7 @@ fn richer_scenarios_run_count_their_events_and_are_followed() {
         assert_eq!(s["violations"], 0, "{name}");
         // (After an occlusion burst the filtered target jumps to the hand
         // by what the forecast lagged, up to ~3 cm: the tip follows within
-        // its rate limits. 0.74 cm at this seed.)
+        // its rate limits. 0.69 cm at this seed.)
         let bound = if name == "occluded" { 2.0 } else { 0.5 };
         let err = s["error_cm"]["max"].as_f64().unwrap();
         assert!(err <= bound, "{name}: {err} cm vs the filtered target");

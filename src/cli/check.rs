@@ -114,8 +114,25 @@ fn describe(sc: &sinew::io::scenario::Scenario) -> String {
         ScenarioCamera::World(_) => ", world camera",
     };
     if !sc.occlusions.is_empty() {
-        let total: f64 = sc.occlusions.iter().map(|(_, l)| l).sum();
-        s += &format!(", {} occlusion bursts ({total:.2} s)", sc.occlusions.len());
+        // The time hidden in each run: the bursts' union within the run.
+        let mut bursts: Vec<(f64, f64)> = sc
+            .occlusions
+            .iter()
+            .map(|&(a, l)| (a.min(sc.duration), (a + l).min(sc.duration)))
+            .collect();
+        bursts.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let (mut total, mut reach) = (0.0, 0.0_f64);
+        for (a, b) in bursts {
+            let a = a.max(reach);
+            if b > a {
+                total += b - a;
+                reach = b;
+            }
+        }
+        s += &format!(
+            ", {} occlusion bursts ({total:.2} s of each run hidden)",
+            sc.occlusions.len()
+        );
     }
     if let Some(h) = &sc.second_hand {
         s += &format!(

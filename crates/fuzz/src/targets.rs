@@ -151,12 +151,25 @@ pub fn config(
             finite("fk tendon lengths", lengths.iter().flatten().copied())?;
         }
     }
+    // `check`'s scenario lines: a path's peak speed.
+    for sc in &cfg.scenarios {
+        if let sinew_io::scenario::Motion::Path(w) = &sc.motion {
+            finite("path peak speed", [w.peak_speed()])?;
+            finite(
+                "path position",
+                w.position(0.5 * w.end_time()).iter().copied(),
+            )?;
+        }
+    }
     if !simulate {
         return Ok(Outcome::Accepted);
     }
-    let Some(sc) = cfg.scenarios.first() else {
+    // (Any scenario, by the first edit's parameter: the events of
+    // examples/scenes.toml's later ones are simulated too.)
+    if cfg.scenarios.is_empty() {
         return Ok(Outcome::Accepted);
-    };
+    }
+    let sc = &cfg.scenarios[seed as usize % cfg.scenarios.len()];
     // Two steps per run: the shortest the simulator runs.
     let solver = cfg.simulation.solver.clone();
     match sinew_sim::run(&cfg, sc, &solver, 1, 1e-12, &mut |_, _| {}) {

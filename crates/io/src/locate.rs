@@ -45,6 +45,16 @@ pub enum ConfigError {
     },
 }
 
+/// Whether `line` (from its start) opens a table (`[name]`, `[[name]]`,
+/// `["quoted"]`), not a line of a multi-line array (`[0.1, 0.2],`).
+fn is_table_header(line: &str) -> bool {
+    let t = line.trim_start();
+    t.strip_prefix('[')
+        .map(|r| r.strip_prefix('[').unwrap_or(r).trim_start())
+        .and_then(|r| r.chars().next())
+        .is_some_and(|c| c.is_alphabetic() || c == '_' || c == '"' || c == '\'')
+}
+
 /// Turns byte spans into `file:line:column` errors.
 pub struct Locator<'a> {
     file: &'a Path,
@@ -86,7 +96,7 @@ impl<'a> Locator<'a> {
         let next_header = after[first_line..]
             .match_indices('\n')
             .map(|(i, _)| first_line + i + 1)
-            .find(|&i| after[i..].trim_start().starts_with('['))
+            .find(|&i| is_table_header(&after[i..]))
             .unwrap_or(after.len());
         let end = (start + next_header).max(span.end.min(self.text.len()));
         let body = self.text.get(start..end)?;

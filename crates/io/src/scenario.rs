@@ -163,7 +163,8 @@ pub struct Scenario {
     /// axis (the camera's depth axis at the start) [m].
     pub standoff: f64,
     /// Occlusion bursts `(start, length)` [s] from the start of each run:
-    /// frames captured then have no hand (`occlusions = [[start, length], …]`).
+    /// frames captured then do not show the (first) hand; a second hand in
+    /// view is still in them (`occlusions = [[start, length], …]`).
     pub occlusions: Vec<(f64, f64)>,
     /// A second hand entering the view.
     pub second_hand: Option<SecondHand>,
@@ -907,9 +908,9 @@ fn rotation(r: &RawRotation) -> Result<PalmRotation, String> {
             r.amplitude
         ));
     }
-    if !(r.period.is_finite() && r.period > 0.0 && r.period <= MAX_DURATION) {
+    if !(r.period.is_finite() && r.period >= 1e-3 && r.period <= MAX_DURATION) {
         return Err(format!(
-            "period must be a time in (0, 1e6] s, got {:?}",
+            "period must be a time in [1e-3, 1e6] s, got {:?}",
             r.period
         ));
     }
@@ -960,9 +961,28 @@ fn path(
                     Waypoints::new(points, times.clone(), repeat).map_err(|why| err("times", why))
                 }
                 (None, Some(speed)) => {
-                    let speed = bounded(loc, span, key("speed"), Some(speed), 0.1, POSITIVE)?;
-                    Waypoints::with_speed(points, speed, repeat)
-                        .map_err(|why| err("waypoints", why))
+                    let speed = bounded(
+                        loc,
+                        span,
+                        key("speed"),
+                        Some(speed),
+                        0.1,
+                        (
+                            crate::waypoints::MIN_SPEED,
+                            1e3,
+                            "a speed in [1e-6, 1e3] m/s",
+                        ),
+                    )?;
+                    Waypoints::with_speed(points, speed, repeat).map_err(|why| {
+                        err(
+                            if why.contains("speed") {
+                                "speed"
+                            } else {
+                                "waypoints"
+                            },
+                            why,
+                        )
+                    })
                 }
             }
         }

@@ -15,12 +15,23 @@ pub const MAX_CSV_BYTES: u64 = 16 << 20;
 pub const MAX_COORDINATE: f64 = 1e3;
 /// Largest waypoint time [s].
 pub const MAX_TIME: f64 = 1e6;
+/// Shortest interval between two waypoints [s].
+pub const MIN_INTERVAL: f64 = 1e-3;
+/// Slowest path speed of [`Waypoints::with_speed`] [m/s].
+pub const MIN_SPEED: f64 = 1e-6;
+/// Two points closer than this [m] coincide.
+const COINCIDE: f64 = 1e-6;
 
 /// A palm path through `points[i]` [m, world] at `times[i]` [s]: a cubic
 /// Hermite curve on each interval, its velocity at an interior waypoint the
 /// three-point estimate `((t₊−t)·s₋ + (t−t₋)·s₊)/(t₊−t₋)` of the two
 /// neighbouring chords' slopes `s₋`, `s₊` (exact for a quadratic motion),
-/// so the position and the velocity are continuous. A path that does not
+/// so the position and the velocity are continuous. Each velocity is then
+/// shortened, if need be, so that `‖v‖·h ≤ 3‖Δp‖` on both intervals it
+/// bounds (`h` their lengths, `Δp` their chords: the bound of Fritsch and
+/// Carlson's monotone cubics, here on the vector): a waypoint between a
+/// short and a long interval cannot fling the curve far off its chords,
+/// and a pause (two equal waypoints) is at rest. A path that does not
 /// repeat starts and ends at rest (velocity 0 at the first and last
 /// waypoint) and holds its last waypoint after its last time (its first
 /// before time 0). A repeating path is closed (its last waypoint is its
@@ -52,9 +63,9 @@ impl Waypoints {
             return Err(format!("the first time must be 0 s, got {:?}", times[0]));
         }
         for (i, w) in times.windows(2).enumerate() {
-            if !(w[1].is_finite() && w[1] > w[0] && w[1] <= MAX_TIME) {
+            if !(w[1].is_finite() && w[1] - w[0] >= MIN_INTERVAL && w[1] <= MAX_TIME) {
                 return Err(format!(
-                    "times must increase strictly up to {MAX_TIME:e} s: times[{}] = {:?} after {:?}",
+                    "times must increase by at least {MIN_INTERVAL} s up to {MAX_TIME:e} s: times[{}] = {:?} after {:?}",
                     i + 1,
                     w[1],
                     w[0]
@@ -82,6 +93,33 @@ impl Waypoints {
             velocities[0] = v;
             velocities[n - 1] = v;
         }
+        // ‖v‖·h ≤ 3‖Δp‖ on every interval, at both of its ends (at the join
+        // of a repeating path both ends are one waypoint: the smaller
+        // velocity is kept for both).
+        for k in 0..n - 1 {
+            let limit = 3.0 * (points[k + 1] - points[k]).norm() / (times[k + 1] - times[k]);
+            for i in [k, k + 1] {
+                let speed = velocities[i].norm();
+                if speed > limit {
+                    velocities[i] *= limit / speed;
+                }
+            }
+        }
+        if repeat && n >= 3 {
+            let v = if velocities[0].norm() < velocities[n - 1].norm() {
+                velocities[0]
+            } else {
+                velocities[n - 1]
+            };
+            velocities[0] = v;
+            velocities[n - 1] = v;
+        }
+        if let Some(i) = velocities
+            .iter()
+            .position(|v| !v.iter().all(|c| c.is_finite()))
+        {
+            return Err(format!("the velocity at waypoint {i} is not finite"));
+        }
         Ok(Waypoints {
             points,
             times,
@@ -91,28 +129,46 @@ impl Waypoints {
     }
 
     /// The path through `points` at a path speed of `speed` [m/s] along
-    /// its chords (waypoint times from the chord lengths; consecutive
-    /// points must differ). With `repeat`, the path is closed back to the
-    /// first point (appended if the last one is not it).
+    /// its chords (waypoint times from the chord lengths, at least
+    /// [`MIN_INTERVAL`] apart; consecutive points must differ, and `speed`
+    /// be at least [`MIN_SPEED`]). With `repeat`, the path is closed back to
+    /// the first point (appended; a last point within 1e-6 m of the first is
+    /// replaced by it).
     pub fn with_speed(
         mut points: Vec<Vector3<f64>>,
         speed: f64,
         repeat: bool,
     ) -> Result<Self, String> {
         check_points(&points)?;
-        if repeat && (points[points.len() - 1] - points[0]).norm() > 1e-9 {
-            points.push(points[0]);
+        if !(speed.is_finite() && speed >= MIN_SPEED) {
+            return Err(format!(
+                "the speed must be at least {MIN_SPEED:e} m/s, got {speed:?}"
+            ));
+        }
+        let last = points.len() - 1;
+        if repeat {
+            if (points[last] - points[0]).norm() <= COINCIDE {
+                points[last] = points[0];
+            } else {
+                points.push(points[0]);
+            }
         }
         let mut times = vec![0.0];
         for (i, w) in points.windows(2).enumerate() {
             let d = (w[1] - w[0]).norm();
-            if d < 1e-6 {
+            if d < COINCIDE {
                 return Err(format!(
                     "waypoints {i} and {} coincide: with a speed, consecutive waypoints must be apart (or give `times`)",
                     i + 1
                 ));
             }
-            times.push(times[i] + d / speed);
+            times.push(times[i] + (d / speed).max(MIN_INTERVAL));
+        }
+        if times[times.len() - 1] > MAX_TIME {
+            return Err(format!(
+                "at {speed:e} m/s the path takes {:.3e} s, more than {MAX_TIME:e} s",
+                times[times.len() - 1]
+            ));
         }
         Waypoints::new(points, times, repeat)
     }
@@ -223,9 +279,11 @@ fn check_points(points: &[Vector3<f64>]) -> Result<(), String> {
 
 /// Read a path CSV: one waypoint per line as `t,x,y,z` (time [s], position
 /// [m, world]); blank lines and lines starting with `#` are skipped, and the
-/// first other line may be the header `t,x,y,z`. Returns (times, points);
-/// an error names the file and line. Only a regular file of at most
-/// [`MAX_CSV_BYTES`] is read.
+/// first other line may be the header `t,x,y,z` (a leading byte-order mark
+/// is ignored). The times start at 0 and increase by at least
+/// [`MIN_INTERVAL`] up to [`MAX_TIME`]; coordinates are within
+/// ±[`MAX_COORDINATE`]. Returns (times, points); an error names the file
+/// and line. Only a regular file of at most [`MAX_CSV_BYTES`] is read.
 pub fn read_csv(path: &Path) -> Result<(Vec<f64>, Vec<Vector3<f64>>), ConfigError> {
     let invalid = |line: usize, key: &str, reason: String| ConfigError::Invalid {
         file: path.to_path_buf(),
@@ -241,6 +299,13 @@ pub fn read_csv(path: &Path) -> Result<(Vec<f64>, Vec<Vector3<f64>>), ConfigErro
     let meta = std::fs::metadata(path).map_err(io)?;
     if !meta.is_file() {
         return Err(invalid(1, "csv", "is not a regular file".into()));
+    }
+    if meta.len() > MAX_CSV_BYTES {
+        return Err(invalid(
+            1,
+            "csv",
+            format!("is larger than {MAX_CSV_BYTES} bytes"),
+        ));
     }
     let mut text = String::new();
     std::fs::File::open(path)
@@ -259,6 +324,11 @@ pub fn read_csv(path: &Path) -> Result<(Vec<f64>, Vec<Vector3<f64>>), ConfigErro
     let mut header_allowed = true;
     for (k, raw) in text.lines().enumerate() {
         let line = k + 1;
+        let raw = if k == 0 {
+            raw.strip_prefix('\u{feff}').unwrap_or(raw)
+        } else {
+            raw
+        };
         let l = raw.trim();
         if l.is_empty() || l.starts_with('#') {
             continue;
@@ -290,14 +360,36 @@ pub fn read_csv(path: &Path) -> Result<(Vec<f64>, Vec<Vector3<f64>>), ConfigErro
                 .filter(|x| x.is_finite())
                 .ok_or_else(|| invalid(line, name, format!("not a finite number: {f:?}")))?;
         }
-        if let Some(&last) = times.last() {
-            if v[0] <= last {
+        match times.last() {
+            None if v[0] != 0.0 => {
                 return Err(invalid(
                     line,
                     "t",
-                    format!("times must increase strictly: {} after {last}", v[0]),
-                ));
+                    format!("the first time must be 0 s, got {}", v[0]),
+                ))
             }
+            Some(&last) if !(v[0] - last >= MIN_INTERVAL && v[0] <= MAX_TIME) => {
+                return Err(invalid(
+                    line,
+                    "t",
+                    format!(
+                        "times must increase by at least {MIN_INTERVAL} s up to {MAX_TIME:e} s: {} after {last}",
+                        v[0]
+                    ),
+                ))
+            }
+            _ => {}
+        }
+        if let Some((j, c)) = v[1..]
+            .iter()
+            .enumerate()
+            .find(|(_, c)| c.abs() > MAX_COORDINATE)
+        {
+            return Err(invalid(
+                line,
+                ["x", "y", "z"][j],
+                format!("{c} m is beyond ±{MAX_COORDINATE:e} m"),
+            ));
         }
         if points.len() >= MAX_WAYPOINTS {
             return Err(invalid(
@@ -358,6 +450,36 @@ mod tests {
     }
 
     #[test]
+    fn uneven_intervals_do_not_fling_the_curve_and_a_pause_is_at_rest() {
+        // 0.12 m in 1 ms, then 0.12 m in 5 s: the three-point velocity at
+        // the middle waypoint is 120 m/s, which over the 5 s interval would
+        // swing the palm ~100 m off; limited, ‖v‖·h ≤ 3‖Δp‖ on both sides.
+        let pts = vec![
+            Vector3::zeros(),
+            Vector3::new(0.12, 0.0, 0.0),
+            Vector3::new(0.12, 0.12, 0.0),
+        ];
+        let w = Waypoints::new(pts, vec![0.0, 0.001, 5.0], false).unwrap();
+        for k in 0..=1000 {
+            let p = w.position(5.0 * k as f64 / 1000.0);
+            assert!(p.norm() < 0.4, "t = {}: {p}", 5.0 * k as f64 / 1000.0);
+        }
+        assert!(w.velocity(0.5).norm() <= 3.0 * 0.12 / 4.999 + 1e-12);
+        // A pause: two equal waypoints, at rest between them.
+        let pts = vec![
+            Vector3::zeros(),
+            Vector3::new(0.1, 0.0, 0.0),
+            Vector3::new(0.1, 0.0, 0.0),
+            Vector3::new(0.1, 0.1, 0.0),
+        ];
+        let w = Waypoints::new(pts, vec![0.0, 1.0, 2.0, 3.0], false).unwrap();
+        for t in [1.0, 1.3, 1.5, 2.0] {
+            assert!(w.velocity(t).norm() < 1e-15, "t = {t}");
+            assert!((w.position(t) - Vector3::new(0.1, 0.0, 0.0)).norm() < 1e-15);
+        }
+    }
+
+    #[test]
     fn the_peak_speed_is_the_largest_velocity_on_the_path() {
         // Rest to rest over one chord of 0.1 m in 1 s: the cubic's peak
         // speed is 1.5 × the mean, at the middle.
@@ -399,11 +521,19 @@ mod tests {
             ),
             (
                 Waypoints::new(square(), vec![0.0, 1.0, 1.0, 3.0], false),
-                "increase strictly",
+                "increase by at least",
+            ),
+            (
+                Waypoints::new(square(), vec![0.0, 1e-320, 2.0, 3.0], false),
+                "increase by at least",
             ),
             (
                 Waypoints::new(square(), vec![0.0, 1.0, f64::NAN, 3.0], false),
-                "increase strictly",
+                "increase by at least",
+            ),
+            (
+                Waypoints::with_speed(square(), 1e-300, false),
+                "speed must be at least",
             ),
             (
                 Waypoints::new(square(), vec![0.0, 1.0, 2.0, 3.0], true),
@@ -444,7 +574,11 @@ mod tests {
         let cases = [
             ("0,0,0,0\n1,0,0\n", 2, "4 comma-separated"),
             ("0,0,0,0\n1,0,nan,0\n", 2, "`y`"),
-            ("0,0,0,0\n0,1,0,0\n", 2, "increase strictly"),
+            ("0,0,0,0\n0,1,0,0\n", 2, "increase by at least"),
+            ("0,0,0,0\n1e-300,1,0,0\n", 2, "increase by at least"),
+            ("0.5,0,0,0\n", 1, "first time must be 0"),
+            ("0,0,0,0\n1,0,2e3,0\n", 2, "`y`: 2000 m is beyond"),
+            ("\u{feff}t,x,y,z\n0,0,0,0\n1,0,2e3,0\n", 3, "`y`"),
             ("0,0,0,0\nt,x,y,z\n", 2, "`t`"),
         ];
         for (i, (text, line, want)) in cases.iter().enumerate() {

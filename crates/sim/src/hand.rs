@@ -86,7 +86,9 @@ pub struct SyntheticHand {
     path: PalmPath,
     camera: SyntheticCamera,
     latency: f64,
-    queue: VecDeque<(f64, Frame, FrameFate)>,
+    /// Frames on their way: arrival time, frame, its fate, whether it
+    /// shows the second hand.
+    queue: VecDeque<(f64, Frame, FrameFate, bool)>,
     stall: Option<(f64, f64)>,
     dropped: usize,
     /// Frames with the hand out of view (not detected).
@@ -125,8 +127,9 @@ impl SyntheticHand {
         }
     }
 
-    /// Occlusion bursts `(start, length)` [s]: frames captured then show no
-    /// hand (counted in [`FrameSource::scene_frames`] and as dropped).
+    /// Occlusion bursts `(start, length)` [s]: frames captured then do not
+    /// show the followed (first) hand; a second hand in view stays in them
+    /// (counted in [`FrameSource::scene_frames`] and as dropped).
     pub fn with_occlusions(mut self, occlusions: &[(f64, f64)]) -> Self {
         self.occlusions = occlusions.to_vec();
         self
@@ -166,20 +169,19 @@ impl FrameSource for SyntheticHand {
         if !stalled {
             let inside = |&(start, length): &(f64, f64)| t >= start && t < start + length;
             let cam_palm = world_from_camera.inverse() * self.path.pose(t);
-            let (mut frame, fate) = if self.occlusions.iter().any(inside) {
-                let (width, height) = (self.camera.intrinsics.width, self.camera.intrinsics.height);
-                let frame = Frame {
-                    t,
-                    width,
-                    height,
-                    hands: Vec::new(),
-                    q: Some(q.to_vec()),
-                };
-                (frame, FrameFate::Occluded)
-            } else {
-                self.camera.frame(t, &cam_palm, Some(q.to_vec()))
-            };
-            // (A frame the detector dropped has no hand at all.)
+            let (mut frame, mut fate) = self.camera.frame(t, &cam_palm, Some(q.to_vec()));
+            if self.occlusions.iter().any(inside) {
+                // (Rendered and then hidden: the camera's noise stream runs
+                // on, so the frames after a burst are those without it.)
+                frame.hands.clear();
+                fate = FrameFate::Occluded;
+            }
+            // The second hand is in a frame the detector processed: not in
+            // one it dropped (or whose first hand was behind the camera),
+            // but in an occluded one (the burst hides the first hand only;
+            // a frame the detector dropped during a burst counts as
+            // occluded and shows the second hand).
+            let mut second = false;
             if let Some(h) = self.second.filter(|h| inside(&(h.start, h.length))) {
                 if fate != FrameFate::Dropped {
                     let palm = Isometry3::from_parts(
@@ -189,33 +191,32 @@ impl FrameSource for SyntheticHand {
                     let cam_second = world_from_camera.inverse() * palm;
                     if let Some(hand) = self.camera.extra_hand(&cam_second, h.right) {
                         frame.hands.push(hand);
-                        self.second_frames += 1;
+                        second = true;
                     }
                 }
             }
-            self.queue.push_back((t + self.latency, frame, fate));
+            self.queue
+                .push_back((t + self.latency, frame, fate, second));
         }
         // (Counted as frames arrive, as a recording of the run sees them.)
         while self
             .queue
             .front()
-            .is_some_and(|(arrival, _, _)| *arrival <= t + 1e-9)
+            .is_some_and(|(arrival, _, _, _)| *arrival <= t + 1e-9)
         {
-            if let Some((_, f, fate)) = self.queue.pop_front() {
+            if let Some((_, f, fate, second)) = self.queue.pop_front() {
+                self.second_frames += second as usize;
+                // (A frame without a detection is dropped, as a recording
+                // sees it: one that shows only the second hand is not.)
+                self.dropped += f.hands.is_empty() as usize;
                 match fate {
-                    FrameFate::Dropped => self.dropped += 1,
+                    FrameFate::Dropped | FrameFate::Detected => {}
                     FrameFate::Outlier => self.outliers += 1,
                     FrameFate::OutOfView { centre_outside } => {
-                        // (A frame without a detection, as a recording sees it.)
-                        self.dropped += 1;
                         self.out_of_view += 1;
                         self.centre_outside += centre_outside as usize;
                     }
-                    FrameFate::Occluded => {
-                        self.dropped += 1;
-                        self.occluded += 1;
-                    }
-                    FrameFate::Detected => {}
+                    FrameFate::Occluded => self.occluded += 1,
                 }
                 out.push(f);
             }
@@ -292,6 +293,87 @@ mod tests {
             (p.position(9.0) - pts[2]).norm() < 1e-15,
             "holds at the end"
         );
+    }
+
+    /// A second hand and an occlusion burst change nothing else: the first
+    /// hand's landmarks are the same frame for frame with or without the
+    /// second hand (its noise has its own stream), the second hand is in
+    /// the frames of its interval (also in the occluded ones), and the
+    /// burst's frames lack only the first hand.
+    #[test]
+    fn a_second_hand_and_a_burst_leave_the_first_hands_frames_alone() {
+        use crate::synth::SyntheticCamera;
+        use sinew_io::scenario::{NoiseModel, ScenarioCamera};
+        // The paper example's camera and circle-yz's world pose.
+        let cfg = sinew_io::Config::load(std::path::Path::new(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../examples/paper.toml"
+        )))
+        .unwrap();
+        let intr = cfg.camera.unwrap().intrinsics;
+        let sc = cfg
+            .scenarios
+            .iter()
+            .find(|s| s.name == "circle-yz")
+            .unwrap();
+        let ScenarioCamera::World(camera) = sc.camera else {
+            panic!("circle-yz has a world camera")
+        };
+        let centre = Vector3::new(0.25, 0.0, 0.4);
+        let palm = PalmPath {
+            motion: Motion::Path(Waypoints::new(vec![centre; 2], vec![0.0, 1.0], false).unwrap()),
+            origin: Vector3::zeros(),
+            axis: camera.rotation * Vector3::z(),
+            rotation: camera.rotation
+                * UnitQuaternion::from_euler_angles(std::f64::consts::PI, 0.0, 0.0),
+            turn: None,
+        };
+        let noise = NoiseModel {
+            drop_probability: 0.0,
+            ..NoiseModel::default()
+        };
+        let hand = |second: Option<SecondHand>, bursts: &[(f64, f64)]| {
+            let cam = SyntheticCamera::new(intr.clone(), noise, 0.08, 7);
+            let mut h = SyntheticHand::new(palm.clone(), cam, 0.0)
+                .with_second_hand(second)
+                .with_occlusions(bursts);
+            let mut frames = Vec::new();
+            for k in 0..30 {
+                h.poll(k as f64 / 30.0, &camera, &[0.0; 6], &mut frames);
+            }
+            (frames, h.scene_frames().unwrap())
+        };
+        let second = SecondHand {
+            start: 0.3,
+            length: 0.4,
+            position: centre + Vector3::new(0.0, 0.12, -0.1),
+            velocity: Vector3::zeros(),
+            right: true,
+        };
+        let (alone, _) = hand(None, &[]);
+        let (with, (_, seen)) = hand(Some(second), &[]);
+        let (hidden, (occluded, seen_hidden)) = hand(Some(second), &[(0.5, 0.1)]);
+        assert_eq!(seen, 12);
+        assert_eq!((occluded, seen_hidden), (3, 12));
+        for (k, ((a, b), c)) in alone.iter().zip(&with).zip(&hidden).enumerate() {
+            let t = k as f64 / 30.0;
+            let in_second = (0.3..0.7).contains(&(t + 1e-9));
+            let in_burst = (0.5..0.6).contains(&(t + 1e-9));
+            assert_eq!(
+                b.hands.len(),
+                a.hands.len() + in_second as usize,
+                "frame {k}"
+            );
+            if !a.hands.is_empty() {
+                assert_eq!(a.hands[0].landmarks, b.hands[0].landmarks, "frame {k}");
+            }
+            if in_burst {
+                assert_eq!(c.hands.len(), 1, "frame {k}: only the second hand");
+                assert_eq!(c.hands[0].landmarks, b.hands[1].landmarks, "frame {k}");
+            } else {
+                assert_eq!(c.hands, b.hands, "frame {k}");
+            }
+        }
     }
 
     #[test]

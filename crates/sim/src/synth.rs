@@ -144,6 +144,13 @@ pub fn visible(
     Ok(())
 }
 
+/// A standard normal sample (Box–Muller).
+fn gauss(rng: &mut ChaCha8Rng) -> f64 {
+    let u1: f64 = rng.random::<f64>().max(1e-300);
+    let u2: f64 = rng.random();
+    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+}
+
 /// A seeded source of noisy landmark frames.
 pub struct SyntheticCamera {
     /// Intrinsics.
@@ -153,6 +160,9 @@ pub struct SyntheticCamera {
     /// True hand width [m].
     pub hand_width: f64,
     rng: ChaCha8Rng,
+    /// The noise of extra hands ([`extra_hand`](Self::extra_hand)): its own
+    /// stream, so the first hand's noise is the same with or without them.
+    extra_rng: ChaCha8Rng,
 }
 
 impl SyntheticCamera {
@@ -163,14 +173,12 @@ impl SyntheticCamera {
             noise,
             hand_width,
             rng: ChaCha8Rng::seed_from_u64(seed),
+            extra_rng: ChaCha8Rng::seed_from_u64(seed ^ 0x5ec0_0da4_d5a5_a001),
         }
     }
 
     fn gauss(&mut self) -> f64 {
-        // Box–Muller.
-        let u1: f64 = self.rng.random::<f64>().max(1e-300);
-        let u2: f64 = self.rng.random();
-        (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+        gauss(&mut self.rng)
     }
 
     /// One frame at time `t` of a hand at `camera_from_palm`.
@@ -211,11 +219,14 @@ impl SyntheticCamera {
     }
 
     /// Another hand in the same frame (a second person's, say) at
-    /// `camera_from_palm`: its own size jitter and landmark noise, no drop
-    /// or outlier; `None` when it is not in view.
+    /// `camera_from_palm`: its own size jitter and landmark noise, from its
+    /// own random stream, no drop or outlier; `None` when it is not in view.
     pub fn extra_hand(&mut self, camera_from_palm: &Isometry3<f64>, right: bool) -> Option<Hand> {
+        std::mem::swap(&mut self.rng, &mut self.extra_rng);
         let scale = 1.0 + self.noise.width_jitter * self.gauss();
-        self.noisy_hand(camera_from_palm, scale, right).ok()
+        let hand = self.noisy_hand(camera_from_palm, scale, right).ok();
+        std::mem::swap(&mut self.rng, &mut self.extra_rng);
+        hand
     }
 
     /// A hand that looks `scale` times bigger (same rays, scaled model),

@@ -123,7 +123,8 @@ pub struct Planner<M: KinematicModel, S: QpSolver> {
     /// follow-up, before a predicted correction (`add_predicted_correction`).
     warm_guess: Vec<f64>,
     /// The model's rate limit of each coordinate [unit of q per second]:
-    /// the warm start's follow-up moves a node by at most one step's worth.
+    /// the warm start's follow-up moves a node by at most `WARM_RATE_STEPS`
+    /// control steps' worth.
     rate_limit: Vec<f64>,
     /// The corrections (solution − `warm_guess`) of the last two
     /// consistent warm steps, and how many of them are usable (0 … 2).

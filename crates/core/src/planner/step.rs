@@ -305,7 +305,8 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
             // real-time iteration returned its infeasible warm start:
             // seen as a plan 50 rad/s over its rate limits for a second,
             // the tip drifting 16 cm from the target in joint-space
-            // extrapolation (paper.toml, seed 2, circle-yz).
+            // extrapolation (paper.toml, seed 2, circle-yz, with another
+            // warm-start cap than the one below).
             let v0 = self.priced_violation();
             let phi0 = j0 + rho * self.slack + v0;
             // Predicted reduction of the QP model (its constraints hold, so

@@ -274,7 +274,8 @@ fn the_warm_start_follows_a_target_by_at_most_two_steps_of_its_rate_limits() {
             assert!(d <= cap + 1e-12, "node {j} coordinate {c} moved {d} rad");
         }
     }
-    // (Uncapped, the yaw would move by 0.02 / (0.5·sin 1e-3) = 40 rad.)
+    // (Uncapped, the damped least squares moves the yaw by
+    // σ/(σ² + 1e-6)·0.02 ≈ 8 rad, σ = 0.5·sin 1e-3.)
     let s = p.layout.store(1);
     assert!(
         (p.traj[s] - q[0]).abs() > 0.5 * cap,
