@@ -129,7 +129,8 @@ impl SyntheticHand {
 
     /// Occlusion bursts `(start, length)` [s]: frames captured then do not
     /// show the followed (first) hand; a second hand in view stays in them
-    /// (counted in [`FrameSource::scene_frames`] and as dropped).
+    /// (counted in [`FrameSource::scene_frames`], and as dropped when no
+    /// hand is left in the frame).
     pub fn with_occlusions(mut self, occlusions: &[(f64, f64)]) -> Self {
         self.occlusions = occlusions.to_vec();
         self
