@@ -549,14 +549,7 @@ fn vec3(
 ) -> Result<Vector3<f64>, ConfigError> {
     match v {
         None => Ok(d),
-        Some(v) if v.len() == 3 && v.iter().all(|x| x.is_finite() && x.abs() <= 1e3) => {
-            Ok(Vector3::new(v[0], v[1], v[2]))
-        }
-        Some(v) => Err(loc.invalid(
-            span.clone(),
-            key,
-            format!("needs 3 finite numbers within ±1e3, got {v:?}"),
-        )),
+        Some(v) => point(v).map_err(|why| loc.invalid(span.clone(), key, why)),
     }
 }
 
@@ -820,31 +813,28 @@ fn plane_axes(v: &[Vec<f64>]) -> Result<Plane, String> {
 
 /// A unit direction from three finite numbers, not all zero.
 fn direction(v: &[f64]) -> Result<Vector3<f64>, String> {
-    match v {
-        [x, y, z] if v.iter().all(|c| c.is_finite() && c.abs() <= 1e3) => {
-            let d = Vector3::new(*x, *y, *z);
-            if d.norm() < 1e-9 {
-                Err(format!("a direction must not be zero, got {v:?}"))
-            } else {
-                Ok(d.normalize())
-            }
-        }
-        _ => Err(format!(
-            "a direction needs 3 finite numbers within ±1e3, got {v:?}"
-        )),
+    let d = point(v).map_err(|why| format!("a direction {why}"))?;
+    if d.norm() < 1e-9 {
+        Err(format!("a direction must not be zero, got {v:?}"))
+    } else {
+        Ok(d.normalize())
     }
 }
 
-/// A position [m] from three finite numbers within ±1e3.
-fn point(v: &[f64], what: &str) -> Result<Vector3<f64>, String> {
+/// A position [m] (or any 3-vector) from three finite numbers within ±1e3.
+fn point(v: &[f64]) -> Result<Vector3<f64>, String> {
     match v {
         [x, y, z] if v.iter().all(|c| c.is_finite() && c.abs() <= 1e3) => {
             Ok(Vector3::new(*x, *y, *z))
         }
-        _ => Err(format!(
-            "{what} needs 3 finite numbers within ±1e3, got {v:?}"
-        )),
+        _ => Err(format!("needs 3 finite numbers within ±1e3, got {v:?}")),
     }
+}
+
+/// Whether `[start, length]` [s] is an interval of a run: start in
+/// [0, 1e6], length in (0, 1e6].
+fn valid_interval(start: f64, length: f64) -> bool {
+    (0.0..=MAX_DURATION).contains(&start) && length > 0.0 && length <= MAX_DURATION
 }
 
 /// Most occlusion bursts of a scenario.
@@ -861,15 +851,7 @@ fn intervals(list: &[Vec<f64>]) -> Result<Vec<(f64, f64)>, String> {
     list.iter()
         .enumerate()
         .map(|(k, v)| match v[..] {
-            [start, length]
-                if start.is_finite()
-                    && (0.0..=MAX_DURATION).contains(&start)
-                    && length.is_finite()
-                    && length > 0.0
-                    && length <= MAX_DURATION =>
-            {
-                Ok((start, length))
-            }
+            [start, length] if valid_interval(start, length) => Ok((start, length)),
             _ => Err(format!(
                 "burst {k} must be [start, length] in s (start in [0, 1e6], length in (0, 1e6]), got {v:?}"
             )),
@@ -878,19 +860,19 @@ fn intervals(list: &[Vec<f64>]) -> Result<Vec<(f64, f64)>, String> {
 }
 
 fn second_hand(h: &RawSecondHand) -> Result<SecondHand, String> {
-    let (start, length) = intervals(&[vec![h.start, h.length]]).map_err(|_| {
-        format!(
+    if !valid_interval(h.start, h.length) {
+        return Err(format!(
             "start must be in [0, 1e6] s and length in (0, 1e6] s, got start {:?}, length {:?}",
             h.start, h.length
-        )
-    })?[0];
+        ));
+    }
     Ok(SecondHand {
-        start,
-        length,
-        position: point(&h.position, "position")?,
+        start: h.start,
+        length: h.length,
+        position: point(&h.position).map_err(|why| format!("position {why}"))?,
         velocity: match &h.velocity {
             None => Vector3::zeros(),
-            Some(v) => point(v, "velocity")?,
+            Some(v) => point(v).map_err(|why| format!("velocity {why}"))?,
         },
         right: match h.hand.as_deref() {
             None | Some("right") => true,
@@ -948,7 +930,7 @@ fn path(
             let points = list
                 .iter()
                 .enumerate()
-                .map(|(k, v)| point(v, &format!("waypoint {k}")))
+                .map(|(k, v)| point(v).map_err(|why| format!("waypoint {k} {why}")))
                 .collect::<Result<Vec<_>, _>>()
                 .map_err(|why| err("waypoints", why))?;
             match (&r.times, r.speed) {
@@ -973,16 +955,9 @@ fn path(
                             "a speed in [1e-6, 1e3] m/s",
                         ),
                     )?;
-                    Waypoints::with_speed(points, speed, repeat).map_err(|why| {
-                        err(
-                            if why.contains("speed") {
-                                "speed"
-                            } else {
-                                "waypoints"
-                            },
-                            why,
-                        )
-                    })
+                    // (The speed itself is checked above.)
+                    Waypoints::with_speed(points, speed, repeat)
+                        .map_err(|why| err("waypoints", why))
                 }
             }
         }

@@ -211,7 +211,14 @@ impl SyntheticCamera {
             };
             fate = FrameFate::Outlier;
         }
-        match self.noisy_hand(camera_from_palm, scale, true) {
+        match noisy_hand(
+            &self.intrinsics,
+            self.noise.pixel_std,
+            self.hand_width * scale.max(0.2),
+            &mut self.rng,
+            camera_from_palm,
+            true,
+        ) {
             Ok(hand) => frame.hands.push(hand),
             Err(f) => return (frame, f),
         }
@@ -222,44 +229,47 @@ impl SyntheticCamera {
     /// `camera_from_palm`: its own size jitter and landmark noise, from its
     /// own random stream, no drop or outlier; `None` when it is not in view.
     pub fn extra_hand(&mut self, camera_from_palm: &Isometry3<f64>, right: bool) -> Option<Hand> {
-        std::mem::swap(&mut self.rng, &mut self.extra_rng);
-        let scale = 1.0 + self.noise.width_jitter * self.gauss();
-        let hand = self.noisy_hand(camera_from_palm, scale, right).ok();
-        std::mem::swap(&mut self.rng, &mut self.extra_rng);
-        hand
-    }
-
-    /// A hand that looks `scale` times bigger (same rays, scaled model),
-    /// with landmark noise; why it is not detected otherwise.
-    fn noisy_hand(
-        &mut self,
-        camera_from_palm: &Isometry3<f64>,
-        scale: f64,
-        right: bool,
-    ) -> Result<Hand, FrameFate> {
-        let (w, h) = (self.intrinsics.width, self.intrinsics.height);
-        let Some(mut lm) = render_hand(
+        let scale = 1.0 + self.noise.width_jitter * gauss(&mut self.extra_rng);
+        noisy_hand(
             &self.intrinsics,
-            camera_from_palm,
+            self.noise.pixel_std,
             self.hand_width * scale.max(0.2),
+            &mut self.extra_rng,
+            camera_from_palm,
             right,
-        ) else {
-            return Err(FrameFate::Dropped);
-        };
-        if let Err(centre_outside) = visible(&self.intrinsics, camera_from_palm, &lm) {
-            return Err(FrameFate::OutOfView { centre_outside });
-        }
-        for p in lm.iter_mut() {
-            p[0] += self.noise.pixel_std * self.gauss() / w as f64;
-            p[1] += self.noise.pixel_std * self.gauss() / h as f64;
-        }
-        Ok(Hand {
-            right,
-            score: 0.95,
-            landmarks: lm,
-            world_landmarks: None,
-        })
+        )
+        .ok()
     }
+}
+
+/// A hand of apparent knuckle width `width` [m] at `camera_from_palm`
+/// (a size-jittered hand: same rays, scaled model) with `pixel_std` [px]
+/// landmark noise drawn from `rng`; why it is not detected otherwise.
+fn noisy_hand(
+    intr: &Intrinsics,
+    pixel_std: f64,
+    width: f64,
+    rng: &mut ChaCha8Rng,
+    camera_from_palm: &Isometry3<f64>,
+    right: bool,
+) -> Result<Hand, FrameFate> {
+    let (w, h) = (intr.width as f64, intr.height as f64);
+    let Some(mut lm) = render_hand(intr, camera_from_palm, width, right) else {
+        return Err(FrameFate::Dropped);
+    };
+    if let Err(centre_outside) = visible(intr, camera_from_palm, &lm) {
+        return Err(FrameFate::OutOfView { centre_outside });
+    }
+    for p in lm.iter_mut() {
+        p[0] += pixel_std * gauss(rng) / w;
+        p[1] += pixel_std * gauss(rng) / h;
+    }
+    Ok(Hand {
+        right,
+        score: 0.95,
+        landmarks: lm,
+        world_landmarks: None,
+    })
 }
 
 /// A palm moving on a circle: centre [m, world], radius [m], period [s],
