@@ -164,8 +164,18 @@ const ACTIVE_Z: f64 = 1e-9;
 /// before it gives up and the interior-point iterations run. (On the bench
 /// circle, 2000 steps: 3 rounds left 116 of 3098 QPs to the interior
 /// point, 6 left 41; rounds 4–8 cost about one interior-point iteration
-/// each, where the fallback took 4–28.)
-const ACTIVE_ROUNDS: usize = 8;
+/// each, where the fallback took 4–28. Since 2026-12-21 a round changes
+/// one row only once the count of wrong rows stops falling (see
+/// `ACTIVE_PATIENCE`), so a run of rows settles in more rounds: callgrind,
+/// the T_w = 40 bench loop, 300 RTI steps, 652.0M → 588.7M instructions
+/// with 16 rounds (24: 606M), T_w = 20 and the converged loops within
+/// 1 %.)
+const ACTIVE_ROUNDS: usize = 16;
+/// Active-set rounds without a new fewest count of rows on the wrong side
+/// after which [`StageIpm::active_set_step`] changes one row per round
+/// instead of all of them (see `active_set_rounds`). (T_w = 40 bench loop,
+/// 300 RTI steps: 588.7M instructions with 1, 600.2M with 2, 603.2M with 3.)
+const ACTIVE_PATIENCE: u32 = 1;
 /// Method-of-multipliers sweeps of [`StageIpm::active_set_step`] (each one
 /// back-solve with the same factor; the error falls by about
 /// `δ_eq‖P‖` per sweep, so two or three reach rounding level).
@@ -1220,6 +1230,7 @@ impl StageIpm {
         let w_act = 1.0 / (1e-10 * (1.0 + pnorm));
         let ztol = self.tol * (1.0 + zmax);
         let mut settled = None;
+        let (mut fewest, mut patience) = (usize::MAX, ACTIVE_PATIENCE);
         let rounds_max = (ACTIVE_ROUNDS as u32).min(self.max_iter);
         for round in 1..=rounds_max {
             if self
@@ -1258,35 +1269,60 @@ impl StageIpm {
             }
             self.rows.mul(&self.x, &mut self.ax);
             // Signs: active inequality multipliers ≥ 0, inactive rows
-            // feasible; otherwise the offending rows change sides.
-            let mut changed = false;
+            // feasible; otherwise the offending rows change sides: all of
+            // them (block pivoting) while their count keeps falling, and
+            // only the most offending one per round once the count has not
+            // reached a new low for `ACTIVE_PATIENCE` rounds, until it does
+            // (the hybrid of Júdice and Pires, with the largest offence in
+            // place of Murty's last index). Block pivoting alone cycles on
+            // runs of consecutive nodes' rows (T_w = 40 bench loop: 15 of
+            // 300 QPs left to the interior point after 8 rounds).
+            let single = patience == 0;
+            let mut wrong = 0;
+            let mut worst: Option<(usize, f64)> = None;
             for r in me..m {
-                if self.e[r] > 0.0 {
-                    if self.z[r].is_nan() {
+                let offence = if self.e[r] > 0.0 {
+                    let z = self.z[r];
+                    if z.is_nan() {
                         return None;
                     }
-                    if self.z[r] < -ztol {
-                        self.e[r] = 0.0;
-                        self.z[r] = 0.0;
-                        changed = true;
-                    }
+                    -z - ztol
                 } else {
                     // Feasible to the tolerance in the row's own scale (a
                     // large `b` of an infinite bound would otherwise make
                     // any violation of the other rows look small).
-                    let slack = self.b[r] - self.ax[r];
-                    if slack.is_nan() {
+                    let scale = 1.0 + self.b[r].abs().max(self.ax[r].abs());
+                    let v = self.ax[r] - self.b[r];
+                    if v.is_nan() {
                         return None;
                     }
-                    if slack < -self.tol * (1.0 + self.b[r].abs().max(self.ax[r].abs())) {
-                        self.e[r] = 1.0;
-                        changed = true;
+                    // (In units of the multipliers' threshold, to compare
+                    // with an active row's.)
+                    (v / scale - self.tol) * (1.0 + zmax)
+                };
+                if offence > 0.0 {
+                    wrong += 1;
+                    if single {
+                        if worst.is_none_or(|(_, o)| offence > o) {
+                            worst = Some((r, offence));
+                        }
+                    } else {
+                        self.flip(r);
                     }
                 }
             }
-            if !changed {
+            if wrong == 0 {
                 settled = Some(round);
                 break;
+            }
+            if let Some((r, _)) = worst {
+                self.flip(r);
+            }
+            if wrong < fewest {
+                fewest = wrong;
+                patience = ACTIVE_PATIENCE;
+            } else {
+                patience = patience.saturating_sub(1);
             }
         }
         let rounds = settled?;
@@ -1320,6 +1356,16 @@ impl StageIpm {
             }
         }
         None
+    }
+
+    /// Move inequality row `r` to the other side of the active set.
+    fn flip(&mut self, r: usize) {
+        if self.e[r] > 0.0 {
+            self.e[r] = 0.0;
+            self.z[r] = 0.0;
+        } else {
+            self.e[r] = 1.0;
+        }
     }
 
     /// One sweep of the method of multipliers on the rows in `act`

@@ -460,8 +460,8 @@ fn agree_with_clarabel<S: QpSolver>(make: impl Fn() -> S) {
 
 /// The exact-Hessian SQP solves the QPs of its global (Gauss-Newton) phase to
 /// `global_qp_tolerance` (1e-6) with a backend that can change its tolerance
-/// (stage): cold windows then take fewer interior-point iterations for the
-/// same SQP iterations and the same optimum.
+/// (stage): cold windows then take fewer QP iterations over the set (within
+/// 10 % per window) for the same SQP iterations and the same optimum.
 #[test]
 fn the_global_phase_qps_are_solved_looser_for_the_same_optimum() {
     for (name, w) in windows() {
@@ -476,8 +476,13 @@ fn the_global_phase_qps_are_solved_looser_for_the_same_optimum() {
         assert_eq!(ra.status, rb.status, "{name}");
         let rel = (ra.objective - rb.objective).abs() / ra.objective.abs().max(1e-12);
         assert!(rel <= 1e-9, "{name}: objectives differ by {rel:e}");
+        assert_eq!(ra.iterations, rb.iterations, "{name}: SQP iterations");
+        // Per window, within 10 %: the active-set step's rounds depend on
+        // the QPs' path (since its single-row rounds, 2026-12-21, the
+        // curled window takes 40 QP iterations either way, 30 and 54
+        // before; with a patience of 2 rounds, 36 and 34).
         assert!(
-            ra.qp_iterations <= rb.qp_iterations,
+            10 * ra.qp_iterations <= 11 * rb.qp_iterations,
             "{name}: {} QP iterations with the global tolerance, {} without",
             ra.qp_iterations,
             rb.qp_iterations
