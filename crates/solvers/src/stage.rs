@@ -1286,7 +1286,14 @@ impl StageIpm {
                     if z.is_nan() {
                         return None;
                     }
-                    -z - ztol
+                    // (Absolute: a row whose multiplier is below −tol
+                    // leaves. With `ztol`, relative to the largest
+                    // multiplier — the terminal row's, ~1e4 with ρ — a row
+                    // at −5e-3 stayed active and was clamped at 0 by
+                    // `active_point_holds`, leaving a dual residual no
+                    // refinement removes: 14 of 2000 RTI QPs of the bench
+                    // loop then fell back to the interior point, 4 now.)
+                    -z - self.tol
                 } else {
                     // Feasible to the tolerance in the row's own scale (a
                     // large `b` of an infinite bound would otherwise make
@@ -1296,8 +1303,8 @@ impl StageIpm {
                     if v.is_nan() {
                         return None;
                     }
-                    // (In units of the multipliers' threshold, to compare
-                    // with an active row's.)
+                    // (Scaled by the multipliers' scale `1 + ‖z_w‖∞`, to
+                    // compare with an active row's offence.)
                     (v / scale - self.tol) * (1.0 + zmax)
                 };
                 if offence > 0.0 {

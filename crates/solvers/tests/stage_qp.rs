@@ -253,6 +253,36 @@ fn a_warm_active_set_solve_is_refined_past_the_regularization() {
     check_kkt(&p, &x, &z, 1e-12, "refined");
 }
 
+/// A warm active set with a row whose multiplier comes out slightly
+/// negative beside a large one (the terminal slack's, ~ρ = 1e4): the row
+/// leaves the active set and the plan is exact. Until 2026-12-21 the sign
+/// test was relative to the largest multiplier (1e-6·(1 + 1e4) ≈ 1e-2 at
+/// the RTI tolerance), so the row stayed active with `z = −5e-3` clamped
+/// at 0: `x₁ = 0` instead of `−5e-3` (a dual residual of 5e-3, within the
+/// termination test only because ρ sets its scale), and in the planner's
+/// QPs, where the gap test then failed, a fall-back to the interior point.
+#[test]
+fn a_small_negative_multiplier_beside_a_large_one_leaves_the_active_set() {
+    // min ½(x₀² + x₁² + 1e4·x₅²) − 3x₀ + 5e-3·x₁ + 1e4·x₅, x₀ ≤ 1, x₁ ≤ 0,
+    // x₅ ≥ 0: x = (1, −5e-3, 0, 0, 0, 0), z = (2, 0, 1e4).
+    let p = small(
+        &[1.0, 1.0, 1.0, 1.0, 1.0, 1e4],
+        &[-3.0, 5e-3, 0.0, 0.0, 0.0, 1e4],
+        &[(&[(0, 1.0)], 1.0), (&[(1, 1.0)], 0.0), (&[(5, -1.0)], 0.0)],
+    );
+    let mut s = set_up(StageIpm::new(), &p, Some(1e-6));
+    let (mut x, mut z) = (vec![0.0; 6], vec![0.0; 3]);
+    // Warm: every row marked active (the second wrongly).
+    let info = s
+        .solve(&p, Some((&[0.0; 6], &[2.0, 1.0, 1e4])), &mut x, &mut z)
+        .unwrap();
+    assert_eq!(info.status, QpStatus::Solved, "{info:?}");
+    assert!(info.iterations <= 2, "the active-set step: {info:?}");
+    assert!((x[1] + 5e-3).abs() <= 1e-9, "x₁ = {:e}", x[1]);
+    assert!(z[1].abs() <= 1e-9, "z₁ = {:e}", z[1]);
+    check_kkt(&p, &x, &z, 1e-9, "sign");
+}
+
 // ---- Small hand-made problems.
 
 fn csc_from_dense(rows: usize, cols: usize, entries: &[(usize, usize, f64)]) -> CscMatrix {
