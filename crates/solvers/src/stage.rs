@@ -568,6 +568,9 @@ pub struct StageIpm {
     tol: f64,
     tol_inf: f64,
     time_limit: Option<Duration>,
+    /// Factorizations of the last solve's active-set step, if it solved
+    /// the QP (`None`: the interior-point iterations ran, or no solve yet).
+    last_rounds: Option<u32>,
     /// Static regularization of the normal matrix (this solve).
     delta: f64,
     /// Weight of each equality row (this solve): `1/(δ_eq‖a_r‖²)`.
@@ -769,6 +772,14 @@ impl StageIpm {
     /// Number of stored entries of the normal matrix (and of its factor).
     pub fn factor_entries(&self) -> usize {
         self.h.len()
+    }
+
+    /// How the last [`solve`](QpSolver::solve) ended: `Some(k)` if the
+    /// warm start's active-set step solved it in `k` factorizations,
+    /// `None` if the interior-point iterations ran (or nothing was solved
+    /// yet). A diagnostic for benchmarks and tests.
+    pub fn last_active_set_rounds(&self) -> Option<u32> {
+        self.last_rounds
     }
 
     /// Half-bandwidth of the normal matrix' envelope over the stage rows,
@@ -1975,6 +1986,7 @@ impl QpSolver for StageIpm {
             tol,
             tol_inf: TOL_INF,
             time_limit: settings.time_limit,
+            last_rounds: None,
             delta: 0.0,
             w_eq: vec![0.0; me],
         };
@@ -1988,6 +2000,7 @@ impl QpSolver for StageIpm {
         x: &mut [f64],
         z: &mut [f64],
     ) -> Result<QpInfo, QpError> {
+        self.last_rounds = None;
         if !self.ready
             || p.n() != self.n
             || p.m() != self.m
@@ -2054,6 +2067,7 @@ impl QpSolver for StageIpm {
         // by one factorization instead of several interior-point iterations.
         if let Some((_, wz)) = warm {
             if let Some(rounds) = self.active_set_step(p, wz, pnorm, bnorm, qnorm, start) {
+                self.last_rounds = Some(rounds);
                 x.copy_from_slice(&self.x);
                 for (zi, &r) in self.z.iter().zip(&self.perm) {
                     z[r as usize] = *zi;

@@ -283,6 +283,36 @@ fn a_small_negative_multiplier_beside_a_large_one_leaves_the_active_set() {
     check_kkt(&p, &x, &z, 1e-9, "sign");
 }
 
+/// A warm QP of the T_w = 40 real-time-iteration bench loop whose active
+/// set is a run of consecutive nodes' rows: changing every wrong row at
+/// once cycled there (until 2026-12-21 the active-set step gave up after 8
+/// rounds and the interior point ran); the hybrid pivoting settles it in
+/// the active-set step, at the cold optimum.
+#[test]
+fn a_run_of_active_rows_settles_in_the_active_set_step() {
+    let f = fixtures::load("circle_t40_rti_active_run");
+    let p = &f.problem;
+    let (wx, wz) = f.warm.clone().expect("a warm start");
+    let tol = Some(1e-6);
+    let (ic, xc, _) = solve_tol(StageIpm::new(), p, None, Some(1e-10));
+    assert_eq!(ic.status, QpStatus::Solved);
+    let mut s = set_up(StageIpm::new(), p, tol);
+    let (mut x, mut z) = (vec![0.0; p.n()], vec![0.0; p.m()]);
+    let info = s.solve(p, Some((&wx, &wz)), &mut x, &mut z).unwrap();
+    assert_eq!(info.status, QpStatus::Solved, "{info:?}");
+    let rounds = s.last_active_set_rounds();
+    assert!(
+        rounds.is_some_and(|k| k > 8 && k == info.iterations),
+        "solved by the active-set step in more than 8 rounds: {rounds:?}, {info:?}"
+    );
+    let (f1, fc) = (objective(p, &x), objective(p, &xc));
+    assert!((f1 - fc).abs() <= 1e-6 * (1.0 + fc.abs()), "{f1} vs {fc}");
+    check_kkt(p, &x, &z, 1e-6, "run");
+    // Cold, the interior point runs.
+    s.solve(p, None, &mut x, &mut z).unwrap();
+    assert_eq!(s.last_active_set_rounds(), None);
+}
+
 // ---- Small hand-made problems.
 
 fn csc_from_dense(rows: usize, cols: usize, entries: &[(usize, usize, f64)]) -> CscMatrix {
