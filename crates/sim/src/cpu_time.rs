@@ -41,17 +41,25 @@ mod tests {
             "sleep counted: {:?}",
             b - a
         );
+        // Work until 10 ms of this thread's CPU time have passed (on a
+        // loaded machine a fixed 30 ms of wall-clock time got as little as
+        // 4 ms of CPU: the test failed under a parallel build), within 5 s
+        // of wall-clock time.
         let mut x = 0u64;
         let start = std::time::Instant::now();
-        while start.elapsed() < Duration::from_millis(30) {
-            x = x.wrapping_mul(6364136223846793005).wrapping_add(1);
+        let mut c = b;
+        while c - b < Duration::from_millis(10) && start.elapsed() < Duration::from_secs(5) {
+            for _ in 0..10_000 {
+                x = x.wrapping_mul(6364136223846793005).wrapping_add(1);
+            }
+            c = thread_cpu_time().unwrap();
         }
         std::hint::black_box(x);
-        let c = thread_cpu_time().unwrap();
         assert!(
-            c - b > Duration::from_millis(5),
-            "work not counted: {:?}",
-            c - b
+            c - b >= Duration::from_millis(10),
+            "work not counted: {:?} in {:?}",
+            c - b,
+            start.elapsed()
         );
     }
 }

@@ -178,9 +178,16 @@ impl Violation {
         }
     }
 
-    /// Record the violation `v` of one row (`v ≤ 0`: satisfied).
+    /// Record the violation `v` of one row (`v ≤ 0`: satisfied; NaN, a
+    /// row that could not be evaluated: violated without bound, so a merit
+    /// or feasibility test never takes it as met — `f64::max` would have
+    /// made it 0).
     pub fn add(&mut self, v: f64) {
-        let v = v.max(0.0);
+        let v = if v.is_nan() {
+            f64::INFINITY
+        } else {
+            v.max(0.0)
+        };
         self.max = self.max.max(v);
         self.sum += (v - self.dead_zone).max(0.0);
     }
@@ -295,5 +302,22 @@ pub(crate) fn node_block(l: &Layout, j: isize, out: &mut Vec<(usize, usize)>) {
         for a in 0..=b {
             out.push((l.var(j, a).unwrap(), l.var(j, b).unwrap()));
         }
+    }
+}
+
+#[cfg(test)]
+mod violation_tests {
+    use super::Violation;
+
+    #[test]
+    fn a_row_that_could_not_be_evaluated_counts_as_violated() {
+        let mut v = Violation::with_dead_zone(1e-9);
+        v.add(-1.0);
+        assert_eq!((v.max, v.sum), (0.0, 0.0));
+        v.add(0.5);
+        assert_eq!(v.max, 0.5);
+        v.add(f64::NAN);
+        assert_eq!(v.max, f64::INFINITY);
+        assert_eq!(v.sum, f64::INFINITY);
     }
 }
