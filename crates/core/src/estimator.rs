@@ -133,6 +133,37 @@ pub struct EkfSettings {
     /// is `false`. Once confirmed, a state stays confirmed until it is
     /// re-initialized.
     pub confirm_after: u32,
+    /// Time constant [s] over which the filter learns how far the target
+    /// moves along the direction its measurements are worst at (a camera's
+    /// line of sight, whose depth comes from the noisy hand width); finite
+    /// and positive: on; `f64::INFINITY` (the default): off, isotropic
+    /// process noise. On, the velocity noise density becomes
+    /// `accel_noise²·A` instead of `accel_noise²·I`, `A = I − c·d dᵀ` with `d`
+    /// that direction and `c = (1 − a)(1 − r₂/r₁)`: `a` the variance of the
+    /// measured positions along `d` less their noise, over this time (an
+    /// exponential average of the accepted measurements), divided by
+    /// [`motion_shape_scale`](Self::motion_shape_scale)² and clipped to
+    /// [[`motion_shape_floor`](Self::motion_shape_floor), 1]; `r₂/r₁` how much
+    /// better the next direction is measured (0 for a camera, 1 when the
+    /// noise is isotropic: then nothing changes). A hand moving across the
+    /// view at one depth is then averaged over longer along the depth, and
+    /// the depth noise reaches the estimate less; the well-measured
+    /// directions keep the full noise (lowering it there gains nothing, and
+    /// a turn would fail the gate). Until the statistics span half this
+    /// time, `A = I`. The price: a hand that starts moving along `d` after
+    /// resting at one depth is followed with more lag at first.
+    pub motion_shape_time: f64,
+    /// Smallest `a` (0 < floor ≤ 1; see
+    /// [`motion_shape_time`](Self::motion_shape_time)): a direction the
+    /// target has not moved along keeps `accel_noise·√floor` of noise
+    /// density, so a motion that starts along it is still followed.
+    pub motion_shape_floor: f64,
+    /// Spread [m] (standard deviation of the target's positions along the
+    /// measurements' worst direction over
+    /// [`motion_shape_time`](Self::motion_shape_time)) from which that
+    /// direction keeps the full noise density: the spread of motion
+    /// `accel_noise` is tuned for.
+    pub motion_shape_scale: f64,
 }
 
 impl Default for EkfSettings {
@@ -148,6 +179,9 @@ impl Default for EkfSettings {
             max_consecutive_rejections: 8,
             max_speed: 2.0,
             confirm_after: 6,
+            motion_shape_time: f64::INFINITY,
+            motion_shape_floor: 0.02,
+            motion_shape_scale: 0.02,
         }
     }
 }
@@ -332,6 +366,77 @@ pub struct PoseEkf {
     /// degrees of freedom.
     nis_quantile: [f64; NIS_WINDOW + 1],
     gate3: f64,
+    /// The spread of the accepted measurements since the last
+    /// (re)initialization (see [`EkfSettings::motion_shape_time`]).
+    spread: Spread,
+    /// The process-noise shape `A` learned from `spread` (identity when off).
+    shape: Matrix3<f64>,
+}
+
+/// Exponentially weighted statistics of the accepted position measurements
+/// (weights `1/n` while fewer than `T/dt` are in, then `1 − e^{−dt/T}`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Spread {
+    /// Mean position [m].
+    mean: Vector3<f64>,
+    /// Covariance of the measured positions about `mean` [m²].
+    cov: Matrix3<f64>,
+    /// Mean measurement covariance [m²].
+    noise: Matrix3<f64>,
+    /// Mean of the measurement covariances each divided by its trace.
+    sight: Matrix3<f64>,
+    /// Measurements in.
+    count: u32,
+    /// Time they span [s].
+    age: f64,
+}
+
+impl Spread {
+    /// Statistics of the one measurement `m`.
+    fn new(m: &TargetMeasurement) -> Self {
+        let r = (m.position_cov + m.position_cov.transpose()) * 0.5;
+        let tr = r.trace();
+        Spread {
+            mean: m.position,
+            cov: Matrix3::zeros(),
+            noise: r,
+            sight: if tr > 0.0 && tr.is_finite() {
+                r / tr
+            } else {
+                Matrix3::identity() / 3.0
+            },
+            count: 1,
+            age: 0.0,
+        }
+    }
+
+    /// The process-noise shape `A` (see [`EkfSettings::motion_shape_time`]):
+    /// `I − c·d dᵀ`, with `d` the measurements' worst direction (a camera's
+    /// mean line of sight: averaged, so that it does not swing with the
+    /// target's place in the image), and `c = (1 − a)(1 − r₂/r₁)`: `a` the
+    /// target's spread variance along `d` (the measured positions' variance
+    /// less the measurement noise) over `scale²`, clipped to [`floor`, 1],
+    /// and `r₂/r₁` how much better than `d` the next direction is measured.
+    /// Identity until the statistics span `t_shape / 2`.
+    fn shape(&self, t_shape: f64, floor: f64, scale: f64) -> Matrix3<f64> {
+        if !(self.age >= t_shape) {
+            return Matrix3::identity();
+        }
+        let sight = nalgebra::SymmetricEigen::new(self.sight);
+        let mut order = [0usize, 1, 2];
+        order.sort_by(|&i, &j| sight.eigenvalues[j].total_cmp(&sight.eigenvalues[i]));
+        let (worst, next_worst) = (sight.eigenvalues[order[0]], sight.eigenvalues[order[1]]);
+        let d = sight.eigenvectors.column(order[0]).into_owned();
+        let motion = self.cov - self.noise;
+        let top = scale * scale;
+        if !(worst > 0.0 && top > 0.0 && top.is_finite() && motion.iter().all(|v| v.is_finite())) {
+            return Matrix3::identity();
+        }
+        let floor = floor.clamp(f64::MIN_POSITIVE, 1.0);
+        let along = ((d.transpose() * motion * d)[(0, 0)] / top).clamp(floor, 1.0);
+        let cut = (1.0 - along) * (1.0 - (next_worst / worst).clamp(0.0, 1.0));
+        Matrix3::identity() - d * d.transpose() * cut
+    }
 }
 
 impl PoseEkf {
@@ -350,7 +455,71 @@ impl PoseEkf {
             nis_quantile: std::array::from_fn(|w| {
                 chi_square_quantile((3 * w).max(1), settings.gate_probability)
             }),
+            spread: Spread::new(&TargetMeasurement {
+                t: 0.0,
+                position: Vector3::zeros(),
+                position_cov: Matrix3::identity(),
+                orientation: None,
+            }),
+            shape: Matrix3::identity(),
         }
+    }
+
+    /// Whether the motion shape is learned (see [`EkfSettings::motion_shape_time`]).
+    fn shape_learned(&self) -> bool {
+        let t = self.settings.motion_shape_time;
+        t > 0.0 && t.is_finite()
+    }
+
+    /// The process-noise shape `A` in use (world frame; identity unless
+    /// [`EkfSettings::motion_shape_time`] is on): the velocity noise
+    /// density is `accel_noise²·A`.
+    pub fn motion_shape(&self) -> &Matrix3<f64> {
+        &self.shape
+    }
+
+    /// Fold an accepted measurement, `dt` seconds after the last one, into
+    /// the spread of the measured positions and re-derive the shape.
+    fn learn_shape(&mut self, dt: f64, m: &TargetMeasurement) {
+        if !self.shape_learned() {
+            return;
+        }
+        let t_shape = self.settings.motion_shape_time;
+        let dt = dt.max(0.0);
+        let r = (m.position_cov + m.position_cov.transpose()) * 0.5;
+        let tr = r.trace();
+        // The mean over the measurements since the (re)initialization,
+        // exponential with time constant T once it spans more.
+        let w = (-(-dt / t_shape).exp_m1()).max(1.0 / (self.spread.count as f64 + 1.0));
+        let sp = &self.spread;
+        let dy = m.position - sp.mean;
+        let mean = sp.mean + dy * w;
+        let cov = (sp.cov + dy * dy.transpose() * w) * (1.0 - w);
+        let noise = sp.noise * (1.0 - w) + r * w;
+        let sight = sp.sight * (1.0 - w) + r * (w / tr);
+        if !(tr > 0.0
+            && mean.iter().all(|v| v.is_finite())
+            && cov
+                .iter()
+                .chain(noise.iter())
+                .chain(sight.iter())
+                .all(|v| v.is_finite()))
+        {
+            return;
+        }
+        self.spread = Spread {
+            mean,
+            cov,
+            noise,
+            sight,
+            count: sp.count.saturating_add(1),
+            age: sp.age + dt,
+        };
+        self.shape = self.spread.shape(
+            t_shape,
+            self.settings.motion_shape_floor,
+            self.settings.motion_shape_scale,
+        );
     }
 
     /// Settings.
@@ -391,6 +560,8 @@ impl PoseEkf {
         self.accepted_since_init = 0;
         self.confirmed = self.settings.confirm_after == 0;
         self.nis_next = 0;
+        self.spread = Spread::new(m);
+        self.shape = Matrix3::identity();
     }
 
     /// Whether the state is still tentative (see [`EkfSettings::confirm_after`]).
@@ -510,7 +681,16 @@ impl VelocityModel {
 
 /// Transition and process noise of the error state over `dt` (`vm`: the
 /// translational model over `dt`, see [`VelocityModel`]).
-fn transition(omega: &Vector3<f64>, dt: f64, sa: f64, sw: f64, vm: &VelocityModel) -> (M12, M12) {
+/// The velocity noise density is `sa²·shape` (`shape`: see
+/// [`EkfSettings::motion_shape_time`]).
+fn transition(
+    omega: &Vector3<f64>,
+    dt: f64,
+    sa: f64,
+    sw: f64,
+    vm: &VelocityModel,
+    shape: &Matrix3<f64>,
+) -> (M12, M12) {
     let mut f = M12::identity();
     let rot = UnitQuaternion::from_scaled_axis(omega * dt)
         .to_rotation_matrix()
@@ -523,12 +703,13 @@ fn transition(omega: &Vector3<f64>, dt: f64, sa: f64, sw: f64, vm: &VelocityMode
     f.fixed_view_mut::<3, 3>(6, 6).copy_from(&rot.transpose());
     let mut q = M12::zeros();
     let (d3, d2, d1) = (dt * dt * dt / 3.0, dt * dt / 2.0, dt);
+    let a = shape * (sa * sa);
+    q.fixed_view_mut::<3, 3>(0, 0).copy_from(&(a * vm.pp));
+    q.fixed_view_mut::<3, 3>(0, 3).copy_from(&(a * vm.pv));
+    q.fixed_view_mut::<3, 3>(3, 0).copy_from(&(a * vm.pv));
+    q.fixed_view_mut::<3, 3>(3, 3).copy_from(&(a * vm.vv));
     for i in 0..3 {
-        let (a, w) = (sa * sa, sw * sw);
-        q[(i, i)] = a * vm.pp;
-        q[(i, 3 + i)] = a * vm.pv;
-        q[(3 + i, i)] = a * vm.pv;
-        q[(3 + i, 3 + i)] = a * vm.vv;
+        let w = sw * sw;
         q[(6 + i, 6 + i)] = w * d3;
         q[(6 + i, 9 + i)] = w * d2;
         q[(9 + i, 6 + i)] = w * d2;
@@ -549,7 +730,7 @@ impl Estimator for PoseEkf {
                 return;
             }
             let vm = VelocityModel::new(dt, self.settings.velocity_time_constant);
-            let (f, q) = transition(&s.angular_velocity, dt, sa, sw, &vm);
+            let (f, q) = transition(&s.angular_velocity, dt, sa, sw, &vm, &self.shape);
             s.position += s.velocity * vm.reach;
             s.velocity *= vm.decay;
             s.orientation *= UnitQuaternion::from_scaled_axis(s.angular_velocity * dt);
@@ -649,6 +830,7 @@ impl Estimator for PoseEkf {
             return UpdateOutcome::Initialized;
         }
         if accepted {
+            self.learn_shape(m.t - self.last_accepted, m);
             self.last_accepted = m.t;
             self.consecutive_rejections = 0;
             self.note_accepted(d2);
@@ -673,6 +855,7 @@ impl Estimator for PoseEkf {
             self.settings.accel_noise,
             self.settings.angular_accel_noise,
             &vm,
+            &self.shape,
         );
         let p = f * s.covariance * f.transpose() + q;
         Some((
@@ -696,6 +879,7 @@ impl Estimator for PoseEkf {
         self.accepted_since_init = 0;
         self.confirmed = false;
         self.nis_next = 0;
+        self.shape = Matrix3::identity();
     }
 }
 
@@ -1121,5 +1305,201 @@ mod velocity_model_tests {
             PoseEkf::new(EkfSettings::default()).velocity_reach(0.7),
             0.7
         );
+    }
+
+    /// Standard normal draws from a seeded SplitMix64 (Box–Muller).
+    struct Normal(u64);
+    impl Normal {
+        fn uniform(&mut self) -> f64 {
+            self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
+            let mut z = self.0;
+            z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+            ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+        }
+        fn next(&mut self) -> f64 {
+            let u1 = self.uniform().max(1e-300);
+            let u2 = self.uniform();
+            (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+        }
+    }
+
+    /// paper.toml's target filter, with the motion shape learned or not.
+    fn hand_filter(shape: bool) -> PoseEkf {
+        PoseEkf::new(EkfSettings {
+            accel_noise: 0.06,
+            velocity_time_constant: 1.0,
+            initial_velocity_std: 0.05,
+            motion_shape_time: if shape { 1.5 } else { f64::INFINITY },
+            motion_shape_floor: 0.02,
+            motion_shape_scale: 0.02,
+            ..EkfSettings::default()
+        })
+    }
+
+    /// Run `path` (position at t) at 30 Hz for `secs` through both filters
+    /// with the same noise of covariance `r`; RMS error after 2 s, per world
+    /// axis, of the off and on filters, and the on filter.
+    fn run_both(
+        path: impl Fn(f64) -> Vector3<f64>,
+        r: Matrix3<f64>,
+        secs: f64,
+        seed: u64,
+    ) -> ([f64; 3], [f64; 3], PoseEkf) {
+        let (mut off, mut on) = (hand_filter(false), hand_filter(true));
+        let l = r.cholesky().unwrap().l();
+        let mut rng = Normal(seed);
+        let (mut e_off, mut e_on, mut n) = ([0.0; 3], [0.0; 3], 0.0);
+        for k in 0..(secs * 30.0) as usize {
+            let t = k as f64 / 30.0;
+            let noise = l * Vector3::new(rng.next(), rng.next(), rng.next());
+            let m = TargetMeasurement {
+                t,
+                position: path(t) + noise,
+                position_cov: r,
+                orientation: None,
+            };
+            off.update(&m);
+            on.update(&m);
+            if t >= 2.0 {
+                let (a, b) = (
+                    off.state().unwrap().position - path(t),
+                    on.state().unwrap().position - path(t),
+                );
+                for i in 0..3 {
+                    e_off[i] += a[i] * a[i];
+                    e_on[i] += b[i] * b[i];
+                }
+                n += 1.0;
+            }
+        }
+        (
+            e_off.map(|v| (v / n).sqrt()),
+            e_on.map(|v| (v / n).sqrt()),
+            on,
+        )
+    }
+
+    /// A camera on the world x axis: depth σ 2 cm, lateral σ 0.5 mm.
+    fn camera_noise() -> Matrix3<f64> {
+        Matrix3::from_diagonal(&Vector3::new(
+            0.02f64.powi(2),
+            5e-4f64.powi(2),
+            5e-4f64.powi(2),
+        ))
+    }
+
+    #[test]
+    fn a_hand_moving_across_the_view_is_averaged_longer_in_depth() {
+        // circle-yz of paper.toml: 0.15 m/s on a 0.08 m circle at one depth.
+        let w = 0.15 / 0.08;
+        let circle = |t: f64| Vector3::new(0.25, 0.08 * (w * t).cos(), 0.4 + 0.08 * (w * t).sin());
+        let (mut off, mut on) = ([0.0; 3], [0.0; 3]);
+        for seed in 1..=8 {
+            let (a, b, f) = run_both(circle, camera_noise(), 8.0, seed);
+            for i in 0..3 {
+                off[i] += a[i] / 8.0;
+                on[i] += b[i] / 8.0;
+            }
+            // Depth keeps a fraction of the noise density (its spread
+            // estimate is itself noisy: 45 frames' worth of 2 cm noise); the
+            // image axes all of it.
+            let a = f.motion_shape();
+            assert!(a[(0, 0)] < 0.5, "{a}");
+            assert!(
+                (a[(1, 1)] - 1.0).abs() < 1e-12 && (a[(2, 2)] - 1.0).abs() < 1e-12,
+                "{a}"
+            );
+        }
+        assert!(on[0] < 0.7 * off[0], "depth RMS on {on:?} off {off:?}");
+        for i in 1..3 {
+            assert!(on[i] < 1.05 * off[i], "lateral RMS on {on:?} off {off:?}");
+        }
+    }
+
+    #[test]
+    fn a_hand_moving_along_the_line_of_sight_keeps_the_full_noise() {
+        // eight-direction: ±4 cm along the depth axis in 3 s (spread 2.8 cm).
+        let w = std::f64::consts::TAU / 3.0;
+        let stroke = |t: f64| Vector3::new(0.25 + 0.04 * (w * t).sin(), 0.0, 0.4);
+        let (mut off, mut on) = (0.0, 0.0);
+        for seed in 1..=8 {
+            let (a, b, f) = run_both(stroke, camera_noise(), 6.0, seed);
+            off += a[0];
+            on += b[0];
+            assert!((f.motion_shape() - Matrix3::identity()).abs().max() < 0.2);
+        }
+        assert!(on < 1.03 * off, "depth RMS on {on} off {off}");
+    }
+
+    #[test]
+    fn isotropic_noise_leaves_the_filter_unchanged() {
+        let circle =
+            |t: f64| Vector3::new(0.25, 0.08 * (2.0 * t).cos(), 0.4 + 0.08 * (2.0 * t).sin());
+        let (mut off, mut on) = (hand_filter(false), hand_filter(true));
+        let mut rng = Normal(7);
+        for k in 0..240 {
+            let t = k as f64 / 30.0;
+            let m = TargetMeasurement {
+                t,
+                position: circle(t) + Vector3::new(rng.next(), rng.next(), rng.next()) * 0.01,
+                position_cov: Matrix3::identity() * 1e-4,
+                orientation: None,
+            };
+            assert_eq!(off.update(&m), on.update(&m));
+            assert_eq!(off.state(), on.state(), "t {t}");
+        }
+        assert_eq!(on.motion_shape(), &Matrix3::identity());
+    }
+
+    #[test]
+    fn a_new_track_starts_with_the_full_noise() {
+        let w = 0.15 / 0.08;
+        let circle = |t: f64| Vector3::new(0.25, 0.08 * (w * t).cos(), 0.4 + 0.08 * (w * t).sin());
+        let (_, _, mut f) = run_both(circle, camera_noise(), 4.0, 3);
+        assert!(f.motion_shape()[(0, 0)] < 0.1);
+        // After a loss longer than `reinit_after` the next measurement
+        // starts a new track, which knows nothing of the old motion.
+        let m = TargetMeasurement {
+            t: 10.0,
+            position: circle(10.0),
+            position_cov: camera_noise(),
+            orientation: None,
+        };
+        assert_eq!(f.update(&m), UpdateOutcome::Initialized);
+        assert_eq!(f.motion_shape(), &Matrix3::identity());
+        f.reset();
+        assert_eq!(f.motion_shape(), &Matrix3::identity());
+    }
+
+    proptest::proptest! {
+        #[test]
+        fn the_motion_shape_stays_between_the_floor_and_one(
+            seed in 0u64..1_000_000,
+            floor in 0.001f64..1.0,
+            depth_std in 1e-4f64..0.2,
+            axis in proptest::array::uniform3(-1.0f64..1.0),
+        ) {
+            let mut f = PoseEkf::new(EkfSettings {
+                motion_shape_time: 0.5,
+                motion_shape_floor: floor,
+                motion_shape_scale: 0.02,
+                ..EkfSettings::default()
+            });
+            let d = Vector3::from(axis).try_normalize(1e-3).unwrap_or_else(Vector3::x);
+            let r = d * d.transpose() * depth_std.powi(2) + Matrix3::identity() * 1e-8;
+            let mut rng = Normal(seed);
+            let mut t = 0.0;
+            for _ in 0..120 {
+                t += 0.005 + 0.05 * rng.uniform();
+                let p = Vector3::new(rng.next(), rng.next(), rng.next()) * 0.05;
+                f.update(&TargetMeasurement { t, position: p, position_cov: r, orientation: None });
+                let a = *f.motion_shape();
+                proptest::prop_assert!((a - a.transpose()).abs().max() < 1e-12);
+                let e = nalgebra::SymmetricEigen::new(a).eigenvalues;
+                proptest::prop_assert!(e.min() >= floor.min(1.0) - 1e-9 && e.max() <= 1.0 + 1e-9, "{e}");
+                proptest::prop_assert!(f.state().unwrap().covariance.iter().all(|v| v.is_finite()));
+            }
+        }
     }
 }

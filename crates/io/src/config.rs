@@ -79,6 +79,9 @@ struct RawEstimator {
     max_consecutive_rejections: Option<Spanned<i64>>,
     max_speed: Option<Spanned<f64>>,
     confirm_after: Option<Spanned<i64>>,
+    motion_shape_time: Option<Spanned<f64>>,
+    motion_shape_floor: Option<Spanned<f64>>,
+    motion_shape_scale: Option<Spanned<f64>>,
 }
 
 /// Largest accepted value of a `[vision]` or `[estimator]` setting.
@@ -193,6 +196,29 @@ fn vision(loc: &Locator, raw: &Option<RawVision>) -> Result<VisionSettings, Conf
     })
 }
 
+/// A time [s] that is positive, or `inf` (which means `inf_means`); absent:
+/// `default`.
+fn opt_time_or_inf(
+    loc: &Locator,
+    v: &Option<Spanned<f64>>,
+    key: &str,
+    inf_means: &str,
+    default: f64,
+) -> Result<f64, ConfigError> {
+    match v {
+        Some(v) if *v.get_ref() == f64::INFINITY => Ok(f64::INFINITY),
+        Some(v) if !(*v.get_ref() > 0.0) => Err(loc.invalid(
+            v.span(),
+            key,
+            format!(
+                "must be a number > 0 [s] (inf: {inf_means}), got {}",
+                v.get_ref()
+            ),
+        )),
+        v => opt_positive(loc, v, key, default, false),
+    }
+}
+
 fn estimator(
     loc: &Locator,
     raw: &Option<RawEstimator>,
@@ -251,26 +277,46 @@ fn estimator(
             false,
         )?,
         // (`inf` is the constant-velocity model, as when absent.)
-        velocity_time_constant: match &e.velocity_time_constant {
-            Some(v) if *v.get_ref() == f64::INFINITY => f64::INFINITY,
-            Some(v) if !(*v.get_ref() > 0.0) => {
-                return Err(loc.invalid(
-                    v.span(),
-                    "estimator.velocity_time_constant",
-                    format!(
-                        "must be a number > 0 [s] (inf: constant velocity), got {}",
-                        v.get_ref()
-                    ),
-                ))
-            }
-            v => opt_positive(
+        velocity_time_constant: opt_time_or_inf(
+            loc,
+            &e.velocity_time_constant,
+            "estimator.velocity_time_constant",
+            "constant velocity",
+            d.velocity_time_constant,
+        )?,
+        // (`inf`: the motion shape is not learned, as when absent.)
+        motion_shape_time: opt_time_or_inf(
+            loc,
+            &e.motion_shape_time,
+            "estimator.motion_shape_time",
+            "isotropic process noise",
+            d.motion_shape_time,
+        )?,
+        motion_shape_floor: {
+            let f = opt_positive(
                 loc,
-                v,
-                "estimator.velocity_time_constant",
-                d.velocity_time_constant,
+                &e.motion_shape_floor,
+                "estimator.motion_shape_floor",
+                d.motion_shape_floor,
                 false,
-            )?,
+            )?;
+            if f > 1.0 {
+                let span = e.motion_shape_floor.as_ref().map_or(0..0, |s| s.span());
+                return Err(loc.invalid(
+                    span,
+                    "estimator.motion_shape_floor",
+                    format!("must be in (0, 1], got {f}"),
+                ));
+            }
+            f
         },
+        motion_shape_scale: opt_positive(
+            loc,
+            &e.motion_shape_scale,
+            "estimator.motion_shape_scale",
+            d.motion_shape_scale,
+            false,
+        )?,
         angular_accel_noise: opt_positive(
             loc,
             &e.angular_accel_noise,

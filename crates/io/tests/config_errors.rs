@@ -92,6 +92,10 @@ fn bad_files_are_rejected_with_location_key_and_reason() {
         (format!("{}\n[estimator]\nvelocity_time_constant = 0.0\n", file(SEGMENT)), 12, vec!["estimator.velocity_time_constant", "> 0"]),
         (format!("{}\n[estimator]\nvelocity_time_constant = 2e6\n", file(SEGMENT)), 12, vec!["estimator.velocity_time_constant", "at most"]),
         (format!("{}\n[estimator]\nvelocity_time_constant = -inf\n", file(SEGMENT)), 12, vec!["estimator.velocity_time_constant", "inf: constant velocity"]),
+        (format!("{}\n[estimator]\nmotion_shape_time = 0.0\n", file(SEGMENT)), 12, vec!["estimator.motion_shape_time", "inf: isotropic process noise"]),
+        (format!("{}\n[estimator]\nmotion_shape_floor = 1.5\n", file(SEGMENT)), 12, vec!["estimator.motion_shape_floor", "(0, 1]"]),
+        (format!("{}\n[estimator]\nmotion_shape_floor = 0.0\n", file(SEGMENT)), 12, vec!["estimator.motion_shape_floor", "> 0"]),
+        (format!("{}\n[estimator]\nmotion_shape_scale = -0.02\n", file(SEGMENT)), 12, vec!["estimator.motion_shape_scale"]),
         (format!("{}\n[estimator]\nwhatever = 1.0\n", file(SEGMENT)), 12, vec!["unknown field", "whatever"]),
         // (Errors in a table name the key's line.)
         (format!("{}\n[simulation]\ndrop_probability = 1.5\n", file(SEGMENT)), 12, vec!["simulation.drop_probability", "probability in [0, 1]"]),
@@ -186,6 +190,10 @@ fn the_paper_example_is_valid() {
     // The target filter's motion model: an Ornstein–Uhlenbeck velocity.
     assert_eq!(c.estimator.accel_noise, 0.06);
     assert_eq!(c.estimator.velocity_time_constant, 1.0);
+    // It learns the hand's spread along the line of sight.
+    assert_eq!(c.estimator.motion_shape_time, 1.5);
+    assert_eq!(c.estimator.motion_shape_floor, 0.02);
+    assert_eq!(c.estimator.motion_shape_scale, 0.02);
     // Absent, the constant-velocity model.
     let plain = Config::from_str(
         &format!("{}\n[estimator]\naccel_noise = 0.1\n", file(SEGMENT)),
@@ -193,6 +201,7 @@ fn the_paper_example_is_valid() {
     )
     .unwrap();
     assert!(plain.estimator.velocity_time_constant.is_infinite());
+    assert!(plain.estimator.motion_shape_time.is_infinite());
     let inf = Config::from_str(
         &format!(
             "{}\n[estimator]\nvelocity_time_constant = inf\n",
