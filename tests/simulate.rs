@@ -385,3 +385,39 @@ fn a_palm_turned_edge_on_is_out_of_view() {
     assert_eq!(s["violations"], 0);
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// Issue 13: `examples/paper.toml`'s filter learns the hand's spread along
+/// the camera's line of sight (`motion_shape_time`): in circle-yz (a world
+/// camera, the palm moving across its view at one depth) the error against
+/// the true palm is clearly below the same file's without it, and the error
+/// against the filtered target stays within the 0.5 cm of the paper
+/// scenarios.
+#[test]
+fn learning_the_depth_spread_lowers_the_error_against_the_true_palm() {
+    let (dir, off) = paper_edited(
+        "sinew-shape-",
+        "off.toml",
+        "motion_shape_time = 1.5 ",
+        "motion_shape_time = inf ",
+    );
+    let run = |path: &str| {
+        let v = simulate_file(path, &["--scenario", "circle-yz", "--seed", "1"]);
+        let s = v["scenarios"][0].clone();
+        (
+            s["tracking_true_error_cm"]["rms"].as_f64().unwrap(),
+            s["error_cm"]["max"].as_f64().unwrap(),
+            s["violations"].as_u64().unwrap(),
+        )
+    };
+    let (rms_on, filt_on, viol_on) = run("examples/paper.toml");
+    let (rms_off, _, _) = run(off.to_str().unwrap());
+    assert!(
+        rms_on < 0.8 * rms_off,
+        "true-palm RMS {rms_on} cm with, {rms_off} cm without"
+    );
+    assert!(
+        filt_on <= 0.5 && viol_on == 0,
+        "{filt_on} cm, {viol_on} violations"
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}
