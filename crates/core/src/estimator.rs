@@ -149,8 +149,8 @@ pub struct EkfSettings {
     /// view at one depth is then averaged over longer along the depth, and
     /// the depth noise reaches the estimate less; the well-measured
     /// directions keep the full noise (lowering it there gains nothing, and
-    /// a turn would fail the gate). Until the statistics span half this
-    /// time, `A = I`. The price: a hand that starts moving along `d` after
+    /// a turn would fail the gate). Until the statistics span this time,
+    /// `A = I`. The price: a hand that starts moving along `d` after
     /// resting at one depth is followed with more lag at first.
     pub motion_shape_time: f64,
     /// Smallest `a` (0 < floor ≤ 1; see
@@ -417,7 +417,7 @@ impl Spread {
     /// target's spread variance along `d` (the measured positions' variance
     /// less the measurement noise) over `scale²`, clipped to [`floor`, 1],
     /// and `r₂/r₁` how much better than `d` the next direction is measured.
-    /// Identity until the statistics span `t_shape / 2`.
+    /// Identity until the statistics span `t_shape`.
     fn shape(&self, t_shape: f64, floor: f64, scale: f64) -> Matrix3<f64> {
         if !(self.age >= t_shape) {
             return Matrix3::identity();
