@@ -421,3 +421,31 @@ fn learning_the_depth_spread_lowers_the_error_against_the_true_palm() {
     );
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// A tip camera that never sees the hand: the robot holds. (The visibility
+/// term used to keep facing `target + stand-off` while the target was the
+/// tip itself: the camera turned, the tip moved, the target with it, and
+/// the robot wandered 37 cm with no hand in view.)
+#[test]
+fn a_tip_camera_without_a_hand_in_view_holds_still() {
+    let (dir, path) = paper_edited(
+        "sinew-blind-",
+        "blind.toml",
+        "camera = \"world\"\ncamera_position = [0.9, 0.0, 0.4]\ncamera_rpy = [-1.5707963267948966, 0.0, 1.5707963267948966]",
+        "camera = \"tip\"\nstandoff = 0.3",
+    );
+    let v = simulate_file(
+        path.to_str().unwrap(),
+        &["--scenario", "circle-yz", "--seed", "1"],
+    );
+    let s = &v["scenarios"][0];
+    let steps = s["steps"].as_u64().unwrap();
+    assert!(
+        s["steps_without_target"].as_u64().unwrap() > steps / 2,
+        "the hand was followed: {s}"
+    );
+    let moved = s["hold_motion_cm"].as_f64().unwrap();
+    assert!(moved < 0.1, "the tip moved {moved} cm while holding");
+    assert_eq!(s["violations"].as_u64(), Some(0));
+    std::fs::remove_dir_all(&dir).ok();
+}

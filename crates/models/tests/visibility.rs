@@ -228,3 +228,28 @@ fn the_cost_is_zero_when_the_camera_faces_the_point_and_grows_with_the_angle() {
     assert!(Visibility::new(0.0, camera(), LookOffset::default()).is_none());
     assert!(Visibility::new(f64::NAN, camera(), LookOffset::default()).is_none());
 }
+
+/// Paused (no hand followed, the targets the tip itself) the term costs
+/// nothing and adds nothing to the gradient, the Gauss-Newton Hessian or the
+/// exact node blocks; set again, it is back.
+#[test]
+fn a_paused_term_adds_nothing() {
+    let s = Setup::new(3, Vector3::new(0.05, 0.02, 0.9));
+    let l = s.layout;
+    let traj = ramp(l, &[0.1, -0.05, 0.2, 0.1, -0.1, 0.05], &[0.01; 6]);
+    let off = LookOffset::default();
+    off.set(Vector3::new(0.0, 0.03, 0.0));
+    let mut term = Visibility::new(2.0, camera(), off.clone()).unwrap();
+    let (v_on, g_on, h_on) = s.eval(&mut term, &traj);
+    assert!(v_on > 1e-4 && g_on.iter().any(|g| *g != 0.0) && h_on.iter().any(|h| *h != 0.0));
+    off.pause(true);
+    assert!(off.paused());
+    let (v, g, h) = s.eval(&mut term, &traj);
+    assert_eq!(v, 0.0);
+    assert!(g.iter().all(|g| *g == 0.0) && h.iter().all(|h| *h == 0.0));
+    let blocks = s.node_blocks(&mut term, &traj).unwrap();
+    assert!((1..=l.horizon).all(|j| blocks.block(j).iter().all(|b| *b == 0.0)));
+    off.set(Vector3::new(0.0, 0.03, 0.0));
+    assert!(!off.paused());
+    assert_eq!(s.eval(&mut term, &traj), (v_on, g_on, h_on));
+}

@@ -677,6 +677,11 @@ pub fn run_loop_with<M, S, E>(
             };
         }
         let has_target = followed.is_some();
+        // No hand followed: the targets are the tip itself and there is
+        // nothing for the camera to face (see `LookOffset`).
+        if let Some(look) = &settings.look {
+            look.pause(!has_target);
+        }
         let holding = followed.is_none_or(|f| f.holding(t, &limits));
         if has_target {
             f_motion.push(t_offset + t, targets[0]);

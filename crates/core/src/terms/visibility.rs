@@ -10,9 +10,19 @@ use std::sync::{Arc, Mutex};
 /// point looked at by node `j` is `targets[j] + offset` [m, world]. Shared
 /// between the [`Visibility`] term inside a planner and the loop that
 /// knows the offset (the tip may be told to stay a stand-off away from the
-/// hand, which the camera should still face).
+/// hand, which the camera should still face). The loop can also pause the
+/// term ([`pause`](Self::pause)): when no hand is followed the targets are
+/// the tip itself, there is nothing to look at, and facing `tip + offset`
+/// would turn the camera, move the tip and with it the target, a drift with
+/// no hand at all.
 #[derive(Debug, Clone, Default)]
-pub struct LookOffset(Arc<Mutex<Vector3<f64>>>);
+pub struct LookOffset(Arc<Mutex<Look>>);
+
+#[derive(Debug, Clone, Copy, Default)]
+struct Look {
+    offset: Vector3<f64>,
+    paused: bool,
+}
 
 /// Two handles are equal when they share one offset.
 impl PartialEq for LookOffset {
@@ -22,18 +32,32 @@ impl PartialEq for LookOffset {
 }
 
 impl LookOffset {
-    /// Set the offset [m, world].
+    /// Set the offset [m, world] (and resume the term if paused).
     pub fn set(&self, offset: Vector3<f64>) {
         if let Ok(mut g) = self.0.lock() {
-            *g = offset;
+            *g = Look {
+                offset,
+                paused: false,
+            };
         }
     }
     /// The offset [m, world] (zero if it could not be read).
     pub fn get(&self) -> Vector3<f64> {
         self.0
             .lock()
-            .map(|g| *g)
+            .map(|g| g.offset)
             .unwrap_or_else(|_| Vector3::zeros())
+    }
+    /// Pause (`true`) or resume (`false`) the [`Visibility`] term: paused it
+    /// costs nothing and adds nothing to the gradient or Hessian.
+    pub fn pause(&self, paused: bool) {
+        if let Ok(mut g) = self.0.lock() {
+            g.paused = paused;
+        }
+    }
+    /// Whether the term is paused (also when the offset cannot be read).
+    pub fn paused(&self) -> bool {
+        self.0.lock().map(|g| g.paused).unwrap_or(true)
     }
 }
 
@@ -211,6 +235,9 @@ impl<M: KinematicModel + ?Sized> CostTerm<M> for Visibility {
     }
 
     fn value(&mut self, e: &Eval<M>) -> f64 {
+        if self.offset.paused() {
+            return 0.0;
+        }
         let off = self.offset.get();
         (1..=e.layout.horizon)
             .map(|j| {
@@ -222,6 +249,12 @@ impl<M: KinematicModel + ?Sized> CostTerm<M> for Visibility {
 
     fn linearize(&mut self, e: &Eval<M>, grad: &mut [f64], hess: &mut [f64]) {
         let l = e.layout;
+        if self.offset.paused() {
+            // (Paused: nothing, in the same pattern.)
+            let len = l.horizon * l.n * (l.n + 1) / 2;
+            hess[..len].fill(0.0);
+            return;
+        }
         let off = self.offset.get();
         if self.cols.len() != l.n {
             self.cols.resize(l.n, Vector3::zeros());
@@ -248,6 +281,9 @@ impl<M: KinematicModel + ?Sized> CostTerm<M> for Visibility {
     }
 
     fn node_hessian(&mut self, e: &Eval<M>, blocks: &mut NodeBlocks) -> bool {
+        if self.offset.paused() {
+            return true;
+        }
         let l = e.layout;
         let n = l.n;
         if self.cols.len() != n {
