@@ -13,6 +13,7 @@ Rules checked (exit 1 when one fails):
     `[vision] acquire_speed`) ends within 1.5 s;
   - while it holds (no hand confirmed, or none measured for `hold_after`),
     the tip moves less than 1 cm from where the hold began;
+  - a tip camera that never sees the hand: the robot holds (same rule);
   - an unreachable target (a circle 0.67–0.83 m from the base, beyond the
     0.6 m robot) is not chased: the plans end `terminal-relaxed`, and the tip stays
     within 5 cm of where it came to rest at the workspace's edge (its
@@ -50,6 +51,17 @@ UNREACHABLE = (
     "unreachable circle (0.67–0.83 m from the base)",
     [("centre = [0.25, 0.0, 0.40]\nradius = 0.08\nspeed = 0.15             # m/s",
       "centre = [0.0, 0.45, 0.60]\nradius = 0.08\nspeed = 0.15             # m/s")],
+    "circle-yz",
+)
+# circle-yz seen by a tip camera (0.3 m stand-off) whose view the circle
+# never enters: no hand is ever followed, and the robot must hold (the
+# visibility term once turned the camera towards `tip + stand-off` and the
+# robot wandered 37 cm).
+BLIND = (
+    "tip camera, hand never in view",
+    [("camera = \"world\"\ncamera_position = [0.9, 0.0, 0.4]\n"
+      "camera_rpy = [-1.5707963267948966, 0.0, 1.5707963267948966]",
+      "camera = \"tip\"\nstandoff = 0.3")],
     "circle-yz",
 )
 # The old unreachable case: a circle 2.4 m in front of the camera. Its depth
@@ -96,7 +108,7 @@ def main():
     base = open(BASE).read()
     rows, failures = [], []
     with tempfile.TemporaryDirectory() as tmp:
-        for name, edits, scen in FAULTS + [TOO_FAR, UNREACHABLE]:
+        for name, edits, scen in FAULTS + [TOO_FAR, BLIND, UNREACHABLE]:
             for s in run(a.sinew, edit(base, edits), a.seed, scen, tmp):
                 track = (s.get("tracking_true_error_cm") or {}).get("max")
                 true_max = (s.get("true_error_cm") or {}).get("max")
