@@ -57,7 +57,12 @@ impl LookOffset {
     }
     /// Whether the term is paused (also when the offset cannot be read).
     pub fn paused(&self) -> bool {
-        self.0.lock().map(|g| g.paused).unwrap_or(true)
+        self.active().is_none()
+    }
+    /// The offset [m, world] while the term is active; `None` when paused or
+    /// unreadable (one read for the term's evaluations).
+    fn active(&self) -> Option<Vector3<f64>> {
+        self.0.lock().ok().filter(|g| !g.paused).map(|g| g.offset)
     }
 }
 
@@ -235,10 +240,9 @@ impl<M: KinematicModel + ?Sized> CostTerm<M> for Visibility {
     }
 
     fn value(&mut self, e: &Eval<M>) -> f64 {
-        if self.offset.paused() {
+        let Some(off) = self.offset.active() else {
             return 0.0;
-        }
-        let off = self.offset.get();
+        };
         (1..=e.layout.horizon)
             .map(|j| {
                 self.residual(e, j, &off)
@@ -249,13 +253,12 @@ impl<M: KinematicModel + ?Sized> CostTerm<M> for Visibility {
 
     fn linearize(&mut self, e: &Eval<M>, grad: &mut [f64], hess: &mut [f64]) {
         let l = e.layout;
-        if self.offset.paused() {
+        let Some(off) = self.offset.active() else {
             // (Paused: nothing, in the same pattern.)
             let len = l.horizon * l.n * (l.n + 1) / 2;
             hess[..len].fill(0.0);
             return;
-        }
-        let off = self.offset.get();
+        };
         if self.cols.len() != l.n {
             self.cols.resize(l.n, Vector3::zeros());
         }
@@ -281,9 +284,9 @@ impl<M: KinematicModel + ?Sized> CostTerm<M> for Visibility {
     }
 
     fn node_hessian(&mut self, e: &Eval<M>, blocks: &mut NodeBlocks) -> bool {
-        if self.offset.paused() {
+        let Some(off) = self.offset.active() else {
             return true;
-        }
+        };
         let l = e.layout;
         let n = l.n;
         if self.cols.len() != n {
@@ -299,7 +302,6 @@ impl<M: KinematicModel + ?Sized> CostTerm<M> for Visibility {
         if self.acc.len() != n * n * l.horizon {
             self.acc.resize(n * n * l.horizon, 0.0);
         }
-        let off = self.offset.get();
         let mut acc = std::mem::take(&mut self.acc);
         acc.fill(0.0);
         let mut ok = true;
