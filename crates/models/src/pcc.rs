@@ -169,9 +169,23 @@ pub fn segment_transform(
     (r, p)
 }
 
+/// `√(a² + b²)`: the plain formula where `a² + b²` is a normal finite
+/// number (within an ulp of `hypot`, at a fraction of its cost: the
+/// kinematics call it per segment and node), `f64::hypot` where it would
+/// underflow or overflow.
+#[inline]
+pub fn norm2(a: f64, b: f64) -> f64 {
+    let s = a * a + b * b;
+    if (f64::MIN_POSITIVE..f64::MAX).contains(&s) {
+        s.sqrt()
+    } else {
+        a.hypot(b)
+    }
+}
+
 /// `Rz(β)` for β = atan2(θy, θx), identity at the straight pose.
 fn twist(tx: f64, ty: f64) -> Matrix3<f64> {
-    let phi = tx.hypot(ty);
+    let phi = norm2(tx, ty);
     if phi == 0.0 {
         return Matrix3::identity();
     }

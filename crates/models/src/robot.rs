@@ -1,6 +1,6 @@
 //! Multi-segment tendon-driven PCC robots.
 
-use crate::pcc::{segment_jet, segment_transform, Convention};
+use crate::pcc::{norm2, segment_jet, segment_transform, Convention};
 use crate::tendon::{length_change, LayoutDefect, LengthInverse, Tendon};
 use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3};
 use sinew_core::model::{
@@ -278,7 +278,7 @@ impl TendonPccRobot {
             .map(|(s, seg)| {
                 let [tx, ty] = Self::theta(q, s);
                 (
-                    tx.hypot(ty) / seg.spec.length,
+                    norm2(tx, ty) / seg.spec.length,
                     if tx == 0.0 && ty == 0.0 {
                         0.0
                     } else {
@@ -482,7 +482,7 @@ impl KinematicModel for TendonPccRobot {
             count: self.segments.len(),
         })?;
         let [tx, ty] = Self::theta(q, segment);
-        Ok(tx.hypot(ty) / seg.spec.length)
+        Ok(norm2(tx, ty) / seg.spec.length)
     }
 
     fn curvature_gradient(
@@ -499,7 +499,7 @@ impl KinematicModel for TendonPccRobot {
         })?;
         grad.fill(0.0);
         let [tx, ty] = Self::theta(q, segment);
-        let norm = tx.hypot(ty);
+        let norm = norm2(tx, ty);
         if norm > 0.0 {
             grad[2 * segment] = tx / (norm * seg.spec.length);
             grad[2 * segment + 1] = ty / (norm * seg.spec.length);
@@ -532,7 +532,7 @@ impl KinematicModel for TendonPccRobot {
                 count: self.segments.len(),
             });
         }
-        Ok(q[2 * segment].hypot(q[2 * segment + 1]))
+        Ok(norm2(q[2 * segment], q[2 * segment + 1]))
     }
 
     /// Scales each segment's bending vector back onto its limit
@@ -543,7 +543,7 @@ impl KinematicModel for TendonPccRobot {
                 break;
             }
             let (a, b) = (q[2 * s], q[2 * s + 1]);
-            let norm = a.hypot(b);
+            let norm = norm2(a, b);
             let r = seg.spec.kappa_max * seg.spec.length;
             if norm > r {
                 q[2 * s] *= r / norm;

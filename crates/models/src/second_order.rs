@@ -40,7 +40,7 @@
 //! holds several hundred segments; the Hessian of such a robot (3·n² values)
 //! is the larger cost long before that.
 
-use crate::pcc::{skew, ArcFunctions, Convention};
+use crate::pcc::{norm2, skew, ArcFunctions, Convention};
 use crate::robot::{SegmentSpec, TendonPccRobot};
 use nalgebra::{Matrix3, Vector3};
 use sinew_core::model::{check_len, KinematicModel, ModelError};
@@ -179,7 +179,7 @@ fn segment_jet2(theta: [f64; 2], length: f64, convention: Convention) -> Segment
             w * (2.0 * tx * f.da) + e[0] * f.a + w2 * (2.0 * tx * f.db) + ew[0] * f.b,
             w * (2.0 * ty * f.da) + e[1] * f.a + w2 * (2.0 * ty * f.db) + ew[1] * f.b,
         ];
-        let phi = tx.hypot(ty); // as `pcc::twist`
+        let phi = norm2(tx, ty); // as `pcc::twist`
         let (cb, sb) = (tx / phi, ty / phi);
         let b = Matrix3::new(cb, -sb, 0.0, sb, cb, 0.0, 0.0, 0.0, 1.0);
         let z = skew(&Vector3::new(0.0, 0.0, 1.0));

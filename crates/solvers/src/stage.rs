@@ -592,9 +592,43 @@ fn fmax(a: f64, b: f64) -> f64 {
     }
 }
 
+/// `‖v‖∞` (NaN entries dropped: callers test finiteness separately), in
+/// four independent lanes (a single running maximum is a chain of
+/// dependent instructions, latency-bound).
 #[inline]
 fn norm_inf(v: &[f64]) -> f64 {
-    v.iter().fold(0.0_f64, |a, x| a.max(x.abs()))
+    let mut acc = [0.0_f64; 4];
+    let chunks = v.chunks_exact(4);
+    let rest = chunks.remainder();
+    for c in chunks {
+        for k in 0..4 {
+            acc[k] = fmax(acc[k], c[k].abs());
+        }
+    }
+    let mut m = fmax(fmax(acc[0], acc[1]), fmax(acc[2], acc[3]));
+    for x in rest {
+        m = fmax(m, x.abs());
+    }
+    m
+}
+
+/// Whether every entry is finite, without a branch per entry (`x − x` is 0
+/// for a finite `x` and NaN otherwise; four independent lanes).
+#[inline]
+fn all_finite(v: &[f64]) -> bool {
+    let mut acc = [0.0_f64; 4];
+    let chunks = v.chunks_exact(4);
+    let rest = chunks.remainder();
+    for c in chunks {
+        for k in 0..4 {
+            acc[k] += c[k] - c[k];
+        }
+    }
+    let mut t = (acc[0] + acc[1]) + (acc[2] + acc[3]);
+    for x in rest {
+        t += x - x;
+    }
+    t == 0.0
 }
 
 #[inline]
@@ -1250,31 +1284,36 @@ impl StageIpm {
             {
                 break;
             }
+            // (Branch-free: the activity pattern is irregular, and a
+            // branch per row mispredicts.)
             self.act.clear();
-            for r in 0..m {
-                if r >= me && self.row_norm2[r] == 0.0 {
-                    // An empty row constrains nothing: inactive.
-                    self.e[r] = 0.0;
-                    self.z[r] = 0.0;
-                }
-                self.w[r] = if r < me {
-                    self.w_eq[r]
-                } else if self.e[r] > 0.0 {
-                    w_act / self.row_norm2[r]
-                } else {
-                    0.0
-                };
-                if r < me || self.e[r] > 0.0 {
-                    self.act.push(r as u32);
-                }
+            self.act.extend(0..me as u32);
+            self.w[..me].copy_from_slice(&self.w_eq);
+            self.act.resize(m, 0);
+            let mut k = me;
+            for (r, (((w, e), z), &n2)) in self.w[me..]
+                .iter_mut()
+                .zip(&mut self.e[me..])
+                .zip(&mut self.z[me..])
+                .zip(&self.row_norm2[me..])
+                .enumerate()
+            {
+                // An empty row constrains nothing: inactive.
+                let active = *e > 0.0 && n2 != 0.0;
+                *e = if active { 1.0 } else { 0.0 };
+                *z = if active { *z } else { 0.0 };
+                *w = if active { w_act / n2 } else { 0.0 };
+                self.act[k] = (me + r) as u32;
+                k += usize::from(active);
             }
+            self.act.truncate(k);
             // (Only the active rows have a weight: the normal matrix, the
             // sweeps' products are over them alone.)
             if !self.assemble_and_factor(true) {
                 break;
             }
             for _ in 0..ACTIVE_SWEEPS {
-                if self.active_sweep(&p.q, 0.0) <= 1e-15 {
+                if self.active_sweep(&p.q, 0.0) <= 1e-3 * self.tol {
                     break;
                 }
             }
@@ -1289,45 +1328,62 @@ impl StageIpm {
             // runs of consecutive nodes' rows (T_w = 40 bench loop: 15 of
             // 300 QPs left to the interior point after 8 rounds).
             let single = patience == 0;
+            let tol = self.tol;
             let mut wrong = 0;
+            let mut nan = false;
             let mut worst: Option<(usize, f64)> = None;
-            for r in me..m {
-                let offence = if self.e[r] > 0.0 {
-                    let z = self.z[r];
-                    if z.is_nan() {
-                        return None;
-                    }
-                    // (Absolute: a row whose multiplier is below −tol
-                    // leaves. With `ztol`, relative to the largest
-                    // multiplier — the terminal row's, ~1e4 with ρ — a row
-                    // at −5e-3 stayed active and was clamped at 0 by
-                    // `active_point_holds`, leaving a dual residual no
-                    // refinement removes: 14 of 2000 RTI QPs of the bench
-                    // loop then fell back to the interior point, 4 now.)
-                    -z - self.tol
+            for (r, (((e, z), &ax), &b)) in self.e[me..]
+                .iter_mut()
+                .zip(&mut self.z[me..])
+                .zip(&self.ax[me..])
+                .zip(&self.b[me..])
+                .enumerate()
+            {
+                let active = *e > 0.0;
+                // An active row is wrong with a multiplier below −tol
+                // (absolute: with `ztol`, relative to the largest
+                // multiplier — the terminal row's, ~1e4 with ρ — a row at
+                // −5e-3 stayed active and was clamped at 0 by
+                // `active_point_holds`, leaving a dual residual no
+                // refinement removes: 14 of 2000 RTI QPs of the bench loop
+                // then fell back to the interior point, 4 now). An inactive
+                // row is wrong when infeasible beyond the tolerance in its
+                // own scale (a large `b` of an infinite bound would
+                // otherwise make any violation of the other rows look
+                // small): `(A x − b)/scale > tol`, tested without the
+                // division.
+                let scale = 1.0 + fmax(b.abs(), ax.abs());
+                let v = ax - b;
+                nan |= if active { z.is_nan() } else { v.is_nan() };
+                let off = if active {
+                    -*z - tol > 0.0
                 } else {
-                    // Feasible to the tolerance in the row's own scale (a
-                    // large `b` of an infinite bound would otherwise make
-                    // any violation of the other rows look small).
-                    let scale = 1.0 + self.b[r].abs().max(self.ax[r].abs());
-                    let v = self.ax[r] - self.b[r];
-                    if v.is_nan() {
-                        return None;
-                    }
-                    // (Scaled by the multipliers' scale `1 + ‖z_w‖∞`, to
-                    // compare with an active row's offence.)
-                    (v / scale - self.tol) * (1.0 + zmax)
+                    v - tol * scale > 0.0
                 };
-                if offence > 0.0 {
-                    wrong += 1;
-                    if single {
+                wrong += usize::from(off);
+                if single {
+                    if off {
+                        // (In the multipliers' scale `1 + ‖z_w‖∞`, to
+                        // compare an inactive row's offence with an active
+                        // one's.)
+                        let offence = if active {
+                            -*z - tol
+                        } else {
+                            (v / scale - tol) * (1.0 + zmax)
+                        };
                         if worst.is_none_or(|(_, o)| offence > o) {
-                            worst = Some((r, offence));
+                            worst = Some((me + r, offence));
                         }
-                    } else {
-                        self.flip(r);
                     }
+                } else {
+                    // Flip: an active row leaves (multiplier 0), an
+                    // inactive one enters.
+                    *e = if off != active { 1.0 } else { 0.0 };
+                    *z = if off && active { 0.0 } else { *z };
                 }
+            }
+            if nan {
+                return None;
             }
             if wrong == 0 {
                 settled = Some(round);
@@ -2018,7 +2074,7 @@ impl QpSolver for StageIpm {
         }
         let start = Instant::now();
         let (n, m, me) = (self.n, self.m, self.me);
-        let fin = |v: &[f64]| v.iter().all(|x| x.is_finite());
+        let fin = all_finite;
         if !(fin(&p.q) && fin(&p.b) && fin(&p.p.nzval) && fin(&p.a.nzval)) {
             x.fill(0.0);
             z.fill(0.0);

@@ -536,6 +536,31 @@ fn gauss_newton_clarabel_keeps_exact_cones_and_agrees_with_stage() {
                 .any(|c| matches!(c, Cone::SecondOrder(_))),
             "{name}: a cone in stage's QP"
         );
+        // The unreachable window does not converge in Gauss-Newton mode
+        // (linear convergence with large residuals: the stage backend
+        // stops at the 300-iteration cap), and clarabel's interior point
+        // stalls on one of its QPs near iteration 70 (`NumericalError`,
+        // reported as a QP failure). Two unconverged iterates are not
+        // compared: until 2026-12-21 this test compared them, and passed
+        // only while they happened to agree to 1e-4 (a last-ulp change in
+        // the curvature norm moved clarabel's failure, and the objectives
+        // then differed by 3.4e-4).
+        if name == "unreachable" {
+            assert!(
+                rb.max_violation.curvature <= 1e-6 && rb.max_violation.rate <= 1e-6,
+                "{name}: stage {:?}, {:?}",
+                rb.status,
+                rb.max_violation
+            );
+            continue;
+        }
+        assert!(
+            matches!(ra.status, PlanStatus::Converged)
+                && matches!(rb.status, PlanStatus::Converged),
+            "{name}: clarabel {:?}, stage {:?}",
+            ra.status,
+            rb.status
+        );
         let rel = (ra.objective - rb.objective).abs() / ra.objective.abs().max(1e-12);
         assert!(
             rel <= 1e-4 && ra.max_violation.curvature <= 1e-6,

@@ -12,11 +12,6 @@ use crate::window::{Eval, Layout};
 pub struct TravelLimit {
     /// Actuators with at least one finite limit: (index, lo, hi).
     rows: Vec<(usize, f64, f64)>,
-    /// Every actuator with a finite limit, including the rows dropped from
-    /// the QP as duplicates or as implied by the curvature limits: the
-    /// violation of a plan is measured on all of them (an unconverged or
-    /// curvature-violating plan may exceed a dropped row's limit).
-    limited: Vec<(usize, f64, f64)>,
     /// Structural nonzeros of the Jacobian: per kept actuator, coordinates.
     cols: Vec<Vec<usize>>,
     disp: Vec<f64>,
@@ -28,6 +23,17 @@ pub struct TravelLimit {
     linear: bool,
     /// Displacements at `q = 0` (the linear map's offset).
     d0: Vec<f64>,
+    /// The violation's rows: the QP rows first, then every other actuator
+    /// with a finite limit, including the rows dropped from the QP as
+    /// duplicates or as implied by the curvature limits (the violation of a
+    /// plan is measured on all of them: an unconverged or
+    /// curvature-violating plan may exceed a dropped row's limit):
+    /// (actuator, lo, hi), and with a linear map their Jacobian
+    /// rows (`n` each, contiguous) and offsets, so that a node's
+    /// displacements are one small matrix-vector product.
+    checked: Vec<(usize, f64, f64)>,
+    checked_jac: Vec<f64>,
+    checked_d0: Vec<f64>,
 }
 
 impl TravelLimit {
@@ -84,32 +90,43 @@ impl TravelLimit {
             && jac_ok
             && model.actuator_displacements(&vec![0.0; n], &mut d0).is_ok()
             && d0.iter().all(|v| v.is_finite());
+        let checked: Vec<(usize, f64, f64)> = rows
+            .iter()
+            .copied()
+            .chain(
+                limited
+                    .iter()
+                    .copied()
+                    .filter(|&(i, _, _)| rows.iter().all(|&(k, _, _)| k != i)),
+            )
+            .collect();
+        let checked_jac = checked
+            .iter()
+            .flat_map(|&(i, _, _)| jac[i * n..(i + 1) * n].iter().copied())
+            .collect();
+        let checked_d0 = checked.iter().map(|&(i, _, _)| d0[i]).collect();
         TravelLimit {
             d0,
             rows,
-            limited,
             cols,
             disp: vec![0.0; m],
             jac,
             linear,
+            checked,
+            checked_jac,
+            checked_d0,
         }
     }
 
     /// The displacements at the node `q` of the actuators in the QP rows
-    /// (`all`: of every limited actuator; the others in `disp` are left as
-    /// they are); `false` if the model failed.
-    fn displacements<M: KinematicModel + ?Sized>(
-        &mut self,
-        model: &M,
-        q: &[f64],
-        all: bool,
-    ) -> bool {
+    /// (the others in `disp` are left as they are); `false` if the model
+    /// failed.
+    fn displacements<M: KinematicModel + ?Sized>(&mut self, model: &M, q: &[f64]) -> bool {
         if !self.linear {
             return model.actuator_displacements(q, &mut self.disp).is_ok();
         }
         let n = q.len();
-        let which = if all { &self.limited } else { &self.rows };
-        for &(i, _, _) in which {
+        for &(i, _, _) in &self.rows {
             let row = &self.jac[i * n..(i + 1) * n];
             self.disp[i] = self.d0[i] + row.iter().zip(q).map(|(a, b)| a * b).sum::<f64>();
         }
@@ -124,13 +141,31 @@ impl TravelLimit {
         all: bool,
         v: &mut Violation,
     ) {
+        let count = if all {
+            self.checked.len()
+        } else {
+            self.rows.len()
+        };
+        let n = e.layout.n;
         for j in 1..=e.layout.horizon as isize {
-            if !self.displacements(e.model, e.node(j), all) {
+            let q = e.node(j);
+            if self.linear {
+                // d = d0 + G q, row by row over the contiguous rows.
+                let rows = self.checked_jac.chunks_exact(n);
+                for ((row, d0), &(_, lo, hi)) in
+                    rows.zip(&self.checked_d0).zip(&self.checked[..count])
+                {
+                    let d = d0 + row.iter().zip(q).map(|(a, b)| a * b).sum::<f64>();
+                    v.add(d - hi);
+                    v.add(lo - d);
+                }
+                continue;
+            }
+            if e.model.actuator_displacements(q, &mut self.disp).is_err() {
                 v.add(f64::INFINITY);
                 continue;
             }
-            let which = if all { &self.limited } else { &self.rows };
-            for &(i, lo, hi) in which {
+            for &(i, lo, hi) in &self.checked[..count] {
                 v.add(self.disp[i] - hi);
                 v.add(lo - self.disp[i]);
             }
@@ -193,7 +228,7 @@ impl<M: KinematicModel + ?Sized> ConstraintTerm<M> for TravelLimit {
         for j in 1..=e.layout.horizon as isize {
             let q = e.node(j);
             let ok = if self.linear {
-                self.displacements(e.model, q, false)
+                self.displacements(e.model, q)
             } else {
                 e.model.actuator_displacements(q, &mut self.disp).is_ok()
                     && e.model.actuator_jacobian(q, &mut self.jac).is_ok()
