@@ -237,6 +237,29 @@ mod tests {
     use super::*;
 
     #[test]
+    fn norm2_is_hypot_to_an_ulp_and_exact_at_the_extremes() {
+        for &(a, b) in &[
+            (0.3, -0.4),
+            (1e-3, 2e-9),
+            (7.0, 7.0),
+            (-2.5e3, 1e-2),
+            (1e-160, 3e-160),
+            (1e200, -1e200),
+            (f64::MIN_POSITIVE, 0.0),
+            (0.0, 0.0),
+        ] {
+            let (n, h) = (norm2(a, b), f64::hypot(a, b));
+            assert!(
+                (n - h).abs() <= 2.0 * f64::EPSILON * h,
+                "{a}, {b}: {n} vs {h}"
+            );
+            assert!(h == 0.0 || n > 0.0, "{a}, {b}: {n}");
+        }
+        assert!(norm2(f64::NAN, 1.0).is_nan());
+        assert_eq!(norm2(f64::INFINITY, 1.0), f64::INFINITY);
+    }
+
+    #[test]
     fn series_match_closed_forms_at_the_switch() {
         for &s in &[0.5, 0.999_999, 1.0, 1.000_001, 2.0] {
             let phi: f64 = f64::sqrt(s);

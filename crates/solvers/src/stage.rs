@@ -612,7 +612,7 @@ fn norm_inf(v: &[f64]) -> f64 {
     m
 }
 
-/// Whether every entry is finite, without a branch per entry (`x − x` is 0
+/// Whether every entry is finite, without a branch per entry (`0·x` is ±0
 /// for a finite `x` and NaN otherwise; four independent lanes).
 #[inline]
 fn all_finite(v: &[f64]) -> bool {
@@ -621,12 +621,12 @@ fn all_finite(v: &[f64]) -> bool {
     let rest = chunks.remainder();
     for c in chunks {
         for k in 0..4 {
-            acc[k] += c[k] - c[k];
+            acc[k] += c[k] * 0.0;
         }
     }
     let mut t = (acc[0] + acc[1]) + (acc[2] + acc[3]);
     for x in rest {
-        t += x - x;
+        t += x * 0.0;
     }
     t == 0.0
 }
@@ -2399,6 +2399,26 @@ impl QpSolver for StageIpm {
 mod tests {
     use super::*;
     use sinew_core::qp::{CscMatrix, StageStructure};
+
+    #[test]
+    fn lane_wise_norm_and_finiteness_test_every_entry() {
+        for len in 0..11 {
+            let v: Vec<f64> = (0..len).map(|i| (i as f64 - 4.5) * 1e3).collect();
+            let want = v.iter().fold(0.0_f64, |a, x| a.max(x.abs()));
+            assert_eq!(norm_inf(&v), want, "len {len}");
+            assert!(all_finite(&v), "len {len}");
+            for k in 0..len {
+                for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+                    let mut w = v.clone();
+                    w[k] = bad;
+                    assert!(!all_finite(&w), "len {len}, entry {k} = {bad}");
+                }
+                let mut w = v.clone();
+                w[k] = f64::MAX;
+                assert!(all_finite(&w) && norm_inf(&w) == f64::MAX);
+            }
+        }
+    }
 
     /// CSC from (row, col, value) entries sorted by column then row.
     fn csc(nrows: usize, ncols: usize, mut e: Vec<(usize, usize, f64)>) -> CscMatrix {
