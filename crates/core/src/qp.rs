@@ -106,9 +106,12 @@ impl CscMatrix {
     /// `y += selfᵀ · x`.
     pub fn mul_transpose_add(&self, x: &[f64], y: &mut [f64]) {
         for (c, yc) in y.iter_mut().enumerate().take(self.ncols) {
-            for k in self.colptr[c]..self.colptr[c + 1] {
-                *yc += self.nzval[k] * x[self.rowval[k]];
+            let (a, b) = (self.colptr[c], self.colptr[c + 1]);
+            let mut acc = 0.0;
+            for (&v, &r) in self.nzval[a..b].iter().zip(&self.rowval[a..b]) {
+                acc += v * x[r];
             }
+            *yc += acc;
         }
     }
 
@@ -148,14 +151,32 @@ impl Cone {
     /// Distance-like violation of `s ∉ K` (0 when `s ∈ K`).
     pub fn violation(&self, s: &[f64]) -> f64 {
         match self {
-            Cone::Zero(_) => s.iter().fold(0.0, |m, v| m.max(v.abs())),
-            Cone::Nonnegative(_) => s.iter().fold(0.0, |m, v| m.max(-v)),
+            Cone::Zero(_) => max_of(s, f64::abs),
+            Cone::Nonnegative(_) => max_of(s, |v| -v),
             Cone::SecondOrder(_) => {
                 let u = s[1..].iter().map(|v| v * v).sum::<f64>().sqrt();
                 (u - s[0]).max(0.0)
             }
         }
     }
+}
+
+/// `max(0, maxᵢ f(vᵢ))` (NaN values dropped, as by `f64::max`), in four
+/// independent lanes: a single running maximum is a chain of dependent
+/// instructions, and these run over every row of every window's QP.
+pub fn max_of(v: &[f64], f: impl Fn(f64) -> f64) -> f64 {
+    let mut acc = [0.0_f64; 4];
+    let chunks = v.chunks_exact(4);
+    let rest = chunks.remainder();
+    for c in chunks {
+        for k in 0..4 {
+            acc[k] = acc[k].max(f(c[k]));
+        }
+    }
+    rest.iter()
+        .fold(acc[0].max(acc[1]).max(acc[2].max(acc[3])), |m, &x| {
+            m.max(f(x))
+        })
 }
 
 /// A QP (or SOCP) in the standard form above. Dimensions and patterns are

@@ -285,6 +285,7 @@ const LOC_SHIFT: u32 = 30;
 const LOC_INDEX: u32 = (1 << LOC_SHIFT) - 1;
 
 impl Rows {
+    #[cfg(test)]
     fn load(&mut self, nz: &[f64]) {
         for (v, &k) in self.one_val.iter_mut().zip(&self.one_src) {
             *v = nz[k as usize];
@@ -325,16 +326,36 @@ impl Rows {
         }
     }
 
-    /// `out[r] = ‖a_r‖²` for every row.
-    fn row_norms2(&self, out: &mut [f64]) {
+    /// [`load`](Self::load) the values and write `out[r] = ‖a_r‖²` for
+    /// every row, in one pass.
+    fn load_with_norms(&mut self, nz: &[f64], out: &mut [f64]) {
+        assert!(out.len() >= self.nrows);
         for &r in &self.empty {
             out[r as usize] = 0.0;
         }
-        for (&r, &v) in self.one_row.iter().zip(&self.one_val) {
-            out[r as usize] = v * v;
+        // SAFETY: row indices < `nrows` (see `mul`).
+        unsafe {
+            for ((v, &k), &r) in self
+                .one_val
+                .iter_mut()
+                .zip(&self.one_src)
+                .zip(&self.one_row)
+            {
+                *v = nz[k as usize];
+                *out.get_unchecked_mut(r as usize) = *v * *v;
+            }
+            for ((v, k), &r) in self
+                .two_val
+                .iter_mut()
+                .zip(&self.two_src)
+                .zip(&self.two_row)
+            {
+                *v = [nz[k[0] as usize], nz[k[1] as usize]];
+                *out.get_unchecked_mut(r as usize) = v[0] * v[0] + v[1] * v[1];
+            }
         }
-        for (&r, v) in self.two_row.iter().zip(&self.two_val) {
-            out[r as usize] = v[0] * v[0] + v[1] * v[1];
+        for (v, &k) in self.gen_val.iter_mut().zip(&self.gen_src) {
+            *v = nz[k as usize];
         }
         for (g, &r) in self.gen_row.iter().enumerate() {
             let (a, b) = (self.gen_ptr[g] as usize, self.gen_ptr[g + 1] as usize);
@@ -1491,27 +1512,39 @@ impl StageIpm {
     /// clamps the active multipliers at 0.
     fn active_point_holds(&mut self, ztol: f64) -> bool {
         let (m, me) = (self.m, self.me);
-        for r in 0..m {
-            let scale = self.tol * (1.0 + self.b[r].abs().max(self.ax[r].abs()));
-            let residual = self.ax[r] - self.b[r];
-            let holds = if self.e[r] > 0.0 {
-                residual.abs() <= scale && (r < me || self.z[r] >= -ztol)
+        // (Branch-free over the rows: the activity pattern is irregular.)
+        let mut ok = true;
+        for (r, (((&e, &z), &ax), &b)) in self.e[..m]
+            .iter()
+            .zip(&self.z)
+            .zip(&self.ax)
+            .zip(&self.b)
+            .enumerate()
+        {
+            let scale = self.tol * (1.0 + fmax(b.abs(), ax.abs()));
+            let residual = ax - b;
+            let holds = if e > 0.0 {
+                residual.abs() <= scale && (r < me || z >= -ztol)
             } else {
                 residual <= scale
             };
-            if !holds {
-                return false;
-            }
+            ok &= holds;
+        }
+        if !ok {
+            return false;
         }
         // (An active row's slack is 0: its residual `A x − b`, within the
         // tolerance, counts in the primal residual, and `sᵀz` is 0.)
-        for r in me..m {
-            if self.e[r] > 0.0 {
-                self.s[r] = 0.0;
-                self.z[r] = self.z[r].max(0.0);
-            } else {
-                self.s[r] = (self.b[r] - self.ax[r]).max(0.0);
-            }
+        for ((((s, z), &e), &ax), &b) in self.s[me..m]
+            .iter_mut()
+            .zip(&mut self.z[me..])
+            .zip(&self.e[me..])
+            .zip(&self.ax[me..])
+            .zip(&self.b[me..])
+        {
+            let active = e > 0.0;
+            *s = if active { 0.0 } else { (b - ax).max(0.0) };
+            *z = if active { z.max(0.0) } else { *z };
         }
         self.s[..me].fill(0.0);
         true
@@ -1586,36 +1619,30 @@ impl StageIpm {
         let f_p = 0.5 * xpx + qx;
         let f_d = -0.5 * xpx - bz;
         // (NaN in any of these shows in f_p or the gap.)
-        let (mut dres, mut pxn, mut atzn) = (0.0_f64, 0.0_f64, 0.0_f64);
+        // (Residual vectors in one elementwise pass each, then their norms
+        // lane-wise: running maxima and sums over every row are chains of
+        // dependent instructions.)
         for (((rd, px), q), atz) in self.rd.iter_mut().zip(&self.px).zip(&p.q).zip(&self.atz) {
-            let r = px + q + atz;
-            *rd = r;
-            dres = fmax(dres, r.abs());
-            pxn = fmax(pxn, px.abs());
-            atzn = fmax(atzn, atz.abs());
+            *rd = px + q + atz;
         }
-        let (mut pres, mut axn, mut sn, mut gap) = (0.0_f64, 0.0_f64, 0.0_f64, 0.0);
-        let (rp_eq, rp_in) = self.rp.split_at_mut(me);
-        for ((rp, ax), b) in rp_eq.iter_mut().zip(&self.ax).zip(&self.b) {
-            let v = ax - b;
-            *rp = v;
-            pres = fmax(pres, v.abs());
-            axn = fmax(axn, ax.abs());
+        let (dres, pxn, atzn) = (norm_inf(&self.rd), norm_inf(&self.px), norm_inf(&self.atz));
+        // (The equality rows' slacks are 0: `Ax + s − b` is their residual
+        // too, and they add nothing to the gap.)
+        for (((rp, ax), b), s) in self.rp.iter_mut().zip(&self.ax).zip(&self.b).zip(&self.s) {
+            *rp = ax + s - b;
         }
-        for ((((rp, ax), b), s), z) in rp_in
-            .iter_mut()
-            .zip(&self.ax[me..])
-            .zip(&self.b[me..])
-            .zip(&self.s[me..])
+        let (pres, axn) = (norm_inf(&self.rp), norm_inf(&self.ax));
+        let sn = norm_inf(&self.s[me..]);
+        // (The gap summed in row order, as before the lanes: a four-lane
+        // sum rounds differently, and the recorded QP
+        // `t30_warm_raised_regularization` then stopped its warm path on
+        // the tolerance at iteration 4 with the raised regularization,
+        // 1.4e-6 from the cold solution, instead of restarting cold.)
+        let gap: f64 = self.s[me..]
+            .iter()
             .zip(&self.z[me..])
-        {
-            let v = ax + s - b;
-            *rp = v;
-            pres = fmax(pres, v.abs());
-            axn = fmax(axn, ax.abs());
-            sn = fmax(sn, *s);
-            gap += s * z;
-        }
+            .map(|(a, b)| a * b)
+            .sum();
         Residuals {
             pres,
             dres,
@@ -2083,7 +2110,7 @@ impl QpSolver for StageIpm {
                 iterations: 0,
             });
         }
-        self.rows.load(&p.a.nzval);
+        self.rows.load_with_norms(&p.a.nzval, &mut self.row_norm2);
         for (bi, &r) in self.b.iter_mut().zip(&self.perm) {
             *bi = p.b[r as usize];
         }
@@ -2100,7 +2127,6 @@ impl QpSolver for StageIpm {
         // Equality weights relative to each row's norm, so that badly scaled
         // rows are enforced as strongly as the others.
         // (`row_norm2` also weights the active-set step's rows.)
-        self.rows.row_norms2(&mut self.row_norm2);
         let w_eq = 1.0 / (1e-10 * (1.0 + pnorm));
         for r in 0..me {
             let norm2 = self.row_norm2[r];

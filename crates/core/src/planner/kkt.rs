@@ -9,7 +9,7 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
         // stationarity: ∇J + ρe_σ + Aᵀz (grad already holds ρ).
         self.x.copy_from_slice(&self.grad);
         self.qp.a.mul_transpose_add(&self.z, &mut self.x);
-        let stationarity = self.x.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
+        let stationarity = crate::qp::max_of(&self.x, f64::abs);
         let (mut feasibility, mut complementarity) = (0.0_f64, 0.0_f64);
         let mut row = 0;
         for cone in &self.qp.cones {
@@ -20,8 +20,18 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
             match cone {
                 // The duality gap Σ|sᵢzᵢ| (per cone): what an inexact
                 // active set can cost in the objective.
+                // (Four lanes: one running sum is latency-bound.)
                 Cone::Nonnegative(_) | Cone::Zero(_) => {
-                    for (a, b) in s.iter().zip(z) {
+                    let mut acc = [0.0; 4];
+                    let (sc, zc) = (s.chunks_exact(4), z.chunks_exact(4));
+                    let (sr, zr) = (sc.remainder(), zc.remainder());
+                    for (a, b) in sc.zip(zc) {
+                        for k in 0..4 {
+                            acc[k] += (a[k] * b[k]).abs();
+                        }
+                    }
+                    complementarity += (acc[0] + acc[1]) + (acc[2] + acc[3]);
+                    for (a, b) in sr.iter().zip(zr) {
                         complementarity += (a * b).abs();
                     }
                 }
