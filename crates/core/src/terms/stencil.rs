@@ -33,11 +33,20 @@ impl Stencil {
         }
     }
 
-    /// Residual scale and weight of coordinate c: J = Σ weight·(scale·Σ coef q)².
-    fn scale_weight<M: ?Sized>(&self, e: &Eval<M>, c: usize) -> (f64, f64) {
+    /// Residual scale: J = Σ weight·(scale·Σ coef q)².
+    fn scale<M: ?Sized>(&self, e: &Eval<M>) -> f64 {
         match self {
-            Stencil::Smooth { accel } => (1.0 / (e.window.dt * e.window.dt), accel[c]),
-            Stencil::Continuity { lambda_vel, vel } => (1.0, lambda_vel * vel[c]),
+            Stencil::Smooth { .. } => 1.0 / (e.window.dt * e.window.dt),
+            Stencil::Continuity { .. } => 1.0,
+        }
+    }
+
+    /// Weight of coordinate `c` (see [`scale`](Self::scale)).
+    #[inline]
+    fn weight(&self, c: usize) -> f64 {
+        match self {
+            Stencil::Smooth { accel } => accel[c],
+            Stencil::Continuity { lambda_vel, vel } => lambda_vel * vel[c],
         }
     }
 }
@@ -70,17 +79,20 @@ impl<M: KinematicModel + ?Sized> CostTerm<M> for Stencil {
 
     fn value(&mut self, e: &Eval<M>) -> f64 {
         let (first, coefs) = self.coefs();
+        let (n, traj) = (e.layout.n, e.traj);
+        let scale = self.scale(e);
         let mut sum = 0.0;
         for i in 0..e.layout.horizon as isize {
-            for c in 0..e.layout.n {
-                let (scale, w) = self.scale_weight(e, c);
+            let s0 = e.layout.store(i + first);
+            let nodes = &traj[s0..s0 + coefs.len() * n];
+            for c in 0..n {
                 let r: f64 = coefs
                     .iter()
                     .enumerate()
-                    .map(|(k, a)| a * e.node(i + first + k as isize)[c])
+                    .map(|(k, a)| a * nodes[k * n + c])
                     .sum::<f64>()
                     * scale;
-                sum += w * r * r;
+                sum += self.weight(c) * r * r;
             }
         }
         sum
@@ -91,6 +103,17 @@ impl<M: KinematicModel + ?Sized> CostTerm<M> for Stencil {
         let l = e.layout;
         let (n, len) = (l.n, coefs.len());
         let traj = e.traj;
+        let scale = self.scale(e);
+        // Products of the coefficients over the pattern's pairs (a, b ≥ a),
+        // for a residual whose nodes are all free.
+        let mut pair = [0.0; 6];
+        let mut np = 0;
+        for a in 0..len {
+            for b in a..len {
+                pair[np] = coefs[a] * coefs[b];
+                np += 1;
+            }
+        }
         let mut k = 0;
         for i in 0..l.horizon as isize {
             // The residual's nodes: their offsets in `traj` and, if free,
@@ -102,8 +125,9 @@ impl<M: KinematicModel + ?Sized> CostTerm<M> for Stencil {
                 at[a] = l.store(node);
                 var[a] = l.var(node, 0);
             }
+            let all_free = var[..len].iter().all(Option::is_some);
             for c in 0..n {
-                let (scale, w) = self.scale_weight(e, c);
+                let w = self.weight(c);
                 let mut r = 0.0;
                 for a in 0..len {
                     r += coefs[a] * traj[at[a] + c];
@@ -111,6 +135,16 @@ impl<M: KinematicModel + ?Sized> CostTerm<M> for Stencil {
                 r *= scale;
                 let g = 2.0 * w * r * scale;
                 let h = 2.0 * w * scale * scale;
+                if all_free {
+                    for a in 0..len {
+                        grad[var[a].unwrap_or(0) + c] += g * coefs[a];
+                    }
+                    for (dst, p) in hess[k..k + np].iter_mut().zip(&pair[..np]) {
+                        *dst = h * p;
+                    }
+                    k += np;
+                    continue;
+                }
                 for a in 0..len {
                     if let Some(va) = var[a] {
                         grad[va + c] += g * coefs[a];
