@@ -176,9 +176,13 @@ const ACTIVE_ROUNDS: usize = 16;
 /// instead of all of them (see `active_set_rounds`). (T_w = 40 bench loop,
 /// 300 RTI steps: 588.7M instructions with 1, 600.2M with 2, 603.2M with 3.)
 const ACTIVE_PATIENCE: u32 = 1;
-/// Method-of-multipliers sweeps of [`StageIpm::active_set_step`] (each one
-/// back-solve with the same factor; the error falls by about
-/// `δ_eq‖P‖` per sweep, so two or three reach rounding level).
+/// Most method-of-multipliers sweeps of [`StageIpm::active_set_step`] per
+/// round (each one back-solve with the same factor; the error falls by
+/// about `δ_eq‖P‖` per sweep). A round stops sweeping once its active rows
+/// are met to 1e-3 of the tolerance (their test is at the tolerance; the
+/// dual residual after any sweep is `−δx`, see `active_set_rounds`): 801
+/// sweeps in 447 rounds on the T_w = 20 RTI bench loop, 942 when they
+/// went on to 1e-15.
 const ACTIVE_SWEEPS: usize = 3;
 /// Proximal sweeps of the active-set step (see `active_set_rounds`) when
 /// its point misses the termination test.
