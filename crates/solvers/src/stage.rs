@@ -176,6 +176,24 @@ const ACTIVE_ROUNDS: usize = 16;
 /// instead of all of them (see `active_set_rounds`). (T_w = 40 bench loop,
 /// 300 RTI steps: 588.7M instructions with 1, 600.2M with 2, 603.2M with 3.)
 const ACTIVE_PATIENCE: u32 = 1;
+/// The active-set step gives up after its second round when more than this
+/// fraction of the inequality rows (and more than [`ACTIVE_GIVE_UP_MIN`])
+/// still has the wrong sign: block pivoting from so poor a guess (the first
+/// QPs of a cold start, a jump of the targets) does not settle within
+/// [`ACTIVE_ROUNDS`] on the planner's QPs, and the interior point then
+/// started after up to 16 wasted factorizations. Measured in `step_timing`
+/// (stage; wrong rows after the first and second round): the attempts that
+/// settled had at most 21 → 5 of 628 (T_w = 20) and 57 → 26 of 1256
+/// (T_w = 40, cold); every one with more than 62 / 125 wrong rows after
+/// its first round failed, with 98–226 / 171–387 still wrong after its
+/// second. (A separable QP's many wrong rows all flip right in one round:
+/// the second round's count, not the first's, is the test.) Cold loop at
+/// T_w = 20: 439.6M → 383.5M instructions per 40 steps, the plans
+/// bit-identical.
+const ACTIVE_GIVE_UP: f64 = 0.1;
+/// ... and more than this many rows (a small QP's few wrong rows are a
+/// large fraction, and settle in a round or two).
+const ACTIVE_GIVE_UP_MIN: usize = 32;
 /// Most method-of-multipliers sweeps of [`StageIpm::active_set_step`] per
 /// round (each one back-solve with the same factor; the error falls by
 /// about `δ_eq‖P‖` per sweep). A round stops sweeping once its active rows
@@ -1408,6 +1426,14 @@ impl StageIpm {
                 }
             }
             if nan {
+                return None;
+            }
+            // A guess this far off is left to the interior point (see
+            // `ACTIVE_GIVE_UP`).
+            if round == 2
+                && wrong > ACTIVE_GIVE_UP_MIN
+                && wrong as f64 > ACTIVE_GIVE_UP * (m - me) as f64
+            {
                 return None;
             }
             if wrong == 0 {

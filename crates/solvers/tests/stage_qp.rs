@@ -313,6 +313,46 @@ fn a_run_of_active_rows_settles_in_the_active_set_step() {
     assert_eq!(s.last_active_set_rounds(), None);
 }
 
+/// A guess with many wrong rows that all flip right in one round (a
+/// separable QP: min ½‖x‖² − 2·Σx with x ≤ 1 on 40 coordinates, warm with
+/// one row active): 39 of 40 rows are wrong after the first round, none
+/// after the second, and the active-set step keeps it (`ACTIVE_GIVE_UP`
+/// judges the second round's count). Solved in two factorizations, at the
+/// optimum x = 1, z = 1.
+#[test]
+fn many_wrong_rows_that_flip_right_at_once_stay_with_the_active_set_step() {
+    let n = 40;
+    let diag: Vec<_> = (0..n).map(|i| (i, i, 1.0)).collect();
+    let p = QpProblem {
+        p: csc_from_dense(n, n, &diag),
+        q: vec![-2.0; n],
+        a: csc_from_dense(n, n, &diag),
+        b: vec![1.0; n],
+        cones: vec![Cone::Nonnegative(n)],
+        stages: Some(StageStructure {
+            stages: 20,
+            nx: 2,
+            globals: 0,
+            reach: 1,
+        }),
+    };
+    // (At tolerance 1e-6: with ‖P‖ = 1 the active-set step's penalty
+    // weights are ~5e9, and its multipliers are accurate to ~ε·5e9 ≈ 5e-7;
+    // at 1e-9 the interior point takes over, with or without the give-up.)
+    let mut s = set_up(StageIpm::new(), &p, Some(1e-6));
+    let (mut x, mut z) = (vec![0.0; n], vec![0.0; n]);
+    let mut wz = vec![0.0; n];
+    wz[0] = 1.0;
+    let info = s
+        .solve(&p, Some((&vec![0.0; n], &wz)), &mut x, &mut z)
+        .unwrap();
+    assert_eq!(info.status, QpStatus::Solved, "{info:?}");
+    assert_eq!(s.last_active_set_rounds(), Some(2), "{info:?}");
+    assert!(x.iter().all(|v| (v - 1.0).abs() <= 1e-9), "{x:?}");
+    assert!(z.iter().all(|v| (v - 1.0).abs() <= 1e-5), "{z:?}");
+    check_kkt(&p, &x, &z, 1e-6, "separable");
+}
+
 // ---- Small hand-made problems.
 
 fn csc_from_dense(rows: usize, cols: usize, entries: &[(usize, usize, f64)]) -> CscMatrix {
