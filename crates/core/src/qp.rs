@@ -168,14 +168,17 @@ pub fn max_of(v: &[f64], f: impl Fn(f64) -> f64) -> f64 {
     let mut acc = [0.0_f64; 4];
     let chunks = v.chunks_exact(4);
     let rest = chunks.remainder();
+    // (`if b > a`: one instruction per entry; the same as `f64::max` here,
+    // where the running maximum is never NaN.)
+    let max = |a: f64, b: f64| if b > a { b } else { a };
     for c in chunks {
         for k in 0..4 {
-            acc[k] = acc[k].max(f(c[k]));
+            acc[k] = max(acc[k], f(c[k]));
         }
     }
     rest.iter()
-        .fold(acc[0].max(acc[1]).max(acc[2].max(acc[3])), |m, &x| {
-            m.max(f(x))
+        .fold(max(max(acc[0], acc[1]), max(acc[2], acc[3])), |m, &x| {
+            max(m, f(x))
         })
 }
 

@@ -120,7 +120,7 @@
 #![allow(clippy::needless_range_loop)]
 
 use sinew_core::qp::{
-    Cone, QpCapabilities, QpError, QpInfo, QpProblem, QpSettings, QpSolver, QpStatus,
+    max_of, Cone, QpCapabilities, QpError, QpInfo, QpProblem, QpSettings, QpSolver, QpStatus,
 };
 use std::time::{Duration, Instant};
 
@@ -636,23 +636,10 @@ fn fmax(a: f64, b: f64) -> f64 {
 }
 
 /// `‖v‖∞` (NaN entries dropped: callers test finiteness separately), in
-/// four independent lanes (a single running maximum is a chain of
-/// dependent instructions, latency-bound).
+/// four independent lanes (see [`max_of`]).
 #[inline]
 fn norm_inf(v: &[f64]) -> f64 {
-    let mut acc = [0.0_f64; 4];
-    let chunks = v.chunks_exact(4);
-    let rest = chunks.remainder();
-    for c in chunks {
-        for k in 0..4 {
-            acc[k] = fmax(acc[k], c[k].abs());
-        }
-    }
-    let mut m = fmax(fmax(acc[0], acc[1]), fmax(acc[2], acc[3]));
-    for x in rest {
-        m = fmax(m, x.abs());
-    }
-    m
+    max_of(v, f64::abs)
 }
 
 /// Whether every entry is finite, without a branch per entry (`0·x` is ±0

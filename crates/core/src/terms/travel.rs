@@ -19,10 +19,10 @@ pub struct TravelLimit {
     /// The model's map is linear: `jac` (taken once in `new`) is exact at
     /// every node and is not re-evaluated, and the displacements the term
     /// needs are `d0 + jac·q`, row by row (a node's QP rows need 2 of the
-    /// paper robot's 12 actuators).
+    /// paper robot's 12 actuators; see [`linear_displacements`]).
+    ///
+    /// [`linear_displacements`]: Self::linear_displacements
     linear: bool,
-    /// Displacements at `q = 0` (the linear map's offset).
-    d0: Vec<f64>,
     /// The violation's rows: the QP rows first, then every other actuator
     /// with a finite limit, including the rows dropped from the QP as
     /// duplicates or as implied by the curvature limits (the violation of a
@@ -106,7 +106,6 @@ impl TravelLimit {
             .collect();
         let checked_d0 = checked.iter().map(|&(i, _, _)| d0[i]).collect();
         TravelLimit {
-            d0,
             rows,
             cols,
             disp: vec![0.0; m],
@@ -125,12 +124,23 @@ impl TravelLimit {
         if !self.linear {
             return model.actuator_displacements(q, &mut self.disp).is_ok();
         }
-        let n = q.len();
-        for &(i, _, _) in &self.rows {
-            let row = &self.jac[i * n..(i + 1) * n];
-            self.disp[i] = self.d0[i] + row.iter().zip(q).map(|(a, b)| a * b).sum::<f64>();
+        let ds = Self::linear_displacements(&self.checked_jac, &self.checked_d0, q);
+        for (d, &(i, _, _)) in ds.zip(&self.rows) {
+            self.disp[i] = d;
         }
         true
+    }
+
+    /// With a linear map: the displacements `d0 + G q` of the rows of
+    /// `checked`, in order, at the node `q`.
+    fn linear_displacements<'a>(
+        jac: &'a [f64],
+        d0: &'a [f64],
+        q: &'a [f64],
+    ) -> impl Iterator<Item = f64> + 'a {
+        jac.chunks_exact(q.len())
+            .zip(d0)
+            .map(move |(row, d0)| d0 + row.iter().zip(q).map(|(a, b)| a * b).sum::<f64>())
     }
 
     /// Add every node's violations of the QP rows' limits (`all`: of every
@@ -146,16 +156,11 @@ impl TravelLimit {
         } else {
             self.rows.len()
         };
-        let n = e.layout.n;
         for j in 1..=e.layout.horizon as isize {
             let q = e.node(j);
             if self.linear {
-                // d = d0 + G q, row by row over the contiguous rows.
-                let rows = self.checked_jac.chunks_exact(n);
-                for ((row, d0), &(_, lo, hi)) in
-                    rows.zip(&self.checked_d0).zip(&self.checked[..count])
-                {
-                    let d = d0 + row.iter().zip(q).map(|(a, b)| a * b).sum::<f64>();
+                let ds = Self::linear_displacements(&self.checked_jac, &self.checked_d0, q);
+                for (d, &(_, lo, hi)) in ds.zip(&self.checked[..count]) {
                     v.add(d - hi);
                     v.add(lo - d);
                 }
