@@ -122,6 +122,10 @@ fn main() {
         .min(steps.saturating_sub(1));
     let mut times = Vec::with_capacity(steps);
     let mut sqp = 0;
+    // `HASH=1`: print a hash of every plan and report (bit-identity checks
+    // of changes that must not change the plans).
+    let hash_plans = std::env::var_os("HASH").is_some();
+    let mut hash: u64 = 0xcbf2_9ce4_8422_2325;
     let weights = Weights::uniform(6, 1e-3, 1.0, 1.0, 1e3, 1e-1);
     let mut planner = Planner::paper(robot, &mut timed, horizon, settings, &weights).unwrap();
     for k in 0..steps {
@@ -165,9 +169,35 @@ fn main() {
                     .collect::<Vec<_>>()
             );
         }
+        if hash_plans {
+            // FNV-1a over the bits of every plan and its reported figures.
+            let mv = rep.max_violation;
+            let figures = [
+                rep.objective,
+                rep.terminal_error,
+                rep.terminal_slack,
+                mv.curvature,
+                mv.travel,
+                mv.rate,
+                mv.terminal,
+            ];
+            let status = rep.status.as_str().len() as u64 + 31 * rep.iterations as u64;
+            for v in planner
+                .trajectory()
+                .iter()
+                .chain(&figures)
+                .map(|v| v.to_bits())
+                .chain([status])
+            {
+                hash = (hash ^ v).wrapping_mul(0x100_0000_01b3);
+            }
+        }
         let next = planner.trajectory()[6..12].to_vec();
         w.q_prev.copy_from_slice(&w.q_current);
         w.q_current.copy_from_slice(&next);
+    }
+    if hash_plans {
+        eprintln!("plan hash {hash:016x}");
     }
     if std::env::var_os("DIMS").is_some() {
         let qp = planner.qp();

@@ -64,6 +64,24 @@ use crate::Jacobian6;
 use nalgebra::Vector3;
 use std::time::Duration;
 
+/// One of the planner's two trajectory buffers (`traj`: the iterate,
+/// `trial`: the line search's trial point).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Buffer {
+    Traj,
+    Trial,
+}
+
+impl Buffer {
+    /// The same point after `traj` and `trial` are swapped.
+    fn swapped(self) -> Self {
+        match self {
+            Buffer::Traj => Buffer::Trial,
+            Buffer::Trial => Buffer::Traj,
+        }
+    }
+}
+
 /// The sliding-window SQP planner, generic over the robot model and the QP
 /// backend. Cost and constraint terms are trait objects, so users can add
 /// their own ([`Planner::with_terms`]).
@@ -98,6 +116,15 @@ pub struct Planner<M: KinematicModel, S: QpSolver> {
     /// unweighted: the merit is repriced when ν changes without evaluating
     /// the terms again.
     viol_sum: Vec<f64>,
+    /// Each cost term's value and each constraint term's largest violation
+    /// at that same point, and which buffer the point is in (`traj` or
+    /// `trial`, swapped with them; `None` once it is overwritten) and its
+    /// slack: the report of a plan the line search evaluated last reuses
+    /// them (see `finish`).
+    cost_val: Vec<f64>,
+    viol_max: Vec<f64>,
+    evaluated: Option<Buffer>,
+    evaluated_slack: f64,
     /// Present Levenberg damping μ.
     mu: f64,
     /// Mean Gauss-Newton Hessian diagonal (scale for μ).
@@ -416,6 +443,10 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
             node_rows,
             nu: vec![0.0; kinds.len()],
             viol_sum: vec![0.0; kinds.len()],
+            cost_val: vec![0.0; ncost],
+            viol_max: vec![0.0; kinds.len()],
+            evaluated: None,
+            evaluated_slack: 0.0,
             mu: 0.0,
             hscale: 1.0,
             hd: vec![0.0; nvar],
@@ -635,13 +666,33 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
     fn objective_and_violation(&mut self, use_trial: bool, slack: f64) -> (f64, f64) {
         let traj = if use_trial { &self.trial } else { &self.traj };
         let e = eval!(self, traj, slack);
-        let j: f64 = self.costs.iter_mut().map(|c| c.value(&e)).sum();
+        let j: f64 = self
+            .costs
+            .iter_mut()
+            .zip(self.cost_val.iter_mut())
+            .map(|(c, val)| {
+                *val = c.value(&e);
+                *val
+            })
+            .sum();
         let tol = self.settings.tol_feasibility;
-        for (c, sum) in self.constraints.iter_mut().zip(self.viol_sum.iter_mut()) {
+        for ((c, sum), max) in self
+            .constraints
+            .iter_mut()
+            .zip(self.viol_sum.iter_mut())
+            .zip(self.viol_max.iter_mut())
+        {
             let mut v = Violation::with_dead_zone(tol);
             c.violation(&e, &mut v);
             *sum = v.sum;
+            *max = v.max;
         }
+        self.evaluated = Some(if use_trial {
+            Buffer::Trial
+        } else {
+            Buffer::Traj
+        });
+        self.evaluated_slack = slack;
         (j, self.priced_violation())
     }
 

@@ -25,6 +25,7 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
     pub fn plan(&mut self, window: &Window) -> Result<&PlanReport, WindowError> {
         let start = Instant::now();
         self.report.stationarity_history.clear();
+        self.evaluated = None;
         self.load_window(window)?;
         let l = self.layout;
         let n = l.n;
@@ -368,6 +369,9 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
                     }
                 }
                 self.trial[..2 * n].copy_from_slice(&self.traj[..2 * n]);
+                if self.evaluated == Some(Buffer::Trial) {
+                    self.evaluated = None;
+                }
                 // A second-order correction for the curvature limits: the
                 // trial point moves (by a second-order amount) back onto
                 // the model's curvature limits, so the linearized norms'
@@ -431,6 +435,7 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
             match accepted {
                 Some(slack) => {
                     std::mem::swap(&mut self.traj, &mut self.trial);
+                    self.evaluated = self.evaluated.map(Buffer::swapped);
                     self.slack = slack;
                     tips_current = trial_ok;
                     jacs_current = trial_ok && last_rti;
@@ -452,6 +457,7 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
             && best_feasible
         {
             self.traj.copy_from_slice(&self.best);
+            self.evaluated = None;
             self.slack = best_slack;
             kept_previous = true;
             kkt = None;
@@ -641,17 +647,31 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
         let l = self.layout;
         let e = eval!(self, &self.traj, self.slack);
         let r = &mut self.report;
+        // The values of the last objective evaluation where it was of this
+        // plan (the line search's accepted trial, or the iterate the KKT
+        // test took): the same numbers, not evaluated twice.
+        let reuse = self.evaluated == Some(Buffer::Traj) && self.evaluated_slack == self.slack;
         r.objective_terms.clear();
         r.objective = 0.0;
-        for c in self.costs.iter_mut() {
-            let v = c.value(&e);
+        for (c, &cached) in self.costs.iter_mut().zip(&self.cost_val) {
+            let v = if reuse { cached } else { c.value(&e) };
             r.objective += v;
             r.objective_terms.push((c.name(), v));
         }
         let mut mv = MaxViolation::default();
-        for (c, tv) in self.constraints.iter_mut().zip(r.violations.iter_mut()) {
+        for ((c, tv), &cached) in self
+            .constraints
+            .iter_mut()
+            .zip(r.violations.iter_mut())
+            .zip(&self.viol_max)
+        {
             let mut v = Violation::default();
-            c.reported_violation(&e, &mut v);
+            if reuse {
+                v.max = cached;
+            } else {
+                c.violation(&e, &mut v);
+            }
+            c.redundant_violation(&e, &mut v);
             let v = v.max;
             tv.max = v;
             match c.kind() {

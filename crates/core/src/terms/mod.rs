@@ -210,12 +210,11 @@ pub trait ConstraintTerm<M: KinematicModel + ?Sized> {
     /// Record the violation of the exact constraint at `e` in `out` (the
     /// rows the QP sees; used in the merit function).
     fn violation(&mut self, e: &Eval<M>, out: &mut Violation);
-    /// Record the violation of every limit this term stands for at `e`,
-    /// including rows left out of the QP as redundant (what a plan's report
-    /// states). Default: [`violation`](Self::violation).
-    fn reported_violation(&mut self, e: &Eval<M>, out: &mut Violation) {
-        self.violation(e, out);
-    }
+    /// Record the violation at `e` of the limits this term stands for that
+    /// its QP rows leave out as redundant (a plan's report states the
+    /// violation of every limit: these together with
+    /// [`violation`](Self::violation)'s rows). Default: none.
+    fn redundant_violation(&mut self, _e: &Eval<M>, _out: &mut Violation) {}
     /// If this term's rows are node-major over the free nodes `1 … T` with
     /// the same number of rows at every node, that number (the planner then
     /// shifts the rows' multipliers by one node with the trajectory when it

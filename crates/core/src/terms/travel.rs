@@ -34,6 +34,16 @@ pub struct TravelLimit {
     checked: Vec<(usize, f64, f64)>,
     checked_jac: Vec<f64>,
     checked_d0: Vec<f64>,
+    /// The model's norm-structured curvature blocks (offset, length) and
+    /// the square of `(1 − 1e-9)·κmax/scale`, the largest `‖q_b‖` its
+    /// curvature limit allows, less a margin: at a node within all of them,
+    /// the rows of `checked` left out of the QP as implied by the curvature
+    /// limits (flagged in `implied`) hold, with the margin far above the
+    /// rounding of their evaluation, and are not evaluated (see
+    /// `add_violations`).
+    blocks: Vec<(usize, usize)>,
+    cap2: Vec<f64>,
+    implied: Vec<bool>,
 }
 
 impl TravelLimit {
@@ -105,6 +115,43 @@ impl TravelLimit {
             .flat_map(|&(i, _, _)| jac[i * n..(i + 1) * n].iter().copied())
             .collect();
         let checked_d0 = checked.iter().map(|&(i, _, _)| d0[i]).collect();
+        let (mut blocks, mut caps) = (Vec::new(), Vec::new());
+        for s in 0..model.segment_count() {
+            if let CurvatureStructure::ScaledNorm { offset, len, scale } =
+                model.curvature_structure(s)
+            {
+                blocks.push((offset, len));
+                caps.push(model.curvature_limit(s) / scale);
+            }
+        }
+        let blocks_ok = blocks.iter().all(|&(o, l)| o + l <= n)
+            && caps.iter().all(|c: &f64| c.is_finite() && *c >= 0.0);
+        // Implied at a node within the caps: `|g·q| ≤ Σ_b ‖g_b‖·cap_b = S`
+        // there, so `S ≤ min(hi − d0, d0 − lo)` (and `|d0|` not so large
+        // that its rounding matters against the 1e-9 margin) proves the row.
+        let implied = checked[rows.len()..]
+            .iter()
+            .map(|&(i, lo, hi)| {
+                let g = &jac[i * n..(i + 1) * n];
+                let covered = (0..n)
+                    .all(|c| g[c] == 0.0 || blocks.iter().any(|&(o, l)| (o..o + l).contains(&c)));
+                let bound: f64 = blocks
+                    .iter()
+                    .zip(&caps)
+                    .map(|(&(o, l), cap)| {
+                        g[o..o + l].iter().map(|v| v * v).sum::<f64>().sqrt() * cap
+                    })
+                    .sum();
+                let room = (hi - d0[i]).min(d0[i] - lo);
+                linear
+                    && blocks_ok
+                    && covered
+                    && bound > 0.0
+                    && bound * (1.0 + 1e-12) <= room
+                    && d0[i].abs() <= 1e4 * bound
+            })
+            .collect();
+        let cap2 = caps.iter().map(|c| (c * (1.0 - 1e-9)).powi(2)).collect();
         TravelLimit {
             rows,
             cols,
@@ -114,6 +161,9 @@ impl TravelLimit {
             checked,
             checked_jac,
             checked_d0,
+            blocks,
+            cap2,
+            implied,
         }
     }
 
@@ -143,24 +193,49 @@ impl TravelLimit {
             .map(move |(row, d0)| d0 + row.iter().zip(q).map(|(a, b)| a * b).sum::<f64>())
     }
 
-    /// Add every node's violations of the QP rows' limits (`all`: of every
-    /// limited actuator's) to `v`.
+    /// Add every node's violations of the limits of `set`'s rows to `v`.
     fn add_violations<M: KinematicModel + ?Sized>(
         &mut self,
         e: &Eval<M>,
-        all: bool,
+        set: RowSet,
         v: &mut Violation,
     ) {
-        let count = if all {
-            self.checked.len()
-        } else {
-            self.rows.len()
+        let (from, to) = match set {
+            RowSet::Qp => (0, self.rows.len()),
+            RowSet::Redundant => (self.rows.len(), self.checked.len()),
         };
+        if from == to {
+            return;
+        }
+        let checked = &self.checked[from..to];
+        let n = e.layout.n;
         for j in 1..=e.layout.horizon as isize {
             let q = e.node(j);
             if self.linear {
-                let ds = Self::linear_displacements(&self.checked_jac, &self.checked_d0, q);
-                for (d, &(_, lo, hi)) in ds.zip(&self.checked[..count]) {
+                let (jac, d0) = (
+                    &self.checked_jac[from * n..to * n],
+                    &self.checked_d0[from..to],
+                );
+                // At a node within every curvature cap, the implied rows
+                // hold (see `implied`) and add nothing to `v`.
+                let within = matches!(set, RowSet::Redundant)
+                    && self.blocks.iter().zip(&self.cap2).all(|(&(o, l), &cap2)| {
+                        q[o..o + l].iter().map(|x| x * x).sum::<f64>() <= cap2
+                    });
+                if within {
+                    for (r, &(_, lo, hi)) in checked.iter().enumerate() {
+                        if self.implied[r] {
+                            continue;
+                        }
+                        let row = &jac[r * n..(r + 1) * n];
+                        let d = d0[r] + row.iter().zip(q).map(|(a, b)| a * b).sum::<f64>();
+                        v.add(d - hi);
+                        v.add(lo - d);
+                    }
+                    continue;
+                }
+                let ds = Self::linear_displacements(jac, d0, q);
+                for (d, &(_, lo, hi)) in ds.zip(checked) {
                     v.add(d - hi);
                     v.add(lo - d);
                 }
@@ -170,12 +245,21 @@ impl TravelLimit {
                 v.add(f64::INFINITY);
                 continue;
             }
-            for &(i, lo, hi) in &self.checked[..count] {
+            for &(i, lo, hi) in checked {
                 v.add(self.disp[i] - hi);
                 v.add(lo - self.disp[i]);
             }
         }
     }
+}
+
+/// Which of a [`TravelLimit`]'s rows a violation is measured on.
+#[derive(Debug, Clone, Copy)]
+enum RowSet {
+    /// The QP rows.
+    Qp,
+    /// The limited actuators left out of the QP.
+    Redundant,
 }
 
 /// Largest `|g·q|` over the curvature-feasible set, when `g` only touches
@@ -257,9 +341,9 @@ impl<M: KinematicModel + ?Sized> ConstraintTerm<M> for TravelLimit {
         }
     }
     fn violation(&mut self, e: &Eval<M>, v: &mut Violation) {
-        self.add_violations(e, false, v);
+        self.add_violations(e, RowSet::Qp, v);
     }
-    fn reported_violation(&mut self, e: &Eval<M>, v: &mut Violation) {
-        self.add_violations(e, true, v);
+    fn redundant_violation(&mut self, e: &Eval<M>, v: &mut Violation) {
+        self.add_violations(e, RowSet::Redundant, v);
     }
 }
