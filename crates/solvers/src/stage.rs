@@ -385,6 +385,41 @@ impl Rows {
         }
     }
 
+    /// `out = Aᵀ y` where `y` is zero off a few rows (the active set's
+    /// multipliers): the same sums, in the same order, as
+    /// [`mul_t`](Self::mul_t), the zero rows skipped (up to the sign of a
+    /// zero entry of `out`).
+    fn mul_t_sparse(&self, y: &[f64], out: &mut [f64]) {
+        assert!(y.len() >= self.nrows && out.len() >= self.ncols);
+        out.fill(0.0);
+        // SAFETY: see `mul`.
+        unsafe {
+            for ((&r, &c), &v) in self.one_row.iter().zip(&self.one_col).zip(&self.one_val) {
+                let yr = *y.get_unchecked(r as usize);
+                if yr != 0.0 {
+                    *out.get_unchecked_mut(c as usize) += v * yr;
+                }
+            }
+            for ((&r, c), v) in self.two_row.iter().zip(&self.two_col).zip(&self.two_val) {
+                let yr = *y.get_unchecked(r as usize);
+                if yr != 0.0 {
+                    *out.get_unchecked_mut(c[0] as usize) += v[0] * yr;
+                    *out.get_unchecked_mut(c[1] as usize) += v[1] * yr;
+                }
+            }
+            for (g, &r) in self.gen_row.iter().enumerate() {
+                let yr = *y.get_unchecked(r as usize);
+                if yr == 0.0 {
+                    continue;
+                }
+                let (a, b) = (self.gen_ptr[g] as usize, self.gen_ptr[g + 1] as usize);
+                for (&c, &v) in self.gen_col[a..b].iter().zip(&self.gen_val[a..b]) {
+                    *out.get_unchecked_mut(c as usize) += v * yr;
+                }
+            }
+        }
+    }
+
     /// `out = Aᵀ y`.
     fn mul_t(&self, y: &[f64], out: &mut [f64]) {
         assert!(y.len() >= self.nrows && out.len() >= self.ncols);
@@ -1320,23 +1355,29 @@ impl StageIpm {
             self.act.extend(0..me as u32);
             self.w[..me].copy_from_slice(&self.w_eq);
             self.act.resize(m, 0);
-            let mut k = me;
-            for (r, (((w, e), z), &n2)) in self.w[me..]
+            for (((w, e), z), &n2) in self.w[me..]
                 .iter_mut()
                 .zip(&mut self.e[me..])
                 .zip(&mut self.z[me..])
                 .zip(&self.row_norm2[me..])
-                .enumerate()
             {
                 // An empty row constrains nothing: inactive.
                 let active = *e > 0.0 && n2 != 0.0;
                 *e = if active { 1.0 } else { 0.0 };
                 *z = if active { *z } else { 0.0 };
-                *w = if active { w_act / n2 } else { 0.0 };
+                *w = 0.0;
+            }
+            let mut k = me;
+            for (r, &e) in self.e[me..].iter().enumerate() {
                 self.act[k] = (me + r) as u32;
-                k += usize::from(active);
+                k += usize::from(e > 0.0);
             }
             self.act.truncate(k);
+            // (The weights of the active rows alone: a division per row.)
+            for &r in &self.act[me..] {
+                let r = r as usize;
+                self.w[r] = w_act / self.row_norm2[r];
+            }
             // (Only the active rows have a weight: the normal matrix, the
             // sweeps' products are over them alone.)
             if !self.assemble_and_factor(true) {
@@ -1359,39 +1400,41 @@ impl StageIpm {
             // 300 QPs left to the interior point after 8 rounds).
             let single = patience == 0;
             let tol = self.tol;
-            let mut wrong = 0;
-            let mut nan = false;
-            let mut worst: Option<(usize, f64)> = None;
-            for (r, (((e, z), &ax), &b)) in self.e[me..]
-                .iter_mut()
-                .zip(&mut self.z[me..])
-                .zip(&self.ax[me..])
-                .zip(&self.b[me..])
-                .enumerate()
-            {
-                let active = *e > 0.0;
-                // An active row is wrong with a multiplier below −tol
-                // (absolute: with `ztol`, relative to the largest
-                // multiplier — the terminal row's, ~1e4 with ρ — a row at
-                // −5e-3 stayed active and was clamped at 0 by
-                // `active_point_holds`, leaving a dual residual no
-                // refinement removes: 14 of 2000 RTI QPs of the bench loop
-                // then fell back to the interior point, 4 now). An inactive
-                // row is wrong when infeasible beyond the tolerance in its
-                // own scale (a large `b` of an infinite bound would
-                // otherwise make any violation of the other rows look
-                // small): `(A x − b)/scale > tol`, tested without the
-                // division.
+            // An active row is wrong with a multiplier below −tol
+            // (absolute: with `ztol`, relative to the largest multiplier —
+            // the terminal row's, ~1e4 with ρ — a row at −5e-3 stayed
+            // active and was clamped at 0 by `active_point_holds`, leaving
+            // a dual residual no refinement removes: 14 of 2000 RTI QPs of
+            // the bench loop then fell back to the interior point, 4 now).
+            // An inactive row is wrong when infeasible beyond the tolerance
+            // in its own scale (a large `b` of an infinite bound would
+            // otherwise make any violation of the other rows look small):
+            // `(A x − b)/scale > tol`, tested without the division.
+            let offends = |active: bool, z: f64, ax: f64, b: f64| {
                 let scale = 1.0 + fmax(b.abs(), ax.abs());
                 let v = ax - b;
-                nan |= if active { z.is_nan() } else { v.is_nan() };
+                let nan = if active { z.is_nan() } else { v.is_nan() };
                 let off = if active {
-                    -*z - tol > 0.0
+                    -z - tol > 0.0
                 } else {
                     v - tol * scale > 0.0
                 };
-                wrong += usize::from(off);
-                if single {
+                (off, nan, v, scale)
+            };
+            let mut wrong = 0;
+            let mut nan = false;
+            let mut worst: Option<(usize, f64)> = None;
+            let rows = self.e[me..]
+                .iter_mut()
+                .zip(&mut self.z[me..])
+                .zip(&self.ax[me..])
+                .zip(&self.b[me..]);
+            if single {
+                for (r, (((e, z), &ax), &b)) in rows.enumerate() {
+                    let active = *e > 0.0;
+                    let (off, n, v, scale) = offends(active, *z, ax, b);
+                    nan |= n;
+                    wrong += usize::from(off);
                     if off {
                         // (In the multipliers' scale `1 + ‖z_w‖∞`, to
                         // compare an inactive row's offence with an active
@@ -1405,7 +1448,15 @@ impl StageIpm {
                             worst = Some((me + r, offence));
                         }
                     }
-                } else {
+                }
+            } else {
+                // (One loop without the single pivot's bookkeeping, so that
+                // it has no branch.)
+                for (((e, z), &ax), &b) in rows {
+                    let active = *e > 0.0;
+                    let (off, n, _, _) = offends(active, *z, ax, b);
+                    nan |= n;
+                    wrong += usize::from(off);
                     // Flip: an active row leaves (multiplier 0), an
                     // inactive one enters.
                     *e = if off != active { 1.0 } else { 0.0 };
@@ -1459,7 +1510,8 @@ impl StageIpm {
             if !self.active_point_holds(ztol) {
                 return None;
             }
-            let res = self.residuals(p, bnorm, qnorm);
+            // (Only the active rows have multipliers here.)
+            let res = self.residuals(p, bnorm, qnorm, true);
             if accept(&res, self.tol) {
                 return Some(rounds);
             }
@@ -1623,13 +1675,18 @@ impl StageIpm {
 
     /// Residuals of the present iterate (`x`, `s`, `z`, with `ax = A x`):
     /// writes `px`, `atz`, `rd = Px + q + Aᵀz` and `rp = Ax + s − b`, and
-    /// returns their norms and the scales of the termination test.
-    fn residuals(&mut self, p: &QpProblem, bnorm: f64, qnorm: f64) -> Residuals {
+    /// returns their norms and the scales of the termination test
+    /// (`sparse_z`: most multipliers are zero, see [`Rows::mul_t_sparse`]).
+    fn residuals(&mut self, p: &QpProblem, bnorm: f64, qnorm: f64, sparse_z: bool) -> Residuals {
         let me = self.me;
         let mut px = std::mem::take(&mut self.px);
         self.p_mul(&self.x, &mut px);
         self.px = px;
-        self.rows.mul_t(&self.z, &mut self.atz);
+        if sparse_z {
+            self.rows.mul_t_sparse(&self.z, &mut self.atz);
+        } else {
+            self.rows.mul_t(&self.z, &mut self.atz);
+        }
         let xpx = dot(&self.px, &self.x);
         let qx = dot(&p.q, &self.x);
         let bz = dot(&self.b, &self.z);
@@ -2245,7 +2302,7 @@ impl QpSolver for StageIpm {
         // A x is carried along (updated with the step), P x and Aᵀz recomputed.
         loop {
             // ---- Residuals.
-            let res = self.residuals(p, bnorm, qnorm);
+            let res = self.residuals(p, bnorm, qnorm, false);
             let Residuals {
                 pres,
                 dres,
@@ -2460,6 +2517,62 @@ mod tests {
                 w[k] = f64::MAX;
                 assert!(all_finite(&w) && norm_inf(&w) == f64::MAX);
             }
+        }
+    }
+
+    /// `Aᵀy` over the nonzero rows of `y` equals the full product, entry
+    /// for entry, for rows of one, two and more nonzeros.
+    #[test]
+    fn sparse_transpose_product_equals_the_full_one() {
+        let n = 6;
+        let mut ae = Vec::new();
+        let mut m = 0;
+        for c in 0..n {
+            ae.push((m, c, 0.5 + c as f64));
+            m += 1;
+        }
+        for c in 0..n - 1 {
+            ae.push((m, c, -1.25));
+            ae.push((m, c + 1, 0.75 + 0.1 * c as f64));
+            m += 1;
+        }
+        for k in 0..3 {
+            for c in 0..4 {
+                ae.push((m, (c + k) % n, 0.3 * (c as f64 - 1.5) + 0.01 * k as f64));
+            }
+            m += 1;
+        }
+        let pe = (0..n).map(|c| (c, c, 2.0)).collect();
+        let p = QpProblem {
+            p: csc(n, n, pe),
+            q: vec![0.0; n],
+            a: csc(m, n, ae),
+            b: vec![1.0; m],
+            cones: vec![Cone::Nonnegative(m)],
+            stages: Some(StageStructure {
+                stages: 3,
+                nx: 2,
+                globals: 0,
+                reach: 2,
+            }),
+        };
+        let mut ipm = StageIpm::new();
+        ipm.setup(&p, &QpSettings::default()).unwrap();
+        ipm.rows.load(&p.a.nzval);
+        for pattern in 0..16_u32 {
+            let y: Vec<f64> = (0..m)
+                .map(|r| {
+                    if (r as u32 * 7 + pattern) % 3 == 0 {
+                        1.0 + 0.37 * r as f64 - 0.11 * pattern as f64
+                    } else {
+                        0.0
+                    }
+                })
+                .collect();
+            let (mut full, mut sparse) = (vec![f64::NAN; n], vec![f64::NAN; n]);
+            ipm.rows.mul_t(&y, &mut full);
+            ipm.rows.mul_t_sparse(&y, &mut sparse);
+            assert_eq!(full, sparse, "pattern {pattern}");
         }
     }
 
