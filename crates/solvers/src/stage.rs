@@ -2562,7 +2562,7 @@ mod tests {
         for pattern in 0..16_u32 {
             let y: Vec<f64> = (0..m)
                 .map(|r| {
-                    if (r as u32 * 7 + pattern) % 3 == 0 {
+                    if (r as u32 * 7 + pattern).is_multiple_of(3) {
                         1.0 + 0.37 * r as f64 - 0.11 * pattern as f64
                     } else {
                         0.0
