@@ -1330,18 +1330,40 @@ impl StageIpm {
             return None;
         }
         let thr = ACTIVE_Z * (1.0 + zmax);
-        // Activity flags in `e` (1 or 0); z starts at the warm multipliers.
-        for r in 0..m {
-            let zw = wz[self.perm[r] as usize];
-            let active = r < me || zw > thr;
-            self.e[r] = if active { 1.0 } else { 0.0 };
-            self.z[r] = if active { zw } else { 0.0 };
+        // Activity flags in `e` (1 or 0); z starts at the warm multipliers
+        // (0 on the inactive rows, which stays so: rows leave with
+        // multiplier 0, and enter from 0). An empty row constrains
+        // nothing: inactive. The active rows' list `act` is compacted in
+        // the same pass (branch-free: the activity pattern is irregular,
+        // and a branch per row mispredicts).
+        self.act.clear();
+        self.act.extend(0..me as u32);
+        for r in 0..me {
+            self.e[r] = 1.0;
+            self.z[r] = wz[self.perm[r] as usize];
+        }
+        {
+            let act = self.act.spare_capacity_mut();
+            let mut k = 0;
+            for r in me..m {
+                let zw = wz[self.perm[r] as usize];
+                let active = zw > thr && self.row_norm2[r] != 0.0;
+                self.e[r] = if active { 1.0 } else { 0.0 };
+                self.z[r] = if active { zw } else { 0.0 };
+                act[k].write(r as u32);
+                k += usize::from(active);
+            }
+            // SAFETY: `act` has capacity m (setup), and its entries
+            // me … me + k − 1 were written above.
+            unsafe { self.act.set_len(me + k) };
         }
         let w_act = 1.0 / (1e-10 * (1.0 + pnorm));
         let ztol = self.tol * (1.0 + zmax);
         let mut settled = None;
         let (mut fewest, mut patience) = (usize::MAX, ACTIVE_PATIENCE);
         let rounds_max = (ACTIVE_ROUNDS as u32).min(self.max_iter);
+        // Whether `act` is behind `e` (after a single pivot).
+        let mut stale = false;
         for round in 1..=rounds_max {
             if self
                 .time_limit
@@ -1349,31 +1371,12 @@ impl StageIpm {
             {
                 break;
             }
-            // (Branch-free: the activity pattern is irregular, and a
-            // branch per row mispredicts.)
-            self.act.clear();
-            self.act.extend(0..me as u32);
-            self.w[..me].copy_from_slice(&self.w_eq);
-            self.act.resize(m, 0);
-            for (((w, e), z), &n2) in self.w[me..]
-                .iter_mut()
-                .zip(&mut self.e[me..])
-                .zip(&mut self.z[me..])
-                .zip(&self.row_norm2[me..])
-            {
-                // An empty row constrains nothing: inactive.
-                let active = *e > 0.0 && n2 != 0.0;
-                *e = if active { 1.0 } else { 0.0 };
-                *z = if active { *z } else { 0.0 };
-                *w = 0.0;
+            if stale {
+                self.compact_active_rows();
             }
-            let mut k = me;
-            for (r, &e) in self.e[me..].iter().enumerate() {
-                self.act[k] = (me + r) as u32;
-                k += usize::from(e > 0.0);
-            }
-            self.act.truncate(k);
             // (The weights of the active rows alone: a division per row.)
+            self.w[..me].copy_from_slice(&self.w_eq);
+            self.w[me..].fill(0.0);
             for &r in &self.act[me..] {
                 let r = r as usize;
                 self.w[r] = w_act / self.row_norm2[r];
@@ -1451,17 +1454,26 @@ impl StageIpm {
                 }
             } else {
                 // (One loop without the single pivot's bookkeeping, so that
-                // it has no branch.)
-                for (((e, z), &ax), &b) in rows {
+                // it has no branch; it compacts the next round's `act` as
+                // it flips. Without a flip that is this round's again.)
+                self.act.truncate(me);
+                let act = self.act.spare_capacity_mut();
+                let mut k = 0;
+                for (r, ((((e, z), &ax), &b), &n2)) in rows.zip(&self.row_norm2[me..]).enumerate() {
                     let active = *e > 0.0;
                     let (off, n, _, _) = offends(active, *z, ax, b);
                     nan |= n;
                     wrong += usize::from(off);
                     // Flip: an active row leaves (multiplier 0), an
-                    // inactive one enters.
-                    *e = if off != active { 1.0 } else { 0.0 };
+                    // inactive one enters (an empty one does not).
+                    let next = off != active && n2 != 0.0;
+                    *e = if next { 1.0 } else { 0.0 };
                     *z = if off && active { 0.0 } else { *z };
+                    act[k].write((me + r) as u32);
+                    k += usize::from(next);
                 }
+                // SAFETY: as for the first `act` above.
+                unsafe { self.act.set_len(me + k) };
             }
             if nan {
                 return None;
@@ -1478,6 +1490,7 @@ impl StageIpm {
                 settled = Some(round);
                 break;
             }
+            stale = single;
             if let Some((r, _)) = worst {
                 self.flip(r);
             }
@@ -1520,6 +1533,21 @@ impl StageIpm {
             }
         }
         None
+    }
+
+    /// `act` from the activity flags `e`: the equality rows, then the
+    /// active inequality rows in order (an empty row is made inactive).
+    fn compact_active_rows(&mut self) {
+        let me = self.me;
+        self.act.truncate(me);
+        for r in me..self.m {
+            if self.e[r] > 0.0 && self.row_norm2[r] != 0.0 {
+                self.act.push(r as u32);
+            } else {
+                self.e[r] = 0.0;
+                self.z[r] = 0.0;
+            }
+        }
     }
 
     /// Move inequality row `r` to the other side of the active set.
