@@ -1342,6 +1342,9 @@ impl StageIpm {
             self.e[r] = 1.0;
             self.z[r] = wz[self.perm[r] as usize];
         }
+        // (Room for every row: setup reserves it; a clone of the solver
+        // has only its length, and reserves here once.)
+        self.act.reserve(m - me);
         {
             let act = self.act.spare_capacity_mut();
             let mut k = 0;
@@ -1353,8 +1356,8 @@ impl StageIpm {
                 act[k].write(r as u32);
                 k += usize::from(active);
             }
-            // SAFETY: `act` has capacity m (setup), and its entries
-            // me … me + k − 1 were written above.
+            // SAFETY: `act` has room for m rows (reserved above), and its
+            // entries me … me + k − 1 were written above.
             unsafe { self.act.set_len(me + k) };
         }
         let w_act = 1.0 / (1e-10 * (1.0 + pnorm));
@@ -1457,6 +1460,7 @@ impl StageIpm {
                 // it has no branch; it compacts the next round's `act` as
                 // it flips. Without a flip that is this round's again.)
                 self.act.truncate(me);
+                self.act.reserve(m - me);
                 let act = self.act.spare_capacity_mut();
                 let mut k = 0;
                 for (r, ((((e, z), &ax), &b), &n2)) in rows.zip(&self.row_norm2[me..]).enumerate() {

@@ -313,6 +313,31 @@ fn a_run_of_active_rows_settles_in_the_active_set_step() {
     assert_eq!(s.last_active_set_rounds(), None);
 }
 
+/// A clone of a set-up solver (whose buffers keep their lengths, not the
+/// capacities setup reserved) solves a warm QP as the original does, bit
+/// for bit, through the block and the single pivots of that run.
+#[test]
+fn a_cloned_solver_solves_like_the_original() {
+    let f = fixtures::load("circle_t40_rti_active_run");
+    let p = &f.problem;
+    let (wx, wz) = f.warm.clone().expect("a warm start");
+    let s = set_up(StageIpm::new(), p, Some(1e-6));
+    let mut c = s.clone();
+    let mut s = s;
+    let (mut x, mut z) = (vec![0.0; p.n()], vec![0.0; p.m()]);
+    let (mut xc, mut zc) = (vec![0.0; p.n()], vec![0.0; p.m()]);
+    let info = s.solve(p, Some((&wx, &wz)), &mut x, &mut z).unwrap();
+    let info_c = c.solve(p, Some((&wx, &wz)), &mut xc, &mut zc).unwrap();
+    assert_eq!(info.status, QpStatus::Solved);
+    assert_eq!(
+        (info.status, info.iterations),
+        (info_c.status, info_c.iterations)
+    );
+    assert_eq!(c.last_active_set_rounds(), s.last_active_set_rounds());
+    assert!(x.iter().zip(&xc).all(|(a, b)| a.to_bits() == b.to_bits()));
+    assert!(z.iter().zip(&zc).all(|(a, b)| a.to_bits() == b.to_bits()));
+}
+
 /// A guess with many wrong rows that all flip right in one round (a
 /// separable QP: min ½‖x‖² − 2·Σx with x ≤ 1 on 40 coordinates, warm with
 /// one row active): 39 of 40 rows are wrong after the first round, none

@@ -144,6 +144,7 @@ impl TravelLimit {
                     .sum();
                 let room = (hi - d0[i]).min(d0[i] - lo);
                 linear
+                    && !(lo.is_nan() || hi.is_nan())
                     && blocks_ok
                     && covered
                     && bound > 0.0
@@ -204,7 +205,10 @@ impl TravelLimit {
             RowSet::Qp => (0, self.rows.len()),
             RowSet::Redundant => (self.rows.len(), self.checked.len()),
         };
-        if from == to {
+        // (Without rows a linear map has nothing to evaluate; a non-linear
+        // one is still asked for the QP rows' set, so that its failure at
+        // a node counts as an unbounded violation.)
+        if from == to && (self.linear || matches!(set, RowSet::Redundant)) {
             return;
         }
         let checked = &self.checked[from..to];
@@ -218,7 +222,10 @@ impl TravelLimit {
                 );
                 // At a node within every curvature cap, the implied rows
                 // hold (see `implied`) and add nothing to `v`.
+                // (A non-finite coordinate, even one the rows do not touch,
+                // makes their evaluation NaN: not within.)
                 let within = matches!(set, RowSet::Redundant)
+                    && q.iter().all(|x| x.is_finite())
                     && self.blocks.iter().zip(&self.cap2).all(|(&(o, l), &cap2)| {
                         q[o..o + l].iter().map(|x| x * x).sum::<f64>() <= cap2
                     });
