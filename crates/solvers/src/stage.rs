@@ -2575,19 +2575,13 @@ mod tests {
             m += 1;
         }
         let pe = (0..n).map(|c| (c, c, 2.0)).collect();
-        let p = QpProblem {
-            p: csc(n, n, pe),
-            q: vec![0.0; n],
-            a: csc(m, n, ae),
-            b: vec![1.0; m],
-            cones: vec![Cone::Nonnegative(m)],
-            stages: Some(StageStructure {
-                stages: 3,
-                nx: 2,
-                globals: 0,
-                reach: 2,
-            }),
+        let stages = StageStructure {
+            stages: 3,
+            nx: 2,
+            globals: 0,
+            reach: 2,
         };
+        let p = nonnegative_qp(n, m, pe, ae, stages);
         let mut ipm = StageIpm::new();
         ipm.setup(&p, &QpSettings::default()).unwrap();
         ipm.rows.load(&p.a.nzval);
@@ -2605,6 +2599,25 @@ mod tests {
             ipm.rows.mul_t(&y, &mut full);
             ipm.rows.mul_t_sparse(&y, &mut sparse);
             assert_eq!(full, sparse, "pattern {pattern}");
+        }
+    }
+
+    /// `min ½xᵀPx` s.t. `A x ≤ 1` (every row a nonnegative cone), from
+    /// (row, col, value) entries of the upper triangle of `P` and of `A`.
+    fn nonnegative_qp(
+        n: usize,
+        m: usize,
+        pe: Vec<(usize, usize, f64)>,
+        ae: Vec<(usize, usize, f64)>,
+        stages: StageStructure,
+    ) -> QpProblem {
+        QpProblem {
+            p: csc(n, n, pe),
+            q: vec![0.0; n],
+            a: csc(m, n, ae),
+            b: vec![1.0; m],
+            cones: vec![Cone::Nonnegative(m)],
+            stages: Some(stages),
         }
     }
 
@@ -2668,19 +2681,13 @@ mod tests {
                 }
             }
             let m = t - 1;
-            let p = QpProblem {
-                p: csc(n, n, pe),
-                q: vec![0.0; n],
-                a: csc(m, n, ae),
-                b: vec![1.0; m],
-                cones: vec![Cone::Nonnegative(m)],
-                stages: Some(StageStructure {
-                    stages: t,
-                    nx,
-                    globals,
-                    reach,
-                }),
+            let stages = StageStructure {
+                stages: t,
+                nx,
+                globals,
+                reach,
             };
+            let p = nonnegative_qp(n, m, pe, ae, stages);
             let mut ipm = StageIpm::new();
             ipm.setup(&p, &QpSettings::default()).unwrap();
             ipm.rows.load(&p.a.nzval);

@@ -191,7 +191,13 @@ impl TravelLimit {
     ) -> impl Iterator<Item = f64> + 'a {
         jac.chunks_exact(q.len())
             .zip(d0)
-            .map(move |(row, d0)| d0 + row.iter().zip(q).map(|(a, b)| a * b).sum::<f64>())
+            .map(move |(row, &d0)| Self::displacement(row, d0, q))
+    }
+
+    /// With a linear map: one row's displacement `d0 + g·q`.
+    #[inline]
+    fn displacement(row: &[f64], d0: f64, q: &[f64]) -> f64 {
+        d0 + row.iter().zip(q).map(|(a, b)| a * b).sum::<f64>()
     }
 
     /// Add every node's violations of the limits of `set`'s rows to `v`.
@@ -234,8 +240,7 @@ impl TravelLimit {
                         if self.implied[r] {
                             continue;
                         }
-                        let row = &jac[r * n..(r + 1) * n];
-                        let d = d0[r] + row.iter().zip(q).map(|(a, b)| a * b).sum::<f64>();
+                        let d = Self::displacement(&jac[r * n..(r + 1) * n], d0[r], q);
                         v.add(d - hi);
                         v.add(lo - d);
                     }
