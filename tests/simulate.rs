@@ -140,40 +140,69 @@ fn out_writes_csv_and_plots() {
     }
 }
 
+/// Issue 13: with a mismatched plant, `error_cm` compares the tip and the
+/// filtered target in one frame, the planner's (the nominal model's tip
+/// against the target the camera gives through that model), and
+/// `true_error_cm` the plant's tip against the true palm. It used to take
+/// the plant's tip against the filtered target, two different frames: with
+/// the tip camera and 10 % mismatch it read 4.5-4.8 cm while the tip was
+/// 0.6 cm from the palm on average.
+///
+/// The eight-direction scenario holds the hand in front of the real
+/// camera (the plant's pose): it used to place it in front of the nominal
+/// model's, so with a 10 % shorter plant each direction started with the
+/// palm 5 cm off the tip and the tip-camera run read 1.5 cm RMS against
+/// the true palm.
 #[test]
-fn a_mismatched_plant_is_still_followed_within_limits() {
-    // Plant segments and tendon radii 2 % longer than the planner believes:
-    // the tip is off by about the mismatch times the reach (open-loop
-    // kinematics), and every limit still holds.
-    let paper =
-        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/examples/paper.toml"))
+fn a_mismatched_plant_is_measured_in_one_frame() {
+    let stat = |s: &serde_json::Value, k: &str, m: &str| s[k][m].as_f64().unwrap();
+    // Plant segments and tendon radii 10 % longer, then shorter, than the
+    // planner believes.
+    for (mismatch, name) in [
+        ("0.10", "eight-direction"),
+        ("-0.10", "eight-direction"),
+        ("0.10", "vertical-plane"),
+    ] {
+        let (dir, f) = paper_edited(
+            "sinew-mismatch-",
+            "mismatch.toml",
+            "model_mismatch = 0.0 ",
+            &format!("model_mismatch = {mismatch}"),
+        );
+        let o = Command::new(env!("CARGO_BIN_EXE_sinew"))
+            .args([
+                "simulate",
+                f.to_str().unwrap(),
+                "--json",
+                "--duration-scale",
+                "0.25",
+            ])
+            .args(["--scenario", name])
+            .output()
             .unwrap();
-    let text = paper.replace("model_mismatch = 0.0 ", "model_mismatch = 0.02 ");
-    assert_ne!(text, paper);
-    let f = std::env::temp_dir().join(format!("sinew-mismatch-{}.toml", std::process::id()));
-    std::fs::write(&f, text).unwrap();
-    let o = Command::new(env!("CARGO_BIN_EXE_sinew"))
-        .args([
-            "simulate",
-            f.to_str().unwrap(),
-            "--json",
-            "--duration-scale",
-            "0.3",
-            "--scenario",
-            "vertical-plane",
-        ])
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let v: serde_json::Value = serde_json::from_str(&String::from_utf8_lossy(&o.stdout)).unwrap();
-    let s = &v["scenarios"][0];
-    assert_eq!(s["violations"], 0);
-    let max = s["error_cm"]["max"].as_f64().unwrap();
-    eprintln!(
-        "with 2 % model mismatch: max error {max:.3} cm, mean {:.3} cm",
-        s["error_cm"]["mean"].as_f64().unwrap()
-    );
-    assert!(max < 0.02 * 60.0 + 1.0, "max error {max} cm");
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let v: serde_json::Value =
+            serde_json::from_str(&String::from_utf8_lossy(&o.stdout)).unwrap();
+        let s = &v["scenarios"][0];
+        assert_eq!(s["name"], name);
+        let (err, truth) = (stat(s, "error_cm", "max"), stat(s, "true_error_cm", "mean"));
+        eprintln!(
+            "{name}, mismatch {mismatch}: error_cm max {err:.3}, true_error_cm mean {truth:.3}"
+        );
+        assert_eq!(s["violations"], 0, "{name}");
+        // The planner's own frame: tracking as without a mismatch.
+        assert!(err < 0.5, "{name}: error vs the filtered target {err} cm");
+        match name {
+            // Eye in hand: the palm is measured from the tip, so the
+            // plant's tip stays close to the true palm.
+            "eight-direction" => assert!(truth < 1.0, "{name}: {truth} cm"),
+            // A world camera: the nominal model puts the tip where the
+            // plant does not; about the mismatch times the reach.
+            "vertical-plane" => assert!(truth > 3.0 && truth < 8.0, "{name}: {truth} cm"),
+            _ => unreachable!(),
+        }
+        let _ = std::fs::remove_dir_all(dir);
+    }
 }
 
 /// `examples/paper.toml` with every `from` replaced by `to`, written as

@@ -71,7 +71,7 @@ impl CsvSteps {
         let err = |e: std::io::Error| format!("{}: {e}", path.display());
         let mut file = std::io::BufWriter::new(std::fs::File::create(&path).map_err(err)?);
         let mut header = String::from(
-            "t,tip_x,tip_y,tip_z,target_x,target_y,target_z,true_x,true_y,true_z,error_m",
+            "t,tip_x,tip_y,tip_z,target_x,target_y,target_z,true_x,true_y,true_z,error_m,model_tip_x,model_tip_y,model_tip_z",
         );
         for i in 0..dof {
             header.push_str(&format!(",q{i}"));
@@ -98,7 +98,7 @@ impl sinew::sim::StepSink for CsvSteps {
         line.clear();
         let _ = write!(
             line,
-            "{},{},{},{},{},{},{},{},{},{},{}",
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
             l.t,
             l.tip.x,
             l.tip.y,
@@ -109,7 +109,10 @@ impl sinew::sim::StepSink for CsvSteps {
             opt(l.truth.map(|p| p.x)),
             opt(l.truth.map(|p| p.y)),
             opt(l.truth.map(|p| p.z)),
-            (l.tip - l.target).norm()
+            (l.model_tip - l.target).norm(),
+            l.model_tip.x,
+            l.model_tip.y,
+            l.model_tip.z
         );
         for q in &l.q {
             let _ = write!(line, ",{q}");
@@ -137,7 +140,8 @@ impl sinew::sim::StepSink for CsvSteps {
 pub fn write_plots(dir: &Path, r: &sinew::sim::ScenarioResult) -> CliResult {
     std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
     let t: Vec<f64> = r.plot_log.iter().map(|l| l.t).collect();
-    let tip: Vec<_> = r.plot_log.iter().map(|l| l.tip).collect();
+    // Tip and target in one frame, the planner's (see `StepLog::model_tip`).
+    let tip: Vec<_> = r.plot_log.iter().map(|l| l.model_tip).collect();
     let target: Vec<_> = r.plot_log.iter().map(|l| l.target).collect();
     let bend: Vec<Vec<f64>> = r.plot_log.iter().map(|l| l.bend.clone()).collect();
     let plan_us: Vec<f64> = r.plot_log.iter().map(|l| l.plan_time * 1e6).collect();

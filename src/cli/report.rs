@@ -37,7 +37,12 @@ pub fn run(recording: &Path, out: &Path) -> CliResult {
         let v3 = |a: &[f64; 3]| Vector3::new(a[0], a[1], a[2]);
         // Fig. 7.
         let t: Vec<f64> = steps.iter().map(|s| s.t + s.dt).collect();
-        let tip: Vec<_> = steps.iter().map(|s| v3(&s.tip)).collect();
+        // Tip and target in one frame, the planner's (older recordings
+        // without the nominal model's tip: the recorded tip).
+        let tip: Vec<_> = steps
+            .iter()
+            .map(|s| v3(s.model_tip.as_ref().unwrap_or(&s.tip)))
+            .collect();
         let target: Vec<_> = steps.iter().map(|s| v3(&s.target)).collect();
         let bend: Vec<Vec<f64>> = steps.iter().map(|s| s.bend.clone()).collect();
         let plan_us: Vec<f64> = steps.iter().map(|s| s.plan_time * 1e6).collect();

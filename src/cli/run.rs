@@ -256,7 +256,7 @@ impl LoopHooks for Hooks {
                 .fold(0.0, f64::max);
         self.tracking.push(track);
         let age = self.status.stale_for();
-        let err = (l.tip - l.target).norm();
+        let err = (l.model_tip - l.target).norm();
         if let Some(w) = &mut self.log {
             let line = json!({
                 "t": l.t,

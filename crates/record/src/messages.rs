@@ -198,6 +198,10 @@ pub struct StepRecord {
     pub measured: Vec<f64>,
     /// Tip at `t + dt` (true plant tip when known) [m, world].
     pub tip: [f64; 3],
+    /// The nominal model's tip at `t + dt` [m, world], the frame `target`
+    /// is in (`None` in recordings made before it was recorded).
+    #[serde(default)]
+    pub model_tip: Option<[f64; 3]>,
     /// Target for `t + dt` [m, world].
     pub target: [f64; 3],
     /// True target at `t + dt`, when known [m, world].
@@ -292,6 +296,7 @@ mod tests {
             command: vec![0.1, -0.2],
             measured: vec![0.1 + 1e-17, -0.2],
             tip: [0.0, 0.1, 0.5],
+            model_tip: Some([0.0, 0.1, 0.5]),
             target: [0.0, 0.1, 0.5],
             truth: None,
             plan_time: 1e-3,

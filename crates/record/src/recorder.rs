@@ -584,6 +584,7 @@ impl<M: KinematicModel> LoopObserver for SyncRecorder<M> {
             command: v.command.to_vec(),
             measured: v.measured.to_vec(),
             tip: arr(&l.tip),
+            model_tip: Some(arr(&l.model_tip)),
             target: arr(&l.target),
             truth: l.truth.as_ref().map(arr),
             plan_time: l.plan_time,

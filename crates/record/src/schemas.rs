@@ -134,6 +134,7 @@ pub(crate) fn json_schema(name: &str) -> String {
                 ("command", NUMBERS.into()),
                 ("measured", NUMBERS.into()),
                 ("tip", VEC3.into()),
+                ("model_tip", nullable(VEC3)),
                 ("target", VEC3.into()),
                 ("truth", nullable(VEC3)),
                 ("plan_time", num("s")),

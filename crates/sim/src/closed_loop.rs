@@ -65,6 +65,10 @@ pub struct StepLog {
     pub t: f64,
     /// Tip position (true plant tip when known, else the nominal model's) [m].
     pub tip: Vector3<f64>,
+    /// The nominal model's tip at the same configuration [m, world]: where
+    /// the software believes the tip is, the frame `target` is built in
+    /// (equal to `tip` without a model mismatch).
+    pub model_tip: Vector3<f64>,
     /// Filtered target used by the planner [m].
     pub target: Vector3<f64>,
     /// True target, when known [m].
@@ -264,10 +268,13 @@ pub struct ScenarioResult {
     pub plan_time_us: [f64; 3],
     /// Tip error against the filtered target: mean, RMS, max [cm] over the
     /// steps after the warm-up with a followed hand, not approaching it
-    /// (`None`: no such step).
+    /// (`None`: no such step). Both in the planner's frame: the nominal
+    /// model's tip ([`StepLog::model_tip`]) against the target the camera
+    /// measurements give through that model, so it measures the planning
+    /// and control, not a model mismatch.
     pub error_cm: Option<[f64; 3]>,
-    /// Tip error against the true target: mean, RMS, max [cm] (`None`: no
-    /// ground truth, as in a live run).
+    /// The true tip (the plant's) against the true target: mean, RMS, max
+    /// [cm] (`None`: no ground truth, as in a live run).
     pub true_error_cm: Option<[f64; 3]>,
     /// Largest error against the filtered target as % of the robot length.
     pub relative_error_pct: Option<f64>,
@@ -743,10 +750,14 @@ pub fn run_loop_with<M, S, E>(
         sink.apply(&u, dt);
         let qn = sink.state().to_vec();
         // Metrics.
+        // The tip the software believes in (nominal model), the frame the
+        // filtered target is built in, and the physical one (the plant).
+        let model_tip = model.tip_pose(&qn).ok().map(|p| p.translation.vector);
         let tip = truth
             .and_then(|g| g.tip(&qn))
-            .or_else(|| model.tip_pose(&qn).ok().map(|p| p.translation.vector))
+            .or(model_tip)
             .unwrap_or_default();
+        let model_tip = model_tip.unwrap_or(tip);
         let truth_next = truth.and_then(|g| g.target(t + dt)).map(|p| p - offset);
         // A violation is the robot (its state) or its command leaving a
         // curvature or travel limit (the plan's later nodes are never
@@ -789,8 +800,12 @@ pub fn run_loop_with<M, S, E>(
             // error against a target can be measured (counted instead).
             // (While approaching, the target is the approach's reference,
             // not the hand's forecast: counted in `acquire_steps` instead.)
+            // Against the filtered target: in the frame it is built in,
+            // the nominal model's (with a mismatched plant, the true tip
+            // and that target are in two different frames; the true tip is
+            // measured against the true palm below).
             if has_target && !acquiring {
-                acc.errors.push((tip - targets[1]).norm() * 100.0);
+                acc.errors.push((model_tip - targets[1]).norm() * 100.0);
             } else if !has_target {
                 acc.steps_without_target += 1;
             }
@@ -826,6 +841,7 @@ pub fn run_loop_with<M, S, E>(
         let mut log = acc.scratch.take().unwrap_or_else(|| StepLog {
             t: 0.0,
             tip,
+            model_tip,
             target: targets[1],
             truth: None,
             q: Vec::with_capacity(n),
@@ -835,6 +851,7 @@ pub fn run_loop_with<M, S, E>(
         });
         log.t = t_offset + t + dt;
         log.tip = tip;
+        log.model_tip = model_tip;
         log.target = targets[1];
         log.truth = truth_next;
         log.q.clear();

@@ -219,11 +219,14 @@ fn setup(cfg: &Config, sc: &Scenario, direction: usize, solver: &str) -> Result<
             let beta = std::f64::consts::TAU * direction as f64 / *directions as f64;
             let mut q0 = vec![0.0; n];
             robot.uniform_bend(beta, *bend, &mut q0);
-            let wc = camera_pose(&camera, robot, &q0)
+            // The person holds the hand in front of the real camera: the
+            // plant's (mismatched) pose, not the one the software believes.
+            let plant = robot.scaled(cfg.simulation.model_mismatch);
+            let wc = camera_pose(&camera, &plant, &q0)
                 .ok_or_else(|| SimError::Config("camera pose".into()))?;
             let axis = wc.rotation * Vector3::z();
             let origin = wc.translation.vector;
-            let tip = robot
+            let tip = plant
                 .tip_pose(&q0)
                 .map_err(|e| SimError::Config(e.to_string()))?
                 .translation
