@@ -13,6 +13,7 @@ smallest of the per-seed RMS, and the worst error against the filtered target.
 
     cargo build --release
     python3 tools/estimation_limit.py [--scenario eight-direction] [--seeds 20]
+    python3 tools/estimation_limit.py --sinusoid   # the one-axis filter alone
 
 Nothing is asserted: it measures a limit, it is not a test.
 """
@@ -49,13 +50,67 @@ def run(binary, config, scenario, seed):
     return json.loads(out)["scenarios"][0]
 
 
+def sinusoid_bound(sigma=0.0095, amplitude=0.04, period=3.0, rate=30.0, ahead=0.03 + 1 / 30,
+                   seconds=32.0, runs=10):
+    """One axis, the truth known: a constant-velocity Kalman filter on a
+    sinusoid (eight-direction's stroke) under white noise `sigma` [m] per
+    frame, forecast `ahead` [s] (latency and one control step), its noise
+    density tuned over a grid for the least RMS. Returns (q, RMS, mean max)
+    in m; the first second of each run is left out."""
+    import math
+    import random
+
+    rng = random.Random(1)
+    h = 1 / rate
+    n = int(seconds * rate)
+    w = 2 * math.pi / period
+    best = None
+    for q in (1e-4, 3e-4, 1e-3, 2e-3, 3e-3, 5e-3, 1e-2, 3e-2):
+        sq, mx, cnt = 0.0, 0.0, 0
+        for _ in range(runs):
+            x, v = 0.0, 0.0
+            pxx, pxv, pvv = sigma * sigma, 0.0, 0.01
+            run_max = 0.0
+            for k in range(n):
+                t = k * h
+                # predict (white acceleration of density q)
+                x += v * h
+                pxx += 2 * h * pxv + h * h * pvv + q * h ** 3 / 3
+                pxv += h * pvv + q * h * h / 2
+                pvv += q * h
+                z = amplitude * math.sin(w * t) + rng.gauss(0.0, sigma)
+                s = pxx + sigma * sigma
+                kx, kv = pxx / s, pxv / s
+                r = z - x
+                x += kx * r
+                v += kv * r
+                pxx, pxv, pvv = (1 - kx) * pxx, (1 - kx) * pxv, pvv - kv * pxv
+                if t >= 1.0:
+                    e = x + v * ahead - amplitude * math.sin(w * (t + ahead))
+                    sq += e * e
+                    cnt += 1
+                    run_max = max(run_max, abs(e))
+            mx += run_max / runs
+        rms = math.sqrt(sq / cnt)
+        if best is None or rms < best[1]:
+            best = (q, rms, mx)
+    return best
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--config", default=os.path.join(ROOT, "examples/paper.toml"))
     ap.add_argument("--scenario", default="eight-direction")
     ap.add_argument("--seeds", type=int, default=20)
     ap.add_argument("--binary", default=os.path.join(ROOT, "target/release/sinew"))
+    ap.add_argument("--sinusoid", action="store_true",
+                    help="only the one-axis Kalman filter on the known stroke (no binary needed)")
     a = ap.parse_args()
+    if a.sinusoid:
+        q, rms, mx = sinusoid_bound()
+        print(f"one-axis constant-velocity Kalman filter, 4 cm / 3 s stroke, 0.95 cm noise, "
+              f"best q = {q:g} m^2/s^3: RMS {rms * 100:.3f} cm, mean max over 32 s {mx * 100:.2f} cm")
+        return 0
     base = open(a.config).read()
     settings = [("OU tau = 1 s", 1.0, q) for q in (0.03, 0.045, 0.06, 0.09, 0.12, 0.2)]
     settings += [("constant velocity", None, q) for q in (0.03, 0.06, 0.1, 0.2, 0.3)]
