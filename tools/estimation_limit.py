@@ -103,6 +103,10 @@ def main():
     ap.add_argument("--scenario", default="eight-direction")
     ap.add_argument("--seeds", type=int, default=20)
     ap.add_argument("--binary", default=os.path.join(ROOT, "target/release/sinew"))
+    ap.add_argument("--ou", default="0.03,0.045,0.06,0.09,0.12,0.2",
+                    help="accel_noise values of the Ornstein-Uhlenbeck rows (comma-separated)")
+    ap.add_argument("--cv", default="0.03,0.06,0.1,0.2,0.3",
+                    help="accel_noise values of the constant-velocity rows")
     ap.add_argument("--sinusoid", action="store_true",
                     help="only the one-axis Kalman filter on the known stroke (no binary needed)")
     a = ap.parse_args()
@@ -112,8 +116,10 @@ def main():
               f"best q = {q:g} m^2/s^3: RMS {rms * 100:.3f} cm, mean max over 32 s {mx * 100:.2f} cm")
         return 0
     base = open(a.config).read()
-    settings = [("OU tau = 1 s", 1.0, q) for q in (0.03, 0.045, 0.06, 0.09, 0.12, 0.2)]
-    settings += [("constant velocity", None, q) for q in (0.03, 0.06, 0.1, 0.2, 0.3)]
+    ou = [float(q) for q in a.ou.split(",")] if a.ou else []
+    cv = [float(q) for q in a.cv.split(",")] if a.cv else []
+    settings = [("OU tau = 1 s", 1.0, q) for q in ou]
+    settings += [("constant velocity", None, q) for q in cv]
     print(f"{a.scenario}, seeds 1-{a.seeds}, error against the true palm [cm]")
     print("model              accel_noise | max: mean  smallest | RMS: mean  smallest | vs filtered: worst max")
     with tempfile.TemporaryDirectory() as d:
@@ -124,10 +130,13 @@ def main():
             rows = [run(a.binary, cfg, a.scenario, s) for s in range(1, a.seeds + 1)]
             mx = [r["true_error_cm"]["max"] for r in rows]
             rms = [r["true_error_cm"]["rms"] for r in rows]
-            filt = max(r["error_cm"]["max"] for r in rows)
+            # A run that never followed a hand has no error against a
+            # filtered target (null): reported as missing, not as 0.
+            filt = [r["error_cm"]["max"] for r in rows if r["error_cm"]]
+            worst = f"{max(filt):8.2f}" if len(filt) == len(rows) else "missing on some seeds"
             print(
                 f"{label:18} {q:11} | {statistics.mean(mx):9.2f} {min(mx):9.2f} | "
-                f"{statistics.mean(rms):9.3f} {min(rms):9.3f} | {filt:8.2f}"
+                f"{statistics.mean(rms):9.3f} {min(rms):9.3f} | {worst}"
             )
     return 0
 
