@@ -732,6 +732,53 @@ fn relaxed_closed_loop_windows_converge_within_the_cap() {
     assert!(total <= 330, "{total} SQP iterations for 41 windows");
 }
 
+/// Closed-loop windows of `examples/fast.toml`'s figure8-depth-0.4 (a palm
+/// at 0.4 m/s along a world camera's axis, seed 1, steps 0–109, dumped from
+/// `sinew simulate`): the depth noise moves the forecast by centimetres
+/// from frame to frame, and the target 2/3 s ahead is often beyond the
+/// bending-rate limits, so the terminal ball is relaxed in many steps, with
+/// the terminal multiplier at ρ = 1e4 weighing the tip's curvature.
+/// Replayed through one warm-started planner, no relaxed step reaches the
+/// 30-iteration cap. With the active rows' augmentation capped at the mean
+/// diagonal (before 2026-12-21), the exact Hessian of such windows did not
+/// factor, its node blocks were clipped, and Newton's method converged
+/// linearly (a 0.37 ratio per iteration): steps 40 and 93 ended at the cap
+/// with the ball relaxed. Two steps whose ball is not relaxed, 36 and 48,
+/// still reach the cap: the line search of their global phase halves the
+/// step every other iteration (the forecast jumps there), a known limit.
+#[test]
+fn fast_depth_windows_converge_within_the_cap() {
+    let text = include_str!("data/fast_figure8_depth_windows.jsonl");
+    let mut p = closed_loop_planner();
+    let (mut total, mut relaxed, mut capped, mut capped_relaxed) = (0, 0, 0, Vec::new());
+    for (k, line) in text.lines().enumerate() {
+        let w = window_lines::parse_window_line(line);
+        let r = p.plan(&w).unwrap();
+        match r.status {
+            PlanStatus::Converged => {}
+            PlanStatus::TerminalRelaxed => relaxed += 1,
+            PlanStatus::IterationLimit => {
+                capped += 1;
+                if r.terminal_slack > 1e-9 {
+                    capped_relaxed.push((k, r.terminal_slack));
+                }
+            }
+            s => panic!("window {k}: {s:?}"),
+        }
+        total += r.iterations;
+    }
+    eprintln!("fast depth windows: {total} SQP iterations, {relaxed} relaxed, {capped} capped");
+    assert!(
+        relaxed >= 10,
+        "the windows exercise the relaxed case ({relaxed})"
+    );
+    assert!(
+        capped_relaxed.is_empty(),
+        "relaxed steps at the cap: {capped_relaxed:?}"
+    );
+    assert!(capped <= 2, "{capped} steps at the cap");
+}
+
 /// Closed-loop windows of `examples/paper.toml`'s circle-yz (seed 1, steps
 /// 60–119, dumped from `sinew simulate`): the filter's forecast moves along
 /// the whole window from one frame to the next (2–17 mm per node, mostly

@@ -4,9 +4,17 @@
 use super::*;
 
 /// Times the augmentation of the active rows is raised tenfold (from
-/// 1e-3 of the mean diagonal) when the exact Hessian does not factor,
-/// before a diagonal shift is added (see `assemble_hessian`).
-const AUG_ESCALATIONS: usize = 3;
+/// 1e-3 of the mean diagonal, so up to 1e3 of it) when the exact Hessian
+/// does not factor, before a diagonal shift is added (see
+/// `assemble_hessian`). (3 until 2026-12-21, up to 1 × the mean diagonal:
+/// too little for windows whose terminal ball is relaxed at a fast hand,
+/// where the terminal multiplier ρ = 1e4 weighs the tip's curvature; their
+/// node blocks were then clipped, which made the Newton steps inexact and
+/// the local convergence linear, a 0.37 ratio per iteration over a dozen
+/// iterations. `examples/fast.toml`, seeds 1 and 2: 25 steps at the
+/// 30-iteration cap with 3, 18 with 6, 12 with 9; 6 keeps the augmented P
+/// within 1e3 of the Hessian's own scale.)
+const AUG_ESCALATIONS: usize = 6;
 /// A node shift above this multiple of the mean diagonal switches the
 /// inertia correction to eigenvalue clipping of the node blocks (see
 /// `assemble_hessian`).
