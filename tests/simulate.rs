@@ -130,6 +130,22 @@ fn out_writes_csv_and_plots() {
     assert!(text.contains("Table II") && text.contains("Table I"));
     let csv = std::fs::read_to_string(dir.join("vertical-plane.csv")).unwrap();
     assert!(csv.lines().count() > 40 && csv.starts_with("t,tip_x"));
+    // `error_m` is the nominal model's tip (the last three columns) against
+    // the filtered target, in every row.
+    let header: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
+    let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
+    let (e, m, tg) = (col("error_m"), col("model_tip_x"), col("target_x"));
+    assert_eq!(m, header.len() - 3, "{header:?}");
+    for line in csv.lines().skip(1) {
+        let f: Vec<&str> = line.split(',').collect();
+        assert_eq!(f.len(), header.len(), "{line}");
+        let v = |i: usize| f[i].parse::<f64>().unwrap();
+        let d = ((v(m) - v(tg)).powi(2)
+            + (v(m + 1) - v(tg + 1)).powi(2)
+            + (v(m + 2) - v(tg + 2)).powi(2))
+        .sqrt();
+        assert!((d - v(e)).abs() <= 1e-12, "{line}");
+    }
     for f in ["vertical-plane-tracking.svg", "vertical-plane-target.svg"] {
         assert!(
             std::fs::read_to_string(dir.join(f))

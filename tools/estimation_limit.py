@@ -26,28 +26,65 @@ import statistics
 import subprocess
 import sys
 import tempfile
+import tomllib
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
+HEADER = re.compile(r"^[ \t]*\[[ \t]*estimator[ \t]*\][ \t]*(#.*)?$", re.M)
+TABLE = re.compile(r"^[ \t]*\[", re.M)
+
+
 def edit(text, key, value):
-    """`key = value` in the [estimator] table (added when absent; None: removed)."""
-    pat = re.compile(rf"^{key}\s*=.*$", re.M)
-    if value is None:
-        return pat.sub("", text)
-    if pat.search(text):
-        return pat.sub(f"{key} = {value}", text)
-    return text.replace("[estimator]\n", f"[estimator]\n{key} = {value}\n", 1)
+    """`key = value` in the [estimator] table (added, with the table if
+    there is none; `None`: removed); only that table's lines are touched.
+    Checked by parsing the result (a ValueError names what went wrong)."""
+    text = text.replace("\r\n", "\n")
+    if not text.endswith("\n"):
+        text += "\n"
+    h = HEADER.search(text)
+    if h is None:
+        text += "\n[estimator]\n"
+        h = HEADER.search(text)
+    start = h.end() + 1
+    nxt = TABLE.search(text, start)
+    end = nxt.start() if nxt else len(text)
+    body = text[start:end]
+    line = re.compile(rf"^[ \t]*{re.escape(key)}[ \t]*=.*\n?", re.M)
+    body = line.sub("", body)
+    if value is not None:
+        body = f"{key} = {value}\n" + body
+    out = text[:start] + body + text[end:]
+    got = tomllib.loads(out).get("estimator", {}).get(key)
+    if (value is None and got is not None) or (value is not None and got != value):
+        raise ValueError(f"[estimator] {key}: wanted {value!r}, the edited file has {got!r}")
+    return out
 
 
 def run(binary, config, scenario, seed):
-    out = subprocess.run(
+    """One `sinew simulate --json` run; its scenario's result (sinew's own
+    message on a failure)."""
+    p = subprocess.run(
         [binary, "simulate", config, "--json", "--scenario", scenario, "--seed", str(seed)],
-        check=True,
         capture_output=True,
         text=True,
-    ).stdout
-    return json.loads(out)["scenarios"][0]
+    )
+    if p.returncode != 0:
+        sys.exit(f"sinew simulate {config} --seed {seed} failed ({p.returncode}): {p.stderr.strip()}")
+    return json.loads(p.stdout)["scenarios"][0]
+
+
+def stat(rows, key, field):
+    """The per-seed `key.field` values, or None where a run has none (no
+    followed hand, no ground truth)."""
+    return [(r.get(key) or {}).get(field) for r in rows]
+
+
+def fmt(values, how, f):
+    have = [v for v in values if v is not None]
+    if len(have) < len(values):
+        return f"{'missing':>9}"
+    return f"{how(have):9.{f}f}"
 
 
 def sinusoid_bound(sigma=0.0095, amplitude=0.04, period=3.0, rate=30.0, ahead=0.03 + 1 / 30,
@@ -102,7 +139,8 @@ def main():
     ap.add_argument("--config", default=os.path.join(ROOT, "examples/paper.toml"))
     ap.add_argument("--scenario", default="eight-direction")
     ap.add_argument("--seeds", type=int, default=20)
-    ap.add_argument("--binary", default=os.path.join(ROOT, "target/release/sinew"))
+    ap.add_argument("--binary", default=os.environ.get("SINEW_BIN", os.path.join(ROOT, "target/release/sinew")),
+                    help="the sinew binary (default $SINEW_BIN, else target/release/sinew)")
     ap.add_argument("--ou", default="0.03,0.045,0.06,0.09,0.12,0.2",
                     help="accel_noise values of the Ornstein-Uhlenbeck rows (comma-separated)")
     ap.add_argument("--cv", default="0.03,0.06,0.1,0.2,0.3",
@@ -115,6 +153,10 @@ def main():
         print(f"one-axis constant-velocity Kalman filter, 4 cm / 3 s stroke, 0.95 cm noise, "
               f"best q = {q:g} m^2/s^3: RMS {rms * 100:.3f} cm, mean max over 32 s {mx * 100:.2f} cm")
         return 0
+    if a.seeds < 1:
+        ap.error("--seeds must be at least 1")
+    if not os.path.exists(a.binary):
+        ap.error(f"{a.binary}: no such binary (cargo build --release, or --binary / $SINEW_BIN)")
     base = open(a.config).read()
     ou = [float(q) for q in a.ou.split(",")] if a.ou else []
     cv = [float(q) for q in a.cv.split(",")] if a.cv else []
@@ -122,21 +164,22 @@ def main():
     settings += [("constant velocity", None, q) for q in cv]
     print(f"{a.scenario}, seeds 1-{a.seeds}, error against the true palm [cm]")
     print("model              accel_noise | max: mean  smallest | RMS: mean  smallest | vs filtered: worst max")
-    with tempfile.TemporaryDirectory() as d:
+    # The edited file sits next to the original, so that paths in it (a
+    # path scenario's CSV) resolve as they do there.
+    with tempfile.TemporaryDirectory(dir=os.path.dirname(os.path.abspath(a.config))) as d:
         for label, tau, q in settings:
             text = edit(edit(base, "accel_noise", q), "velocity_time_constant", tau)
-            cfg = os.path.join(d, "limit.toml")
+            cfg = os.path.join(d, os.path.basename(a.config))
             open(cfg, "w").write(text)
             rows = [run(a.binary, cfg, a.scenario, s) for s in range(1, a.seeds + 1)]
-            mx = [r["true_error_cm"]["max"] for r in rows]
-            rms = [r["true_error_cm"]["rms"] for r in rows]
+            mx = stat(rows, "true_error_cm", "max")
+            rms = stat(rows, "true_error_cm", "rms")
             # A run that never followed a hand has no error against a
             # filtered target (null): reported as missing, not as 0.
-            filt = [r["error_cm"]["max"] for r in rows if r["error_cm"]]
-            worst = f"{max(filt):8.2f}" if len(filt) == len(rows) else "missing on some seeds"
+            filt = stat(rows, "error_cm", "max")
             print(
-                f"{label:18} {q:11} | {statistics.mean(mx):9.2f} {min(mx):9.2f} | "
-                f"{statistics.mean(rms):9.3f} {min(rms):9.3f} | {worst}"
+                f"{label:18} {q:11} | {fmt(mx, statistics.mean, 2)} {fmt(mx, min, 2)} | "
+                f"{fmt(rms, statistics.mean, 3)} {fmt(rms, min, 3)} | {fmt(filt, max, 2)}"
             )
     return 0
 

@@ -71,12 +71,14 @@ impl CsvSteps {
         let err = |e: std::io::Error| format!("{}: {e}", path.display());
         let mut file = std::io::BufWriter::new(std::fs::File::create(&path).map_err(err)?);
         let mut header = String::from(
-            "t,tip_x,tip_y,tip_z,target_x,target_y,target_z,true_x,true_y,true_z,error_m,model_tip_x,model_tip_y,model_tip_z",
+            "t,tip_x,tip_y,tip_z,target_x,target_y,target_z,true_x,true_y,true_z,error_m",
         );
         for i in 0..dof {
             header.push_str(&format!(",q{i}"));
         }
-        header.push_str(",plan_time_us,status\n");
+        // (The nominal model's tip last: columns added later go at the end,
+        // so readers by position keep working.)
+        header.push_str(",plan_time_us,status,model_tip_x,model_tip_y,model_tip_z\n");
         file.write_all(header.as_bytes()).map_err(err)?;
         Ok(CsvSteps {
             path,
@@ -98,7 +100,7 @@ impl sinew::sim::StepSink for CsvSteps {
         line.clear();
         let _ = write!(
             line,
-            "{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+            "{},{},{},{},{},{},{},{},{},{},{}",
             l.t,
             l.tip.x,
             l.tip.y,
@@ -109,15 +111,20 @@ impl sinew::sim::StepSink for CsvSteps {
             opt(l.truth.map(|p| p.x)),
             opt(l.truth.map(|p| p.y)),
             opt(l.truth.map(|p| p.z)),
-            (l.model_tip - l.target).norm(),
-            l.model_tip.x,
-            l.model_tip.y,
-            l.model_tip.z
+            (l.model_tip - l.target).norm()
         );
         for q in &l.q {
             let _ = write!(line, ",{q}");
         }
-        let _ = writeln!(line, ",{},{}", l.plan_time * 1e6, l.status.as_str());
+        let _ = writeln!(
+            line,
+            ",{},{},{},{},{}",
+            l.plan_time * 1e6,
+            l.status.as_str(),
+            l.model_tip.x,
+            l.model_tip.y,
+            l.model_tip.z
+        );
         if let Err(e) = file.write_all(line.as_bytes()) {
             self.error = Some(format!("{}: {e}", self.path.display()));
             self.file = None;

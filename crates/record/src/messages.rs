@@ -311,6 +311,13 @@ mod tests {
         // Every other number bit for bit.
         assert_eq!(back.measured, s.measured);
         assert_eq!(back.t.to_bits(), s.t.to_bits());
+        assert_eq!(back.model_tip, s.model_tip);
+        // A recording made before `model_tip` was recorded still loads.
+        let mut old: serde_json::Value = serde_json::from_str(&text).unwrap();
+        old.as_object_mut().unwrap().remove("model_tip");
+        let back: StepRecord = serde_json::from_value(old).unwrap();
+        assert_eq!(back.model_tip, None);
+        assert_eq!(back.tip, s.tip);
     }
 
     #[test]

@@ -759,7 +759,9 @@ fn fast_depth_windows_converge_within_the_cap() {
             PlanStatus::TerminalRelaxed => relaxed += 1,
             PlanStatus::IterationLimit => {
                 capped += 1;
-                if r.terminal_slack > 1e-9 {
+                // Relaxed as the closed loop counts it: a slack, or a tip
+                // beyond ε + σ.
+                if r.terminal_slack > 1e-9 || r.max_violation.terminal > 1e-9 {
                     capped_relaxed.push((k, r.terminal_slack));
                 }
             }
@@ -777,6 +779,8 @@ fn fast_depth_windows_converge_within_the_cap() {
         "relaxed steps at the cap: {capped_relaxed:?}"
     );
     assert!(capped <= 2, "{capped} steps at the cap");
+    // 858 SQP iterations here (885 with the old cap).
+    assert!(total <= 880, "{total} SQP iterations for 110 windows");
 }
 
 /// Closed-loop windows of `examples/paper.toml`'s circle-yz (seed 1, steps

@@ -12,9 +12,13 @@ use super::*;
 /// node blocks were then clipped, which made the Newton steps inexact and
 /// the local convergence linear, a 0.37 ratio per iteration over a dozen
 /// iterations. `examples/fast.toml`, seeds 1 and 2: 25 steps at the
-/// 30-iteration cap with 3, 18 with 6, 12 with 9; 6 keeps the augmented P
-/// within 1e3 of the Hessian's own scale.)
+/// 30-iteration cap with 3, 13 with 6 (and `AUG_KEPT_WITH_SHIFTS`); 6 keeps
+/// the augmented P within 1e3 of the Hessian's own scale.)
 const AUG_ESCALATIONS: usize = 6;
+/// The augmentation left on the active rows, as a multiple of the mean
+/// diagonal, when the largest does not make P factor and the diagonal
+/// shifts take over (the cap of 3 escalations before 2026-12-21).
+const AUG_KEPT_WITH_SHIFTS: f64 = 1.0;
 /// A node shift above this multiple of the mean diagonal switches the
 /// inertia correction to eigenvalue clipping of the node blocks (see
 /// `assemble_hessian`).
@@ -303,6 +307,15 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
                 } else {
                     break;
                 }
+            }
+            // (The augmentation is now `c_aug` on every active row.) If even
+            // the largest does not make P factor, the shifts below take
+            // over: leave them the augmentation of up to the mean diagonal
+            // they had before the cap was raised, not 1e3 × it, which would
+            // hold back the rows that leave the active set.
+            let keep = AUG_KEPT_WITH_SHIFTS * self.hscale;
+            if !factored && c_aug > keep {
+                self.augment_active_rows(-(c_aug - keep), zmax);
             }
             if !factored && !correct {
                 return false;
