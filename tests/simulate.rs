@@ -221,6 +221,51 @@ fn a_mismatched_plant_is_measured_in_one_frame() {
     }
 }
 
+/// Issue 13, forecast uncertainty used by the planner: with
+/// `terminal_sigma = 1` (`examples/fast.toml`) the terminal ball grows with
+/// the forecast's σ at the window's end, so a fast hand's plans are
+/// relaxed far less often than with a fixed 3 cm ball (0), within limits.
+#[test]
+fn the_terminal_ball_grows_with_the_forecast_uncertainty() {
+    let fast = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/examples/fast.toml"))
+        .unwrap();
+    assert!(fast.contains("terminal_sigma = 1.0\n"));
+    let dir = std::env::temp_dir().join(format!("sinew-sigma-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let mut relaxed = Vec::new();
+    for sigma in ["1.0", "0.0"] {
+        let f = dir.join(format!("fast-{sigma}.toml"));
+        std::fs::write(
+            &f,
+            fast.replace(
+                "terminal_sigma = 1.0\n",
+                &format!("terminal_sigma = {sigma}\n"),
+            ),
+        )
+        .unwrap();
+        let o = Command::new(env!("CARGO_BIN_EXE_sinew"))
+            .args([
+                "simulate",
+                f.to_str().unwrap(),
+                "--json",
+                "--duration-scale",
+                "0.5",
+            ])
+            .args(["--scenario", "circle-yz-fast"])
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let v: serde_json::Value =
+            serde_json::from_str(&String::from_utf8_lossy(&o.stdout)).unwrap();
+        let s = &v["scenarios"][0];
+        assert_eq!(s["violations"], 0, "terminal_sigma {sigma}");
+        relaxed.push(s["relaxed_steps"].as_u64().unwrap());
+    }
+    eprintln!("relaxed plans with terminal_sigma 1 and 0: {relaxed:?}");
+    assert!(relaxed[0] * 4 < relaxed[1], "{relaxed:?}");
+    let _ = std::fs::remove_dir_all(dir);
+}
+
 /// `examples/paper.toml` with every `from` replaced by `to`, written as
 /// `FILE` in a fresh temp folder `DIR<pid>`: (folder, file).
 fn paper_edited(

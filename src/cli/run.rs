@@ -511,6 +511,7 @@ pub fn run(a: &RunArgs) -> CliResult {
         warmup: sim.warmup,
         deadline: sim.deadline,
         terminal_tolerance: sim.terminal_tolerance,
+        terminal_sigma: sim.terminal_sigma,
         target_offset: axis * hw.safety.standoff,
         time_offset: 0.0,
         look,

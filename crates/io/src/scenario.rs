@@ -269,6 +269,11 @@ pub struct SimulationConfig {
     pub weights: SimWeights,
     /// `ε_terminal` [m].
     pub terminal_tolerance: f64,
+    /// The terminal ball's radius grows to this many standard deviations of
+    /// the forecast at the window's end (the largest principal one of its
+    /// position covariance) where that exceeds `terminal_tolerance`
+    /// (0: never; `terminal_sigma` in `[simulation]`).
+    pub terminal_sigma: f64,
 }
 
 impl Default for SimulationConfig {
@@ -295,6 +300,7 @@ impl Default for SimulationConfig {
                 visibility: 0.0,
             },
             terminal_tolerance: 0.01,
+            terminal_sigma: 0.0,
         }
     }
 }
@@ -319,6 +325,7 @@ pub(crate) struct RawSimulation {
     outlier_probability: Option<f64>,
     weights: Option<RawSimWeights>,
     terminal_tolerance: Option<f64>,
+    terminal_sigma: Option<f64>,
 }
 
 #[derive(Deserialize)]
@@ -525,6 +532,7 @@ pub(crate) fn simulation(
         "terminal_tolerance",
         s.terminal_tolerance,
     )?;
+    s.terminal_sigma = nonneg(r.terminal_sigma, "terminal_sigma", s.terminal_sigma)?;
     if let Some(w) = &r.weights {
         s.weights.accel = nonneg(w.accel, "weights.accel", s.weights.accel)?;
         s.weights.align = nonneg(w.align, "weights.align", s.weights.align)?;

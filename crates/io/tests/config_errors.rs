@@ -100,6 +100,8 @@ fn bad_files_are_rejected_with_location_key_and_reason() {
         // (Errors in a table name the key's line.)
         (format!("{}\n[simulation]\ndrop_probability = 1.5\n", file(SEGMENT)), 12, vec!["simulation.drop_probability", "probability in [0, 1]"]),
         (format!("{}\n[simulation]\nhorizon = 0\n", file(SEGMENT)), 12, vec!["simulation.horizon", "1 to 500"]),
+        (format!("{}\n[simulation]\nterminal_sigma = -1.0\n", file(SEGMENT)), 12, vec!["simulation.terminal_sigma", "≥ 0"]),
+        (format!("{}\n[simulation]\nterminal_sigma = nan\n", file(SEGMENT)), 12, vec!["simulation.terminal_sigma"]),
         (format!("{}\n[simulation]\nhessian = \"newton\"\n", file(SEGMENT)), 12, vec!["simulation.hessian", "\"exact\" or \"gauss-newton\""]),
         (format!("{}\n[[scenario]]\nname = \"a\"\nkind = \"spiral\"\nduration = 1.0\n", file(SEGMENT)), 13, vec!["scenario[0].kind", "unknown kind"]),
         (format!("{}\n[[scenario]]\nname = \"a\"\nkind = \"circle\"\nduration = -1.0\n", file(SEGMENT)), 14, vec!["scenario[0].duration", "(0, 1e6] s"]),

@@ -222,6 +222,8 @@ fn settings(r: &RunRecord) -> LoopSettings {
         warmup: r.warmup,
         deadline: r.deadline,
         terminal_tolerance: r.terminal_tolerance,
+        // (The recorded configuration's, set where the replay runs.)
+        terminal_sigma: 0.0,
         target_offset: Vector3::from(r.target_offset),
         time_offset: r.time_offset,
         look: None,
@@ -301,6 +303,7 @@ pub fn replay(
             run_loop_observed(
                 &LoopSettings {
                     look: look.clone(),
+                    terminal_sigma: cfg.simulation.terminal_sigma,
                     ..settings(run)
                 },
                 &mut planner,

@@ -9,7 +9,7 @@
 use crate::metrics::{
     AxisStats, Decimated, LogHistogram, MotionAccumulator, MotionStats, RunningStats,
 };
-use nalgebra::{Isometry3, Vector3};
+use nalgebra::{Isometry3, Matrix3, Vector3};
 use sinew_core::estimator::Estimator;
 use sinew_core::estimator::TargetState;
 use sinew_core::planner::{PlanReport, PlanStatus, Planner};
@@ -48,6 +48,13 @@ pub struct LoopSettings {
     pub deadline: f64,
     /// `ε_terminal` [m].
     pub terminal_tolerance: f64,
+    /// Forecast uncertainty in the terminal ball: its radius is at least
+    /// this many standard deviations of the forecast at the window's end
+    /// (the largest principal one of its position covariance; 0: off). A
+    /// fast hand's forecast 2/3 s ahead is uncertain by centimetres, and a
+    /// ball of `ε_terminal` around it asks the robot for a precision the
+    /// target does not have.
+    pub terminal_sigma: f64,
     /// The target is the filtered palm minus this offset [m, world].
     pub target_offset: Vector3<f64>,
     /// Time of this run's first step in the combined log [s].
@@ -427,6 +434,21 @@ impl Accumulator {
 }
 
 /// The window of one step.
+/// The largest principal standard deviation of a position covariance [m]
+/// (0 when it is not a finite covariance).
+fn largest_std(cov: &Matrix3<f64>) -> f64 {
+    let sym = (cov + cov.transpose()) * 0.5;
+    if !sym.iter().all(|v| v.is_finite()) {
+        return 0.0;
+    }
+    let top = nalgebra::SymmetricEigen::new(sym).eigenvalues.max();
+    if top > 0.0 && top.is_finite() {
+        top.sqrt()
+    } else {
+        0.0
+    }
+}
+
 fn window(s: &LoopSettings, q_prev: &[f64], q: &[f64], targets: &[Vector3<f64>]) -> Window {
     Window {
         dt: s.dt,
@@ -677,9 +699,17 @@ pub fn run_loop_with<M, S, E>(
         // fast, and after `hold_after` the target holds.)
         let limits = pipeline.vision().forecast;
         let followed = pipeline.followed();
+        // (And the forecast's uncertainty at the window's end [m].)
+        let mut sigma_end = 0.0_f64;
+        let last = targets.len().saturating_sub(1);
         for (i, tg) in targets.iter_mut().enumerate() {
             *tg = match followed.and_then(|f| f.bounded_forecast(t, t + i as f64 * dt, &limits)) {
-                Some((p, _)) => p - offset,
+                Some((p, cov)) => {
+                    if i == last && settings.terminal_sigma > 0.0 {
+                        sigma_end = largest_std(&cov);
+                    }
+                    p - offset
+                }
                 None => tip_nominal,
             };
         }
@@ -697,7 +727,10 @@ pub fn run_loop_with<M, S, E>(
         // A hand followed again after a hold is approached, not jumped to
         // (the filtered-target statistics above are of the forecast itself).
         let acquiring = approach.shape(!holding, &tip_nominal, &mut targets, dt);
-        let w = window(settings, &q_prev, &q, &targets);
+        let mut w = window(settings, &q_prev, &q, &targets);
+        w.terminal_tolerance = w
+            .terminal_tolerance
+            .max(settings.terminal_sigma * sigma_end);
         let cpu_before = crate::cpu_time::thread_cpu_time();
         let tol_feasibility = planner.settings().tol_feasibility;
         let (status, plan_time, planned, relaxed) = match planner.plan(&w) {

@@ -424,6 +424,7 @@ pub fn run_with(
             warmup: sim.warmup,
             deadline: sim.deadline,
             terminal_tolerance: sim.terminal_tolerance,
+            terminal_sigma: sim.terminal_sigma,
             target_offset: s.axis * s.standoff,
             time_offset: run_index as f64 * steps_per_run as f64 * dt,
             look: look.clone(),

@@ -124,6 +124,7 @@ fn the_loop_runs_with_parts_defined_by_the_caller() {
         warmup: 0.0,
         deadline: 1.0,
         terminal_tolerance: 0.03,
+        terminal_sigma: 0.0,
         target_offset: Vector3::zeros(),
         time_offset: 0.0,
         look: None,
