@@ -185,20 +185,10 @@ fn a_mismatched_plant_is_measured_in_one_frame() {
             "model_mismatch = 0.0 ",
             &format!("model_mismatch = {mismatch}"),
         );
-        let o = Command::new(env!("CARGO_BIN_EXE_sinew"))
-            .args([
-                "simulate",
-                f.to_str().unwrap(),
-                "--json",
-                "--duration-scale",
-                "0.25",
-            ])
-            .args(["--scenario", name])
-            .output()
-            .unwrap();
-        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-        let v: serde_json::Value =
-            serde_json::from_str(&String::from_utf8_lossy(&o.stdout)).unwrap();
+        let v = simulate_file(
+            f.to_str().unwrap(),
+            &["--duration-scale", "0.25", "--scenario", name],
+        );
         let s = &v["scenarios"][0];
         assert_eq!(s["name"], name);
         let (err, truth) = (stat(s, "error_cm", "max"), stat(s, "true_error_cm", "mean"));
@@ -243,20 +233,10 @@ fn the_terminal_ball_grows_with_the_forecast_uncertainty() {
             ),
         )
         .unwrap();
-        let o = Command::new(env!("CARGO_BIN_EXE_sinew"))
-            .args([
-                "simulate",
-                f.to_str().unwrap(),
-                "--json",
-                "--duration-scale",
-                "0.5",
-            ])
-            .args(["--scenario", "circle-yz-fast"])
-            .output()
-            .unwrap();
-        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-        let v: serde_json::Value =
-            serde_json::from_str(&String::from_utf8_lossy(&o.stdout)).unwrap();
+        let v = simulate_file(
+            f.to_str().unwrap(),
+            &["--duration-scale", "0.5", "--scenario", "circle-yz-fast"],
+        );
         let s = &v["scenarios"][0];
         assert_eq!(s["violations"], 0, "terminal_sigma {sigma}");
         relaxed.push(s["relaxed_steps"].as_u64().unwrap());

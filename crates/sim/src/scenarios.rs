@@ -203,8 +203,15 @@ pub fn configured_planner(
     Ok((builder.build()?, look))
 }
 
-/// Start pose, camera and palm path of one run (`direction` for `Depth`).
-fn setup(cfg: &Config, sc: &Scenario, direction: usize, solver: &str) -> Result<Setup, SimError> {
+/// Start pose, camera and palm path of one run (`direction` for `Depth`;
+/// `plant`: the simulated robot, possibly mismatched).
+fn setup(
+    cfg: &Config,
+    plant: &Robot,
+    sc: &Scenario,
+    direction: usize,
+    solver: &str,
+) -> Result<Setup, SimError> {
     let robot = &cfg.robot;
     let camera = scenario_camera(cfg, sc)?;
     let n = robot.dof();
@@ -221,8 +228,7 @@ fn setup(cfg: &Config, sc: &Scenario, direction: usize, solver: &str) -> Result<
             robot.uniform_bend(beta, *bend, &mut q0);
             // The person holds the hand in front of the real camera: the
             // plant's (mismatched) pose, not the one the software believes.
-            let plant = robot.scaled(cfg.simulation.model_mismatch);
-            let wc = camera_pose(&camera, &plant, &q0)
+            let wc = camera_pose(&camera, plant, &q0)
                 .ok_or_else(|| SimError::Config("camera pose".into()))?;
             let axis = wc.rotation * Vector3::z();
             let origin = wc.translation.vector;
@@ -397,7 +403,7 @@ pub fn run_with(
     observer.scenario(&sc.name);
     let mut done = 0;
     for run_index in 0..runs {
-        let s = setup(cfg, sc, run_index, solver)?;
+        let s = setup(cfg, &plant_model, sc, run_index, solver)?;
         let mut source = SyntheticHand::new(
             s.path.clone(),
             SyntheticCamera::new(
