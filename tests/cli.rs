@@ -59,6 +59,30 @@ fn check_rejects_a_bad_file_with_its_location() {
     );
 }
 
+/// A rest pose the robot cannot reach (bent past segment 1's 1.5 rad):
+/// `check` (and `run`) name its line; the supervisor would have eased
+/// towards it until the stop timed out.
+#[test]
+fn check_rejects_a_rest_pose_outside_the_limits() {
+    let dir = tmp("rest");
+    let f = dir.join("rest.toml");
+    let text = std::fs::read_to_string("examples/live-sim.toml")
+        .unwrap()
+        .replace(
+            "[hardware.safety]\n",
+            "[hardware.safety]\nrest = [2.0, 0.0, 0.0, 0.0, 0.0, 0.0]\n",
+        );
+    let line = text.lines().position(|l| l.starts_with("rest =")).unwrap() + 1;
+    std::fs::write(&f, text).unwrap();
+    let o = sinew(&["check", f.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains(&format!("rest.toml:{line}:")) && err.contains("hardware.safety.rest"),
+        "{err}"
+    );
+}
+
 fn fk_json(q: &str) -> serde_json::Value {
     let o = sinew(&["fk", "examples/paper.toml", "--q", q, "--json"]);
     assert!(o.status.success(), "{o:?}");

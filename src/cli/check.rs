@@ -11,6 +11,9 @@ pub fn run(path: &Path) -> CliResult {
     let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
     let hw = sinew::hardware::HardwareConfig::from_str(&text, path, r.dof(), r.actuator_count())
         .map_err(|e| e.to_string())?;
+    if let Some(hw) = &hw {
+        hw.check_rest(r).map_err(|e| e.to_string())?;
+    }
     outln!("{}: valid", path.display());
     outln!(
         "robot {:?}: {} segments, {} configuration coordinates, backbone {:.4} m, convention {:?}",

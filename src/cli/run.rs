@@ -371,6 +371,7 @@ pub fn run(a: &RunArgs) -> CliResult {
     }
     route_stop_signals();
     let (cfg, hw) = load_hw(&a.config)?;
+    hw.check_rest(&cfg.robot).map_err(|e| e.to_string())?;
     let camera = cfg.camera.clone().ok_or_else(|| {
         format!(
             "{}: `sinew run` needs a [camera] section",
@@ -667,6 +668,8 @@ pub fn run(a: &RunArgs) -> CliResult {
             "rate_limited": c.rate_limited,
             "limit_clamped": c.limit_clamped,
             "non_finite": c.non_finite,
+            "infeasible_plans": c.infeasible_plans,
+            "outside_limits": c.outside_limits,
             "injected_planner_failures": hooks.injected,
             "max_command_step": hooks.max_step,
             "rate_limit_step": hw.safety.max_rate * dt,

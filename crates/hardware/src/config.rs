@@ -123,6 +123,9 @@ pub struct SafetyConfig {
     pub rest_after: f64,
     /// Rest configuration [rad] (`None`: straight).
     pub rest: Option<Vec<f64>>,
+    /// Where `rest` was given (file, 1-based line and column), for the
+    /// error of [`HardwareConfig::check_rest`].
+    pub rest_location: Option<(std::path::PathBuf, usize, usize)>,
     /// Frames older than this on arrival are dropped [s].
     pub max_frame_age: f64,
     /// Target = filtered palm − standoff · camera axis at the straight pose [m].
@@ -144,6 +147,7 @@ impl Default for SafetyConfig {
             hold_after: 0.5,
             rest_after: 2.0,
             rest: None,
+            rest_location: None,
             max_frame_age: 0.25,
             standoff: 0.15,
             torque_off_on_error: true,
@@ -286,6 +290,35 @@ fn with_key(text: &str, e: ConfigError) -> ConfigError {
 }
 
 impl HardwareConfig {
+    /// The rest pose (`[hardware.safety] rest`, or straight) against the
+    /// robot's curvature and tendon-travel limits and the motors' position
+    /// limits: the supervisor eases to it when the hand is lost and when
+    /// the run stops, so one it cannot reach would leave the robot bent at
+    /// a limit until the stop times out. The error names the file, line
+    /// and key.
+    pub fn check_rest<M: sinew_core::KinematicModel>(&self, model: M) -> Result<(), ConfigError> {
+        let n = model.dof();
+        let rest = self.safety.rest.clone().unwrap_or_else(|| vec![0.0; n]);
+        let mut sup = crate::safety::Supervisor::new(model, self, 1.0, &rest);
+        if sup.admissible(&rest) {
+            return Ok(());
+        }
+        let (file, line, column) = self
+            .safety
+            .rest_location
+            .clone()
+            .unwrap_or_else(|| (std::path::PathBuf::from("[hardware.safety]"), 1, 1));
+        Err(ConfigError::Invalid {
+            file,
+            line,
+            column,
+            key: "hardware.safety.rest".into(),
+            reason: format!(
+                "{rest:?} is outside the robot's limits (a curvature, a tendon's travel or a motor's position limit): the robot could not ease to it"
+            ),
+        })
+    }
+
     /// Parse the `[hardware]` section of configuration text (`None` when the
     /// file has none). `dof` and `actuators` are the robot's: the motor list
     /// must have one motor per actuator and the rest pose `dof` values.
@@ -469,6 +502,14 @@ impl HardwareConfig {
                         format!("must be ≥ hold_after ({hold_after} s), got {rest_after}"),
                     ));
                 }
+                let rest_location = s.rest.as_ref().map(|r| {
+                    match loc.invalid(r.span(), "hardware.safety.rest", "") {
+                        ConfigError::Invalid {
+                            file, line, column, ..
+                        } => (file, line, column),
+                        _ => (file.to_path_buf(), 1, 1),
+                    }
+                });
                 let rest = match &s.rest {
                     None => None,
                     Some(r) => {
@@ -497,6 +538,7 @@ impl HardwareConfig {
                     hold_after,
                     rest_after,
                     rest,
+                    rest_location,
                     max_frame_age: positive(
                         &loc,
                         &s.max_frame_age,

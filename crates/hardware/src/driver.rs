@@ -109,6 +109,18 @@ pub enum BusFault {
     },
     /// The serial port failed.
     Io(String),
+    /// At the start, a motor's present position is outside its configured
+    /// position limits (clamping its first goal would be a jump).
+    OutsidePositionLimits {
+        /// Present angle [rad].
+        angle: f64,
+        /// `min_position` [rad].
+        min: f64,
+        /// `max_position` [rad].
+        max: f64,
+    },
+    /// A goal to be written is not a finite angle (nothing was written).
+    NonFiniteGoal,
 }
 
 impl fmt::Display for BusFault {
@@ -132,6 +144,11 @@ impl fmt::Display for BusFault {
                 )
             }
             BusFault::Io(s) => write!(f, "serial port: {s}"),
+            BusFault::OutsidePositionLimits { angle, min, max } => write!(
+                f,
+                "present position {angle:.4} rad is outside the motor's position limits [{min:.4}, {max:.4}] rad: turn it inside by hand (torque is off) or correct min_position/max_position"
+            ),
+            BusFault::NonFiniteGoal => write!(f, "a goal is not a finite angle (nothing written)"),
         }
     }
 }

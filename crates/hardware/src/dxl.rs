@@ -27,6 +27,24 @@ fn read_fault(e: &ReadError) -> BusFault {
     }
 }
 
+/// Runs one bus transaction, turning a panic inside `dynamixel2` into a
+/// typed fault: its status-packet parser (0.9.1, `bus.rs`) subtracts 2
+/// from the packet's LENGTH field unchecked, so a corrupted reply with
+/// LENGTH 0 or 1 overflows (a panic in debug builds; in release a wrapped
+/// length and an out-of-range slice). Unhandled, that would end the
+/// process with torque on; as a fault it latches, and the loop switches
+/// torque off.
+fn guarded<T>(f: impl FnOnce() -> Result<T, BusError>) -> Result<T, BusError> {
+    std::panic::catch_unwind(std::panic::AssertUnwindSafe(f)).unwrap_or_else(|_| {
+        Err(BusError {
+            motor: None,
+            fault: BusFault::BadReply(
+                "malformed status packet (the Protocol 2.0 parser failed on it)".into(),
+            ),
+        })
+    })
+}
+
 fn write_fault(e: &WriteError) -> BusFault {
     BusFault::Io(e.to_string())
 }
@@ -76,9 +94,11 @@ impl DynamixelDriver {
 
     /// Every motor answering a broadcast ping (expected or not).
     pub fn scan(&mut self) -> Result<Vec<MotorInfo>, BusError> {
-        let found = self.bus.scan().map_err(|e| BusError {
-            motor: None,
-            fault: write_fault(&e),
+        let found = guarded(|| {
+            self.bus.scan().map_err(|e| BusError {
+                motor: None,
+                fault: write_fault(&e),
+            })
         })?;
         Ok(found
             .into_iter()
@@ -93,19 +113,29 @@ impl DynamixelDriver {
 
     /// Read the Hardware Error Status of motor `id` (after an alert bit).
     fn hardware_error(&mut self, id: u8) -> BusError {
-        match self.bus.read_u8(id, table::HARDWARE_ERROR_STATUS) {
+        let r = guarded(|| {
+            self.bus
+                .read_u8(id, table::HARDWARE_ERROR_STATUS)
+                .map_err(|e| BusError::motor(id, transfer_fault(&e)))
+        });
+        match r {
             Ok(r) => BusError::motor(id, BusFault::HardwareError(r.data)),
-            Err(e) => BusError::motor(id, transfer_fault(&e)),
+            Err(e) => e,
         }
     }
 
     fn write_each(&mut self, address: u16, bytes: &[u8]) -> Result<(), BusError> {
         for i in 0..self.ids.len() {
             let id = self.ids[i];
-            match self.bus.write(id, address, bytes) {
+            let r = guarded(|| {
+                self.bus
+                    .write(id, address, bytes)
+                    .map_err(|e| BusError::motor(id, transfer_fault(&e)))
+            });
+            match r {
                 Ok(r) if r.alert => return Err(self.hardware_error(id)),
                 Ok(_) => {}
-                Err(e) => return Err(BusError::motor(id, transfer_fault(&e))),
+                Err(e) => return Err(e),
             }
         }
         Ok(())
@@ -121,15 +151,16 @@ impl TendonDriver for DynamixelDriver {
         let ids = self.ids.clone();
         ids.into_iter()
             .map(|id| {
-                let r = self
-                    .bus
-                    .ping(id)
-                    .map(|p| MotorInfo {
-                        id,
-                        model: p.data.model,
-                        firmware: p.data.firmware,
-                    })
-                    .map_err(|e| BusError::motor(id, transfer_fault(&e)));
+                let r = guarded(|| {
+                    self.bus
+                        .ping(id)
+                        .map(|p| MotorInfo {
+                            id,
+                            model: p.data.model,
+                            firmware: p.data.firmware,
+                        })
+                        .map_err(|e| BusError::motor(id, transfer_fault(&e)))
+                });
                 (id, r)
             })
             .collect()
@@ -146,11 +177,15 @@ impl TendonDriver for DynamixelDriver {
         let mut first = None;
         for i in 0..self.ids.len() {
             let id = self.ids[i];
-            let r = self.bus.write_u8(id, table::TORQUE_ENABLE, on as u8);
+            let r = guarded(|| {
+                self.bus
+                    .write_u8(id, table::TORQUE_ENABLE, on as u8)
+                    .map_err(|e| BusError::motor(id, transfer_fault(&e)))
+            });
             let err = match r {
                 Ok(r) if r.alert && on => Some(self.hardware_error(id)),
                 Ok(_) => None,
-                Err(e) => Some(BusError::motor(id, transfer_fault(&e))),
+                Err(e) => Some(e),
             };
             if let Some(e) = err {
                 if on {
@@ -163,15 +198,24 @@ impl TendonDriver for DynamixelDriver {
     }
 
     fn write_goals(&mut self, angles: &[f64]) -> Result<(), BusError> {
+        if angles.iter().any(|a| !a.is_finite()) {
+            // (`ticks` would map NaN to tick 0: a jump to the shaft's zero.)
+            return Err(BusError {
+                motor: None,
+                fault: BusFault::NonFiniteGoal,
+            });
+        }
         for (g, a) in self.goals.iter_mut().zip(angles) {
             g.data = ticks(*a) as u32;
         }
-        self.bus
-            .sync_write_u32(table::GOAL_POSITION, &self.goals)
-            .map_err(|e| BusError {
-                motor: None,
-                fault: write_fault(&e),
-            })
+        guarded(|| {
+            self.bus
+                .sync_write_u32(table::GOAL_POSITION, &self.goals)
+                .map_err(|e| BusError {
+                    motor: None,
+                    fault: write_fault(&e),
+                })
+        })
     }
 
     fn read_positions(&mut self, out: &mut [f64]) -> Result<(), BusError> {
@@ -179,9 +223,9 @@ impl TendonDriver for DynamixelDriver {
         let mut alert: Option<u8> = None;
         let mut i = 0;
         let ids = &self.ids;
-        let r = self
-            .bus
-            .sync_read_u32_cb(ids, table::PRESENT_POSITION, |res| {
+        let bus = &mut self.bus;
+        guarded(|| {
+            bus.sync_read_u32_cb(ids, table::PRESENT_POSITION, |res| {
                 let id = ids.get(i).copied().unwrap_or(0);
                 match res {
                     Ok(resp) => {
@@ -199,13 +243,12 @@ impl TendonDriver for DynamixelDriver {
                     }
                 }
                 i += 1;
-            });
-        if let Err(e) = r {
-            return Err(BusError {
+            })
+            .map_err(|e| BusError {
                 motor: None,
                 fault: write_fault(&e),
-            });
-        }
+            })
+        })?;
         if let Some(e) = first {
             return Err(e);
         }

@@ -56,7 +56,20 @@ pub struct SafetyCounts {
     pub limit_clamped: usize,
     /// Steps with a non-finite planner command (replaced).
     pub non_finite: usize,
+    /// Plans reported usable that were not kept as the fallback plan: a
+    /// node outside a curvature, travel or motor limit, two nodes further
+    /// apart than the robot's rate limits allow, or a non-finite value
+    /// (their command still passes through the limits below).
+    pub infeasible_plans: usize,
+    /// Steps moved towards the admissible set from a command outside it
+    /// (a robot started bent past its limits), at the slow rate.
+    pub outside_limits: usize,
 }
+
+/// Tolerance of the fallback plan's feasibility test (curvature [1/m],
+/// tendon displacement [m], rate [rad/s]): the planner meets its limits to
+/// 1e-9; 1e-7 leaves room for its rounding and none for a real violation.
+const PLAN_TOL: f64 = 1e-7;
 
 /// The supervisor. All buffers are allocated at construction.
 pub struct Supervisor<M: KinematicModel> {
@@ -67,6 +80,9 @@ pub struct Supervisor<M: KinematicModel> {
     rest: Vec<f64>,
     /// Per component: the full rate limit [rad/s] (config ∩ robot).
     rate: Vec<f64>,
+    /// Per component: the robot's own rate limit [rad/s] (a plan's nodes
+    /// must keep it to be kept as the fallback plan).
+    model_rate: Vec<f64>,
     dt: f64,
     mode: Mode,
     /// Time spent in the present start move [s].
@@ -75,6 +91,7 @@ pub struct Supervisor<M: KinematicModel> {
     hold: Vec<f64>,
     goal: Vec<f64>,
     cand: Vec<f64>,
+    scratch: Vec<f64>,
     disp: Vec<f64>,
     last_plan: Vec<f64>,
     last_plan_nodes: usize,
@@ -102,6 +119,7 @@ impl<M: KinematicModel> Supervisor<M> {
         let rest = hw.safety.rest.clone().unwrap_or_else(|| vec![0.0; n]);
         let mut rate = vec![0.0; n];
         model.rate_limits(&mut rate);
+        let model_rate = rate.clone();
         for r in rate.iter_mut() {
             *r = if r.is_finite() && *r > 0.0 {
                 r.min(hw.safety.max_rate)
@@ -111,6 +129,7 @@ impl<M: KinematicModel> Supervisor<M> {
         }
         Supervisor {
             rate,
+            model_rate,
             starting: 0.0,
             model,
             safety: hw.safety.clone(),
@@ -122,6 +141,7 @@ impl<M: KinematicModel> Supervisor<M> {
             hold: q0.to_vec(),
             goal: vec![0.0; n],
             cand: vec![0.0; n],
+            scratch: vec![0.0; n],
             disp: vec![0.0; na],
             last_plan: Vec::new(),
             last_plan_nodes: 0,
@@ -148,12 +168,18 @@ impl<M: KinematicModel> Supervisor<M> {
     /// Whether `q` meets the curvature limits and every tendon stays inside
     /// its travel and its motor's position limits.
     pub fn admissible(&mut self, q: &[f64]) -> bool {
+        self.within_limits(q, 1e-12)
+    }
+
+    /// [`admissible`](Self::admissible) to `tol` (1/m for curvature, m for
+    /// tendon displacements).
+    fn within_limits(&mut self, q: &[f64], tol: f64) -> bool {
         if q.iter().any(|x| !x.is_finite()) {
             return false;
         }
         for s in 0..self.model.segment_count() {
             match self.model.curvature(q, s) {
-                Ok(k) if k <= self.model.curvature_limit(s) + 1e-12 => {}
+                Ok(k) if k <= self.model.curvature_limit(s) + tol => {}
                 _ => return false,
             }
         }
@@ -167,7 +193,41 @@ impl<M: KinematicModel> Supervisor<M> {
         self.disp
             .iter()
             .zip(&self.disp_range)
-            .all(|(d, (lo, hi))| *d >= *lo - 1e-12 && *d <= *hi + 1e-12)
+            .all(|(d, (lo, hi))| *d >= *lo - tol && *d <= *hi + tol)
+    }
+
+    /// Whether a plan's nodes `0 … T` (`n` values each) may serve as the
+    /// fallback plan: every value finite, nodes 1 … T inside the limits and
+    /// consecutive nodes within the robot's rate limits (to [`PLAN_TOL`]).
+    /// The planner's status alone does not say so: an iteration- or
+    /// time-capped plan may still violate a limit.
+    fn plan_feasible(&mut self, traj: &[f64]) -> bool {
+        let n = self.prev.len();
+        if traj.len() < 2 * n
+            || !traj.len().is_multiple_of(n)
+            || traj.iter().any(|x| !x.is_finite())
+        {
+            return false;
+        }
+        let dt = self.dt;
+        let rates_ok = traj
+            .chunks_exact(n)
+            .zip(traj.chunks_exact(n).skip(1))
+            .all(|(a, b)| {
+                a.iter().zip(b).zip(&self.model_rate).all(|((x, y), r)| {
+                    !(r.is_finite() && *r > 0.0) || (y - x).abs() <= r * dt + PLAN_TOL * dt
+                })
+            });
+        if !rates_ok {
+            return false;
+        }
+        let mut q = std::mem::take(&mut self.scratch);
+        let ok = traj.chunks_exact(n).skip(1).all(|node| {
+            q.copy_from_slice(node);
+            self.within_limits(&q, PLAN_TOL)
+        });
+        self.scratch = q;
+        ok
     }
 
     /// Begin the stop: from now on every step eases to rest.
@@ -193,7 +253,11 @@ impl<M: KinematicModel> Supervisor<M> {
         if !finite {
             self.counts.non_finite += 1;
         }
-        if plan.usable && finite && plan.trajectory.len() >= 2 * n {
+        let feasible = plan.usable && self.plan_feasible(plan.trajectory);
+        if plan.usable && !feasible {
+            self.counts.infeasible_plans += 1;
+        }
+        if feasible && finite {
             self.last_plan.clear();
             self.last_plan.extend_from_slice(plan.trajectory);
             self.last_plan_nodes = plan.trajectory.len() / n;
@@ -277,6 +341,12 @@ impl<M: KinematicModel> Supervisor<M> {
         for i in 0..n {
             self.cand[i] = self.prev[i] + scale * (self.goal[i] - self.prev[i]);
         }
+        if self.cand.iter().any(|x| !x.is_finite()) {
+            // (Every goal source is finite: the plan, the rest pose, the
+            // previous command. Should one not be, the command stays.)
+            self.counts.non_finite += 1;
+            self.cand.copy_from_slice(&self.prev);
+        }
         // 4. Position limits: the admissible set is convex (curvature balls,
         // linear tendon maps), so from an admissible previous command the
         // largest admissible fraction of the step is found by bisection.
@@ -308,12 +378,61 @@ impl<M: KinematicModel> Supervisor<M> {
                     self.cand[i] = self.prev[i] + lo * (self.cand[i] - self.prev[i]);
                 }
             } else {
-                // Started outside the limits: move inside along the rate-limited step.
-                self.model.project_to_curvature_limits(&mut self.cand);
+                // The previous command is outside the limits (the robot
+                // started bent past them, or was moved there by hand): move
+                // towards the admissible set at the slow rate, never by a
+                // jump (a projection of the command would be one).
+                self.counts.outside_limits += 1;
+                self.towards_admissible();
             }
         }
         self.prev.copy_from_slice(&self.cand);
         u.copy_from_slice(&self.cand);
+    }
+
+    /// `cand` ← one step at `slow_rate` from `prev` (outside the limits)
+    /// towards the admissible set: towards `prev` projected onto the
+    /// curvature limits, or, where that point still breaks a travel or
+    /// motor limit, towards the first admissible point on the way from it
+    /// to the rest pose (which the configuration check keeps admissible).
+    fn towards_admissible(&mut self) {
+        let mut target = std::mem::take(&mut self.scratch);
+        target.copy_from_slice(&self.prev);
+        self.model.project_to_curvature_limits(&mut target);
+        if !self.admissible(&target) {
+            let mut point = std::mem::take(&mut self.goal);
+            let (mut lo, mut hi) = (0.0, 1.0);
+            for _ in 0..30 {
+                let mid = 0.5 * (lo + hi);
+                for ((p, t), r) in point.iter_mut().zip(&target).zip(&self.rest) {
+                    *p = t + mid * (r - t);
+                }
+                if self.admissible(&point) {
+                    hi = mid;
+                } else {
+                    lo = mid;
+                }
+            }
+            for (t, r) in target.iter_mut().zip(&self.rest) {
+                *t += hi * (r - *t);
+            }
+            self.goal = point;
+        }
+        let mut scale: f64 = 1.0;
+        for ((t, p), rate) in target.iter().zip(&self.prev).zip(&self.rate) {
+            let r = self.safety.slow_rate.min(*rate);
+            let d = (t - p).abs();
+            if d > r * self.dt {
+                scale = scale.min(r * self.dt / d);
+            }
+        }
+        for ((c, p), t) in self.cand.iter_mut().zip(&self.prev).zip(&target) {
+            *c = p + scale * (t - p);
+        }
+        if self.cand.iter().any(|x| !x.is_finite()) {
+            self.cand.copy_from_slice(&self.prev);
+        }
+        self.scratch = target;
     }
 
     /// One step of the stop (ease to rest at `slow_rate`) into `u`.

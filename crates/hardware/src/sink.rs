@@ -60,6 +60,14 @@ pub struct HardwareSink<D: TendonDriver> {
     q: Vec<f64>,
     fault: Option<BusError>,
     following_for: Vec<f64>,
+    /// Per motor: the part of its start angle the configuration cannot
+    /// express [rad] (the tendons' common tension: angles → configuration
+    /// is a least-squares fit), added to its goals and decayed to zero at
+    /// `offset_rate`, so the first goal is the present angle, not a jump.
+    offset: Vec<f64>,
+    /// Per motor: the offset's decay rate [rad/s], the motor's speed when
+    /// the configuration moves at the safety `slow_rate`.
+    offset_rate: Vec<f64>,
     max_following_error: f64,
     following_timeout: f64,
     /// Steps whose goals a motor position limit clipped (the supervisor
@@ -78,6 +86,21 @@ impl<D: TendonDriver> HardwareSink<D> {
         if let Err(e) = driver.read_positions(&mut present) {
             return Err((e, driver));
         }
+        for (a, m) in present.iter().zip(&hw.motors) {
+            // (A tick of slack: a motor parked on its limit reads ±1 tick.)
+            let tick = std::f64::consts::TAU / crate::driver::table::TICKS_PER_REV;
+            if !(m.min_position - tick..=m.max_position + tick).contains(a) {
+                let e = BusError::motor(
+                    m.id,
+                    BusFault::OutsidePositionLimits {
+                        angle: *a,
+                        min: m.min_position,
+                        max: m.max_position,
+                    },
+                );
+                return Err((e, driver));
+            }
+        }
         let Some(q) = measured_configuration(&robot, &hw.motors, &present) else {
             let e = BusError {
                 motor: None,
@@ -85,10 +108,35 @@ impl<D: TendonDriver> HardwareSink<D> {
             };
             return Err((e, driver));
         };
+        let mut disp = vec![0.0; n];
+        let mut fitted = vec![0.0; n];
+        let offset = match motor_angles(&robot, &hw.motors, &q, &mut disp, &mut fitted) {
+            Some(()) => present.iter().zip(&fitted).map(|(p, f)| p - f).collect(),
+            None => vec![0.0; n],
+        };
+        // Motor speed at the slow rate: |∂angle_j/∂q| · slow_rate, summed
+        // over the components (each may move at slow_rate).
+        let dof = robot.dof();
+        let mut jac = vec![0.0; n * dof];
+        let offset_rate = match robot.actuator_jacobian(&q, &mut jac) {
+            Ok(()) => hw
+                .motors
+                .iter()
+                .enumerate()
+                .map(|(j, m)| {
+                    let g: f64 = jac[j * dof..(j + 1) * dof].iter().map(|v| v.abs()).sum();
+                    hw.safety.slow_rate * g / m.spool_radius.abs()
+                })
+                .collect(),
+            // (No Jacobian: the offset stays, it is never a jump.)
+            Err(_) => vec![0.0; n],
+        };
         Ok(HardwareSink {
             driver,
             goals: present.clone(),
-            disp: vec![0.0; n],
+            offset,
+            offset_rate,
+            disp,
             following_for: vec![0.0; n],
             present,
             robot,
@@ -131,7 +179,25 @@ impl<D: TendonDriver> HardwareSink<D> {
             return Ok(());
         }
         let mut clipped = false;
-        for (g, m) in self.goals.iter_mut().zip(&self.motors) {
+        for ((g, o), (m, r)) in self
+            .goals
+            .iter_mut()
+            .zip(self.offset.iter_mut())
+            .zip(self.motors.iter().zip(&self.offset_rate))
+        {
+            *g += *o;
+            let step = r * dt;
+            *o = if o.abs() <= step {
+                0.0
+            } else {
+                *o - step * o.signum()
+            };
+            if !g.is_finite() {
+                return Err(BusError {
+                    motor: Some(m.id),
+                    fault: BusFault::NonFiniteGoal,
+                });
+            }
             let c = g.clamp(m.min_position, m.max_position);
             clipped |= c != *g;
             *g = c;

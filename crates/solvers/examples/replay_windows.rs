@@ -5,7 +5,7 @@
 //! `cargo run --release -p sinew-solvers --example replay_windows -- FILE [backend] [accel]`
 //! (env `VERBOSE`: every step; `COLD`: every window from scratch; `RTI=n`:
 //! real-time iteration with n SQP iterations per step; `EXACT`: with the
-//! exact Hessian).
+//! exact Hessian; `MAXIT=n`: an iteration cap of n).
 
 use sinew_core::planner::{Planner, PlannerSettings};
 use sinew_core::window::Weights;
@@ -42,6 +42,9 @@ fn main() {
                     };
                     if let Some(n) = std::env::var("RTI").ok().and_then(|v| v.parse().ok()) {
                         s = s.with_rti(n);
+                    }
+                    if let Some(n) = std::env::var("MAXIT").ok().and_then(|v| v.parse().ok()) {
+                        s = s.with_max_iter(n);
                     }
                     if std::env::var_os("EXACT").is_some() {
                         s = s.with_rti_hessian(None);

@@ -1,0 +1,328 @@
+//! The start, a plan the supervisor must not keep, and replies the
+//! Protocol 2.0 parser cannot take: found by a safety review of `sinew
+//! run` (2026-12-21); each test fails on the code before its fix.
+
+use sinew_core::KinematicModel;
+use sinew_hardware::driver::{BusError, BusFault, MotorInfo, TendonDriver};
+use sinew_hardware::dxl::DynamixelDriver;
+use sinew_hardware::safety::{PlanOutcome, Supervisor};
+use sinew_hardware::sink::{motor_angles, HardwareSink};
+use sinew_hardware::HardwareConfig;
+use sinew_io::ports::CommandSink;
+
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex};
+
+/// Motors that stay where they are and record every goal write.
+struct Recorder {
+    present: Vec<f64>,
+    writes: Arc<Mutex<Vec<Vec<f64>>>>,
+}
+
+impl TendonDriver for Recorder {
+    fn motor_count(&self) -> usize {
+        self.present.len()
+    }
+    fn ping(&mut self) -> Vec<(u8, Result<MotorInfo, BusError>)> {
+        Vec::new()
+    }
+    fn configure(&mut self) -> Result<(), BusError> {
+        Ok(())
+    }
+    fn set_torque(&mut self, _: bool) -> Result<(), BusError> {
+        Ok(())
+    }
+    fn write_goals(&mut self, angles: &[f64]) -> Result<(), BusError> {
+        self.writes.lock().unwrap().push(angles.to_vec());
+        Ok(())
+    }
+    fn read_positions(&mut self, out: &mut [f64]) -> Result<(), BusError> {
+        out.copy_from_slice(&self.present);
+        Ok(())
+    }
+}
+
+fn config_path() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../examples/live-sim.toml")
+}
+
+fn load() -> (sinew_models::Robot, HardwareConfig) {
+    let p = config_path();
+    let cfg = sinew_io::Config::load(&p).unwrap();
+    let hw = HardwareConfig::load(&p, cfg.robot.dof(), cfg.robot.actuator_count()).unwrap();
+    (cfg.robot, hw)
+}
+
+const DT: f64 = 1.0 / 30.0;
+
+fn max_diff(a: &[f64], b: &[f64]) -> f64 {
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f64::max)
+}
+
+/// `steps` supervised steps of a plan that stays where the sink measured
+/// the robot, from motors at `present`: (every goal write, every command,
+/// the supervisor).
+fn run_still(
+    present: Vec<f64>,
+    steps: usize,
+) -> (
+    Vec<Vec<f64>>,
+    Vec<Vec<f64>>,
+    Supervisor<sinew_models::Robot>,
+) {
+    let (robot, hw) = load();
+    let writes = Arc::new(Mutex::new(Vec::new()));
+    let driver = Recorder {
+        present,
+        writes: writes.clone(),
+    };
+    let mut sink = HardwareSink::new(driver, robot.clone(), &hw)
+        .ok()
+        .expect("the sink starts");
+    let q0 = sink.state().to_vec();
+    let mut sup = Supervisor::new(robot, &hw, DT, &q0);
+    let traj: Vec<f64> = q0.iter().chain(q0.iter()).copied().collect();
+    let mut commands = Vec::new();
+    for _ in 0..steps {
+        let mut u = q0.clone();
+        sup.step(
+            PlanOutcome {
+                usable: true,
+                trajectory: &traj,
+            },
+            Some(0.0),
+            &mut u,
+        );
+        sink.apply(&u, DT);
+        assert!(sink.fault().is_none(), "{:?}", sink.fault());
+        commands.push(u);
+    }
+    let w = writes.lock().unwrap().clone();
+    (w, commands, sup)
+}
+
+/// Every tendon wound in by 0.2 rad at the motor (their common tension,
+/// which the configuration cannot express: angles → configuration is a
+/// least-squares fit). The first goal was the fit's angle, 0.2 rad from
+/// the present one in one period; now the difference is let go at the
+/// motor speed of the slow rate.
+#[test]
+fn the_first_goal_is_the_present_angle_and_the_tension_is_let_go_slowly() {
+    let (robot, hw) = load();
+    let present: Vec<f64> = hw.motors.iter().map(|m| m.zero_offset + 0.2).collect();
+    let (writes, _, _) = run_still(present.clone(), 60);
+    // The motor speed of the slow rate: the largest |∂angle/∂q| row sum.
+    let n = robot.dof();
+    let mut jac = vec![0.0; robot.actuator_count() * n];
+    robot.actuator_jacobian(&vec![0.0; n], &mut jac).unwrap();
+    let fastest = hw
+        .motors
+        .iter()
+        .enumerate()
+        .map(|(j, m)| jac[j * n..(j + 1) * n].iter().map(|v| v.abs()).sum::<f64>() / m.spool_radius)
+        .fold(0.0, f64::max);
+    let step = hw.safety.slow_rate * fastest * DT + 1e-9;
+    let mut last = present.clone();
+    for (k, w) in writes.iter().enumerate() {
+        let d = max_diff(w, &last);
+        assert!(
+            d <= step,
+            "write {k}: a motor moved {d} rad (slow step {step})"
+        );
+        last = w.clone();
+    }
+    // And it is let go: after 2 s every goal is the configuration's angle.
+    let mut disp = vec![0.0; robot.actuator_count()];
+    let mut straight = vec![0.0; robot.actuator_count()];
+    motor_angles(&robot, &hw.motors, &vec![0.0; n], &mut disp, &mut straight).unwrap();
+    let end = writes.last().unwrap();
+    assert!(max_diff(end, &straight) < 1e-9, "{end:?} vs {straight:?}");
+}
+
+/// Segment 1 bent to 1.7 rad at the start, beyond its 1.5 rad limit (bent
+/// by hand): the command moved onto the limit in one period (0.2 rad);
+/// now it moves at the slow rate until it is inside.
+#[test]
+fn a_start_beyond_the_limits_moves_inside_at_the_slow_rate() {
+    let (robot, hw) = load();
+    let n = robot.dof();
+    let mut bent = vec![0.0; n];
+    bent[0] = 1.7;
+    let mut disp = vec![0.0; robot.actuator_count()];
+    let mut angles = vec![0.0; robot.actuator_count()];
+    motor_angles(&robot, &hw.motors, &bent, &mut disp, &mut angles).unwrap();
+    let (_, commands, mut sup) = run_still(angles, 40);
+    let slow = hw.safety.slow_rate * DT + 1e-12;
+    let mut last = bent.clone();
+    for (k, u) in commands.iter().enumerate() {
+        let d = max_diff(u, &last);
+        assert!(
+            d <= slow,
+            "step {k}: the command moved {d} rad (slow step {slow})"
+        );
+        last = u.clone();
+    }
+    assert!(sup.counts.outside_limits > 0);
+    let end = commands.last().unwrap().clone();
+    assert!(
+        sup.admissible(&end),
+        "still outside after 40 steps: {end:?}"
+    );
+}
+
+/// A motor outside its configured position limits at the start: clamping
+/// its first goal to the limit would be a jump, so the sink does not start.
+#[test]
+fn a_motor_outside_its_position_limits_stops_the_start() {
+    let (robot, hw) = load();
+    let mut present: Vec<f64> = hw.motors.iter().map(|m| m.zero_offset).collect();
+    present[2] = hw.motors[2].max_position + 0.5;
+    let driver = Recorder {
+        present,
+        writes: Arc::new(Mutex::new(Vec::new())),
+    };
+    match HardwareSink::new(driver, robot, &hw) {
+        Err((e, _)) => {
+            assert_eq!(e.motor, Some(hw.motors[2].id));
+            assert!(
+                matches!(e.fault, BusFault::OutsidePositionLimits { .. }),
+                "{e}"
+            );
+            assert!(e
+                .to_string()
+                .contains("outside the motor's position limits"));
+        }
+        Ok(_) => panic!("started with a motor outside its limits"),
+    }
+}
+
+/// Plans reported usable that break a limit are not kept as the fallback
+/// plan: a NaN in node 2 (before: the fallback commanded NaN, which
+/// became tick 0 at every motor) and a plan whose nodes move faster than
+/// the rate limits (an iteration-capped plan may).
+#[test]
+fn only_feasible_plans_become_the_fallback() {
+    let (robot, hw) = load();
+    let n = robot.dof();
+    for bad in ["nan", "rate", "curvature"] {
+        let mut sup = Supervisor::new(robot.clone(), &hw, DT, &vec![0.0; n]);
+        // A feasible plan first: node k at 0.001·k rad on q[0].
+        let good: Vec<f64> = (0..6)
+            .flat_map(|k| {
+                let mut q = vec![0.0; n];
+                q[0] = 0.001 * k as f64;
+                q
+            })
+            .collect();
+        let mut u = good[n..2 * n].to_vec();
+        let usable = PlanOutcome {
+            usable: true,
+            trajectory: &good,
+        };
+        sup.step(usable, Some(0.0), &mut u);
+        let mut traj = good.clone();
+        match bad {
+            "nan" => traj[2 * n] = f64::NAN,
+            "rate" => traj[3 * n + 1] = 1.0,
+            _ => {
+                for k in 3..6 {
+                    traj[k * n] = 1.6;
+                }
+            }
+        }
+        let mut u = traj[n..2 * n].to_vec();
+        sup.step(
+            PlanOutcome {
+                usable: true,
+                trajectory: &traj,
+            },
+            Some(0.0),
+            &mut u,
+        );
+        assert_eq!(sup.counts.infeasible_plans, 1, "{bad}");
+        // The planner fails next: the fallback is the feasible plan's next
+        // nodes, finite.
+        for want in [0.003, 0.004] {
+            let mut u = vec![0.0; n];
+            sup.step(
+                PlanOutcome {
+                    usable: false,
+                    trajectory: &[],
+                },
+                Some(0.0),
+                &mut u,
+            );
+            assert!(u.iter().all(|x| x.is_finite()), "{bad}: {u:?}");
+            assert!((u[0] - want).abs() < 1e-12, "{bad}: {} vs {want}", u[0]);
+        }
+    }
+}
+
+/// A rest pose outside the limits was accepted and never reached (the
+/// stop then ran for its whole timeout and switched torque off with the
+/// robot at a limit); now the configuration check names it.
+#[test]
+fn a_rest_pose_outside_the_limits_is_a_configuration_error() {
+    let (robot, _) = load();
+    let text = std::fs::read_to_string(config_path()).unwrap();
+    for (rest, ok) in [
+        ("[2.0, 0.0, 0.0, 0.0, 0.0, 0.0]", false),
+        ("[0.5, 0.0, 0.0, 0.0, 0.0, 0.0]", true),
+    ] {
+        let t = text.replace(
+            "[hardware.safety]\n",
+            &format!("[hardware.safety]\nrest = {rest}\n"),
+        );
+        let hw = HardwareConfig::from_str(&t, &config_path(), robot.dof(), robot.actuator_count())
+            .unwrap()
+            .unwrap();
+        match hw.check_rest(&robot) {
+            Ok(()) => assert!(ok, "{rest} accepted"),
+            Err(e) => {
+                assert!(!ok, "{rest}: {e}");
+                let line = t.lines().position(|l| l.starts_with("rest =")).unwrap() + 1;
+                let msg = e.to_string();
+                assert!(msg.contains(&format!("live-sim.toml:{line}:")), "{msg}");
+                assert!(msg.contains("hardware.safety.rest"), "{msg}");
+            }
+        }
+    }
+}
+
+/// A status packet whose LENGTH field is 0: `dynamixel2` 0.9.1 subtracts
+/// 2 from it unchecked and panicked, ending the process with torque on.
+/// Now it is a typed fault.
+#[test]
+fn a_status_packet_with_length_below_two_is_a_fault_not_a_panic() {
+    let (_, hw) = load();
+    let (mut device, host) = dynamixel2::serial2::SerialPort::pair().unwrap();
+    let mut driver = DynamixelDriver::new(host, &hw).unwrap();
+    let motor = std::thread::spawn(move || {
+        let _ = device.set_read_timeout(std::time::Duration::from_millis(500));
+        let mut b = [0u8; 256];
+        let _ = device.read(&mut b);
+        // Header, id 1, LENGTH = 0, then a few bytes.
+        let _ = device.write_all(&[
+            0xFF, 0xFF, 0xFD, 0x00, 0x01, 0x00, 0x00, 0x55, 0x00, 0x00, 0x00, 0x00,
+        ]);
+        std::thread::sleep(std::time::Duration::from_millis(300));
+    });
+    let mut out = vec![0.0; hw.motors.len()];
+    let r = driver.read_positions(&mut out);
+    motor.join().unwrap();
+    match r {
+        Err(e) => assert!(
+            matches!(e.fault, BusFault::BadReply(_) | BusFault::Timeout),
+            "{e}"
+        ),
+        Ok(()) => panic!("a LENGTH 0 reply read as positions {out:?}"),
+    }
+    // Non-finite goals are refused before anything is written.
+    let e = driver
+        .write_goals(&vec![f64::NAN; hw.motors.len()])
+        .unwrap_err();
+    assert_eq!(e.fault, BusFault::NonFiniteGoal);
+}
