@@ -294,6 +294,135 @@ fn camera_stream_stops_hold_then_rest() {
     assert_motors_commanded_and_off(&s);
 }
 
+/// From frame 45 on, every hand's landmarks collapse onto its wrist: a
+/// hand in the frame that the palm stage cannot measure (zero width).
+fn collapsed_after_45(i: usize, l: &str) -> String {
+    if i < 45 {
+        return l.to_string();
+    }
+    let mut v: Value = serde_json::from_str(l).unwrap();
+    for h in v["hands"].as_array_mut().unwrap() {
+        let first = h["landmarks"][0].clone();
+        for p in h["landmarks"].as_array_mut().unwrap() {
+            *p = first.clone();
+        }
+    }
+    v.to_string()
+}
+
+/// Frames keep arriving with a hand in them, but the pipeline cannot use
+/// it: the target is stale all the same, so the robot holds, then eases to
+/// rest. (Before, the supervisor counted any frame with a hand as fresh: it
+/// stayed in `follow` and never rested.)
+#[test]
+fn hands_the_pipeline_rejects_are_no_target_hold_then_rest() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let port = free_port();
+    let log = tmp("rejected.jsonl");
+    let sender = replay(port, 150, Duration::from_millis(800), collapsed_after_45);
+    let out = sinew(&[
+        "run",
+        config().to_str().unwrap(),
+        "--camera",
+        &format!("udp:127.0.0.1:{port}"),
+        "--hardware",
+        "sim",
+        "--end-after",
+        "1.0",
+        "--json",
+        "--log",
+        log.to_str().unwrap(),
+    ]);
+    assert_eq!(sender.join().unwrap(), 150);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let l = log_lines(&log);
+    let modes: Vec<&str> = l.iter().map(|x| x["mode"].as_str().unwrap()).collect();
+    let followed = modes
+        .iter()
+        .position(|m| *m == "follow")
+        .expect("never followed");
+    let hold = modes[followed..]
+        .iter()
+        .position(|m| *m == "hold")
+        .map(|i| i + followed)
+        .unwrap_or_else(|| panic!("no hold while the hands are rejected: {modes:?}"));
+    let rest = modes[hold..]
+        .iter()
+        .position(|m| *m == "rest")
+        .map(|i| i + hold)
+        .unwrap_or_else(|| panic!("no rest while the hands are rejected: {modes:?}"));
+    assert!(hold < rest);
+    // Frames with a (rejected) hand were still arriving at the rest.
+    let s = summary(&out);
+    assert_eq!(s["frames"]["received"], 150);
+    assert_motors_commanded_and_off(&s);
+}
+
+/// The sender's relative clock: one stray `t` at frame 30 (10000 s), and
+/// a restart at frame 75 (`t` from 0 again).
+fn stray_then_restarted_clock(i: usize, l: &str) -> String {
+    let mut v: Value = serde_json::from_str(l).unwrap();
+    v["t"] = match i {
+        30 => 10000.0.into(),
+        i if i >= 75 => ((i - 75) as f64 / 30.0).into(),
+        i => (i as f64 / 30.0).into(),
+    };
+    v.to_string()
+}
+
+/// A stray timestamp and a restarted sender: the first is skipped (counted
+/// bad), the second aligns the clock again, and the robot follows the
+/// frames after both. (Before, either latched the sender's clock offset,
+/// and every later frame was dropped as too old.)
+#[test]
+fn a_stray_timestamp_or_a_restarted_sender_does_not_lock_out_the_stream() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let port = free_port();
+    let log = tmp("clock.jsonl");
+    let sender = replay(
+        port,
+        150,
+        Duration::from_millis(800),
+        stray_then_restarted_clock,
+    );
+    let out = sinew(&[
+        "run",
+        config().to_str().unwrap(),
+        "--camera",
+        &format!("udp:127.0.0.1:{port}"),
+        "--hardware",
+        "sim",
+        "--end-after",
+        "0.5",
+        "--json",
+        "--log",
+        log.to_str().unwrap(),
+    ]);
+    assert_eq!(sender.join().unwrap(), 150);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let s = summary(&out);
+    let f = &s["frames"];
+    assert_eq!(f["bad"], 1, "{f}");
+    assert_eq!(f["realigned"], 1, "{f}");
+    assert!(f["too_old"].as_u64().unwrap() <= 3, "{f}");
+    // Following at the end of the stream, after the restart.
+    let l = log_lines(&log);
+    let last_follow = l
+        .iter()
+        .rposition(|x| x["mode"] == "follow")
+        .expect("never followed");
+    let t_end = l[last_follow]["t"].as_f64().unwrap();
+    assert!(t_end > 5.0, "stopped following at t = {t_end} s");
+}
+
 fn delay_every_third(i: usize, l: &str) -> String {
     if i % 3 != 2 {
         return l.to_string();

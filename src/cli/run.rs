@@ -126,6 +126,14 @@ impl Reason {
 
 struct Hooks {
     sup: Supervisor<Robot>,
+    /// Wall-clock instant of the followed hand's last accepted measurement.
+    last_followed: Option<Instant>,
+    /// When the last command was computed (it is written right after).
+    last_command_at: Option<Instant>,
+    /// The target age [s] the supervisor was given this step.
+    last_age: Option<f64>,
+    /// `--log` lines that could not be written.
+    log_errors: usize,
     status: Rc<SourceStatus>,
     faulted: Rc<Cell<bool>>,
     stop: Arc<AtomicBool>,
@@ -213,6 +221,7 @@ impl LoopHooks for Hooks {
         status: PlanStatus,
         plan_time: f64,
         trajectory: &[f64],
+        followed_age: Option<f64>,
         u: &mut [f64],
     ) {
         let mut usable = !matches!(
@@ -228,11 +237,32 @@ impl LoopHooks for Hooks {
             u.iter_mut().for_each(|x| *x += 1.0);
         }
         // Wall-clock staleness (the loop clock lags after overruns); no frame
-        // yet: the target has been missing since the loop started.
-        let age = self
+        // yet: the target has been missing since the loop started. A frame
+        // with a hand is not enough: the pipeline must have accepted it for
+        // the followed hand (a hand rejected frame after frame, or never
+        // confirmed, is no target: hold, then rest).
+        let now = Instant::now();
+        if let Some(a) = followed_age {
+            let at = now.checked_sub(Duration::from_secs_f64(a)).unwrap_or(now);
+            self.last_followed = Some(self.last_followed.map_or(at, |b| b.max(at)));
+        }
+        let since = |i: Option<Instant>| {
+            i.map_or(self.start.elapsed(), |i| now.saturating_duration_since(i))
+                .as_secs_f64()
+        };
+        let frame_age = self
             .status
             .stale_for()
-            .or(Some(self.start.elapsed().as_secs_f64()));
+            .unwrap_or(self.start.elapsed().as_secs_f64());
+        let age = Some(frame_age.max(since(self.last_followed)));
+        self.last_age = age;
+        // The rate limit over the wall-clock time since the last command
+        // (a late step and the next one on time are less than dt apart).
+        if let Some(last) = self.last_command_at {
+            self.sup
+                .set_command_interval(now.saturating_duration_since(last).as_secs_f64());
+        }
+        self.last_command_at = Some(now);
         self.sup.step(PlanOutcome { usable, trajectory }, age, u);
         let step = u
             .iter()
@@ -255,7 +285,8 @@ impl LoopHooks for Hooks {
                 .map(|(a, b)| (a - b).abs())
                 .fold(0.0, f64::max);
         self.tracking.push(track);
-        let age = self.status.stale_for();
+        // (The age the supervisor judged staleness by.)
+        let age = self.last_age;
         let err = (l.model_tip - l.target).norm();
         if let Some(w) = &mut self.log {
             let line = json!({
@@ -271,7 +302,12 @@ impl LoopHooks for Hooks {
                 "tip_error": err,
                 "late": self.last_late,
             });
-            let _ = writeln!(w, "{line}");
+            if let Err(e) = writeln!(w, "{line}") {
+                if self.log_errors == 0 {
+                    eprintln!("warning: --log: {e} (the run goes on; counted in log_write_errors)");
+                }
+                self.log_errors += 1;
+            }
         }
         if self.tty && self.last_status.elapsed() > Duration::from_millis(250) {
             self.last_status = Instant::now();
@@ -341,14 +377,16 @@ fn chain_json(chain: &Option<VirtualChain>) -> serde_json::Value {
 /// in a thread blocked in `poll` makes that call fail with EINTR, which the
 /// serial port reports as an I/O error: a SIGTERM meant to ease the robot
 /// to rest ended the run as a bus fault (torque off at once) instead.
+/// Without that thread the signals are left unblocked (a blocked signal
+/// with no thread to take it would never stop the run): an error.
 #[cfg(unix)]
-fn route_stop_signals() {
+fn route_stop_signals() -> Result<(), String> {
     std::thread::Builder::new()
         .name("signals".into())
         .spawn(|| loop {
             std::thread::park();
         })
-        .ok();
+        .map_err(|e| format!("cannot start the signal thread: {e}"))?;
     // SAFETY: plain libc calls on a local, initialized signal set.
     unsafe {
         let mut set: libc::sigset_t = std::mem::zeroed();
@@ -357,10 +395,13 @@ fn route_stop_signals() {
         libc::sigaddset(&mut set, libc::SIGTERM);
         libc::pthread_sigmask(libc::SIG_BLOCK, &set, std::ptr::null_mut());
     }
+    Ok(())
 }
 
 #[cfg(not(unix))]
-fn route_stop_signals() {}
+fn route_stop_signals() -> Result<(), String> {
+    Ok(())
+}
 
 pub fn run(a: &RunArgs) -> CliResult {
     // First of all: a Ctrl-C / SIGTERM from now on stops the run the safe way.
@@ -369,7 +410,7 @@ pub fn run(a: &RunArgs) -> CliResult {
         signal_hook::flag::register(sig, stop.clone())
             .map_err(|e| format!("signal handler: {e}"))?;
     }
-    route_stop_signals();
+    route_stop_signals()?;
     let (cfg, hw) = load_hw(&a.config)?;
     hw.check_rest(&cfg.robot).map_err(|e| e.to_string())?;
     let camera = cfg.camera.clone().ok_or_else(|| {
@@ -479,6 +520,10 @@ pub fn run(a: &RunArgs) -> CliResult {
     let now = Instant::now();
     let mut hooks = Hooks {
         sup: Supervisor::new(robot.clone(), &hw, dt, &q0),
+        last_followed: None,
+        last_command_at: None,
+        last_age: None,
+        log_errors: 0,
         status: status.clone(),
         faulted: faulted.clone(),
         stop: stop.clone(),
@@ -662,6 +707,7 @@ pub fn run(a: &RunArgs) -> CliResult {
             "bad": st.bad.get(),
             "out_of_order": st.out_of_order.get(),
             "no_hand": st.no_hand.get(),
+            "realigned": st.realigned.get(),
         },
         "safety": {
             "fallbacks": c.fallbacks,
@@ -672,7 +718,7 @@ pub fn run(a: &RunArgs) -> CliResult {
             "outside_limits": c.outside_limits,
             "injected_planner_failures": hooks.injected,
             "max_command_step": hooks.max_step,
-            "rate_limit_step": hw.safety.max_rate * dt,
+            "rate_limit_step": hooks.sup.rate_limits().iter().fold(0.0, |m: f64, r| m.max(r * dt)),
             "goal_clips": watched.sink.clipped,
         },
         "tracking_rad": {
@@ -680,6 +726,7 @@ pub fn run(a: &RunArgs) -> CliResult {
             "max": hooks.tracking.max(),
         },
         "goal_writes": watched.sink.writes,
+        "log_write_errors": hooks.log_errors,
         "bus_error": bus_error.as_ref().map(|e| json!({"motor": e.motor, "error": e.fault.to_string()})),
         "torque_off": torque_result.is_none() && (bus_error.is_none() || hw.safety.torque_off_on_error),
         "torque_off_error": torque_result.as_ref().map(|e| e.to_string()),

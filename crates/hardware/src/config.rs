@@ -290,35 +290,6 @@ fn with_key(text: &str, e: ConfigError) -> ConfigError {
 }
 
 impl HardwareConfig {
-    /// The rest pose (`[hardware.safety] rest`, or straight) against the
-    /// robot's curvature and tendon-travel limits and the motors' position
-    /// limits: the supervisor eases to it when the hand is lost and when
-    /// the run stops, so one it cannot reach would leave the robot bent at
-    /// a limit until the stop times out. The error names the file, line
-    /// and key.
-    pub fn check_rest<M: sinew_core::KinematicModel>(&self, model: M) -> Result<(), ConfigError> {
-        let n = model.dof();
-        let rest = self.safety.rest.clone().unwrap_or_else(|| vec![0.0; n]);
-        let mut sup = crate::safety::Supervisor::new(model, self, 1.0, &rest);
-        if sup.admissible(&rest) {
-            return Ok(());
-        }
-        let (file, line, column) = self
-            .safety
-            .rest_location
-            .clone()
-            .unwrap_or_else(|| (std::path::PathBuf::from("[hardware.safety]"), 1, 1));
-        Err(ConfigError::Invalid {
-            file,
-            line,
-            column,
-            key: "hardware.safety.rest".into(),
-            reason: format!(
-                "{rest:?} is outside the robot's limits (a curvature, a tendon's travel or a motor's position limit): the robot could not ease to it"
-            ),
-        })
-    }
-
     /// Parse the `[hardware]` section of configuration text (`None` when the
     /// file has none). `dof` and `actuators` are the robot's: the motor list
     /// must have one motor per actuator and the rest pose `dof` values.

@@ -6,6 +6,38 @@
 
 use crate::config::{HardwareConfig, SafetyConfig};
 use sinew_core::KinematicModel;
+use sinew_io::locate::ConfigError;
+
+impl HardwareConfig {
+    /// The rest pose (`[hardware.safety] rest`, or straight) against the
+    /// robot's curvature and tendon-travel limits and the motors' position
+    /// limits: the supervisor eases to it when the hand is lost and when
+    /// the run stops, so one it cannot reach would leave the robot bent at
+    /// a limit until the stop times out. The error names the file, line
+    /// and key.
+    pub fn check_rest<M: sinew_core::KinematicModel>(&self, model: M) -> Result<(), ConfigError> {
+        let n = model.dof();
+        let rest = self.safety.rest.clone().unwrap_or_else(|| vec![0.0; n]);
+        let mut sup = Supervisor::new(model, self, 1.0, &rest);
+        if sup.admissible(&rest) {
+            return Ok(());
+        }
+        let (file, line, column) = self
+            .safety
+            .rest_location
+            .clone()
+            .unwrap_or_else(|| (std::path::PathBuf::from("[hardware.safety]"), 1, 1));
+        Err(ConfigError::Invalid {
+            file,
+            line,
+            column,
+            key: "hardware.safety.rest".into(),
+            reason: format!(
+                "{rest:?} is outside the robot's limits (a curvature, a tendon's travel or a motor's position limit): the robot could not ease to it"
+            ),
+        })
+    }
+}
 
 /// What the supervisor is doing.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -84,6 +116,10 @@ pub struct Supervisor<M: KinematicModel> {
     /// must keep it to be kept as the fallback plan).
     model_rate: Vec<f64>,
     dt: f64,
+    /// Wall-clock time [s] since the previous command went out, for the
+    /// next step's rate limit (`dt` unless told otherwise; see
+    /// [`Supervisor::set_command_interval`]).
+    period: f64,
     mode: Mode,
     /// Time spent in the present start move [s].
     starting: f64,
@@ -136,6 +172,7 @@ impl<M: KinematicModel> Supervisor<M> {
             disp_range,
             rest,
             dt,
+            period: dt,
             mode: Mode::Start,
             prev: q0.to_vec(),
             hold: q0.to_vec(),
@@ -148,6 +185,25 @@ impl<M: KinematicModel> Supervisor<M> {
             next_node: 0,
             counts: SafetyCounts::default(),
         }
+    }
+
+    /// The wall-clock time [s] since the previous command went out, for
+    /// the next step only: its rate limit allows `rate·min(elapsed, dt)`.
+    /// A step that started late and the next one on time send two commands
+    /// less than a period apart; limited per period, the goal would move at
+    /// up to twice the rate in wall-clock time.
+    pub fn set_command_interval(&mut self, elapsed: f64) {
+        self.period = if elapsed.is_finite() {
+            elapsed.clamp(0.0, self.dt)
+        } else {
+            self.dt
+        };
+    }
+
+    /// Per component: the rate limit commands keep while following
+    /// [rad/s] (`max_rate` and the robot's `max_bending_rate`, the smaller).
+    pub fn rate_limits(&self) -> &[f64] {
+        &self.rate
     }
 
     /// The mode now.
@@ -314,8 +370,8 @@ impl<M: KinematicModel> Supervisor<M> {
                 self.rate[i]
             };
             let d = (self.goal[i] - self.prev[i]).abs();
-            if d > r * self.dt {
-                scale = scale.min(r * self.dt / d);
+            if d > r * self.period {
+                scale = scale.min(r * self.period / d);
             }
         }
         if scale < 1.0 {
@@ -388,6 +444,7 @@ impl<M: KinematicModel> Supervisor<M> {
         }
         self.prev.copy_from_slice(&self.cand);
         u.copy_from_slice(&self.cand);
+        self.period = self.dt;
     }
 
     /// `cand` ← one step at `slow_rate` from `prev` (outside the limits)
@@ -422,8 +479,8 @@ impl<M: KinematicModel> Supervisor<M> {
         for ((t, p), rate) in target.iter().zip(&self.prev).zip(&self.rate) {
             let r = self.safety.slow_rate.min(*rate);
             let d = (t - p).abs();
-            if d > r * self.dt {
-                scale = scale.min(r * self.dt / d);
+            if d > r * self.period {
+                scale = scale.min(r * self.period / d);
             }
         }
         for ((c, p), t) in self.cand.iter_mut().zip(&self.prev).zip(&target) {
@@ -510,6 +567,60 @@ mod tests {
                 prop_assert!(sup.admissible(&u.clone()));
                 prev = u;
             }
+        }
+    }
+
+    /// Two commands a quarter period apart: the second moves at most a
+    /// quarter of the per-period step; the one after that the full step.
+    #[test]
+    fn the_rate_limit_follows_the_wall_clock_between_commands() {
+        let robot = TendonPccRobot::paper();
+        let n = robot.dof();
+        let h = hw(robot.actuator_count());
+        let dt = 1.0 / 30.0;
+        let mut sup = Supervisor::new(robot, &h, dt, &vec![0.0; n]);
+        let far: Vec<f64> = (0..n).map(|i| if i == 0 { 1.0 } else { 0.0 }).collect();
+        // (Past the slow start.)
+        for _ in 0..200 {
+            let here = sup.last_command().to_vec();
+            let traj: Vec<f64> = here.iter().chain(&here).copied().collect();
+            let mut u = far.clone();
+            sup.step(
+                PlanOutcome {
+                    usable: true,
+                    trajectory: &traj,
+                },
+                Some(0.0),
+                &mut u,
+            );
+        }
+        assert_eq!(sup.mode(), Mode::Follow);
+        let mut prev = sup.last_command().to_vec();
+        let mut target = vec![0.0; n];
+        target[0] = -1.0;
+        let full = sup.rate[0] * dt;
+        for (elapsed, want) in [
+            (dt / 4.0, full / 4.0),
+            (dt, full),
+            (2.0 * dt, full),
+            (f64::NAN, full),
+        ] {
+            sup.set_command_interval(elapsed);
+            let mut u = target.clone();
+            // (A feasible plan that stays; the command, lead-compensated,
+            // asks for more.)
+            let traj: Vec<f64> = prev.iter().chain(&prev).copied().collect();
+            sup.step(
+                PlanOutcome {
+                    usable: true,
+                    trajectory: &traj,
+                },
+                Some(0.0),
+                &mut u,
+            );
+            let step = (u[0] - prev[0]).abs();
+            assert!((step - want).abs() < 1e-12, "{elapsed}: {step} vs {want}");
+            prev = u;
         }
     }
 

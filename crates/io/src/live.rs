@@ -85,7 +85,21 @@ pub struct SourceStatus {
     pub out_of_order: Cell<usize>,
     /// Frames without a hand.
     pub no_hand: Cell<usize>,
+    /// Times the sender's clock (relative `t`) was aligned with arrivals
+    /// again: its `t` went back by more than [`CLOCK_JUMP`] (a restarted
+    /// sender), or [`REALIGN_AFTER`] frames in a row claimed a capture more
+    /// than [`CLOCK_JUMP`] after their arrival (its clock jumped forward).
+    /// A single such frame is counted in `bad` and skipped.
+    pub realigned: Cell<usize>,
 }
+
+/// A relative capture time `t` that moves against the arrivals by more
+/// than this [s] is a clock jump, not latency (see
+/// [`SourceStatus::realigned`]).
+pub const CLOCK_JUMP: f64 = 0.5;
+/// Frames in a row whose `t` jumped forward before the sender's clock is
+/// aligned again (see [`SourceStatus::realigned`]).
+pub const REALIGN_AFTER: u32 = 5;
 
 impl SourceStatus {
     /// Time [s] since the last frame with a hand, at loop time `t`.
@@ -124,7 +138,13 @@ enum Inner {
         /// Arrival of the last datagram (`None`: none yet; the idle time
         /// only counts once the stream has begun).
         last_arrival: Option<Instant>,
+        /// Smallest `arrival − t` seen [s] (relative sender times): the
+        /// sender's clock offset, as if its fastest frame had no latency.
         min_offset: Option<f64>,
+        /// The last frame's relative `t` [s].
+        last_raw_t: Option<f64>,
+        /// Frames in a row whose `t` jumped forward.
+        jumped: u32,
     },
     File(ReplaySource<std::io::BufReader<std::fs::File>>),
 }
@@ -189,6 +209,8 @@ impl LiveSource {
                     end_after,
                     last_arrival: None,
                     min_offset: None,
+                    last_raw_t: None,
+                    jumped: 0,
                 }
             }
             CameraSpec::Stdin => {
@@ -214,6 +236,8 @@ impl LiveSource {
                     end_after: None,
                     last_arrival: None,
                     min_offset: None,
+                    last_raw_t: None,
+                    jumped: 0,
                 }
             }
         };
@@ -305,6 +329,8 @@ impl FrameSource for LiveSource {
                     end_after,
                     last_arrival,
                     min_offset,
+                    last_raw_t,
+                    jumped,
                     ..
                 } = &mut self.inner
                 {
@@ -328,6 +354,30 @@ impl FrameSource for LiveSource {
                                     arr_l - (unix - f.t).max(0.0)
                                 } else {
                                     let off = arr_l - f.t;
+                                    // A sender restarted (its `t` back by
+                                    // more than reordering explains): align
+                                    // again. Before, the old offset stayed
+                                    // and every later frame was too old.
+                                    if last_raw_t.is_some_and(|p| f.t < p - CLOCK_JUMP) {
+                                        *min_offset = None;
+                                        *jumped = 0;
+                                        SourceStatus::bump(&self.status.realigned);
+                                    }
+                                    // A capture claimed long after its
+                                    // arrival: one stray `t` would set the
+                                    // offset for good, so it is skipped,
+                                    // unless the clock keeps it up.
+                                    if min_offset.is_some_and(|m| off < m - CLOCK_JUMP) {
+                                        *jumped += 1;
+                                        if *jumped < REALIGN_AFTER {
+                                            SourceStatus::bump(&self.status.bad);
+                                            continue;
+                                        }
+                                        *min_offset = None;
+                                        SourceStatus::bump(&self.status.realigned);
+                                    }
+                                    *jumped = 0;
+                                    *last_raw_t = Some(f.t);
                                     let m = min_offset.map_or(off, |m: f64| m.min(off));
                                     *min_offset = Some(m);
                                     f.t + m

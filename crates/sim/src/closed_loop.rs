@@ -466,13 +466,16 @@ pub trait LoopHooks {
     fn before_step(&mut self, k: usize, t: f64) -> bool;
     /// The command `u` [rad] about to be sent at loop time `t`, with the
     /// plan it came from (`status`, planning time [s], nodes `0 … T` of
-    /// `n` values each); the hook may replace `u`.
+    /// `n` values each) and the time [s] since the followed hand's last
+    /// accepted measurement (`None`: no hand is followed; a frame with a
+    /// hand the pipeline rejects is no target); the hook may replace `u`.
     fn command(
         &mut self,
         t: f64,
         status: PlanStatus,
         plan_time: f64,
         trajectory: &[f64],
+        followed_age: Option<f64>,
         u: &mut [f64],
     );
     /// After the step's log entry was written.
@@ -485,7 +488,8 @@ impl LoopHooks for NoHooks<'_> {
     fn before_step(&mut self, _: usize, _: f64) -> bool {
         true
     }
-    fn command(&mut self, _: f64, _: PlanStatus, _: f64, _: &[f64], _: &mut [f64]) {}
+    fn command(&mut self, _: f64, _: PlanStatus, _: f64, _: &[f64], _: Option<f64>, _: &mut [f64]) {
+    }
     fn after_step(&mut self, _: &StepLog) {
         (self.0)()
     }
@@ -720,6 +724,7 @@ pub fn run_loop_with<M, S, E>(
             look.pause(!has_target);
         }
         let holding = followed.is_none_or(|f| f.holding(t, &limits));
+        let followed_age = followed.map(|f| (t - f.last_arrival).max(0.0));
         if has_target {
             f_motion.push(t_offset + t, targets[0]);
             acc.filtered.push_with(|| (t_offset + t, targets[0]));
@@ -778,6 +783,7 @@ pub fn run_loop_with<M, S, E>(
             status,
             plan_time.as_secs_f64(),
             planner.trajectory(),
+            followed_age,
             &mut u,
         );
         sink.apply(&u, dt);
