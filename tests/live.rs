@@ -294,10 +294,11 @@ fn camera_stream_stops_hold_then_rest() {
     assert_motors_commanded_and_off(&s);
 }
 
-/// From frame 45 on, every hand's landmarks collapse onto its wrist: a
-/// hand in the frame that the palm stage cannot measure (zero width).
-fn collapsed_after_45(i: usize, l: &str) -> String {
-    if i < 45 {
+/// From frame 120 (4 s) on, every hand's landmarks collapse onto its
+/// wrist: a hand in the frame that the palm stage cannot measure (zero
+/// width).
+fn collapsed_after_120(i: usize, l: &str) -> String {
+    if i < 120 {
         return l.to_string();
     }
     let mut v: Value = serde_json::from_str(l).unwrap();
@@ -319,7 +320,7 @@ fn hands_the_pipeline_rejects_are_no_target_hold_then_rest() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let port = free_port();
     let log = tmp("rejected.jsonl");
-    let sender = replay(port, 150, Duration::from_millis(800), collapsed_after_45);
+    let sender = replay(port, 210, Duration::from_millis(800), collapsed_after_120);
     let out = sinew(&[
         "run",
         config().to_str().unwrap(),
@@ -333,7 +334,7 @@ fn hands_the_pipeline_rejects_are_no_target_hold_then_rest() {
         "--log",
         log.to_str().unwrap(),
     ]);
-    assert_eq!(sender.join().unwrap(), 150);
+    assert_eq!(sender.join().unwrap(), 210);
     assert!(
         out.status.success(),
         "{}",
@@ -341,10 +342,17 @@ fn hands_the_pipeline_rejects_are_no_target_hold_then_rest() {
     );
     let l = log_lines(&log);
     let modes: Vec<&str> = l.iter().map(|x| x["mode"].as_str().unwrap()).collect();
-    let followed = modes
+    // (Anchored on the first frame: before it the start move counts as
+    // caught up at once.)
+    let first = l
+        .iter()
+        .position(|x| !x["frame_age"].is_null())
+        .expect("no frame arrived");
+    let followed = modes[first..]
         .iter()
         .position(|m| *m == "follow")
-        .expect("never followed");
+        .map(|i| i + first)
+        .unwrap_or_else(|| panic!("never followed the hand: {modes:?}"));
     let hold = modes[followed..]
         .iter()
         .position(|m| *m == "hold")
@@ -358,26 +366,36 @@ fn hands_the_pipeline_rejects_are_no_target_hold_then_rest() {
     assert!(hold < rest);
     // Frames with a (rejected) hand were still arriving at the rest.
     let s = summary(&out);
-    assert_eq!(s["frames"]["received"], 150);
+    let got = s["frames"]["received"].as_u64().unwrap();
+    assert!(got >= 200, "{got} of 210 frames received");
+    let t_rest = l[rest]["t"].as_f64().unwrap();
+    let t_first = l[first]["t"].as_f64().unwrap();
+    assert!(
+        t_rest < t_first + 6.5,
+        "rest at {t_rest} s, after the stream ({t_first} s + 7 s)"
+    );
     assert_motors_commanded_and_off(&s);
 }
 
-/// The sender's relative clock: one stray `t` at frame 30 (10000 s), and
-/// a restart at frame 75 (`t` from 0 again).
+/// The sender's relative clock: one stray `t` at frame 30 (10000 s), one
+/// packet 1 s late at frame 50 (frame 20's `t`), and a restart at frame 75
+/// (`t` from 0 again).
 fn stray_then_restarted_clock(i: usize, l: &str) -> String {
     let mut v: Value = serde_json::from_str(l).unwrap();
     v["t"] = match i {
         30 => 10000.0.into(),
+        50 => (20.0 / 30.0).into(),
         i if i >= 75 => ((i - 75) as f64 / 30.0).into(),
         i => (i as f64 / 30.0).into(),
     };
     v.to_string()
 }
 
-/// A stray timestamp and a restarted sender: the first is skipped (counted
-/// bad), the second aligns the clock again, and the robot follows the
-/// frames after both. (Before, either latched the sender's clock offset,
-/// and every later frame was dropped as too old.)
+/// A stray timestamp, a packet 1 s late and a restarted sender: the first
+/// two are skipped (counted bad), the third aligns the clock again after
+/// five frames (four skipped), and the robot follows the frames after all
+/// three. (Before, the stray `t` or the restart latched the sender's clock
+/// offset, and every later frame was dropped as too old.)
 #[test]
 fn a_stray_timestamp_or_a_restarted_sender_does_not_lock_out_the_stream() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
@@ -410,17 +428,27 @@ fn a_stray_timestamp_or_a_restarted_sender_does_not_lock_out_the_stream() {
     );
     let s = summary(&out);
     let f = &s["frames"];
-    assert_eq!(f["bad"], 1, "{f}");
+    // (Datagrams sent before sinew listened are lost, at the start only:
+    // the sender waits 0.8 s.)
+    assert!(f["received"].as_u64().unwrap() >= 140, "{f}");
+    assert_eq!(f["bad"], 1 + 1 + 4, "{f}");
     assert_eq!(f["realigned"], 1, "{f}");
     assert!(f["too_old"].as_u64().unwrap() <= 3, "{f}");
-    // Following at the end of the stream, after the restart.
+    // Following to the end of the stream, 2.5 s after the restart.
     let l = log_lines(&log);
+    let first = l
+        .iter()
+        .position(|x| !x["frame_age"].is_null())
+        .expect("no frame arrived");
     let last_follow = l
         .iter()
         .rposition(|x| x["mode"] == "follow")
         .expect("never followed");
-    let t_end = l[last_follow]["t"].as_f64().unwrap();
-    assert!(t_end > 5.0, "stopped following at t = {t_end} s");
+    let span = l[last_follow]["t"].as_f64().unwrap() - l[first]["t"].as_f64().unwrap();
+    assert!(
+        span > 4.0,
+        "stopped following {span} s after the first frame (the stream lasts 5 s)"
+    );
 }
 
 fn delay_every_third(i: usize, l: &str) -> String {

@@ -242,9 +242,11 @@ impl LoopHooks for Hooks {
         // the followed hand (a hand rejected frame after frame, or never
         // confirmed, is no target: hold, then rest).
         let now = Instant::now();
-        if let Some(a) = followed_age {
-            let at = now.checked_sub(Duration::from_secs_f64(a)).unwrap_or(now);
-            self.last_followed = Some(self.last_followed.map_or(at, |b| b.max(at)));
+        // (`followed_age` is on the loop clock, which lags the wall clock
+        // after an overrun: only the step that accepted a measurement, age
+        // 0, sets the wall-clock instant.)
+        if followed_age.is_some_and(|a| a < 0.5 * self.dt) {
+            self.last_followed = Some(now);
         }
         let since = |i: Option<Instant>| {
             i.map_or(self.start.elapsed(), |i| now.saturating_duration_since(i))
@@ -646,6 +648,15 @@ pub fn run(a: &RunArgs) -> CliResult {
                 reason = Reason::Signal;
                 break;
             }
+            // (The first stop step follows the loop's last command
+            // without a sleep: its rate over the wall-clock interval.)
+            let now = Instant::now();
+            if let Some(last) = hooks.last_command_at {
+                hooks
+                    .sup
+                    .set_command_interval(now.saturating_duration_since(last).as_secs_f64());
+            }
+            hooks.last_command_at = Some(now);
             hooks.sup.stop_step(&mut u);
             watched.apply(&u, dt);
             stop_steps += 1;

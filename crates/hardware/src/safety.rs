@@ -319,6 +319,14 @@ impl<M: KinematicModel> Supervisor<M> {
             self.last_plan_nodes = plan.trajectory.len() / n;
             self.next_node = 2;
             self.goal.copy_from_slice(u);
+        } else if plan.usable && finite {
+            // A plan on time that breaks a limit: its command goes on
+            // through the limits below, but it is not kept as the fallback
+            // (the kept one's timeline moves on with the steps).
+            self.goal.copy_from_slice(u);
+            if self.next_node > 0 {
+                self.next_node += 1;
+            }
         } else {
             self.counts.fallbacks += 1;
             if self.next_node > 0 && self.next_node < self.last_plan_nodes {
@@ -542,12 +550,16 @@ mod tests {
     }
 
     proptest! {
-        /// Whatever the planner returns (huge, NaN, failed), the command
-        /// moves at most max_rate·dt per component and stays admissible.
+        /// Whatever the planner returns (huge, NaN, failed, a feasible plan
+        /// with a far-off command, an infeasible one), and however close
+        /// the commands follow each other, the command moves at most
+        /// max_rate·min(interval, dt) per component and stays admissible.
         #[test]
         fn commands_stay_limited(
             cmds in proptest::collection::vec(proptest::collection::vec(-50.0f64..50.0, 6), 1..30),
             usable in proptest::collection::vec(any::<bool>(), 30),
+            feasible_plan in proptest::collection::vec(any::<bool>(), 30),
+            interval in proptest::collection::vec(0.0f64..0.05, 30),
             nan_at in 0usize..40,
         ) {
             let robot = TendonPccRobot::paper();
@@ -559,10 +571,18 @@ mod tests {
             for (k, c) in cmds.iter().enumerate() {
                 let mut u = c[..n].to_vec();
                 if k == nan_at { u[0] = f64::NAN; }
-                let traj: Vec<f64> = prev.iter().chain(c[..n].iter()).cloned().collect();
+                // A plan that stays (feasible; its command, lead-compensated,
+                // may still ask for anything) or one that jumps to the command.
+                let traj: Vec<f64> = if feasible_plan[k] {
+                    prev.iter().chain(prev.iter()).cloned().collect()
+                } else {
+                    prev.iter().chain(c[..n].iter()).cloned().collect()
+                };
+                sup.set_command_interval(interval[k]);
                 sup.step(PlanOutcome { usable: usable[k], trajectory: &traj }, Some(0.0), &mut u);
+                let allowed = h.safety.max_rate * interval[k].min(dt) + 1e-12;
                 for (a, b) in u.iter().zip(&prev) {
-                    prop_assert!((a - b).abs() <= h.safety.max_rate * dt + 1e-12);
+                    prop_assert!((a - b).abs() <= allowed);
                 }
                 prop_assert!(sup.admissible(&u.clone()));
                 prev = u;
@@ -599,13 +619,17 @@ mod tests {
         let mut target = vec![0.0; n];
         target[0] = -1.0;
         let full = sup.rate[0] * dt;
+        // (`None`: not set for this step, so the period is dt again.)
         for (elapsed, want) in [
-            (dt / 4.0, full / 4.0),
-            (dt, full),
-            (2.0 * dt, full),
-            (f64::NAN, full),
+            (Some(dt / 4.0), full / 4.0),
+            (None, full),
+            (Some(dt), full),
+            (Some(2.0 * dt), full),
+            (Some(f64::NAN), full),
         ] {
-            sup.set_command_interval(elapsed);
+            if let Some(e) = elapsed {
+                sup.set_command_interval(e);
+            }
             let mut u = target.clone();
             // (A feasible plan that stays; the command, lead-compensated,
             // asks for more.)
@@ -619,7 +643,7 @@ mod tests {
                 &mut u,
             );
             let step = (u[0] - prev[0]).abs();
-            assert!((step - want).abs() < 1e-12, "{elapsed}: {step} vs {want}");
+            assert!((step - want).abs() < 1e-12, "{elapsed:?}: {step} vs {want}");
             prev = u;
         }
     }

@@ -62,12 +62,17 @@ pub struct HardwareSink<D: TendonDriver> {
     following_for: Vec<f64>,
     /// Per motor: the part of its start angle the configuration cannot
     /// express [rad] (the tendons' common tension: angles → configuration
-    /// is a least-squares fit), added to its goals and decayed to zero at
-    /// `offset_rate`, so the first goal is the present angle, not a jump.
+    /// is a least-squares fit), added to its goals scaled by
+    /// `offset_scale`, so the first goal is the present angle, not a jump.
     offset: Vec<f64>,
-    /// Per motor: the offset's decay rate [rad/s], the motor's speed when
-    /// the configuration moves at the safety `slow_rate`.
-    offset_rate: Vec<f64>,
+    /// The offset's share still applied, 1 → 0. One factor for every
+    /// motor: the residual is orthogonal to what the configuration
+    /// expresses, and scaled as a whole it stays so (decayed motor by motor
+    /// at different rates it would bend the robot).
+    offset_scale: f64,
+    /// How fast `offset_scale` falls [1/s]: no motor moves faster than
+    /// when the configuration moves at the safety `slow_rate`.
+    offset_decay: f64,
     max_following_error: f64,
     following_timeout: f64,
     /// Steps whose goals a motor position limit clipped (the supervisor
@@ -115,27 +120,36 @@ impl<D: TendonDriver> HardwareSink<D> {
             None => vec![0.0; n],
         };
         // Motor speed at the slow rate: |∂angle_j/∂q| · slow_rate, summed
-        // over the components (each may move at slow_rate).
+        // over the components (each may move at slow_rate); the offset as
+        // a whole falls as fast as its slowest motor allows.
         let dof = robot.dof();
         let mut jac = vec![0.0; n * dof];
-        let offset_rate = match robot.actuator_jacobian(&q, &mut jac) {
+        let offset_decay = match robot.actuator_jacobian(&q, &mut jac) {
             Ok(()) => hw
                 .motors
                 .iter()
+                .zip(&offset)
                 .enumerate()
-                .map(|(j, m)| {
+                .filter(|(_, (_, o))| o.abs() > 1e-12)
+                .map(|(j, (m, o))| {
                     let g: f64 = jac[j * dof..(j + 1) * dof].iter().map(|v| v.abs()).sum();
-                    hw.safety.slow_rate * g / m.spool_radius.abs()
+                    hw.safety.slow_rate * g / m.spool_radius.abs() / o.abs()
                 })
-                .collect(),
+                .fold(f64::INFINITY, f64::min),
             // (No Jacobian: the offset stays, it is never a jump.)
-            Err(_) => vec![0.0; n],
+            Err(_) => 0.0,
+        };
+        let offset_decay = if offset_decay.is_finite() {
+            offset_decay
+        } else {
+            0.0
         };
         Ok(HardwareSink {
             driver,
             goals: present.clone(),
             offset,
-            offset_rate,
+            offset_scale: 1.0,
+            offset_decay,
             disp,
             following_for: vec![0.0; n],
             present,
@@ -179,19 +193,10 @@ impl<D: TendonDriver> HardwareSink<D> {
             return Ok(());
         }
         let mut clipped = false;
-        for ((g, o), (m, r)) in self
-            .goals
-            .iter_mut()
-            .zip(self.offset.iter_mut())
-            .zip(self.motors.iter().zip(&self.offset_rate))
-        {
-            *g += *o;
-            let step = r * dt;
-            *o = if o.abs() <= step {
-                0.0
-            } else {
-                *o - step * o.signum()
-            };
+        let scale = self.offset_scale;
+        self.offset_scale = (scale - self.offset_decay * dt).max(0.0);
+        for ((g, o), m) in self.goals.iter_mut().zip(&self.offset).zip(&self.motors) {
+            *g += scale * o;
             if !g.is_finite() {
                 return Err(BusError {
                     motor: Some(m.id),

@@ -6,7 +6,7 @@ use sinew_core::KinematicModel;
 use sinew_hardware::driver::{BusError, BusFault, MotorInfo, TendonDriver};
 use sinew_hardware::dxl::DynamixelDriver;
 use sinew_hardware::safety::{PlanOutcome, Supervisor};
-use sinew_hardware::sink::{motor_angles, HardwareSink};
+use sinew_hardware::sink::{measured_configuration, motor_angles, HardwareSink};
 use sinew_hardware::HardwareConfig;
 use sinew_io::ports::CommandSink;
 
@@ -47,10 +47,32 @@ fn config_path() -> PathBuf {
 }
 
 fn load() -> (sinew_models::Robot, HardwareConfig) {
+    load_text(&std::fs::read_to_string(config_path()).unwrap())
+}
+
+fn load_text(text: &str) -> (sinew_models::Robot, HardwareConfig) {
     let p = config_path();
-    let cfg = sinew_io::Config::load(&p).unwrap();
-    let hw = HardwareConfig::load(&p, cfg.robot.dof(), cfg.robot.actuator_count()).unwrap();
+    let cfg = sinew_io::Config::from_str(text, &p).unwrap();
+    let hw = HardwareConfig::from_str(text, &p, cfg.robot.dof(), cfg.robot.actuator_count())
+        .unwrap()
+        .unwrap();
     (cfg.robot, hw)
+}
+
+/// `examples/live-sim.toml` with three tendons per segment (at 120°: the
+/// start residual then has no symmetric partner in its segment) and the
+/// first nine of its motors (nothing follows the motors in that file).
+fn three_tendon_text() -> String {
+    let text = std::fs::read_to_string(config_path())
+        .unwrap()
+        .replace("tendon_count = 4", "tendon_count = 3");
+    let mut blocks = text.split("[[hardware.motor]]");
+    let mut out = blocks.next().unwrap().to_string();
+    for b in blocks.take(9) {
+        out += "[[hardware.motor]]";
+        out += b;
+    }
+    out
 }
 
 const DT: f64 = 1.0 / 30.0;
@@ -63,9 +85,10 @@ fn max_diff(a: &[f64], b: &[f64]) -> f64 {
 }
 
 /// `steps` supervised steps of a plan that stays where the sink measured
-/// the robot, from motors at `present`: (every goal write, every command,
-/// the supervisor).
+/// the robot (configuration `text`), from motors at `present`: (every goal
+/// write, every command, the supervisor).
 fn run_still(
+    text: &str,
     present: Vec<f64>,
     steps: usize,
 ) -> (
@@ -73,7 +96,7 @@ fn run_still(
     Vec<Vec<f64>>,
     Supervisor<sinew_models::Robot>,
 ) {
-    let (robot, hw) = load();
+    let (robot, hw) = load_text(text);
     let writes = Arc::new(Mutex::new(Vec::new()));
     let driver = Recorder {
         present,
@@ -104,42 +127,62 @@ fn run_still(
     (w, commands, sup)
 }
 
-/// Every tendon wound in by 0.2 rad at the motor (their common tension,
-/// which the configuration cannot express: angles → configuration is a
-/// least-squares fit). The first goal was the fit's angle, 0.2 rad from
-/// the present one in one period; now the difference is let go at the
-/// motor speed of the slow rate.
+/// Every tendon wound in by 0.2 rad (0.25 for every other motor) at the
+/// start: tension the configuration cannot express (angles →
+/// configuration is a least-squares fit). The first goal was the fit's
+/// angle, 0.2 rad from the present one in one period; now the residual is
+/// let go at the motor speed of the slow rate, as a whole, so the goals
+/// express the start configuration all the way (with three tendons per
+/// segment too, where letting each motor go at its own speed bent it by
+/// 0.0098 rad).
 #[test]
 fn the_first_goal_is_the_present_angle_and_the_tension_is_let_go_slowly() {
-    let (robot, hw) = load();
-    let present: Vec<f64> = hw.motors.iter().map(|m| m.zero_offset + 0.2).collect();
-    let (writes, _, _) = run_still(present.clone(), 60);
-    // The motor speed of the slow rate: the largest |∂angle/∂q| row sum.
-    let n = robot.dof();
-    let mut jac = vec![0.0; robot.actuator_count() * n];
-    robot.actuator_jacobian(&vec![0.0; n], &mut jac).unwrap();
-    let fastest = hw
-        .motors
-        .iter()
-        .enumerate()
-        .map(|(j, m)| jac[j * n..(j + 1) * n].iter().map(|v| v.abs()).sum::<f64>() / m.spool_radius)
-        .fold(0.0, f64::max);
-    let step = hw.safety.slow_rate * fastest * DT + 1e-9;
-    let mut last = present.clone();
-    for (k, w) in writes.iter().enumerate() {
-        let d = max_diff(w, &last);
-        assert!(
-            d <= step,
-            "write {k}: a motor moved {d} rad (slow step {step})"
-        );
-        last = w.clone();
+    let four = std::fs::read_to_string(config_path()).unwrap();
+    for text in [four, three_tendon_text()] {
+        let (robot, hw) = load_text(&text);
+        assert_eq!(hw.motors.len(), robot.actuator_count());
+        let present: Vec<f64> = hw
+            .motors
+            .iter()
+            .enumerate()
+            .map(|(j, m)| m.zero_offset + 0.2 + 0.05 * (j % 2) as f64)
+            .collect();
+        let q0 = measured_configuration(&robot, &hw.motors, &present).unwrap();
+        let (writes, _, _) = run_still(&text, present.clone(), 90);
+        // The motor speed of the slow rate: the largest |∂angle/∂q| row sum.
+        let n = robot.dof();
+        let mut jac = vec![0.0; robot.actuator_count() * n];
+        robot.actuator_jacobian(&q0, &mut jac).unwrap();
+        let fastest = hw
+            .motors
+            .iter()
+            .enumerate()
+            .map(|(j, m)| {
+                jac[j * n..(j + 1) * n].iter().map(|v| v.abs()).sum::<f64>() / m.spool_radius
+            })
+            .fold(0.0, f64::max);
+        let step = hw.safety.slow_rate * fastest * DT + 1e-9;
+        let mut last = present.clone();
+        for (k, w) in writes.iter().enumerate() {
+            let d = max_diff(w, &last);
+            assert!(
+                d <= step,
+                "write {k}: a motor moved {d} rad (slow step {step})"
+            );
+            let q = measured_configuration(&robot, &hw.motors, w).unwrap();
+            assert!(
+                max_diff(&q, &q0) < 1e-9,
+                "write {k}: the goals bend the robot: {q:?} against {q0:?}"
+            );
+            last = w.clone();
+        }
+        // And it is let go: at the end every goal is the fit's angle.
+        let mut disp = vec![0.0; robot.actuator_count()];
+        let mut fitted = vec![0.0; robot.actuator_count()];
+        motor_angles(&robot, &hw.motors, &q0, &mut disp, &mut fitted).unwrap();
+        let end = writes.last().unwrap();
+        assert!(max_diff(end, &fitted) < 1e-9, "{end:?} vs {fitted:?}");
     }
-    // And it is let go: after 2 s every goal is the configuration's angle.
-    let mut disp = vec![0.0; robot.actuator_count()];
-    let mut straight = vec![0.0; robot.actuator_count()];
-    motor_angles(&robot, &hw.motors, &vec![0.0; n], &mut disp, &mut straight).unwrap();
-    let end = writes.last().unwrap();
-    assert!(max_diff(end, &straight) < 1e-9, "{end:?} vs {straight:?}");
 }
 
 /// Segment 1 bent to 1.7 rad at the start, beyond its 1.5 rad limit (bent
@@ -154,7 +197,8 @@ fn a_start_beyond_the_limits_moves_inside_at_the_slow_rate() {
     let mut disp = vec![0.0; robot.actuator_count()];
     let mut angles = vec![0.0; robot.actuator_count()];
     motor_angles(&robot, &hw.motors, &bent, &mut disp, &mut angles).unwrap();
-    let (_, commands, mut sup) = run_still(angles, 40);
+    let text = std::fs::read_to_string(config_path()).unwrap();
+    let (_, commands, mut sup) = run_still(&text, angles, 40);
     let slow = hw.safety.slow_rate * DT + 1e-12;
     let mut last = bent.clone();
     for (k, u) in commands.iter().enumerate() {
@@ -207,13 +251,18 @@ fn a_motor_outside_its_position_limits_stops_the_start() {
 fn only_feasible_plans_become_the_fallback() {
     let (robot, hw) = load();
     let n = robot.dof();
+    // Segment 1 starts 1.49 rad bent (its limit is 1.5): the curvature
+    // case ramps past the limit slowly, within the rate limits.
+    let base = 1.49;
     for bad in ["nan", "rate", "curvature"] {
-        let mut sup = Supervisor::new(robot.clone(), &hw, DT, &vec![0.0; n]);
-        // A feasible plan first: node k at 0.001·k rad on q[0].
+        let mut q0 = vec![0.0; n];
+        q0[0] = base;
+        let mut sup = Supervisor::new(robot.clone(), &hw, DT, &q0);
+        // A feasible plan first: node k at 1.49 + 0.001·k rad on q[0].
         let good: Vec<f64> = (0..6)
             .flat_map(|k| {
                 let mut q = vec![0.0; n];
-                q[0] = 0.001 * k as f64;
+                q[0] = base + 0.001 * k as f64;
                 q
             })
             .collect();
@@ -228,9 +277,9 @@ fn only_feasible_plans_become_the_fallback() {
             "nan" => traj[2 * n] = f64::NAN,
             "rate" => traj[3 * n + 1] = 1.0,
             _ => {
-                for k in 3..6 {
-                    traj[k * n] = 1.6;
-                }
+                // 1.5005 and 1.501 rad: 2.5e-3 and 5e-3 1/m over the limit.
+                traj[4 * n] = 1.5005;
+                traj[5 * n] = 1.501;
             }
         }
         let mut u = traj[n..2 * n].to_vec();
@@ -243,9 +292,12 @@ fn only_feasible_plans_become_the_fallback() {
             &mut u,
         );
         assert_eq!(sup.counts.infeasible_plans, 1, "{bad}");
+        assert_eq!(sup.counts.fallbacks, 0, "{bad}");
+        // Its command went on (through the limits).
+        assert!((u[0] - (base + 0.001)).abs() < 1e-12, "{bad}: {}", u[0]);
         // The planner fails next: the fallback is the feasible plan's next
-        // nodes, finite.
-        for want in [0.003, 0.004] {
+        // nodes (its timeline moved on with the step), finite.
+        for want in [base + 0.003, base + 0.004] {
             let mut u = vec![0.0; n];
             sup.step(
                 PlanOutcome {
@@ -298,31 +350,39 @@ fn a_rest_pose_outside_the_limits_is_a_configuration_error() {
 #[test]
 fn a_status_packet_with_length_below_two_is_a_fault_not_a_panic() {
     let (_, hw) = load();
-    let (mut device, host) = dynamixel2::serial2::SerialPort::pair().unwrap();
-    let mut driver = DynamixelDriver::new(host, &hw).unwrap();
-    let motor = std::thread::spawn(move || {
-        let _ = device.set_read_timeout(std::time::Duration::from_millis(500));
-        let mut b = [0u8; 256];
-        let _ = device.read(&mut b);
-        // Header, id 1, LENGTH = 0, then a few bytes.
-        let _ = device.write_all(&[
-            0xFF, 0xFF, 0xFD, 0x00, 0x01, 0x00, 0x00, 0x55, 0x00, 0x00, 0x00, 0x00,
-        ]);
-        std::thread::sleep(std::time::Duration::from_millis(300));
-    });
-    let mut out = vec![0.0; hw.motors.len()];
-    let r = driver.read_positions(&mut out);
-    motor.join().unwrap();
-    match r {
-        Err(e) => assert!(
-            matches!(e.fault, BusFault::BadReply(_) | BusFault::Timeout),
-            "{e}"
-        ),
-        Ok(()) => panic!("a LENGTH 0 reply read as positions {out:?}"),
+    // (The fake motor answers from a thread: on a loaded machine it may
+    // miss the driver's reply window, which is a timeout, not the case
+    // under test; then it is tried again.)
+    let mut last = None;
+    for _ in 0..10 {
+        let (mut device, host) = dynamixel2::serial2::SerialPort::pair().unwrap();
+        let mut driver = DynamixelDriver::new(host, &hw).unwrap();
+        let motor = std::thread::spawn(move || {
+            let _ = device.set_read_timeout(std::time::Duration::from_millis(500));
+            let mut b = [0u8; 256];
+            let _ = device.read(&mut b);
+            // Header, id 1, LENGTH = 0, then a few bytes.
+            let _ = device.write_all(&[
+                0xFF, 0xFF, 0xFD, 0x00, 0x01, 0x00, 0x00, 0x55, 0x00, 0x00, 0x00, 0x00,
+            ]);
+            std::thread::sleep(std::time::Duration::from_millis(300));
+        });
+        let mut out = vec![0.0; hw.motors.len()];
+        let r = driver.read_positions(&mut out);
+        motor.join().unwrap();
+        match r {
+            Err(e) if e.fault == BusFault::Timeout => last = Some(e),
+            Err(e) => {
+                assert!(matches!(e.fault, BusFault::BadReply(_)), "{e}");
+                // Non-finite goals are refused before anything is written.
+                let e = driver
+                    .write_goals(&vec![f64::NAN; hw.motors.len()])
+                    .unwrap_err();
+                assert_eq!(e.fault, BusFault::NonFiniteGoal);
+                return;
+            }
+            Ok(()) => panic!("a LENGTH 0 reply read as positions {out:?}"),
+        }
     }
-    // Non-finite goals are refused before anything is written.
-    let e = driver
-        .write_goals(&vec![f64::NAN; hw.motors.len()])
-        .unwrap_err();
-    assert_eq!(e.fault, BusFault::NonFiniteGoal);
+    panic!("the fake motor never answered in time: {last:?}");
 }

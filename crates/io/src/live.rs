@@ -86,10 +86,12 @@ pub struct SourceStatus {
     /// Frames without a hand.
     pub no_hand: Cell<usize>,
     /// Times the sender's clock (relative `t`) was aligned with arrivals
-    /// again: its `t` went back by more than [`CLOCK_JUMP`] (a restarted
-    /// sender), or [`REALIGN_AFTER`] frames in a row claimed a capture more
-    /// than [`CLOCK_JUMP`] after their arrival (its clock jumped forward).
-    /// A single such frame is counted in `bad` and skipped.
+    /// again: [`REALIGN_AFTER`] frames in a row had a `t` more than
+    /// [`CLOCK_JUMP`] before the last one used (a restarted sender) or
+    /// claimed a capture more than [`CLOCK_JUMP`] after their arrival (its
+    /// clock set forward). Fewer such frames are skipped and counted in
+    /// `bad` (one packet delivered very late, one stray `t`). After an
+    /// alignment the latency is learnt again from the frames that follow.
     pub realigned: Cell<usize>,
 }
 
@@ -97,8 +99,8 @@ pub struct SourceStatus {
 /// than this [s] is a clock jump, not latency (see
 /// [`SourceStatus::realigned`]).
 pub const CLOCK_JUMP: f64 = 0.5;
-/// Frames in a row whose `t` jumped forward before the sender's clock is
-/// aligned again (see [`SourceStatus::realigned`]).
+/// Frames in a row whose `t` jumped before the sender's clock is aligned
+/// again (see [`SourceStatus::realigned`]).
 pub const REALIGN_AFTER: u32 = 5;
 
 impl SourceStatus {
@@ -143,7 +145,7 @@ enum Inner {
         min_offset: Option<f64>,
         /// The last frame's relative `t` [s].
         last_raw_t: Option<f64>,
-        /// Frames in a row whose `t` jumped forward.
+        /// Frames in a row whose `t` jumped (back or forward).
         jumped: u32,
     },
     File(ReplaySource<std::io::BufReader<std::fs::File>>),
@@ -354,20 +356,22 @@ impl FrameSource for LiveSource {
                                     arr_l - (unix - f.t).max(0.0)
                                 } else {
                                     let off = arr_l - f.t;
-                                    // A sender restarted (its `t` back by
-                                    // more than reordering explains): align
-                                    // again. Before, the old offset stayed
-                                    // and every later frame was too old.
-                                    if last_raw_t.is_some_and(|p| f.t < p - CLOCK_JUMP) {
-                                        *min_offset = None;
-                                        *jumped = 0;
-                                        SourceStatus::bump(&self.status.realigned);
-                                    }
-                                    // A capture claimed long after its
-                                    // arrival: one stray `t` would set the
-                                    // offset for good, so it is skipped,
-                                    // unless the clock keeps it up.
-                                    if min_offset.is_some_and(|m| off < m - CLOCK_JUMP) {
+                                    // The sender's clock jumped: its `t`
+                                    // back by more than reordering explains
+                                    // (a restarted sender; or one packet
+                                    // delivered very late), or a capture
+                                    // claimed long after its arrival (a
+                                    // stray `t`; or the clock set forward).
+                                    // One such frame is skipped (counted
+                                    // bad): it would set the offset for
+                                    // good, or be taken for fresh. When
+                                    // `REALIGN_AFTER` frames in a row keep
+                                    // it up, the clock is aligned again.
+                                    // (Before, the offset stayed, and every
+                                    // later frame was too old.)
+                                    let back = last_raw_t.is_some_and(|p| f.t < p - CLOCK_JUMP);
+                                    let ahead = min_offset.is_some_and(|m| off < m - CLOCK_JUMP);
+                                    if back || ahead {
                                         *jumped += 1;
                                         if *jumped < REALIGN_AFTER {
                                             SourceStatus::bump(&self.status.bad);
