@@ -130,6 +130,14 @@ fn tmp(name: &str) -> PathBuf {
 /// Every virtual motor got a goal every control step (and every stop
 /// step) and ends with torque off after having had it on.
 fn assert_motors_commanded_and_off(s: &Value) {
+    // No motor's goal moved faster than the rate limits allow, counted at
+    // the motors (the start residual, the stop and the fallbacks included).
+    let step = s["safety"]["max_motor_step"].as_f64().unwrap();
+    let limit = s["safety"]["motor_step_limit"].as_f64().unwrap();
+    assert!(
+        step > 0.0 && step <= limit + 1e-9,
+        "motor step {step} rad, limit {limit}"
+    );
     let steps = s["steps"].as_u64().unwrap() + s["stop_steps"].as_u64().unwrap();
     let motors = s["virtual_motors"].as_array().unwrap();
     assert_eq!(motors.len(), 12);

@@ -328,6 +328,35 @@ impl LoopHooks for Hooks {
     }
 }
 
+/// The largest goal change of one motor per write [rad] that the rate
+/// limits allow: `Σ_i |∂d_j/∂q_i|·(rate_i + slow_rate)·dt / spool_j`, the
+/// largest over the motors (`slow_rate` for the start residual let go
+/// alongside; see `HardwareSink`). Missing (null) when the actuator
+/// Jacobian cannot be evaluated.
+fn motor_step_limit(
+    robot: &Robot,
+    hw: &sinew::hardware::HardwareConfig,
+    rates: &[f64],
+    q0: &[f64],
+    dt: f64,
+) -> Option<f64> {
+    let n = robot.dof();
+    let mut jac = vec![0.0; robot.actuator_count() * n];
+    robot.actuator_jacobian(q0, &mut jac).ok()?;
+    Some(
+        hw.motors
+            .iter()
+            .enumerate()
+            .map(|(j, m)| {
+                (0..n)
+                    .map(|i| jac[j * n + i].abs() * (rates[i] + hw.safety.slow_rate) * dt)
+                    .sum::<f64>()
+                    / m.spool_radius.abs()
+            })
+            .fold(0.0, f64::max),
+    )
+}
+
 /// The `p`-quantile of a histogram of µs values, in ms (missing without
 /// values).
 fn quantile_ms(h: &LogHistogram, p: f64) -> Option<f64> {
@@ -731,6 +760,8 @@ pub fn run(a: &RunArgs) -> CliResult {
             "max_command_step": hooks.max_step,
             "rate_limit_step": hooks.sup.rate_limits().iter().fold(0.0, |m: f64, r| m.max(r * dt)),
             "goal_clips": watched.sink.clipped,
+            "max_motor_step": watched.sink.max_goal_step,
+            "motor_step_limit": motor_step_limit(&robot, &hw, hooks.sup.rate_limits(), &q0, dt),
         },
         "tracking_rad": {
             "rms": hooks.tracking.rms(),

@@ -80,6 +80,12 @@ pub struct HardwareSink<D: TendonDriver> {
     pub clipped: usize,
     /// Goal writes sent.
     pub writes: usize,
+    /// Largest change of one motor's goal between consecutive writes (the
+    /// first against the present angle) [rad]: the motor-space figure of
+    /// the supervisor's rate limit, which it cannot see.
+    pub max_goal_step: f64,
+    /// The goals of the last write [rad].
+    written: Vec<f64>,
 }
 
 impl<D: TendonDriver> HardwareSink<D> {
@@ -150,6 +156,8 @@ impl<D: TendonDriver> HardwareSink<D> {
             offset,
             offset_scale: 1.0,
             offset_decay,
+            max_goal_step: 0.0,
+            written: present.clone(),
             disp,
             following_for: vec![0.0; n],
             present,
@@ -210,6 +218,10 @@ impl<D: TendonDriver> HardwareSink<D> {
         self.clipped += clipped as usize;
         self.driver.write_goals(&self.goals)?;
         self.writes += 1;
+        for (g, w) in self.goals.iter().zip(self.written.iter_mut()) {
+            self.max_goal_step = self.max_goal_step.max((g - *w).abs());
+            *w = *g;
+        }
         self.driver.read_positions(&mut self.present)?;
         for i in 0..self.motors.len() {
             let e = (self.present[i] - self.goals[i]).abs();
