@@ -102,6 +102,10 @@ pub enum BusFault {
     HardwareError(u8),
     /// The servo rejected the instruction (its error number).
     Instruction(u8),
+    /// The servo rejected the instruction (its error number) with its
+    /// alert bit set; the driver reads its Hardware Error Status next and
+    /// reports that ([`BusFault::HardwareError`]) when it can.
+    Alert(u8),
     /// The motor does not follow its goal (stuck, blocked).
     NotFollowing {
         /// Distance from the goal [rad].
@@ -137,6 +141,10 @@ impl fmt::Display for BusFault {
                 )
             }
             BusFault::Instruction(e) => write!(f, "instruction rejected (error {e})"),
+            BusFault::Alert(e) => write!(
+                f,
+                "instruction rejected (error {e}) with the alert bit set (hardware error status unread)"
+            ),
             BusFault::NotFollowing { error } => {
                 write!(
                     f,

@@ -22,6 +22,7 @@ fn read_fault(e: &ReadError) -> BusFault {
         ReadError::Io(io) => BusFault::Io(io.to_string()),
         ReadError::InvalidMessage(InvalidMessage::InvalidChecksum(_)) => BusFault::Checksum,
         ReadError::InvalidMessage(m) => BusFault::BadReply(format!("{m:?}")),
+        ReadError::MotorError(m) if m.alert() => BusFault::Alert(m.error_number()),
         ReadError::MotorError(m) => BusFault::Instruction(m.error_number()),
         ReadError::BufferFull(b) => BusFault::BadReply(b.to_string()),
     }
@@ -111,6 +112,22 @@ impl DynamixelDriver {
             .collect())
     }
 
+    /// `e`, or for a reply that rejected the instruction with the alert
+    /// bit set, the motor's Hardware Error Status (what the alert is about:
+    /// overload, overheating, …) where it can be read.
+    fn with_alert(&mut self, e: BusError) -> BusError {
+        match (e.motor, &e.fault) {
+            (Some(id), BusFault::Alert(_)) => match self.hardware_error(id) {
+                h @ BusError {
+                    fault: BusFault::HardwareError(_),
+                    ..
+                } => h,
+                _ => e,
+            },
+            _ => e,
+        }
+    }
+
     /// Read the Hardware Error Status of motor `id` (after an alert bit).
     fn hardware_error(&mut self, id: u8) -> BusError {
         let r = guarded(|| {
@@ -135,7 +152,7 @@ impl DynamixelDriver {
             match r {
                 Ok(r) if r.alert => return Err(self.hardware_error(id)),
                 Ok(_) => {}
-                Err(e) => return Err(e),
+                Err(e) => return Err(self.with_alert(e)),
             }
         }
         Ok(())
@@ -185,6 +202,7 @@ impl TendonDriver for DynamixelDriver {
             let err = match r {
                 Ok(r) if r.alert && on => Some(self.hardware_error(id)),
                 Ok(_) => None,
+                Err(e) if on => Some(self.with_alert(e)),
                 Err(e) => Some(e),
             };
             if let Some(e) = err {
@@ -250,11 +268,27 @@ impl TendonDriver for DynamixelDriver {
             })
         })?;
         if let Some(e) = first {
-            return Err(e);
+            return Err(self.with_alert(e));
         }
         if let Some(id) = alert {
             return Err(self.hardware_error(id));
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A reply that rejects an instruction with the alert bit set is an
+    /// `Alert` (the driver then reads the Hardware Error Status); before,
+    /// it was reported as a plain rejection and the alert was lost.
+    #[test]
+    fn a_rejection_with_the_alert_bit_is_an_alert() {
+        let fault = |raw| read_fault(&ReadError::MotorError(dynamixel2::MotorError { raw }));
+        assert_eq!(fault(0x85), BusFault::Alert(5));
+        assert_eq!(fault(0x05), BusFault::Instruction(5));
+        assert!(BusFault::Alert(7).to_string().contains("alert bit"));
     }
 }
