@@ -61,7 +61,7 @@ int main(int argc, char **argv) {
 
   /* A bad call, to show the error path: a window with dt = 0. */
   double q_prev[MAX_DOF] = {0}, q[MAX_DOF] = {0};
-  double targets[3 * (HORIZON + 1)];
+  double targets[3 * (HORIZON + 1)] = {0};
   double trajectory[MAX_DOF * (HORIZON + 1)];
   SinewPlanReport report;
   rc = sinew_planner_plan(planner, q_prev, n, q, n, targets, 3 * (HORIZON + 1), 0.0,

@@ -1,7 +1,7 @@
 //! `sinew._sinew`: the Python bindings, over the same safe layer as the C
 //! API (`sinew_c::safe`), so both give the same results and messages.
 
-use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArrayDyn};
+use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArrayDyn, PyUntypedArrayMethods};
 use pyo3::exceptions::PyTypeError;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyString};
@@ -94,12 +94,41 @@ fn py_err(e: Error) -> PyErr {
     err
 }
 
-/// Run `f` on the values of a numpy float64 array (no copy when contiguous)
-/// or of a (nested) sequence of numbers.
-fn with_values<R>(obj: &Bound<'_, PyAny>, name: &str, f: impl FnOnce(&[f64]) -> R) -> PyResult<R> {
+/// Run `f` on the values of a numpy float64 array (no copy when
+/// C-contiguous) or of a (nested) sequence of numbers, in row-major
+/// (logical) order whatever the array's memory layout (a column-major
+/// `(T+1, 3)` array read in memory order would give x0 … xT, y0 …).
+/// `rows`: `None`, a vector (1-D only); `Some(k)`, rows of `k` values,
+/// given flat (1-D) or as a 2-D array / list of lists of `k` columns.
+fn with_values<R>(
+    obj: &Bound<'_, PyAny>,
+    name: &str,
+    rows: Option<usize>,
+    f: impl FnOnce(&[f64]) -> R,
+) -> PyResult<R> {
+    let shape_error = |shape: &[usize]| {
+        let want = match rows {
+            None => "a vector (1-D)".to_string(),
+            Some(k) => format!("a vector (1-D) or rows of {k} (N × {k})"),
+        };
+        py_err(Error::new(
+            SINEW_ERROR_LENGTH,
+            format!("`{name}`: expected {want}, got shape {shape:?}"),
+        ))
+    };
+    let check = |shape: &[usize]| -> PyResult<()> {
+        match (shape.len(), rows) {
+            (1, _) => Ok(()),
+            (2, Some(k)) if shape[1] == k => Ok(()),
+            _ => Err(shape_error(shape)),
+        }
+    };
     if let Ok(a) = obj.extract::<PyReadonlyArrayDyn<'_, f64>>() {
-        if let Ok(s) = a.as_slice() {
-            return Ok(f(s));
+        check(a.shape())?;
+        if a.is_c_contiguous() {
+            if let Ok(s) = a.as_slice() {
+                return Ok(f(s));
+            }
         }
         let v: Vec<f64> = a.as_array().iter().copied().collect();
         return Ok(f(&v));
@@ -113,10 +142,23 @@ fn with_values<R>(obj: &Bound<'_, PyAny>, name: &str, f: impl FnOnce(&[f64]) -> 
         return Ok(f(&v));
     }
     if let Ok(v) = obj.extract::<Vec<Vec<f64>>>() {
+        // Every row the same length, and that the one expected.
+        let k = v.first().map_or(0, Vec::len);
+        if v.iter().any(|r| r.len() != k) {
+            return Err(py_err(Error::new(
+                SINEW_ERROR_LENGTH,
+                format!(
+                    "`{name}`: rows of different lengths ({:?})",
+                    v.iter().map(Vec::len).collect::<Vec<_>>()
+                ),
+            )));
+        }
+        check(&[v.len(), k])?;
         let flat: Vec<f64> = v.into_iter().flatten().collect();
         return Ok(f(&flat));
     }
     if let Ok(a) = obj.extract::<PyReadonlyArrayDyn<'_, f32>>() {
+        check(a.shape())?;
         let v: Vec<f64> = a.as_array().iter().map(|x| f64::from(*x)).collect();
         return Ok(f(&v));
     }
@@ -127,7 +169,7 @@ fn with_values<R>(obj: &Bound<'_, PyAny>, name: &str, f: impl FnOnce(&[f64]) -> 
 }
 
 fn values(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<Vec<f64>> {
-    with_values(obj, name, |s| s.to_vec())
+    with_values(obj, name, None, |s| s.to_vec())
 }
 
 /// A robot loaded from a TOML file: the model, its camera, vision and
@@ -201,7 +243,7 @@ impl Robot {
         q: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArray2<f64>>> {
         let mut m = [0.0; 16];
-        with_values(q, "q", |q| self.inner.fk(q, &mut m))?.map_err(py_err)?;
+        with_values(q, "q", None, |q| self.inner.fk(q, &mut m))?.map_err(py_err)?;
         PyArray1::from_slice(py, &m).reshape([4, 4])
     }
 
@@ -212,7 +254,7 @@ impl Robot {
         q: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         let mut m = [0.0; 16];
-        with_values(q, "q", |q| self.inner.fk(q, &mut m))?.map_err(py_err)?;
+        with_values(q, "q", None, |q| self.inner.fk(q, &mut m))?.map_err(py_err)?;
         Ok(PyArray1::from_slice(py, &[m[3], m[7], m[11]]))
     }
 
@@ -224,7 +266,7 @@ impl Robot {
         q: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         let mut out = vec![0.0; self.inner.tendon_total()];
-        with_values(q, "q", |q| self.inner.tendon_lengths(q, &mut out))?.map_err(py_err)?;
+        with_values(q, "q", None, |q| self.inner.tendon_lengths(q, &mut out))?.map_err(py_err)?;
         Ok(PyArray1::from_vec(py, out))
     }
 
@@ -523,9 +565,11 @@ impl Planner {
         dt: f64,
     ) -> PyResult<(Bound<'py, PyArray2<f64>>, PlanReport)> {
         let inner = &mut self.inner;
-        with_values(q_prev, "q_prev", |a| {
-            with_values(q_current, "q_current", |b| {
-                with_values(targets, "targets", |c| inner.plan(a, b, c, dt).map(|_| ()))
+        with_values(q_prev, "q_prev", None, |a| {
+            with_values(q_current, "q_current", None, |b| {
+                with_values(targets, "targets", Some(3), |c| {
+                    inner.plan(a, b, c, dt).map(|_| ())
+                })
             })
         })???
         .map_err(py_err)?;
@@ -533,8 +577,16 @@ impl Planner {
         Ok((traj, report_of(py, &self.inner)?))
     }
 
-    /// The last plan's nodes 0 … T_w, shape (T_w + 1, n).
+    /// The last plan's nodes 0 … T_w, shape (T_w + 1, n). Raises
+    /// SinewError (`code` 12, no-plan) before the first plan (as the C API's
+    /// `SINEW_ERROR_NO_PLAN`; before, zeros were returned).
     fn trajectory<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        if !self.inner.has_plan() {
+            return Err(py_err(Error::new(
+                SINEW_ERROR_NO_PLAN,
+                "no plan yet: call plan() first".to_string(),
+            )));
+        }
         let (t, n) = (self.inner.horizon(), self.inner.dof());
         PyArray1::from_slice(py, self.inner.trajectory()).reshape([t + 1, n])
     }
@@ -680,7 +732,7 @@ impl Estimator {
         }
         let mut cov = [1e-4, 0.0, 0.0, 0.0, 1e-4, 0.0, 0.0, 0.0, 1e-4];
         if let Some(c) = covariance {
-            let c = values(c, "covariance")?;
+            let c = with_values(c, "covariance", Some(3), |s| s.to_vec())?;
             if c.len() != 9 {
                 return Err(py_err(Error::new(
                     SINEW_ERROR_LENGTH,
@@ -736,6 +788,15 @@ impl Estimator {
         dt: f64,
         count: usize,
     ) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        // (A count from the caller sizes the output: bounded, so a mistake
+        // is an error, not an allocation that aborts the interpreter.)
+        const MAX_POINTS: usize = 1_000_000;
+        if count > MAX_POINTS {
+            return Err(py_err(Error::new(
+                SINEW_ERROR_LENGTH,
+                format!("`count`: at most {MAX_POINTS} points, got {count}"),
+            )));
+        }
         let mut out = vec![0.0; 3 * count];
         self.inner
             .forecast_window(t0, dt, &mut out)

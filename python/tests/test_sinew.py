@@ -183,6 +183,35 @@ def test_window_errors_raise_with_the_cli_message(robot, tmp_path):
     assert report.status in ("converged", "terminal-relaxed")
 
 
+def test_array_layouts_are_read_in_logical_order(robot):
+    """A column-major (Fortran-order) targets array was read in memory
+    order (x0 … xT, y0 …): a plan to scrambled points that looked normal.
+    Every layout now gives the same plan; a wrong shape is an error."""
+    w, q_prev, q_current, targets = window()
+
+    def plan(t):
+        p = sinew.Planner(robot, horizon=len(targets) - 1, weights=w["weights"], solver="banded")
+        return p.plan(q_prev, q_current, t, w["dt"])[0]
+
+    reference = plan(np.ascontiguousarray(targets))
+    for t in (np.asfortranarray(targets), targets.tolist(), targets.reshape(-1),
+              np.ascontiguousarray(targets.T).T):
+        assert np.array_equal(plan(t), reference)
+    p = sinew.Planner(robot, horizon=len(targets) - 1, weights=w["weights"], solver="banded")
+    with pytest.raises(sinew.LengthError, match=r"`targets`: expected .* got shape \[3, 21\]"):
+        p.plan(q_prev, q_current, np.ascontiguousarray(targets.T), w["dt"])
+    ragged = targets.tolist()
+    ragged[4] = ragged[4][:2]
+    with pytest.raises(sinew.LengthError, match="rows of different lengths"):
+        p.plan(q_prev, q_current, ragged, w["dt"])
+    with pytest.raises(sinew.LengthError, match=r"`q_prev`: expected a vector"):
+        p.plan(np.asarray(q_prev).reshape(1, -1), q_current, targets, w["dt"])
+    # No plan yet: an error, not zeros.
+    with pytest.raises(sinew.SinewError, match="no plan yet") as e:
+        p.trajectory()
+    assert e.value.code == 12
+
+
 def test_planner_setting_errors(robot):
     with pytest.raises(sinew.UnknownSolverError, match='unknown solver "simplex"'):
         sinew.Planner(robot, horizon=5, solver="simplex")

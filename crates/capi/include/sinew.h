@@ -106,7 +106,9 @@
 #define SINEW_PLAN_TIME_LIMIT 3
 
 /*
- The QP backend failed; the last feasible plan is returned.
+ The QP backend failed; the last feasible iterate is returned where
+ there was one (`kept_previous`), else the last iterate (see the report's
+ `max_violation_*`); its KKT figures are NaN.
  */
 #define SINEW_PLAN_QP_FAILURE 4
 

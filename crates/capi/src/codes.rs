@@ -40,7 +40,9 @@ pub const SINEW_PLAN_TERMINAL_RELAXED: i32 = 1;
 pub const SINEW_PLAN_ITERATION_LIMIT: i32 = 2;
 /// The wall-clock budget ran out.
 pub const SINEW_PLAN_TIME_LIMIT: i32 = 3;
-/// The QP backend failed; the last feasible plan is returned.
+/// The QP backend failed; the last feasible iterate is returned where
+/// there was one (`kept_previous`), else the last iterate (see the report's
+/// `max_violation_*`); its KKT figures are NaN.
 pub const SINEW_PLAN_QP_FAILURE: i32 = 4;
 /// The model could not be evaluated at a node (`failure_node`).
 pub const SINEW_PLAN_MODEL_FAILURE: i32 = 5;

@@ -998,10 +998,17 @@ pub unsafe extern "C" fn sinew_estimator_feed_frame(
         } else {
             Some(slice(q, q_len, "q")?)
         };
+        // (`outcome` checked before the filter changes: an error must
+        // leave the state as it was, or a retry would feed twice.)
+        let outcome = if outcome.is_null() {
+            None
+        } else {
+            Some(self::out(outcome, "outcome")?)
+        };
         with_estimator(estimator, |e| {
             let o = e.feed_frame(line, q)?;
-            if !outcome.is_null() {
-                *self::out(outcome, "outcome")? = o;
+            if let Some(out) = outcome {
+                *out = o;
             }
             Ok(())
         })
@@ -1042,10 +1049,15 @@ pub unsafe extern "C" fn sinew_estimator_feed_measurement(
             cov.copy_from_slice(c);
         }
         let pos = [p[0], p[1], p[2]];
+        let outcome = if outcome.is_null() {
+            None
+        } else {
+            Some(self::out(outcome, "outcome")?)
+        };
         with_estimator(estimator, |e| {
             let o = e.feed_measurement(t, pos, cov)?;
-            if !outcome.is_null() {
-                *self::out(outcome, "outcome")? = o;
+            if let Some(out) = outcome {
+                *out = o;
             }
             Ok(())
         })

@@ -261,10 +261,15 @@ fn build(
             format!("`terminal_tolerance`: must be a finite number ≥ 0 [m], got {tol}"),
         ));
     }
-    if horizon == 0 {
+    if horizon == 0 || horizon > sinew_core::planner::MAX_HORIZON {
+        // (Checked before anything is sized by it: a huge horizon would
+        // abort the host process on a failed allocation.)
         return Err(Error::new(
             SINEW_ERROR_SETTINGS,
-            "the horizon T_w must be at least 1",
+            format!(
+                "the horizon T_w must be from 1 to {} nodes, got {horizon}",
+                sinew_core::planner::MAX_HORIZON
+            ),
         ));
     }
     let terms = sinew_core::terms::paper(robot, weights)

@@ -431,6 +431,13 @@ fn window_errors_are_codes_with_messages() {
         SINEW_ERROR_SETTINGS
     );
     assert!(p2.is_null());
+    // A huge horizon is an error, not an allocation that aborts the host.
+    assert_eq!(
+        unsafe { sinew_planner_create(r, 1 << 40, &wts, null(), &mut p2) },
+        SINEW_ERROR_SETTINGS
+    );
+    assert!(last_error().contains("from 1 to 10000"), "{}", last_error());
+    assert!(p2.is_null());
     unsafe {
         sinew_planner_destroy(planner);
         sinew_robot_destroy(r);
@@ -443,6 +450,19 @@ fn estimator_measurements_and_frames() {
     let mut e = null_mut();
     assert_eq!(unsafe { sinew_estimator_create(r, &mut e) }, SINEW_OK);
     let mut target = SinewTarget::default();
+    assert_eq!(
+        unsafe { sinew_estimator_state(e, &mut target) },
+        SINEW_ERROR_NO_ESTIMATE
+    );
+    // A misaligned `outcome` is refused before the filter changes (it
+    // changed first, so a retry fed the measurement twice).
+    let mut words = [0i32; 2];
+    let misaligned = unsafe { (words.as_mut_ptr() as *mut u8).add(1) as *mut i32 };
+    let p0 = [0.3, 0.0, 0.4];
+    assert_eq!(
+        unsafe { sinew_estimator_feed_measurement(e, 0.0, p0.as_ptr(), 3, null(), 0, misaligned) },
+        SINEW_ERROR_INVALID_ARGUMENT
+    );
     assert_eq!(
         unsafe { sinew_estimator_state(e, &mut target) },
         SINEW_ERROR_NO_ESTIMATE

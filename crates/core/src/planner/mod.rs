@@ -82,6 +82,12 @@ impl Buffer {
     }
 }
 
+/// Largest horizon `T_w` a planner accepts [nodes]: every buffer is sized
+/// by it at setup, and a mistaken huge value must be an error, not an
+/// allocation failure that aborts the host process (C and Python embed
+/// the planner). 10 000 nodes at 30 Hz is 5.5 minutes of look-ahead.
+pub const MAX_HORIZON: usize = 10_000;
+
 /// The sliding-window SQP planner, generic over the robot model and the QP
 /// backend. Cost and constraint terms are trait objects, so users can add
 /// their own ([`Planner::with_terms`]).
@@ -264,7 +270,7 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
         constraints: Vec<Box<dyn ConstraintTerm<M>>>,
     ) -> Result<Self, PlannerError> {
         settings.validate()?;
-        if horizon == 0 {
+        if horizon == 0 || horizon > MAX_HORIZON {
             return Err(PlannerError::Horizon);
         }
         let terminals = constraints

@@ -153,8 +153,8 @@ pub enum PlannerError {
         /// Why.
         reason: String,
     },
-    /// The horizon must be ≥ 1.
-    #[error("the horizon T_w must be at least 1")]
+    /// The horizon must be from 1 to [`MAX_HORIZON`](super::MAX_HORIZON).
+    #[error("the horizon T_w must be from 1 to {} nodes", super::MAX_HORIZON)]
     Horizon,
     /// The QP backend could not be set up.
     #[error(transparent)]

@@ -228,6 +228,9 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
                     status = PlanStatus::QpFailure {
                         cause: QpFailureCause::Setup,
                     };
+                    // (No KKT figures for a QP failure: those evaluated
+                    // above were of the previous multipliers.)
+                    kkt = None;
                     break;
                 }
                 self.set_up = true;
@@ -263,6 +266,7 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
                     status = PlanStatus::QpFailure {
                         cause: QpFailureCause::Solve,
                     };
+                    kkt = None;
                     break;
                 }
             };

@@ -282,3 +282,65 @@ fn the_warm_start_follows_a_target_by_at_most_two_steps_of_its_rate_limits() {
         "the follow-up still moves the node"
     );
 }
+
+/// A backend whose first solve returns a zero step and whose later ones
+/// fail.
+struct FailsSecond(u32);
+impl QpSolver for FailsSecond {
+    fn capabilities(&self) -> QpCapabilities {
+        QpCapabilities {
+            second_order_cones: true,
+            warm_start: false,
+            accurate_multipliers: true,
+        }
+    }
+    fn name(&self) -> &'static str {
+        "fails-second"
+    }
+    fn setup(&mut self, _: &QpProblem, _: &QpSettings) -> Result<(), QpError> {
+        Ok(())
+    }
+    fn solve(
+        &mut self,
+        _: &QpProblem,
+        _: Option<(&[f64], &[f64])>,
+        x: &mut [f64],
+        z: &mut [f64],
+    ) -> Result<QpInfo, QpError> {
+        self.0 += 1;
+        if self.0 > 1 {
+            return Err(QpError::NotSetUp);
+        }
+        x.fill(0.0);
+        z.fill(0.0);
+        Ok(QpInfo {
+            status: crate::qp::QpStatus::Solved,
+            iterations: 1,
+        })
+    }
+}
+
+/// A QP failure after a KKT test reports no KKT figures: those were of
+/// the multipliers before the failed QP (the report said they were
+/// evaluated at the returned plan).
+#[test]
+fn a_qp_failure_reports_no_kkt_figures() {
+    let weights = Weights {
+        accel: vec![0.01, 0.02],
+        align: [1.0, 2.0, 3.0],
+        vel: vec![0.5, 0.7],
+        lambda_align: 10.0,
+        lambda_vel: 0.3,
+    };
+    let mut p =
+        Planner::paper(Arm, FailsSecond(0), 4, PlannerSettings::default(), &weights).unwrap();
+    let r = p.plan(&window(4)).unwrap();
+    assert!(
+        matches!(r.status, PlanStatus::QpFailure { .. }),
+        "{:?}",
+        r.status
+    );
+    // (The second iteration's KKT test ran, with the first QP's multipliers.)
+    assert!(!r.stationarity_history.is_empty());
+    assert!(r.kkt.is_none(), "{:?}", r.kkt);
+}
