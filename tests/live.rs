@@ -132,11 +132,14 @@ fn tmp(name: &str) -> PathBuf {
 fn assert_motors_commanded_and_off(s: &Value) {
     // No motor's goal moved faster than the rate limits allow, counted at
     // the motors (the start residual, the stop and the fallbacks included).
+    // (Per motor: a distal tendon's limit is three times a proximal one's.)
     let step = s["safety"]["max_motor_step"].as_f64().unwrap();
-    let limit = s["safety"]["motor_step_limit"].as_f64().unwrap();
+    let ratio = s["safety"]["motor_step_ratio"]
+        .as_f64()
+        .expect("motor_step_ratio missing");
     assert!(
-        step > 0.0 && step <= limit + 1e-9,
-        "motor step {step} rad, limit {limit}"
+        step > 0.0 && ratio <= 1.0 + 1e-9,
+        "largest motor step {step} rad, {ratio} of its motor's limit"
     );
     let steps = s["steps"].as_u64().unwrap() + s["stop_steps"].as_u64().unwrap();
     let motors = s["virtual_motors"].as_array().unwrap();

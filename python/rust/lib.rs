@@ -98,8 +98,10 @@ fn py_err(e: Error) -> PyErr {
 /// C-contiguous) or of a (nested) sequence of numbers, in row-major
 /// (logical) order whatever the array's memory layout (a column-major
 /// `(T+1, 3)` array read in memory order would give x0 … xT, y0 …).
-/// `rows`: `None`, a vector (1-D only); `Some(k)`, rows of `k` values,
-/// given flat (1-D) or as a 2-D array / list of lists of `k` columns.
+/// `rows`: `None`, a vector (1-D, or a row or column: every axis but one
+/// of length 1, e.g. OpenCV's `(3, 1)` vectors); `Some(k)`, rows of `k`
+/// values, given flat (1-D) or as a 2-D array / list of lists of `k`
+/// columns.
 fn with_values<R>(
     obj: &Bound<'_, PyAny>,
     name: &str,
@@ -108,7 +110,7 @@ fn with_values<R>(
 ) -> PyResult<R> {
     let shape_error = |shape: &[usize]| {
         let want = match rows {
-            None => "a vector (1-D)".to_string(),
+            None => "a vector (1-D, a row or a column)".to_string(),
             Some(k) => format!("a vector (1-D) or rows of {k} (N × {k})"),
         };
         py_err(Error::new(
@@ -119,6 +121,7 @@ fn with_values<R>(
     let check = |shape: &[usize]| -> PyResult<()> {
         match (shape.len(), rows) {
             (1, _) => Ok(()),
+            (_, None) if shape.iter().filter(|&&d| d > 1).count() <= 1 => Ok(()),
             (2, Some(k)) if shape[1] == k => Ok(()),
             _ => Err(shape_error(shape)),
         }

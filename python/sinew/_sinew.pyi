@@ -126,7 +126,9 @@ class Planner:
         self, q_prev: ArrayLike, q_current: ArrayLike, targets: ArrayLike, dt: float
     ) -> Tuple[npt.NDArray[np.float64], PlanReport]:
         """Plan one window; returns the nodes 0..T_w, shape (T_w+1, n), and the report."""
-    def trajectory(self) -> npt.NDArray[np.float64]: ...
+    def trajectory(self) -> npt.NDArray[np.float64]:
+        """The last plan's nodes, shape (T_w + 1, n); raises SinewError
+        (code 12) before the first plan."""
     def report(self) -> Optional[PlanReport]: ...
     def set_weights(self, weights: Mapping[str, Weight]) -> None:
         """New weights; rebuilds the planner (not for the hot path)."""

@@ -204,8 +204,15 @@ def test_array_layouts_are_read_in_logical_order(robot):
     ragged[4] = ragged[4][:2]
     with pytest.raises(sinew.LengthError, match="rows of different lengths"):
         p.plan(q_prev, q_current, ragged, w["dt"])
+    # A row or a column is a vector (OpenCV gives (3, 1) vectors); a matrix
+    # is not.
+    for q in (np.asarray(q_prev).reshape(1, -1), np.asarray(q_prev).reshape(-1, 1)):
+        assert np.array_equal(
+            sinew.Planner(robot, horizon=len(targets) - 1, weights=w["weights"],
+                          solver="banded").plan(q, q_current, targets, w["dt"])[0],
+            reference)
     with pytest.raises(sinew.LengthError, match=r"`q_prev`: expected a vector"):
-        p.plan(np.asarray(q_prev).reshape(1, -1), q_current, targets, w["dt"])
+        p.plan(np.asarray(q_prev).reshape(2, 3), q_current, targets, w["dt"])
     # No plan yet: an error, not zeros.
     with pytest.raises(sinew.SinewError, match="no plan yet") as e:
         p.trajectory()

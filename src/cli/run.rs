@@ -328,21 +328,23 @@ impl LoopHooks for Hooks {
     }
 }
 
-/// The largest goal change of one motor per write [rad] that the rate
-/// limits allow: `Σ_i |∂d_j/∂q_i|·(rate_i + slow_rate)·dt / spool_j`, the
-/// largest over the motors (`slow_rate` for the start residual let go
-/// alongside; see `HardwareSink`). Missing (null) when the actuator
+/// Per motor, the largest goal change per write [rad] that the rate limits
+/// allow: `Σ_i |∂d_j/∂q_i|·(rate_i + slow_rate)·dt / spool_j` (`slow_rate`
+/// for the start residual let go alongside; see `HardwareSink`), plus one
+/// encoder tick (a start up to a tick outside a motor limit is accepted,
+/// and its first goal is clamped). Missing (null) when the actuator
 /// Jacobian cannot be evaluated.
-fn motor_step_limit(
+fn motor_step_limits(
     robot: &Robot,
     hw: &sinew::hardware::HardwareConfig,
     rates: &[f64],
     q0: &[f64],
     dt: f64,
-) -> Option<f64> {
+) -> Option<Vec<f64>> {
     let n = robot.dof();
     let mut jac = vec![0.0; robot.actuator_count() * n];
     robot.actuator_jacobian(q0, &mut jac).ok()?;
+    let tick = std::f64::consts::TAU / sinew::hardware::driver::table::TICKS_PER_REV;
     Some(
         hw.motors
             .iter()
@@ -352,8 +354,9 @@ fn motor_step_limit(
                     .map(|i| jac[j * n + i].abs() * (rates[i] + hw.safety.slow_rate) * dt)
                     .sum::<f64>()
                     / m.spool_radius.abs()
+                    + tick
             })
-            .fold(0.0, f64::max),
+            .collect(),
     )
 }
 
@@ -760,8 +763,16 @@ pub fn run(a: &RunArgs) -> CliResult {
             "max_command_step": hooks.max_step,
             "rate_limit_step": hooks.sup.rate_limits().iter().fold(0.0, |m: f64, r| m.max(r * dt)),
             "goal_clips": watched.sink.clipped,
-            "max_motor_step": watched.sink.max_goal_step,
-            "motor_step_limit": motor_step_limit(&robot, &hw, hooks.sup.rate_limits(), &q0, dt),
+            "max_motor_step": watched.sink.max_goal_steps.iter().fold(0.0, |m: f64, v| m.max(*v)),
+            "motor_step_ratio": motor_step_limits(&robot, &hw, hooks.sup.rate_limits(), &q0, dt)
+                .map(|lim| {
+                    watched
+                        .sink
+                        .max_goal_steps
+                        .iter()
+                        .zip(&lim)
+                        .fold(0.0, |m: f64, (s, l)| m.max(s / l))
+                }),
         },
         "tracking_rad": {
             "rms": hooks.tracking.rms(),

@@ -515,7 +515,8 @@ int32_t sinew_robot_destroy(struct SinewRobot *robot);
 int32_t sinew_planner_options_default(struct SinewPlannerOptions *options);
 
 /*
- A planner of horizon `T_w` = `horizon` (≥ 1) for the robot, with the
+ A planner of horizon `T_w` = `horizon` (1 … 10000, and `T_w·n²` at most
+ 4e6 for `n` configuration coordinates) for the robot, with the
  paper's cost (Eq. 16, `weights`) and the robot's limits; `options` may be
  NULL (defaults). The planner keeps its own copy of the robot.
  */

@@ -299,6 +299,18 @@ unsafe fn text<'a>(p: *const c_char, what: &str) -> Result<&'a str, Error> {
     })
 }
 
+/// The checks of [`out`] for an optional output (NULL allowed) without
+/// making a reference: alignment only.
+fn check_out<T>(p: *mut T, what: &str) -> Result<(), Error> {
+    if !p.is_null() && !(p as usize).is_multiple_of(std::mem::align_of::<T>()) {
+        return Err(Error::new(
+            SINEW_ERROR_INVALID_ARGUMENT,
+            format!("`{what}` is misaligned"),
+        ));
+    }
+    Ok(())
+}
+
 unsafe fn out<'a, T>(p: *mut T, what: &str) -> Result<&'a mut T, Error> {
     if p.is_null() {
         return Err(null(what));
@@ -640,7 +652,8 @@ unsafe fn weights_from<'a>(w: *const SinewWeights) -> Result<WeightsSpec<'a>, Er
     })
 }
 
-/// A planner of horizon `T_w` = `horizon` (≥ 1) for the robot, with the
+/// A planner of horizon `T_w` = `horizon` (1 … 10000, and `T_w·n²` at most
+/// 4e6 for `n` configuration coordinates) for the robot, with the
 /// paper's cost (Eq. 16, `weights`) and the robot's limits; `options` may be
 /// NULL (defaults). The planner keeps its own copy of the robot.
 #[no_mangle]
@@ -999,16 +1012,14 @@ pub unsafe extern "C" fn sinew_estimator_feed_frame(
             Some(slice(q, q_len, "q")?)
         };
         // (`outcome` checked before the filter changes: an error must
-        // leave the state as it was, or a retry would feed twice.)
-        let outcome = if outcome.is_null() {
-            None
-        } else {
-            Some(self::out(outcome, "outcome")?)
-        };
+        // leave the state as it was, or a retry would feed twice; the
+        // reference is made only after the inputs were read, which it may
+        // alias.)
+        check_out(outcome, "outcome")?;
         with_estimator(estimator, |e| {
             let o = e.feed_frame(line, q)?;
-            if let Some(out) = outcome {
-                *out = o;
+            if !outcome.is_null() {
+                *self::out(outcome, "outcome")? = o;
             }
             Ok(())
         })
@@ -1049,15 +1060,11 @@ pub unsafe extern "C" fn sinew_estimator_feed_measurement(
             cov.copy_from_slice(c);
         }
         let pos = [p[0], p[1], p[2]];
-        let outcome = if outcome.is_null() {
-            None
-        } else {
-            Some(self::out(outcome, "outcome")?)
-        };
+        check_out(outcome, "outcome")?;
         with_estimator(estimator, |e| {
             let o = e.feed_measurement(t, pos, cov)?;
-            if let Some(out) = outcome {
-                *out = o;
+            if !outcome.is_null() {
+                *self::out(outcome, "outcome")? = o;
             }
             Ok(())
         })

@@ -261,14 +261,19 @@ fn build(
             format!("`terminal_tolerance`: must be a finite number ≥ 0 [m], got {tol}"),
         ));
     }
-    if horizon == 0 || horizon > sinew_core::planner::MAX_HORIZON {
+    let n = robot.dof();
+    if horizon == 0
+        || horizon > sinew_core::planner::MAX_HORIZON
+        || horizon.saturating_mul(n.saturating_mul(n)) > sinew_core::planner::MAX_HORIZON_BLOCKS
+    {
         // (Checked before anything is sized by it: a huge horizon would
         // abort the host process on a failed allocation.)
         return Err(Error::new(
             SINEW_ERROR_SETTINGS,
             format!(
-                "the horizon T_w must be from 1 to {} nodes, got {horizon}",
-                sinew_core::planner::MAX_HORIZON
+                "the horizon T_w must be from 1 to {} steps, and T_w·n² at most {} (n = {n}), got {horizon}",
+                sinew_core::planner::MAX_HORIZON,
+                sinew_core::planner::MAX_HORIZON_BLOCKS
             ),
         ));
     }

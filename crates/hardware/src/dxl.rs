@@ -177,7 +177,8 @@ impl TendonDriver for DynamixelDriver {
                             firmware: p.data.firmware,
                         })
                         .map_err(|e| BusError::motor(id, transfer_fault(&e)))
-                });
+                })
+                .map_err(|e| self.with_alert(e));
                 (id, r)
             })
             .collect()

@@ -80,10 +80,10 @@ pub struct HardwareSink<D: TendonDriver> {
     pub clipped: usize,
     /// Goal writes sent.
     pub writes: usize,
-    /// Largest change of one motor's goal between consecutive writes (the
-    /// first against the present angle) [rad]: the motor-space figure of
-    /// the supervisor's rate limit, which it cannot see.
-    pub max_goal_step: f64,
+    /// Per motor: the largest change of its goal between consecutive
+    /// writes (the first against the present angle) [rad]: the motor-space
+    /// figure of the supervisor's rate limit, which it cannot see.
+    pub max_goal_steps: Vec<f64>,
     /// The goals of the last write [rad].
     written: Vec<f64>,
 }
@@ -156,7 +156,7 @@ impl<D: TendonDriver> HardwareSink<D> {
             offset,
             offset_scale: 1.0,
             offset_decay,
-            max_goal_step: 0.0,
+            max_goal_steps: vec![0.0; n],
             written: present.clone(),
             disp,
             following_for: vec![0.0; n],
@@ -218,8 +218,13 @@ impl<D: TendonDriver> HardwareSink<D> {
         self.clipped += clipped as usize;
         self.driver.write_goals(&self.goals)?;
         self.writes += 1;
-        for (g, w) in self.goals.iter().zip(self.written.iter_mut()) {
-            self.max_goal_step = self.max_goal_step.max((g - *w).abs());
+        for ((g, w), m) in self
+            .goals
+            .iter()
+            .zip(self.written.iter_mut())
+            .zip(self.max_goal_steps.iter_mut())
+        {
+            *m = m.max((g - *w).abs());
             *w = *g;
         }
         self.driver.read_positions(&mut self.present)?;

@@ -88,6 +88,12 @@ impl Buffer {
 /// the planner). 10 000 nodes at 30 Hz is 5.5 minutes of look-ahead.
 pub const MAX_HORIZON: usize = 10_000;
 
+/// Largest `T_w·n²` a planner accepts (`n` configuration coordinates): the
+/// node blocks of the Hessian and the tip Hessians grow with it (about
+/// 100 MB at this bound), so a high-DOF robot gets a shorter largest
+/// horizon (n = 128: 244 steps; the paper's n = 6: [`MAX_HORIZON`]).
+pub const MAX_HORIZON_BLOCKS: usize = 4_000_000;
+
 /// The sliding-window SQP planner, generic over the robot model and the QP
 /// backend. Cost and constraint terms are trait objects, so users can add
 /// their own ([`Planner::with_terms`]).
@@ -270,7 +276,11 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
         constraints: Vec<Box<dyn ConstraintTerm<M>>>,
     ) -> Result<Self, PlannerError> {
         settings.validate()?;
-        if horizon == 0 || horizon > MAX_HORIZON {
+        let n = model.dof();
+        if horizon == 0
+            || horizon > MAX_HORIZON
+            || horizon.saturating_mul(n.saturating_mul(n)) > MAX_HORIZON_BLOCKS
+        {
             return Err(PlannerError::Horizon);
         }
         let terminals = constraints

@@ -153,8 +153,14 @@ pub enum PlannerError {
         /// Why.
         reason: String,
     },
-    /// The horizon must be from 1 to [`MAX_HORIZON`](super::MAX_HORIZON).
-    #[error("the horizon T_w must be from 1 to {} nodes", super::MAX_HORIZON)]
+    /// The horizon must be from 1 to [`MAX_HORIZON`](super::MAX_HORIZON)
+    /// steps, with `T_w·n²` at most
+    /// [`MAX_HORIZON_BLOCKS`](super::MAX_HORIZON_BLOCKS).
+    #[error(
+        "the horizon T_w must be from 1 to {} steps, and T_w·n² at most {} (n: configuration coordinates)",
+        super::MAX_HORIZON,
+        super::MAX_HORIZON_BLOCKS
+    )]
     Horizon,
     /// The QP backend could not be set up.
     #[error(transparent)]
