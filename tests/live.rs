@@ -88,6 +88,25 @@ fn same(_: usize, l: &str) -> String {
     l.to_string()
 }
 
+/// `sinew run` of the test config on the UDP stream at `port` and the
+/// virtual chain, ending `end_after` s after the stream goes idle, with a
+/// JSON summary and the per-step log at `log`.
+fn run_udp_logged(port: u16, end_after: &str, log: &Path) -> Output {
+    sinew(&[
+        "run",
+        config().to_str().unwrap(),
+        "--camera",
+        &format!("udp:127.0.0.1:{port}"),
+        "--hardware",
+        "sim",
+        "--end-after",
+        end_after,
+        "--json",
+        "--log",
+        log.to_str().unwrap(),
+    ])
+}
+
 fn sinew(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_sinew"))
         .args(args)
@@ -243,19 +262,7 @@ fn camera_stream_stops_hold_then_rest() {
     let port = free_port();
     let log = tmp("stale.jsonl");
     let sender = replay(port, 60, Duration::from_millis(800), same);
-    let out = sinew(&[
-        "run",
-        config().to_str().unwrap(),
-        "--camera",
-        &format!("udp:127.0.0.1:{port}"),
-        "--hardware",
-        "sim",
-        "--end-after",
-        "3.5",
-        "--json",
-        "--log",
-        log.to_str().unwrap(),
-    ]);
+    let out = run_udp_logged(port, "3.5", &log);
     sender.join().unwrap();
     assert!(
         out.status.success(),
@@ -332,19 +339,7 @@ fn hands_the_pipeline_rejects_are_no_target_hold_then_rest() {
     let port = free_port();
     let log = tmp("rejected.jsonl");
     let sender = replay(port, 210, Duration::from_millis(800), collapsed_after_120);
-    let out = sinew(&[
-        "run",
-        config().to_str().unwrap(),
-        "--camera",
-        &format!("udp:127.0.0.1:{port}"),
-        "--hardware",
-        "sim",
-        "--end-after",
-        "1.0",
-        "--json",
-        "--log",
-        log.to_str().unwrap(),
-    ]);
+    let out = run_udp_logged(port, "1.0", &log);
     assert_eq!(sender.join().unwrap(), 210);
     assert!(
         out.status.success(),
@@ -418,19 +413,7 @@ fn a_stray_timestamp_or_a_restarted_sender_does_not_lock_out_the_stream() {
         Duration::from_millis(800),
         stray_then_restarted_clock,
     );
-    let out = sinew(&[
-        "run",
-        config().to_str().unwrap(),
-        "--camera",
-        &format!("udp:127.0.0.1:{port}"),
-        "--hardware",
-        "sim",
-        "--end-after",
-        "0.5",
-        "--json",
-        "--log",
-        log.to_str().unwrap(),
-    ]);
+    let out = run_udp_logged(port, "0.5", &log);
     assert_eq!(sender.join().unwrap(), 150);
     assert!(
         out.status.success(),

@@ -124,6 +124,19 @@ impl Reason {
     }
 }
 
+impl Hooks {
+    /// A command is computed at `now`: the supervisor's next rate limit is
+    /// over the wall-clock time since the previous one (a late step and
+    /// the next one on time are less than dt apart).
+    fn command_at(&mut self, now: Instant) {
+        if let Some(last) = self.last_command_at {
+            self.sup
+                .set_command_interval(now.saturating_duration_since(last).as_secs_f64());
+        }
+        self.last_command_at = Some(now);
+    }
+}
+
 struct Hooks {
     sup: Supervisor<Robot>,
     /// Wall-clock instant of the followed hand's last accepted measurement.
@@ -258,13 +271,7 @@ impl LoopHooks for Hooks {
             .unwrap_or(self.start.elapsed().as_secs_f64());
         let age = Some(frame_age.max(since(self.last_followed)));
         self.last_age = age;
-        // The rate limit over the wall-clock time since the last command
-        // (a late step and the next one on time are less than dt apart).
-        if let Some(last) = self.last_command_at {
-            self.sup
-                .set_command_interval(now.saturating_duration_since(last).as_secs_f64());
-        }
-        self.last_command_at = Some(now);
+        self.command_at(now);
         self.sup.step(PlanOutcome { usable, trajectory }, age, u);
         let step = u
             .iter()
@@ -344,7 +351,7 @@ fn motor_step_limits(
     let n = robot.dof();
     let mut jac = vec![0.0; robot.actuator_count() * n];
     robot.actuator_jacobian(q0, &mut jac).ok()?;
-    let tick = std::f64::consts::TAU / sinew::hardware::driver::table::TICKS_PER_REV;
+    let tick = sinew::hardware::driver::angle(1);
     Some(
         hw.motors
             .iter()
@@ -681,14 +688,8 @@ pub fn run(a: &RunArgs) -> CliResult {
                 break;
             }
             // (The first stop step follows the loop's last command
-            // without a sleep: its rate over the wall-clock interval.)
-            let now = Instant::now();
-            if let Some(last) = hooks.last_command_at {
-                hooks
-                    .sup
-                    .set_command_interval(now.saturating_duration_since(last).as_secs_f64());
-            }
-            hooks.last_command_at = Some(now);
+            // without a sleep.)
+            hooks.command_at(Instant::now());
             hooks.sup.stop_step(&mut u);
             watched.apply(&u, dt);
             stop_steps += 1;

@@ -315,12 +315,7 @@ unsafe fn out<'a, T>(p: *mut T, what: &str) -> Result<&'a mut T, Error> {
     if p.is_null() {
         return Err(null(what));
     }
-    if !(p as usize).is_multiple_of(std::mem::align_of::<T>()) {
-        return Err(Error::new(
-            SINEW_ERROR_INVALID_ARGUMENT,
-            format!("`{what}` is misaligned"),
-        ));
-    }
+    check_out(p, what)?;
     Ok(unsafe { &mut *p })
 }
 

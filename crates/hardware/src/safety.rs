@@ -370,18 +370,7 @@ impl<M: KinematicModel> Supervisor<M> {
         // 3. Rate limit (direction kept): slow while starting, resting,
         // stopping; the robot's and the configured limit otherwise.
         let slow = !matches!(self.mode, Mode::Follow | Mode::Hold);
-        let mut scale: f64 = 1.0;
-        for i in 0..n {
-            let r = if slow {
-                self.safety.slow_rate.min(self.rate[i])
-            } else {
-                self.rate[i]
-            };
-            let d = (self.goal[i] - self.prev[i]).abs();
-            if d > r * self.period {
-                scale = scale.min(r * self.period / d);
-            }
-        }
+        let scale = self.rate_scale(&self.goal, slow);
         if scale < 1.0 {
             self.counts.rate_limited += 1;
         }
@@ -455,6 +444,25 @@ impl<M: KinematicModel> Supervisor<M> {
         self.period = self.dt;
     }
 
+    /// The largest fraction (≤ 1) of the step from `prev` to `to` that keeps
+    /// every component within its rate over this step's period (`slow`:
+    /// at most `slow_rate`).
+    fn rate_scale(&self, to: &[f64], slow: bool) -> f64 {
+        let mut scale: f64 = 1.0;
+        for ((t, p), rate) in to.iter().zip(&self.prev).zip(&self.rate) {
+            let r = if slow {
+                self.safety.slow_rate.min(*rate)
+            } else {
+                *rate
+            };
+            let d = (t - p).abs();
+            if d > r * self.period {
+                scale = scale.min(r * self.period / d);
+            }
+        }
+        scale
+    }
+
     /// `cand` ← one step at `slow_rate` from `prev` (outside the limits)
     /// towards the admissible set: towards `prev` projected onto the
     /// curvature limits, or, where that point still breaks a travel or
@@ -483,14 +491,7 @@ impl<M: KinematicModel> Supervisor<M> {
             }
             self.goal = point;
         }
-        let mut scale: f64 = 1.0;
-        for ((t, p), rate) in target.iter().zip(&self.prev).zip(&self.rate) {
-            let r = self.safety.slow_rate.min(*rate);
-            let d = (t - p).abs();
-            if d > r * self.period {
-                scale = scale.min(r * self.period / d);
-            }
-        }
+        let scale = self.rate_scale(&target, true);
         for ((c, p), t) in self.cand.iter_mut().zip(&self.prev).zip(&target) {
             *c = p + scale * (t - p);
         }

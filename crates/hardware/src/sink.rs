@@ -99,7 +99,7 @@ impl<D: TendonDriver> HardwareSink<D> {
         }
         for (a, m) in present.iter().zip(&hw.motors) {
             // (A tick of slack: a motor parked on its limit reads ±1 tick.)
-            let tick = std::f64::consts::TAU / crate::driver::table::TICKS_PER_REV;
+            let tick = crate::driver::angle(1);
             if !(m.min_position - tick..=m.max_position + tick).contains(a) {
                 let e = BusError::motor(
                     m.id,

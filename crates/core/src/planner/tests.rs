@@ -110,9 +110,10 @@ impl KinematicModel for Arm {
     fn actuator_limits(&self, _: &mut [(f64, f64)]) {}
 }
 
-/// A backend that is never called.
-struct Never;
-impl QpSolver for Never {
+/// A backend whose first `.0` solves return a zero step (solved) and whose
+/// later ones fail; `Scripted(0)` is never meant to be called.
+struct Scripted(u32);
+impl QpSolver for Scripted {
     fn capabilities(&self) -> QpCapabilities {
         QpCapabilities {
             second_order_cones: true,
@@ -121,7 +122,7 @@ impl QpSolver for Never {
         }
     }
     fn name(&self) -> &'static str {
-        "never"
+        "scripted"
     }
     fn setup(&mut self, _: &QpProblem, _: &QpSettings) -> Result<(), QpError> {
         Ok(())
@@ -130,12 +131,24 @@ impl QpSolver for Never {
         &mut self,
         _: &QpProblem,
         _: Option<(&[f64], &[f64])>,
-        _: &mut [f64],
-        _: &mut [f64],
+        x: &mut [f64],
+        z: &mut [f64],
     ) -> Result<QpInfo, QpError> {
-        Err(QpError::NotSetUp)
+        if self.0 == 0 {
+            return Err(QpError::NotSetUp);
+        }
+        self.0 -= 1;
+        x.fill(0.0);
+        z.fill(0.0);
+        Ok(QpInfo {
+            status: crate::qp::QpStatus::Solved,
+            iterations: 1,
+        })
     }
 }
+
+/// A backend that is never called.
+const NEVER: Scripted = Scripted(0);
 
 fn window(t: usize) -> Window {
     Window {
@@ -159,7 +172,7 @@ fn gradient_hessian_and_constraint_rows_match_finite_differences() {
         lambda_align: 10.0,
         lambda_vel: 0.3,
     };
-    let mut p = Planner::paper(Arm, Never, t, PlannerSettings::default(), &weights).unwrap();
+    let mut p = Planner::paper(Arm, NEVER, t, PlannerSettings::default(), &weights).unwrap();
     let w = window(t);
     p.load_window(&w).unwrap();
     let n = 2;
@@ -171,7 +184,7 @@ fn gradient_hessian_and_constraint_rows_match_finite_differences() {
     }
     p.slack = 0.003;
     let x0 = p.traj.clone();
-    let objective = |p: &mut Planner<Arm, Never>, traj: &[f64]| {
+    let objective = |p: &mut Planner<Arm, Scripted>, traj: &[f64]| {
         p.traj.copy_from_slice(traj);
         p.kinematics(false, false).unwrap();
         p.objective_and_violation(false, 0.003).0
@@ -244,7 +257,7 @@ fn gradient_hessian_and_constraint_rows_match_finite_differences() {
 fn the_warm_start_follows_a_target_by_at_most_two_steps_of_its_rate_limits() {
     let t = 4;
     let weights = Weights::uniform(2, 1e-4, 1.0, 1.0, 10.0, 0.1);
-    let mut p = Planner::paper(Arm, Never, t, PlannerSettings::default(), &weights).unwrap();
+    let mut p = Planner::paper(Arm, NEVER, t, PlannerSettings::default(), &weights).unwrap();
     let mut w = window(t);
     w.dt = 0.05;
     p.load_window(&w).unwrap();
@@ -283,43 +296,6 @@ fn the_warm_start_follows_a_target_by_at_most_two_steps_of_its_rate_limits() {
     );
 }
 
-/// A backend whose first solve returns a zero step and whose later ones
-/// fail.
-struct FailsSecond(u32);
-impl QpSolver for FailsSecond {
-    fn capabilities(&self) -> QpCapabilities {
-        QpCapabilities {
-            second_order_cones: true,
-            warm_start: false,
-            accurate_multipliers: true,
-        }
-    }
-    fn name(&self) -> &'static str {
-        "fails-second"
-    }
-    fn setup(&mut self, _: &QpProblem, _: &QpSettings) -> Result<(), QpError> {
-        Ok(())
-    }
-    fn solve(
-        &mut self,
-        _: &QpProblem,
-        _: Option<(&[f64], &[f64])>,
-        x: &mut [f64],
-        z: &mut [f64],
-    ) -> Result<QpInfo, QpError> {
-        self.0 += 1;
-        if self.0 > 1 {
-            return Err(QpError::NotSetUp);
-        }
-        x.fill(0.0);
-        z.fill(0.0);
-        Ok(QpInfo {
-            status: crate::qp::QpStatus::Solved,
-            iterations: 1,
-        })
-    }
-}
-
 /// A QP failure after a KKT test reports no KKT figures: those were of
 /// the multipliers before the failed QP (the report said they were
 /// evaluated at the returned plan).
@@ -332,8 +308,7 @@ fn a_qp_failure_reports_no_kkt_figures() {
         lambda_align: 10.0,
         lambda_vel: 0.3,
     };
-    let mut p =
-        Planner::paper(Arm, FailsSecond(0), 4, PlannerSettings::default(), &weights).unwrap();
+    let mut p = Planner::paper(Arm, Scripted(1), 4, PlannerSettings::default(), &weights).unwrap();
     let r = p.plan(&window(4)).unwrap();
     assert!(
         matches!(r.status, PlanStatus::QpFailure { .. }),
