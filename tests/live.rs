@@ -90,13 +90,15 @@ fn same(_: usize, l: &str) -> String {
 
 /// `sinew run` of the test config on the UDP stream at `port` and the
 /// virtual chain, ending `end_after` s after the stream goes idle, with a
-/// JSON summary and the per-step log at `log`.
-fn run_udp_logged(port: u16, end_after: &str, log: &Path) -> Output {
-    sinew(&[
+/// JSON summary, the per-step log at `log` and `extra` arguments.
+fn run_udp_logged(port: u16, end_after: &str, log: &Path, extra: &[&str]) -> Output {
+    let config = config();
+    let camera = format!("udp:127.0.0.1:{port}");
+    let mut args = vec![
         "run",
-        config().to_str().unwrap(),
+        config.to_str().unwrap(),
         "--camera",
-        &format!("udp:127.0.0.1:{port}"),
+        &camera,
         "--hardware",
         "sim",
         "--end-after",
@@ -104,7 +106,9 @@ fn run_udp_logged(port: u16, end_after: &str, log: &Path) -> Output {
         "--json",
         "--log",
         log.to_str().unwrap(),
-    ])
+    ];
+    args.extend_from_slice(extra);
+    sinew(&args)
 }
 
 fn sinew(args: &[&str]) -> Output {
@@ -177,21 +181,7 @@ fn udp_stream_drives_the_virtual_chain_and_stops_cleanly() {
     let log = tmp("udp.jsonl");
     let mcap = tmp("udp.mcap");
     let sender = replay(port, 120, Duration::from_millis(800), same);
-    let out = sinew(&[
-        "run",
-        config().to_str().unwrap(),
-        "--camera",
-        &format!("udp:127.0.0.1:{port}"),
-        "--hardware",
-        "sim",
-        "--end-after",
-        "1.0",
-        "--json",
-        "--log",
-        log.to_str().unwrap(),
-        "--record",
-        mcap.to_str().unwrap(),
-    ]);
+    let out = run_udp_logged(port, "1.0", &log, &["--record", mcap.to_str().unwrap()]);
     let sent = sender.join().unwrap();
     assert!(
         out.status.success(),
@@ -262,7 +252,7 @@ fn camera_stream_stops_hold_then_rest() {
     let port = free_port();
     let log = tmp("stale.jsonl");
     let sender = replay(port, 60, Duration::from_millis(800), same);
-    let out = run_udp_logged(port, "3.5", &log);
+    let out = run_udp_logged(port, "3.5", &log, &[]);
     sender.join().unwrap();
     assert!(
         out.status.success(),
@@ -339,7 +329,7 @@ fn hands_the_pipeline_rejects_are_no_target_hold_then_rest() {
     let port = free_port();
     let log = tmp("rejected.jsonl");
     let sender = replay(port, 210, Duration::from_millis(800), collapsed_after_120);
-    let out = run_udp_logged(port, "1.0", &log);
+    let out = run_udp_logged(port, "1.0", &log, &[]);
     assert_eq!(sender.join().unwrap(), 210);
     assert!(
         out.status.success(),
@@ -413,7 +403,7 @@ fn a_stray_timestamp_or_a_restarted_sender_does_not_lock_out_the_stream() {
         Duration::from_millis(800),
         stray_then_restarted_clock,
     );
-    let out = run_udp_logged(port, "0.5", &log);
+    let out = run_udp_logged(port, "0.5", &log, &[]);
     assert_eq!(sender.join().unwrap(), 150);
     assert!(
         out.status.success(),
