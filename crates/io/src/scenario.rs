@@ -5,7 +5,7 @@ use crate::locate::{ConfigError, Locator};
 use crate::waypoints::Waypoints;
 use nalgebra::{Isometry3, Translation3, Unit, UnitQuaternion, Vector3};
 use serde::Deserialize;
-use sinew_core::planner::HessianMode;
+use sinew_core::planner::{HessianMode, MAX_ITERATIONS as MAX_SQP_ITERATIONS};
 use toml::Spanned;
 
 /// Camera noise: configurable, seeded, deterministic.
@@ -246,6 +246,10 @@ pub struct SimulationConfig {
     pub solver: String,
     /// SQP iterations per step (real-time iteration); `None`: to convergence.
     pub rti_iterations: Option<usize>,
+    /// Cap on SQP iterations of a step that iterates to convergence
+    /// (`PlannerSettings::max_iter`; default 30). A step that reaches it
+    /// ends `iteration-limit` and is counted.
+    pub max_iter: usize,
     /// The QP Hessian (`hessian = "exact" | "gauss-newton"`), in both modes;
     /// `None`: the planner's defaults, exact when converging and
     /// Gauss-Newton in real-time iteration (`PlannerSettings::rti_hessian`).
@@ -283,6 +287,7 @@ impl Default for SimulationConfig {
             horizon: 20,
             solver: "stage".into(),
             rti_iterations: None,
+            max_iter: 30,
             hessian: None,
             deadline: 1.0 / 30.0,
             actuator_lag: 0.03,
@@ -312,6 +317,7 @@ pub(crate) struct RawSimulation {
     horizon: Option<i64>,
     solver: Option<String>,
     rti_iterations: Option<i64>,
+    max_iter: Option<i64>,
     hessian: Option<String>,
     deadline_ms: Option<f64>,
     actuator_lag: Option<f64>,
@@ -463,6 +469,18 @@ pub(crate) fn simulation(
                 ))
             }
         };
+    }
+    if let Some(n) = r.max_iter {
+        s.max_iter = usize::try_from(n)
+            .ok()
+            .filter(|n| (1..=MAX_SQP_ITERATIONS).contains(n))
+            .ok_or_else(|| {
+                loc.invalid(
+                    span.clone(),
+                    "simulation.max_iter",
+                    format!("must be a whole number from 1 to {MAX_SQP_ITERATIONS}, got {n}"),
+                )
+            })?;
     }
     if let Some(h) = &r.hessian {
         s.hessian = Some(

@@ -165,6 +165,7 @@ pub fn simulation_planner_for(
     })?;
     let mut settings = PlannerSettings::default().with_warm_start(WarmStart::Shift);
     settings.rti_iterations = sim.rti_iterations;
+    settings.max_iter = sim.max_iter;
     configured_planner(&cfg.robot, backend, sim, settings, camera)
 }
 

@@ -507,6 +507,34 @@ fn the_global_phase_qps_are_solved_looser_for_the_same_optimum() {
     assert!(with < without, "{with} vs {without} QP iterations");
 }
 
+/// A QP solved only to its tolerance leaves a floor under the stationarity
+/// its multipliers show; where that floor is above the SQP's tolerance, the
+/// later QPs of the step are solved more tightly, so the step converges
+/// instead of repeating full steps at the floor until its cap (seen with
+/// the default 1e-10 in a closed loop, fast.toml seed 2; here a looser QP
+/// tolerance, 1e-5, puts the floors above 1e-8: without the tightening the
+/// unreachable window ends at its cap of 150).
+#[test]
+fn a_qp_floor_above_the_sqp_tolerance_does_not_stall_it() {
+    for (name, w) in windows() {
+        let mut s = settings().with_global_qp_tolerance(None);
+        s.qp.tolerance = Some(1e-5);
+        let mut p = planner(sinew_solvers::StageIpm::new(), 20, s);
+        let r = p.plan(&w).unwrap().clone();
+        assert!(
+            matches!(
+                r.status,
+                PlanStatus::Converged | PlanStatus::TerminalRelaxed
+            ),
+            "{name}: {:?} after {} iterations, stationarity {:?}",
+            r.status,
+            r.iterations,
+            r.stationarity_history
+        );
+        assert!(r.iterations <= 40, "{name}: {} iterations", r.iterations);
+    }
+}
+
 /// In Gauss-Newton mode a conic backend keeps the curvature limits as exact
 /// second-order cones (with the exact Hessian every backend linearizes them):
 /// Clarabel's plans then agree with the stage backend's (linearized) ones.

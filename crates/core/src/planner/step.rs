@@ -19,6 +19,17 @@ pub(super) const WARM_RATE_STEPS: f64 = 2.0;
 /// for which the start counts as the one planned.
 const WARM_CONSISTENT_Q: f64 = 1e-6;
 
+/// A stall at the QP's floor is looked for once the relative stationarity
+/// is within this factor of `tol_stationarity`.
+const QP_STALL_NEAR: f64 = 1e3;
+/// Each stall multiplies the QP tolerance of the step's later iterations by
+/// this factor …
+const QP_STALL_TIGHTEN: f64 = 1e-2;
+/// … down to this fraction of the configured tolerance …
+const QP_TIGHTEN_MIN: f64 = 1e-4;
+/// … and never below this (a backend's double-precision limit).
+const QP_TOLERANCE_FLOOR: f64 = 1e-14;
+
 impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
     /// Plan one step. Returns an error only for an invalid window; numerical
     /// outcomes are in the report's status.
@@ -103,6 +114,11 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
         // Whether `tips`/`poses` (and `jacs`) hold the present iterate's.
         let (mut tips_current, mut jacs_current) = (false, false);
         let rti = self.settings.rti_iterations.is_some();
+        // The relative stationarity of the last KKT test, and the factor on
+        // the QP tolerance of this step's exact iterations (see
+        // `QP_STALL_TIGHTEN`).
+        let mut last_rel: Option<f64> = None;
+        let mut qp_tighten = 1.0;
         loop {
             // The last pass of a real-time iteration: the plan is the last
             // QP's step; it is not linearized again only to report its KKT
@@ -145,13 +161,28 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
             let (j0, _) = self.objective_and_violation(false, self.slack);
             if have_z {
                 let kkt = *kkt.insert(self.kkt(j0));
+                let rel = kkt.stationarity / kkt.scale;
                 if self.report.stationarity_history.len()
                     < self.report.stationarity_history.capacity()
                 {
-                    self.report
-                        .stationarity_history
-                        .push(kkt.stationarity / kkt.scale);
+                    self.report.stationarity_history.push(rel);
                 }
+                // A QP solved to its tolerance leaves a floor under the
+                // stationarity its multipliers can show: near the NLP's
+                // tolerance, an exact-Hessian iteration (which converges
+                // quadratically there) that did not halve the stationarity
+                // has met that floor, and the next QPs are solved more
+                // tightly (seen: 100 iterations at 1.4e-8 against 1e-8,
+                // fast.toml seed 2, eight-direction-fast). (Gauss-Newton
+                // converges linearly: no floor can be told from its rate.)
+                if !rti
+                    && self.exact_now
+                    && rel <= QP_STALL_NEAR * self.settings.tol_stationarity
+                    && last_rel.is_some_and(|prev| rel > 0.5 * prev)
+                {
+                    qp_tighten = (qp_tighten * QP_STALL_TIGHTEN).max(QP_TIGHTEN_MIN);
+                }
+                last_rel = Some(rel);
                 let s = &self.settings;
                 if kkt.stationarity <= s.tol_stationarity * kkt.scale
                     && kkt.feasibility <= s.tol_feasibility
@@ -245,16 +276,16 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
                 None
             };
             // The global phase's looser QP tolerance (see
-            // `PlannerSettings::global_qp_tolerance`).
-            if let (HessianMode::Exact, Some(global), Some(base)) = (
-                self.settings.hessian_mode(),
-                self.settings.global_qp_tolerance,
-                self.settings.qp_settings().tolerance,
-            ) {
-                let want = if self.exact_now {
-                    base
-                } else {
-                    global.max(base)
+            // `PlannerSettings::global_qp_tolerance`), and the tighter one
+            // after a stall at the QP's floor (above).
+            if let Some(base) = self.settings.qp_settings().tolerance {
+                let global = match self.settings.hessian_mode() {
+                    HessianMode::Exact if !self.exact_now => self.settings.global_qp_tolerance,
+                    _ => None,
+                };
+                let want = match global {
+                    Some(g) => g.max(base),
+                    None => (base * qp_tighten).max(QP_TOLERANCE_FLOOR.min(base)),
                 };
                 if want != self.qp_tol_now && self.solver.set_tolerance(want) {
                     self.qp_tol_now = want;
