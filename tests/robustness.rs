@@ -736,6 +736,25 @@ fn the_fast_tip_camera_scenario_keeps_the_palm_in_view() {
     assert_eq!(s["violations"], 0, "{s}");
 }
 
+/// `examples/fast.toml`, seed 18, eight-direction-fast: at 19.6 s a depth
+/// outlier inside the gate, after a dropped frame, kicked the filter's
+/// velocity to 0.39 m/s; the hand's next five measurements failed the gate,
+/// the target was carried 22 cm from the palm and the tip 26.3 cm. The next
+/// measurement now takes the outlier back (`PoseEkf::retractions`): 7.2 cm
+/// at most (2026-12-21).
+#[test]
+fn an_outlier_inside_the_gate_does_not_lock_out_a_fast_hand() {
+    let s = &simulate_scenario_with(
+        &format!("{ROOT}/examples/fast.toml"),
+        "eight-direction-fast",
+        &["--seed", "18"],
+    );
+    assert_eq!(s["violations"], 0, "{s}");
+    let max = s["true_error_cm"]["max"].as_f64().unwrap();
+    assert!(max < 10.0, "tip {max} cm from the true palm");
+    assert_eq!(s["statuses"]["iteration-limit"], 0, "{s}");
+}
+
 /// 30 % outliers, tip camera, seed 9 (the fault table's family): a young
 /// track built on an outlier and the true hand used to be confirmed on
 /// innovations inconsistent with its covariance, drifted off and drew the

@@ -371,6 +371,26 @@ pub struct PoseEkf {
     spread: Spread,
     /// The process-noise shape `A` learned from `spread` (identity when off).
     shape: Matrix3<f64>,
+    /// The filter as it was before the last accepted measurement and that
+    /// measurement's squared Mahalanobis distance, while no measurement has
+    /// been processed since (see [`PoseEkf::retractions`]).
+    before_last: Option<(Snapshot, f64)>,
+    /// Accepted measurements taken back (see [`PoseEkf::retractions`]).
+    retractions: u64,
+}
+
+/// What an accepted measurement changes in a [`PoseEkf`] (everything but
+/// its settings and the rejection count), to be taken back.
+#[derive(Debug, Clone, Copy)]
+struct Snapshot {
+    state: Option<TargetState>,
+    last_accepted: f64,
+    accepted_since_init: u32,
+    confirmed: bool,
+    nis: [f64; NIS_WINDOW],
+    nis_next: usize,
+    spread: Spread,
+    shape: Matrix3<f64>,
 }
 
 /// Exponentially weighted statistics of the accepted position measurements
@@ -462,7 +482,48 @@ impl PoseEkf {
                 orientation: None,
             }),
             shape: Matrix3::identity(),
+            before_last: None,
+            retractions: 0,
         }
+    }
+
+    /// How many accepted measurements were taken back: a measurement that
+    /// fails the gate or the speed limit, but that the filter as it was
+    /// before the last accepted one accepts, and with a smaller Mahalanobis
+    /// distance than that last one had, shows that last one to be the
+    /// outlier (a depth jump inside the gate, after a dropped frame, say).
+    /// The filter then returns to its state before it and takes the new
+    /// one instead: otherwise the outlier's velocity kick carries the state
+    /// away and every later measurement of the hand fails the gate, until
+    /// the track is lost (seen: `fast.toml`, seed 18, eight-direction-fast,
+    /// a 6 cm depth outlier at 20 s, five measurements rejected after it,
+    /// the target 22 cm from the palm).
+    pub fn retractions(&self) -> u64 {
+        self.retractions
+    }
+
+    fn snapshot(&self) -> Snapshot {
+        Snapshot {
+            state: self.state,
+            last_accepted: self.last_accepted,
+            accepted_since_init: self.accepted_since_init,
+            confirmed: self.confirmed,
+            nis: self.nis,
+            nis_next: self.nis_next,
+            spread: self.spread,
+            shape: self.shape,
+        }
+    }
+
+    fn restore(&mut self, s: &Snapshot) {
+        self.state = s.state;
+        self.last_accepted = s.last_accepted;
+        self.accepted_since_init = s.accepted_since_init;
+        self.confirmed = s.confirmed;
+        self.nis = s.nis;
+        self.nis_next = s.nis_next;
+        self.spread = s.spread;
+        self.shape = s.shape;
     }
 
     /// Whether the motion shape is learned (see [`EkfSettings::motion_shape_time`]).
@@ -562,6 +623,7 @@ impl PoseEkf {
         self.nis_next = 0;
         self.spread = Spread::new(m);
         self.shape = Matrix3::identity();
+        self.before_last = None;
     }
 
     /// Whether the state is still tentative (see [`EkfSettings::confirm_after`]).
@@ -583,6 +645,84 @@ impl PoseEkf {
                 .sum();
             self.confirmed = w == 0 || sum <= self.nis_quantile[w];
         }
+    }
+
+    /// Predict to `m.t` and update with `m` if it passes the gate and the
+    /// speed limit: whether it did and its squared Mahalanobis distance
+    /// (`None`: not testable, the state unchanged but predicted).
+    fn gated_update(&mut self, m: &TargetMeasurement) -> Option<(bool, f64)> {
+        self.predict(m.t);
+        let so2 = self.settings.orientation_noise.powi(2);
+        let s = self.state.as_mut()?;
+        let rp = m.position - s.position;
+        // Gate on the position innovation (3 dof): depth jumps are the
+        // outliers that matter. The orientation joins the update only when
+        // its own innovation passes its gate.
+        let sp = s.covariance.fixed_view::<3, 3>(0, 0) + m.position_cov;
+        let sp_inv = sp.try_inverse()?;
+        let d2 = (rp.transpose() * sp_inv * rp)[(0, 0)];
+        let mut accepted = d2 <= self.gate3;
+        let orientation = m.orientation.and_then(|qm| {
+            let rq = (s.orientation.inverse() * qm).scaled_axis();
+            let so = s.covariance.fixed_view::<3, 3>(6, 6) + Matrix3::identity() * so2;
+            let d2q = so
+                .try_inverse()
+                .map(|inv| (rq.transpose() * inv * rq)[(0, 0)])?;
+            (d2q <= self.gate3).then_some(rq)
+        });
+        if accepted {
+            let (dx, cov) = if let Some(rq) = orientation {
+                let mut r = SVector::<f64, 6>::zeros();
+                r.fixed_rows_mut::<3>(0).copy_from(&rp);
+                r.fixed_rows_mut::<3>(3).copy_from(&rq);
+                let mut h = SMatrix::<f64, 6, 12>::zeros();
+                for i in 0..3 {
+                    h[(i, i)] = 1.0;
+                    h[(3 + i, 6 + i)] = 1.0;
+                }
+                let mut rr = SMatrix::<f64, 6, 6>::zeros();
+                rr.fixed_view_mut::<3, 3>(0, 0).copy_from(&m.position_cov);
+                for i in 0..3 {
+                    rr[(3 + i, 3 + i)] = so2;
+                }
+                let ph = s.covariance * h.transpose();
+                let sinv = (h * ph + rr).try_inverse()?;
+                let k = ph * sinv;
+                let dx = k * r;
+                let ikh = M12::identity() - k * h;
+                let cov = ikh * s.covariance * ikh.transpose() + k * rr * k.transpose();
+                (dx, cov)
+            } else {
+                let ph = s.covariance.fixed_columns::<3>(0).into_owned();
+                let k = ph * sp_inv;
+                let dx = k * rp;
+                let mut h = SMatrix::<f64, 3, 12>::zeros();
+                for i in 0..3 {
+                    h[(i, i)] = 1.0;
+                }
+                let ikh = M12::identity() - k * h;
+                let cov = ikh * s.covariance * ikh.transpose() + k * m.position_cov * k.transpose();
+                (dx, cov)
+            };
+            // A jump no hand makes: the corrected velocity would exceed max_speed.
+            if (s.velocity + dx.fixed_rows::<3>(3)).norm() > self.settings.max_speed {
+                accepted = false;
+            } else {
+                s.covariance = cov;
+                apply(s, &dx);
+            }
+        }
+        Some((accepted, d2))
+    }
+
+    /// The bookkeeping of an accepted measurement `m` (innovation `d2`),
+    /// `before`: the filter before it.
+    fn note_update(&mut self, before: &Snapshot, m: &TargetMeasurement, d2: f64) {
+        self.learn_shape(m.t - self.last_accepted, m);
+        self.last_accepted = m.t;
+        self.consecutive_rejections = 0;
+        self.note_accepted(d2);
+        self.before_last = Some((*before, d2));
     }
 
     /// Squared Mahalanobis distance of a measurement's position innovation at
@@ -757,71 +897,24 @@ impl Estimator for PoseEkf {
             self.initialize(m);
             return UpdateOutcome::Initialized;
         }
-        self.predict(m.t);
-        let so2 = self.settings.orientation_noise.powi(2);
-        let Some(s) = self.state.as_mut() else {
+        let before = self.snapshot();
+        let taken_back = self.before_last.take();
+        let Some((accepted, d2)) = self.gated_update(m) else {
             return UpdateOutcome::Ignored;
         };
-        let rp = m.position - s.position;
-        // Gate on the position innovation (3 dof): depth jumps are the
-        // outliers that matter. The orientation joins the update only when
-        // its own innovation passes its gate.
-        let sp = s.covariance.fixed_view::<3, 3>(0, 0) + m.position_cov;
-        let Some(sp_inv) = sp.try_inverse() else {
-            return UpdateOutcome::Ignored;
-        };
-        let d2 = (rp.transpose() * sp_inv * rp)[(0, 0)];
-        let mut accepted = d2 <= self.gate3;
-        let orientation = m.orientation.and_then(|qm| {
-            let rq = (s.orientation.inverse() * qm).scaled_axis();
-            let so = s.covariance.fixed_view::<3, 3>(6, 6) + Matrix3::identity() * so2;
-            let d2q = so
-                .try_inverse()
-                .map(|inv| (rq.transpose() * inv * rq)[(0, 0)])?;
-            (d2q <= self.gate3).then_some(rq)
-        });
-        if accepted {
-            let (dx, cov) = if let Some(rq) = orientation {
-                let mut r = SVector::<f64, 6>::zeros();
-                r.fixed_rows_mut::<3>(0).copy_from(&rp);
-                r.fixed_rows_mut::<3>(3).copy_from(&rq);
-                let mut h = SMatrix::<f64, 6, 12>::zeros();
-                for i in 0..3 {
-                    h[(i, i)] = 1.0;
-                    h[(3 + i, 6 + i)] = 1.0;
+        if !accepted && !self.tentative() {
+            if let Some((b, d2_last)) = taken_back {
+                // (See `retractions`.)
+                let rejected = self.snapshot();
+                self.restore(&b);
+                match self.gated_update(m) {
+                    Some((true, d2b)) if d2b < d2_last => {
+                        self.retractions += 1;
+                        self.note_update(&b, m, d2b);
+                        return UpdateOutcome::Accepted { d2: d2b };
+                    }
+                    _ => self.restore(&rejected),
                 }
-                let mut rr = SMatrix::<f64, 6, 6>::zeros();
-                rr.fixed_view_mut::<3, 3>(0, 0).copy_from(&m.position_cov);
-                for i in 0..3 {
-                    rr[(3 + i, 3 + i)] = so2;
-                }
-                let ph = s.covariance * h.transpose();
-                let Some(sinv) = (h * ph + rr).try_inverse() else {
-                    return UpdateOutcome::Ignored;
-                };
-                let k = ph * sinv;
-                let dx = k * r;
-                let ikh = M12::identity() - k * h;
-                let cov = ikh * s.covariance * ikh.transpose() + k * rr * k.transpose();
-                (dx, cov)
-            } else {
-                let ph = s.covariance.fixed_columns::<3>(0).into_owned();
-                let k = ph * sp_inv;
-                let dx = k * rp;
-                let mut h = SMatrix::<f64, 3, 12>::zeros();
-                for i in 0..3 {
-                    h[(i, i)] = 1.0;
-                }
-                let ikh = M12::identity() - k * h;
-                let cov = ikh * s.covariance * ikh.transpose() + k * m.position_cov * k.transpose();
-                (dx, cov)
-            };
-            // A jump no hand makes: the corrected velocity would exceed max_speed.
-            if (s.velocity + dx.fixed_rows::<3>(3)).norm() > self.settings.max_speed {
-                accepted = false;
-            } else {
-                s.covariance = cov;
-                apply(s, &dx);
             }
         }
         if !accepted && self.tentative() {
@@ -830,10 +923,7 @@ impl Estimator for PoseEkf {
             return UpdateOutcome::Initialized;
         }
         if accepted {
-            self.learn_shape(m.t - self.last_accepted, m);
-            self.last_accepted = m.t;
-            self.consecutive_rejections = 0;
-            self.note_accepted(d2);
+            self.note_update(&before, m, d2);
             UpdateOutcome::Accepted { d2 }
         } else {
             self.consecutive_rejections += 1;
@@ -880,6 +970,7 @@ impl Estimator for PoseEkf {
         self.confirmed = false;
         self.nis_next = 0;
         self.shape = Matrix3::identity();
+        self.before_last = None;
     }
 }
 
@@ -1025,6 +1116,69 @@ mod tests {
             "a 0.1 m jump in one frame was accepted"
         );
         assert!(f.state().unwrap().velocity.norm() < 0.3);
+    }
+
+    /// An outlier inside the gate after a dropped frame kicks the velocity
+    /// of a fast filter so far that the hand's next measurements fail the
+    /// gate (the lock-out of `fast.toml` seed 18, eight-direction-fast: five
+    /// rejected, the target carried 22 cm from the palm). The next
+    /// measurement, which the filter as it was before the outlier accepts,
+    /// takes the outlier back: for every depth outlier the gate passes, the
+    /// hand's later measurements (one σ off the other way) are all accepted
+    /// and the state ends on them. (Before, a 57 mm outlier locked out all
+    /// six.)
+    #[test]
+    fn an_outlier_inside_the_gate_is_taken_back_by_the_next_measurement() {
+        // A hand 0.3 m in front of a camera looking along x, moving along its
+        // line of sight at 0.2 m/s: depth (x) measured to σ 1 cm (3 % of
+        // the hand width), across the view to 1 mm.
+        let v = Vector3::new(0.2, 0.0, 0.0);
+        let truth = |k: usize| v * (k as f64 / 30.0);
+        let along = |t: f64, p: Vector3<f64>, depth: f64| TargetMeasurement {
+            t,
+            position: p,
+            position_cov: Matrix3::from_diagonal(&Vector3::new(depth * depth, 1e-6, 1e-6)),
+            orientation: None,
+        };
+        let back = |mm: i32| -Vector3::x() * 0.01 * f64::from(mm.signum());
+        let run = |mm: i32, f: &mut PoseEkf| -> Option<usize> {
+            for k in 0..30 {
+                f.update(&along(k as f64 / 30.0, truth(k), 0.01));
+            }
+            assert!(f.confirmed());
+            // Frame 30 dropped; frame 31 an outlier `mm` along the depth (a
+            // larger-looking hand: nearer, its depth better measured).
+            let out = truth(31) + Vector3::x() * (mm as f64 * 1e-3);
+            let o = f.update(&along(31.0 / 30.0, out, 0.0075));
+            if !matches!(o, UpdateOutcome::Accepted { .. }) {
+                return None;
+            }
+            // The hand's next measurements, one σ off the other way.
+            let mut rejected = 0;
+            for k in 32..38 {
+                let o = f.update(&along(k as f64 / 30.0, truth(k) + back(mm), 0.01));
+                rejected += matches!(o, UpdateOutcome::Rejected { .. }) as usize;
+            }
+            Some(rejected)
+        };
+        let (mut inside, mut taken) = (0, 0);
+        for mm in (-80..=80).filter(|mm: &i32| mm.abs() >= 5) {
+            let mut f = PoseEkf::new(EkfSettings::default());
+            let Some(rejected) = run(mm, &mut f) else {
+                continue;
+            };
+            inside += 1;
+            taken += f.retractions();
+            let s = f.state().unwrap();
+            assert!(
+                rejected == 0,
+                "{mm} mm: {rejected} of 6 rejected after the outlier"
+            );
+            let to = (s.position - truth(37) - back(mm)).norm();
+            assert!(to < 0.01, "{mm} mm: the state {to} m from the measurements");
+        }
+        assert!(inside >= 10, "only {inside} outliers inside the gate");
+        assert!(taken > 0, "no outlier was taken back");
     }
 
     /// A young track whose innovations are inconsistent with its covariance
