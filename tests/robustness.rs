@@ -752,6 +752,7 @@ fn an_outlier_inside_the_gate_does_not_lock_out_a_fast_hand() {
     assert_eq!(s["violations"], 0, "{s}");
     let max = s["true_error_cm"]["max"].as_f64().unwrap();
     assert!(max < 10.0, "tip {max} cm from the true palm");
+    assert!(s["filter"]["retracted"].as_u64().unwrap() >= 1, "{s}");
     assert_eq!(s["statuses"]["iteration-limit"], 0, "{s}");
 }
 

@@ -159,6 +159,7 @@ pub fn run(config: &Path, landmarks: &Path, as_json: bool, out: Option<&Path>) -
             "frames": counts.frames,
             "empty_frames": counts.empty_frames,
             "rejected": counts.rejected,
+            "retracted": counts.retracted,
             "unusable_hands": counts.unusable_hands,
             "uncertain_hands": counts.uncertain_hands,
             "calibrating_hands": counts.calibrating_hands,
@@ -171,11 +172,12 @@ pub fn run(config: &Path, landmarks: &Path, as_json: bool, out: Option<&Path>) -
         );
     } else {
         outln!(
-            "{}: {} frames ({} without a hand), {} measurements rejected by the gate, {} lines skipped",
+            "{}: {} frames ({} without a hand), {} measurements rejected by the gate, {} taken back, {} lines skipped",
             landmarks.display(),
             counts.frames,
             counts.empty_frames,
             counts.rejected,
+            counts.retracted,
             skipped
         );
         out!("{}", table(&rs, &fs));

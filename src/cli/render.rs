@@ -14,6 +14,7 @@ pub fn scenario_json(r: &sinew::sim::ScenarioResult) -> serde_json::Value {
             "reduction_pct": stats_json(&reduction_pct(raw, f)),
             "frames": r.steps,
             "rejected": r.rejected,
+            "retracted": r.retracted,
             "skipped_lines": 0,
         })
     });

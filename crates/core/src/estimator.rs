@@ -84,6 +84,12 @@ pub trait Estimator {
     fn velocity_reach(&self, h: f64) -> f64 {
         h
     }
+    /// Accepted measurements taken back since the start (a later one
+    /// showed them to be outliers, see [`PoseEkf::retractions`]). By
+    /// default 0: the estimator never takes one back.
+    fn retractions(&self) -> u64 {
+        0
+    }
     /// Forget everything.
     fn reset(&mut self);
 }
@@ -861,6 +867,9 @@ fn transition(
 impl Estimator for PoseEkf {
     fn position_distance(&self, m: &TargetMeasurement) -> Option<f64> {
         PoseEkf::position_distance(self, m)
+    }
+    fn retractions(&self) -> u64 {
+        PoseEkf::retractions(self)
     }
     fn predict(&mut self, t: f64) {
         let (sa, sw) = (self.settings.accel_noise, self.settings.angular_accel_noise);

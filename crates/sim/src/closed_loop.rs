@@ -209,6 +209,9 @@ pub struct Accumulator {
     pub scene_frames: Option<(usize, usize)>,
     /// Gate rejections in the filter.
     pub rejected: usize,
+    /// Accepted measurements the filter took back (a later one showed them
+    /// to be outliers).
+    pub retracted: usize,
     /// Hands measured too uncertainly to follow (`[vision] max_depth_std`).
     pub uncertain_hands: usize,
     /// Steps after the warm-up holding: no followed hand, or none measured
@@ -324,6 +327,9 @@ pub struct ScenarioResult {
     pub scene_frames: Option<(usize, usize)>,
     /// Gate rejections in the filter.
     pub rejected: usize,
+    /// Accepted measurements the filter took back (a later one showed them
+    /// to be outliers).
+    pub retracted: usize,
     /// Hands measured too uncertainly to follow (`[vision] max_depth_std`).
     pub uncertain_hands: usize,
     /// Steps after the warm-up holding (no followed hand, or none measured
@@ -416,6 +422,7 @@ impl Accumulator {
             out_of_view_frames: self.out_of_view_frames,
             scene_frames: self.scene_frames,
             rejected: self.rejected,
+            retracted: self.retracted,
             uncertain_hands: self.uncertain_hands,
             hold_steps: self.hold_steps,
             hold_motion_cm: self.hold_motion.map(|m| m * 100.0),
@@ -660,6 +667,7 @@ pub fn run_loop_with<M, S, E>(
     let t_offset = settings.time_offset;
     let offset = settings.target_offset;
     let rejected_before = pipeline.counts.rejected;
+    let retracted_before = pipeline.counts.retracted;
     let uncertain_before = pipeline.counts.uncertain_hands;
     observer.run_started(settings, &q_prev, steps);
     if let Some(look) = &settings.look {
@@ -944,5 +952,6 @@ pub fn run_loop_with<M, S, E>(
         *as_ += s;
     }
     acc.rejected += pipeline.counts.rejected - rejected_before;
+    acc.retracted += pipeline.counts.retracted - retracted_before;
     acc.uncertain_hands += pipeline.counts.uncertain_hands - uncertain_before;
 }

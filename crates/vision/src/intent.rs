@@ -36,6 +36,9 @@ pub struct IntentCounts {
     pub empty_frames: usize,
     /// Measurements rejected by a gate.
     pub rejected: usize,
+    /// Accepted measurements a later one showed to be outliers, taken back
+    /// by the filter ([`sinew_core::estimator::PoseEkf::retractions`]).
+    pub retracted: usize,
     /// Hands that gave no measurement (zero width, degenerate palm, camera pose unknown).
     pub unusable_hands: usize,
     /// Hands measured with a depth standard deviation above `[vision]
@@ -219,6 +222,7 @@ impl<E: Estimator + Clone> IntentPipeline<E> {
         }
         self.tracker
             .frame_at(frame.t, now, &self.hands, &mut self.outcomes);
+        self.counts.retracted = usize::try_from(self.tracker.retractions).unwrap_or(usize::MAX);
         self.counts.rejected += self
             .outcomes
             .iter()

@@ -167,6 +167,9 @@ pub struct Tracker<E: Estimator + Clone> {
     pub tracks: Vec<Track<E>>,
     next_id: u32,
     max_tracks: usize,
+    /// Accepted measurements the tracks' filters took back
+    /// ([`Estimator::retractions`]), over every track so far.
+    pub retractions: u64,
 }
 
 impl<E: Estimator + Clone> Tracker<E> {
@@ -182,6 +185,7 @@ impl<E: Estimator + Clone> Tracker<E> {
             tracks: Vec::with_capacity(max_tracks),
             next_id: 0,
             max_tracks: max_tracks.max(1),
+            retractions: 0,
         }
     }
 
@@ -246,7 +250,9 @@ impl<E: Estimator + Clone> Tracker<E> {
             };
             taken[index] = true;
             let tr = &mut self.tracks[index];
+            let taken_back = tr.filter.retractions();
             let outcome = tr.filter.update(&h.measurement);
+            self.retractions += tr.filter.retractions().saturating_sub(taken_back);
             match outcome {
                 UpdateOutcome::Accepted { .. } | UpdateOutcome::Initialized => {
                     tr.accepted += 1;
