@@ -192,6 +192,10 @@ impl Default for EkfSettings {
     }
 }
 
+/// Measurements [`PoseEkf`] takes back in a row at most (see
+/// [`PoseEkf::retractions`]).
+pub const MAX_RETRACTIONS_IN_A_ROW: u8 = 2;
+
 /// Innovations a tentative state's consistency test looks back over at most
 /// (see [`EkfSettings::confirm_after`]).
 pub const NIS_WINDOW: usize = 16;
@@ -383,6 +387,8 @@ pub struct PoseEkf {
     before_last: Option<(Snapshot, f64)>,
     /// Accepted measurements taken back (see [`PoseEkf::retractions`]).
     retractions: u64,
+    /// Of them, those taken back in a row, back to the same snapshot.
+    chain: u8,
 }
 
 /// What an accepted measurement changes in a [`PoseEkf`] (everything but
@@ -490,6 +496,7 @@ impl PoseEkf {
             shape: Matrix3::identity(),
             before_last: None,
             retractions: 0,
+            chain: 0,
         }
     }
 
@@ -503,7 +510,11 @@ impl PoseEkf {
     /// away and every later measurement of the hand fails the gate, until
     /// the track is lost (seen: `fast.toml`, seed 18, eight-direction-fast,
     /// a 6 cm depth outlier at 20 s, five measurements rejected after it,
-    /// the target 22 cm from the palm).
+    /// the target 22 cm from the palm). Only the next measurement can take
+    /// one back, not from a state older than `reinit_after`, and at most
+    /// [`MAX_RETRACTIONS_IN_A_ROW`] in a row (back to the same state: a
+    /// depth outlier and a noisy frame the other way, `fast.toml` seed 2;
+    /// a longer chain would rest on that state alone).
     pub fn retractions(&self) -> u64 {
         self.retractions
     }
@@ -729,6 +740,7 @@ impl PoseEkf {
         self.consecutive_rejections = 0;
         self.note_accepted(d2);
         self.before_last = Some((*before, d2));
+        self.chain = 0;
     }
 
     /// Squared Mahalanobis distance of a measurement's position innovation at
@@ -909,17 +921,30 @@ impl Estimator for PoseEkf {
         let before = self.snapshot();
         let taken_back = self.before_last.take();
         let Some((accepted, d2)) = self.gated_update(m) else {
+            self.before_last = taken_back;
             return UpdateOutcome::Ignored;
         };
         if !accepted && !self.tentative() {
-            if let Some((b, d2_last)) = taken_back {
-                // (See `retractions`.)
+            // (See `retractions`; not from a state that `reinit_after`
+            // would re-initialize.)
+            if let Some((b, d2_last)) =
+                taken_back.filter(|(b, _)| m.t - b.last_accepted <= self.settings.reinit_after)
+            {
                 let rejected = self.snapshot();
                 self.restore(&b);
                 match self.gated_update(m) {
                     Some((true, d2b)) if d2b < d2_last => {
                         self.retractions += 1;
+                        let chain = self.chain.saturating_add(1);
                         self.note_update(&b, m, d2b);
+                        // Two outliers in a row (a depth outlier and a
+                        // noisy frame the other way, fast.toml seed 2) are
+                        // taken back one after the other; a longer chain
+                        // would rest on `b` alone, older and less certain
+                        // each time, dropping every measurement in between
+                        // (the state then jumps with each one).
+                        self.chain = chain;
+                        self.before_last = (chain < MAX_RETRACTIONS_IN_A_ROW).then_some((b, d2b));
                         return UpdateOutcome::Accepted { d2: d2b };
                     }
                     _ => self.restore(&rejected),
@@ -1188,6 +1213,52 @@ mod tests {
         }
         assert!(inside >= 10, "only {inside} outliers inside the gate");
         assert!(taken > 0, "no outlier was taken back");
+    }
+
+    /// At most two measurements taken back in a row: a hand at rest whose lateral
+    /// measurements (σ 1 mm) then alternate ±6 mm. A retraction used to keep
+    /// its old snapshot, so every later measurement that failed the gate
+    /// was tested against that snapshot, predicted further each time: seven
+    /// were taken back in a row and the state jumped 12 mm every frame
+    /// (found by review).
+    #[test]
+    fn retractions_do_not_chain_onto_an_old_state() {
+        let cov = Matrix3::from_diagonal(&Vector3::new(1e-4, 1e-6, 1e-6));
+        let at = |k: usize, y: f64| TargetMeasurement {
+            t: k as f64 / 30.0,
+            position: Vector3::new(0.3, y, 0.0),
+            position_cov: cov,
+            orientation: None,
+        };
+        let mut f = PoseEkf::new(EkfSettings::default());
+        for k in 0..30 {
+            f.update(&at(k, 0.0));
+        }
+        assert!(f.confirmed());
+        let (mut last, mut in_a_row, mut longest) = (0, 0, 0);
+        let mut jumps = 0;
+        let mut y_prev = f.state().unwrap().position.y;
+        for j in 0..14 {
+            f.update(&at(30 + j, if j % 2 == 0 { 0.006 } else { -0.006 }));
+            in_a_row = if f.retractions() > last {
+                in_a_row + 1
+            } else {
+                0
+            };
+            longest = longest.max(in_a_row);
+            last = f.retractions();
+            let y = f.state().unwrap().position.y;
+            jumps += ((y - y_prev).abs() > 0.008) as usize;
+            y_prev = y;
+        }
+        assert!(
+            longest <= MAX_RETRACTIONS_IN_A_ROW as usize,
+            "{longest} measurements taken back in a row"
+        );
+        assert!(
+            jumps <= 2,
+            "the state jumped more than 8 mm in {jumps} frames"
+        );
     }
 
     /// A young track whose innovations are inconsistent with its covariance

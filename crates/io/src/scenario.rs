@@ -458,14 +458,16 @@ pub(crate) fn simulation(
         s.solver = v.clone();
     }
     if let Some(n) = r.rti_iterations {
-        s.rti_iterations = match n {
-            0 => None,
-            n if n > 0 => Some(n as usize),
+        s.rti_iterations = match usize::try_from(n) {
+            Ok(0) => None,
+            Ok(n) if n <= MAX_SQP_ITERATIONS => Some(n),
             _ => {
                 return Err(loc.invalid(
                     span.clone(),
                     "simulation.rti_iterations",
-                    format!("must be ≥ 0 (0: iterate to convergence), got {n}"),
+                    format!(
+                        "must be a whole number from 0 (iterate to convergence) to {MAX_SQP_ITERATIONS}, got {n}"
+                    ),
                 ))
             }
         };

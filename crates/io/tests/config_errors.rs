@@ -102,6 +102,7 @@ fn bad_files_are_rejected_with_location_key_and_reason() {
         (format!("{}\n[simulation]\nhorizon = 0\n", file(SEGMENT)), 12, vec!["simulation.horizon", "1 to 500"]),
         (format!("{}\n[simulation]\nmax_iter = 0\n", file(SEGMENT)), 12, vec!["simulation.max_iter", "1 to 10000"]),
         (format!("{}\n[simulation]\nmax_iter = 20000\n", file(SEGMENT)), 12, vec!["simulation.max_iter", "got 20000"]),
+        (format!("{}\n[simulation]\nrti_iterations = 20000\n", file(SEGMENT)), 12, vec!["simulation.rti_iterations", "to 10000, got 20000"]),
         (format!("{}\n[simulation]\nterminal_sigma = -1.0\n", file(SEGMENT)), 12, vec!["simulation.terminal_sigma", "≥ 0"]),
         (format!("{}\n[simulation]\nterminal_sigma = nan\n", file(SEGMENT)), 12, vec!["simulation.terminal_sigma"]),
         (format!("{}\n[simulation]\nhessian = \"newton\"\n", file(SEGMENT)), 12, vec!["simulation.hessian", "\"exact\" or \"gauss-newton\""]),

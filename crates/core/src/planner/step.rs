@@ -25,10 +25,12 @@ const QP_STALL_NEAR: f64 = 1e3;
 /// Each stall multiplies the QP tolerance of the step's later iterations by
 /// this factor …
 const QP_STALL_TIGHTEN: f64 = 1e-2;
-/// … down to this fraction of the configured tolerance …
-const QP_TIGHTEN_MIN: f64 = 1e-4;
-/// … and never below this (a backend's double-precision limit).
-const QP_TOLERANCE_FLOOR: f64 = 1e-14;
+/// … down to this fraction of the configured tolerance (once, so far: a
+/// backend's fallbacks scale with its tolerance, and 1e-14 is beyond
+/// double precision on a badly conditioned window) …
+const QP_TIGHTEN_MIN: f64 = 1e-2;
+/// … and never below this.
+const QP_TOLERANCE_FLOOR: f64 = 1e-13;
 
 impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
     /// Plan one step. Returns an error only for an invalid window; numerical
@@ -119,6 +121,9 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
         // `QP_STALL_TIGHTEN`).
         let mut last_rel: Option<f64> = None;
         let mut qp_tighten = 1.0;
+        // Whether the last iteration was a full Newton step: the exact
+        // Hessian, neither shifted nor clipped, and the whole QP step taken.
+        let mut last_newton = false;
         loop {
             // The last pass of a real-time iteration: the plan is the last
             // QP's step; it is not linearized again only to report its KKT
@@ -169,14 +174,15 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
                 }
                 // A QP solved to its tolerance leaves a floor under the
                 // stationarity its multipliers can show: near the NLP's
-                // tolerance, an exact-Hessian iteration (which converges
+                // tolerance, a full Newton step (which converges
                 // quadratically there) that did not halve the stationarity
                 // has met that floor, and the next QPs are solved more
                 // tightly (seen: 100 iterations at 1.4e-8 against 1e-8,
-                // fast.toml seed 2, eight-direction-fast). (Gauss-Newton
-                // converges linearly: no floor can be told from its rate.)
+                // fast.toml seed 2, eight-direction-fast). (Gauss-Newton, a
+                // corrected Hessian or a shortened step converge linearly:
+                // no floor can be told from their rate.)
                 if !rti
-                    && self.exact_now
+                    && last_newton
                     && rel <= QP_STALL_NEAR * self.settings.tol_stationarity
                     && last_rel.is_some_and(|prev| rel > 0.5 * prev)
                 {
@@ -469,6 +475,8 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
             // the new iterate's if its kinematics succeeded.)
             match accepted {
                 Some(slack) => {
+                    last_newton =
+                        alpha == 1.0 && self.exact_now && self.shift == 0.0 && !self.block_modified;
                     std::mem::swap(&mut self.traj, &mut self.trial);
                     self.evaluated = self.evaluated.map(Buffer::swapped);
                     self.slack = slack;
@@ -476,6 +484,7 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
                     jacs_current = trial_ok && last_rti;
                 }
                 None => {
+                    last_newton = false;
                     tips_current = false;
                     jacs_current = false;
                     self.mu = (self.mu * 10.0)
