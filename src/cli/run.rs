@@ -500,13 +500,11 @@ pub fn run(a: &RunArgs) -> CliResult {
             sinew::solvers::available()
         )
     })?;
-    let mut settings = PlannerSettings::default()
+    let settings = PlannerSettings::default()
         .with_warm_start(WarmStart::Shift)
         // The budget leaves 40 % of the deadline for the bus exchange and the
         // rest of the step, so a time-capped plan is still on time.
         .with_time_budget(Duration::from_secs_f64(0.6 * sim.deadline));
-    settings.rti_iterations = sim.rti_iterations;
-    settings.max_iter = sim.max_iter;
     // A tip camera is kept facing the hand with `[simulation.weights] visibility`.
     let (mut planner, look) =
         sinew::sim::configured_planner(&robot, backend, sim, settings, Some(&camera))

@@ -163,9 +163,7 @@ pub fn simulation_planner_for(
             sinew_solvers::available()
         ))
     })?;
-    let mut settings = PlannerSettings::default().with_warm_start(WarmStart::Shift);
-    settings.rti_iterations = sim.rti_iterations;
-    settings.max_iter = sim.max_iter;
+    let settings = PlannerSettings::default().with_warm_start(WarmStart::Shift);
     configured_planner(&cfg.robot, backend, sim, settings, camera)
 }
 
@@ -173,7 +171,8 @@ pub fn simulation_planner_for(
 /// `settings`: the paper's terms with its weights and horizon, plus, for a
 /// tip-mounted `camera` and `weights.visibility` > 0, the [`Visibility`]
 /// cost and the handle of its offset palm − target
-/// ([`LoopSettings::look`]). `[simulation] hessian`, when set, replaces
+/// ([`LoopSettings::look`]). `[simulation]`'s `rti_iterations` and
+/// `max_iter` replace `settings`' and its `hessian`, when set, replaces
 /// `settings`' Hessian in both modes. Shared by `simulate`, replay and
 /// `sinew run`.
 pub fn configured_planner(
@@ -183,6 +182,8 @@ pub fn configured_planner(
     mut settings: PlannerSettings,
     camera: Option<&CameraConfig>,
 ) -> Result<(SimPlanner, Option<LookOffset>), SimError> {
+    settings.rti_iterations = sim.rti_iterations;
+    settings.max_iter = sim.max_iter;
     if let Some(h) = sim.hessian {
         // (What the user sets holds in real-time iteration too.)
         settings = settings.with_hessian(h).with_rti_hessian(None);

@@ -22,13 +22,11 @@ const WARM_CONSISTENT_Q: f64 = 1e-6;
 /// A stall at the QP's floor is looked for once the relative stationarity
 /// is within this factor of `tol_stationarity`.
 const QP_STALL_NEAR: f64 = 1e3;
-/// Each stall multiplies the QP tolerance of the step's later iterations by
-/// this factor …
+/// After a stall the QP tolerance of the step's later iterations is this
+/// fraction of the configured one (once: a backend's fallbacks scale with
+/// its tolerance, and 1e-14 is beyond double precision on a badly
+/// conditioned window) …
 const QP_STALL_TIGHTEN: f64 = 1e-2;
-/// … down to this fraction of the configured tolerance (once, so far: a
-/// backend's fallbacks scale with its tolerance, and 1e-14 is beyond
-/// double precision on a badly conditioned window) …
-const QP_TIGHTEN_MIN: f64 = 1e-2;
 /// … and never below this.
 const QP_TOLERANCE_FLOOR: f64 = 1e-13;
 
@@ -186,7 +184,7 @@ impl<M: KinematicModel, S: QpSolver> Planner<M, S> {
                     && rel <= QP_STALL_NEAR * self.settings.tol_stationarity
                     && last_rel.is_some_and(|prev| rel > 0.5 * prev)
                 {
-                    qp_tighten = (qp_tighten * QP_STALL_TIGHTEN).max(QP_TIGHTEN_MIN);
+                    qp_tighten = QP_STALL_TIGHTEN;
                 }
                 last_rel = Some(rel);
                 let s = &self.settings;
